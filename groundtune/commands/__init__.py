@@ -1,0 +1,1 @@
+"""Subcommands of the ``groundtune`` command line, one module each (see :mod:`groundtune.cli`)."""

@@ -1,0 +1,21 @@
+"""Pure numerics of groundtune: numpy and scipy only, no clocks, sockets, files or printing.
+
+Conventions: SI units and radians everywhere (``t_s``, ``freq_hz``, ``omega`` in rad/s,
+``q_rad_s``); the body-z specific force ``az_g`` is in g, down positive. Every stage returns a
+frozen, named result object.
+
+Modules in data-flow order:
+
+- ``record``     ShortPeriodRecord: one maneuver's five signals on a uniform grid
+- ``signals``    signal catalogue (names, units, MAVLink sources)
+- ``maneuvers``  telemetry samples -> maneuver windows -> ShortPeriodRecord (resample, checks)
+- ``fourier``    finite Fourier transform on a band (chirp-z + end correction; recursive)
+- ``delay``      equivalent time delay from stick and elevator
+- ``regression`` complex equation-error least squares with covariance
+- ``loes``       short-period LOES: theta, A, B, poles
+- ``metrics``    gamma = [zeta, omega_n] (and other sets), unscented transform -> R
+- ``identify``   the pipeline: record -> delay -> LOES -> metrics
+- ``excitation`` multisine, sweep, 3-2-1-1, doublet
+- ``tuner``      strategies, sensitivities, Gauss-Newton steps
+- ``safety``     bounds, maximum step, predicted stability
+"""

@@ -1,0 +1,17 @@
+"""Shared test configuration: Hypothesis profiles (derandomized in CI) and headless Rerun."""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import HealthCheck, settings
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+os.environ.setdefault("MAVLINK20", "1")
+
+settings.register_profile(
+    "ci", derandomize=True, deadline=None, max_examples=60,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("dev", deadline=None, max_examples=40)
+settings.load_profile("ci" if os.environ.get("CI") else os.environ.get("HYPOTHESIS_PROFILE", "dev"))
