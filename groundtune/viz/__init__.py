@@ -1,1 +1,8 @@
-"""Side sinks for people: the Rerun live view (the only module importing rerun) and reports."""
+"""Side sinks for people: the Rerun live view and the static report.
+
+- ``rerun_sink``  :class:`~groundtune.viz.rerun_sink.RerunSink`, the live view of a tuning
+  session (s-plane pole migration, signals, θ/τ/γ/gain estimates with ±2σ). It is the only
+  module of groundtune that imports ``rerun``, lazily, in ``RerunSink.open``: importing this
+  package never loads rerun.
+- ``report``      static figures and an HTML page of a session (matplotlib, imported lazily).
+"""

@@ -1,0 +1,262 @@
+"""The Rerun sink: log a short synthetic session headless, read the .rrd back with rerun's reader.
+
+The session is made of known second-order systems (ζ, ωn), so the expected pole positions,
+the threshold region and the counts per maneuver and role are known without the sink's code.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from groundtune.core.record import ShortPeriodRecord
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+ZETA_D, OMEGA_D, THRESHOLD = 0.7, 5.0, 0.02
+OPEN_LOOP = (0.80, 7.3)
+# (index, role, zeta, omega_n): baseline, one perturbation per gain, two updates
+SESSION = [
+    (1, "baseline", 0.80, 7.30),
+    (2, "perturbation", 0.78, 7.10),
+    (3, "perturbation", 0.83, 6.60),
+    (4, "update", 0.72, 5.40),
+    (5, "update", 0.70, 5.02),
+]
+THETA_NAMES = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
+N_SAMPLES, DT = 200, 0.02
+
+
+# --- a small stand-in with the fields of core.identify.Identification ---------------------
+@dataclass(frozen=True)
+class _Delay:
+    tau_s: float
+    se_s: float
+
+
+@dataclass(frozen=True)
+class _Loes:
+    names: tuple[str, ...]
+    theta: np.ndarray
+    cov: np.ndarray
+    poles: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Metrics:
+    names: tuple[str, ...]
+    values: np.ndarray
+    cov: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Identification:
+    delay: _Delay
+    loes: _Loes
+    metrics: _Metrics
+
+
+def _poles(zeta: float, omega_n: float) -> np.ndarray:
+    """Textbook under-damped pair -ζωn ± jωn√(1-ζ²) [rad/s], upper first."""
+    wd = omega_n * np.sqrt(1.0 - zeta**2)
+    return np.array([complex(-zeta * omega_n, wd), complex(-zeta * omega_n, -wd)])
+
+
+def _identification(zeta: float, omega_n: float) -> _Identification:
+    theta = np.array([-1.5, 1.0, -0.1, -50.0, -8.0, -60.0])
+    return _Identification(
+        delay=_Delay(0.049, 0.001),
+        loes=_Loes(THETA_NAMES, theta, np.diag((0.05 * theta) ** 2), _poles(zeta, omega_n)),
+        metrics=_Metrics(
+            ("zeta", "omega_n"),
+            np.array([zeta, omega_n]),
+            np.array([[0.02**2, 0.0], [0.0, 0.1**2]]),
+        ),
+    )
+
+
+def _record(index: int) -> ShortPeriodRecord:
+    t = 20.0 * index + DT * np.arange(N_SAMPLES)
+    u = 0.02 * np.sin(2 * np.pi * 1.0 * t)
+    return ShortPeriodRecord(
+        t_s=t,
+        alpha_rad=0.04 + 0.5 * u,
+        q_rad_s=2.0 * u,
+        az_g=-1.0 + 3 * u,
+        eta_rad=u,
+        delta_rad=0.9 * u,
+        v0_m_s=24.4,
+    )
+
+
+# --- logging and reading back ----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def rrd_chunks(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Any]]:
+    """Log the session to an .rrd, read it back: entity path -> list of record batches."""
+    from groundtune.viz.rerun_sink import RerunSink
+
+    path = tmp_path_factory.mktemp("rrd") / "session.rrd"
+    sink = RerunSink()
+    sink.open("groundtune_test", rrd_path=path)
+    sink.log_open_loop(_poles(*OPEN_LOOP))
+    sink.log_targets(ZETA_D, OMEGA_D, THRESHOLD)
+    for index, role, zeta, omega_n in SESSION:
+        sink.log_gains(index, ["k_alpha", "k_q"], [0.01 * index, 0.04], [0.005, 0.002])
+        ident = _identification(zeta, omega_n)
+        sink.log_live_estimate(20.0 * index + 2.0, ident)
+        sink.log_maneuver(index, role, _record(index), ident)
+    sink.close()
+    _check_cli_verifies(path)
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    assert [s.application_id for s in reader.recordings()] == ["groundtune_test"]
+    assert len(reader.blueprints()) == 1
+    chunks: dict[str, list[Any]] = defaultdict(list)
+    for chunk in reader.stream():
+        chunks[chunk.entity_path].append(chunk.to_record_batch())
+    return chunks
+
+
+def _check_cli_verifies(path: Path) -> None:
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    done = subprocess.run(
+        [str(rerun_cli), "rrd", "verify", str(path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert done.returncode == 0, done.stderr
+
+
+def _positions(batches: list[Any]) -> list[np.ndarray]:
+    """Every logged row of Points2D/LineStrips2D positions, as (n, 2) arrays."""
+    rows: list[np.ndarray] = []
+    for batch in batches:
+        name = next(n for n in batch.schema.names if n.endswith((":positions", ":strips")))
+        rows += [
+            np.asarray(r, dtype=float) for r in batch.column(name).to_pylist() if r is not None
+        ]
+    return rows
+
+
+def _strips(batches: list[Any]) -> list[list[np.ndarray]]:
+    rows: list[list[np.ndarray]] = []
+    for batch in batches:
+        col = batch.column(next(n for n in batch.schema.names if n.endswith(":strips")))
+        rows += [[np.asarray(s, dtype=float) for s in r] for r in col.to_pylist() if r is not None]
+    return rows
+
+
+def test_pole_points_per_maneuver_and_role(rrd_chunks: dict[str, list[Any]]) -> None:
+    maneuver_paths = {
+        p
+        for p in rrd_chunks
+        if p.endswith("/poles") and "/splane/" in p and not p.startswith("/splane/target")
+    }
+    expected = {f"/splane/{role}/m{index:02d}/poles" for index, role, _, _ in SESSION}
+    assert maneuver_paths == expected
+    per_role: dict[str, int] = defaultdict(int)
+    for index, role, zeta, omega_n in SESSION:
+        (row,) = _positions(rrd_chunks[f"/splane/{role}/m{index:02d}/poles"])
+        assert row.shape == (2, 2)
+        per_role[role] += row.shape[0]
+        truth = _poles(zeta, omega_n)  # view coordinates are [Re, -Im] (2-D view: y down)
+        np.testing.assert_allclose(row, np.column_stack([truth.real, -truth.imag]), atol=1e-5)
+    assert dict(per_role) == {"baseline": 2, "perturbation": 4, "update": 4}
+
+
+def test_static_scene(rrd_chunks: dict[str, list[Any]]) -> None:
+    (ol,) = _positions(rrd_chunks["/splane/open_loop"])
+    truth = _poles(*OPEN_LOOP)
+    np.testing.assert_allclose(ol, np.column_stack([truth.real, -truth.imag]), atol=1e-5)
+    (target,) = _positions(rrd_chunks["/splane/target/poles"])
+    assert target.shape == (2, 2)
+    # top of the screen (y < 0) must hold the pole with positive imaginary part
+    assert target[:, 1].min() == pytest.approx(-OMEGA_D * np.sqrt(1 - ZETA_D**2), rel=1e-5)
+
+
+def test_threshold_region_is_within_two_percent(rrd_chunks: dict[str, list[Any]]) -> None:
+    (strips,) = _strips(rrd_chunks["/splane/target/threshold"])
+    points = np.vstack(strips)
+    s = points[:, 0] - 1j * points[:, 1]
+    omega_n, zeta = np.abs(s), -s.real / np.abs(s)
+    assert np.all(np.abs(omega_n / OMEGA_D - 1) <= THRESHOLD + 1e-5)
+    assert np.all(np.abs(zeta / ZETA_D - 1) <= THRESHOLD + 1e-5)
+    assert np.ptp(omega_n) == pytest.approx(2 * THRESHOLD * OMEGA_D, rel=1e-3)  # fills the band
+
+
+def test_sigma_contours_surround_their_poles(rrd_chunks: dict[str, list[Any]]) -> None:
+    for index, role, zeta, omega_n in SESSION:
+        (contours,) = _strips(rrd_chunks[f"/splane/{role}/m{index:02d}/sigma2"])
+        assert len(contours) == 2
+        for contour, pole in zip(contours, _poles(zeta, omega_n), strict=True):
+            x, y = pole.real, -pole.imag
+            assert contour[:, 0].min() < x < contour[:, 0].max()
+            assert contour[:, 1].min() < y < contour[:, 1].max()
+            s = contour[:, 0] - 1j * contour[:, 1]  # on the 2σ ellipse: |ωn - ωn0| <= 2σ = 0.2
+            assert np.all(np.abs(np.abs(s) - omega_n) <= 0.2 + 1e-4)
+
+
+def test_nominal_path_joins_baseline_and_updates(rrd_chunks: dict[str, list[Any]]) -> None:
+    last = _strips(rrd_chunks["/splane/nominal_path"])[-1]
+    nominal = [(z, w) for _, role, z, w in SESSION if role != "perturbation"]
+    upper = np.array([_poles(z, w)[0] for z, w in nominal])
+    assert len(last) == 2
+    np.testing.assert_allclose(last[0], np.column_stack([upper.real, -upper.imag]), atol=1e-5)
+
+
+def test_time_series_estimates_and_gains(rrd_chunks: dict[str, list[Any]]) -> None:
+    for index, _, _, _ in SESSION:
+        for signal in ("alpha_deg", "q_deg_s", "az_g", "eta_deg", "delta_deg"):
+            batches = rrd_chunks[f"/timeseries/{signal}/m{index:02d}"]
+            assert sum(b.num_rows for b in batches if "vehicle_time" in b.schema.names) == N_SAMPLES
+    for name in (*(f"theta/{n}" for n in THETA_NAMES), "delay/tau_ms"):
+        rows = _scalar_rows(rrd_chunks[f"/estimates/{name}"])
+        assert len(rows) == len(SESSION) and all(len(r) == 3 for r in rows)
+    tau = _scalar_rows(rrd_chunks["/estimates/delay/tau_ms"])[0]
+    np.testing.assert_allclose(tau, [49.0, 47.0, 51.0], atol=1e-9)  # ms, ±2σ with σ = 1 ms
+    zeta_rows = _scalar_rows(rrd_chunks["/metrics/zeta/estimate"])
+    np.testing.assert_allclose([r[0] for r in zeta_rows], [z for _, _, z, _ in SESSION])
+    assert len(_scalar_rows(rrd_chunks["/metrics/omega_n/target"])) >= len(SESSION)
+    kq = _scalar_rows(rrd_chunks["/gains/k_q"])
+    np.testing.assert_allclose(kq, [[0.04, 0.036, 0.044]] * len(SESSION))
+
+
+def _scalar_rows(batches: list[Any]) -> list[list[float]]:
+    rows: list[list[float]] = []
+    for batch in batches:
+        if "Scalars:scalars" in batch.schema.names:
+            rows += [r for r in batch.column("Scalars:scalars").to_pylist() if r is not None]
+    return rows
+
+
+def test_sink_rejects_unknown_role_and_use_before_open() -> None:
+    from groundtune.errors import GroundtuneError
+    from groundtune.viz.rerun_sink import RerunSink
+
+    sink = RerunSink()
+    with pytest.raises(GroundtuneError, match="not open"):
+        sink.log_open_loop(_poles(*OPEN_LOOP))
+    sink.open("groundtune_test_disabled")  # no sink asked for: disabled, nothing written
+    with pytest.raises(ValueError, match="'landing'.*baseline, perturbation, update"):
+        sink.log_maneuver(1, "landing", _record(1), _identification(0.7, 5.0))
+    sink.close()
+
+
+def test_importing_groundtune_does_not_load_rerun() -> None:
+    code = (
+        "import sys, groundtune, groundtune.viz, groundtune.viz.rerun_sink; "
+        "sys.exit(int('rerun' in sys.modules))"
+    )
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
