@@ -1,0 +1,107 @@
+"""SimConfig: everything that sets up one SITL run (flight condition, rates, noise, FCS).
+
+Pure data, no file I/O. All values SI and radians. The defaults are the Grauer paper's
+reference case: Ultra Stick 120 at 80 ft/s (24.384 m/s), 1000 ft (304.8 m), SAS gains zero,
+FCS and sensors at 50 Hz, RK4 at 400 Hz, the paper's sensor noise, no turbulence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from groundtune.errors import ScenarioError
+
+__all__ = ["SimConfig", "SENSOR_CHANNELS", "DEFAULT_SENSOR_SIGMA", "equivalent_delay_s"]
+
+_DEG = 0.017453292519943295
+_G = 9.80665
+
+SENSOR_CHANNELS: tuple[str, ...] = (
+    "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "ax_g", "ay_g", "az_g",
+    "airspeed_m_s", "altitude_m", "roll_rad", "pitch_rad", "yaw_rad",
+)
+
+#: White-noise standard deviations at noise_scale = 1 (notes §4, "suggested"), per channel.
+DEFAULT_SENSOR_SIGMA: dict[str, float] = {
+    "alpha_rad": 0.15 * _DEG, "beta_rad": 0.15 * _DEG,
+    "p_rad_s": 0.4 * _DEG, "q_rad_s": 0.4 * _DEG, "r_rad_s": 0.4 * _DEG,
+    "ax_g": 0.02, "ay_g": 0.03, "az_g": 0.03,
+    "airspeed_m_s": 0.2, "altitude_m": 1.0,
+    "roll_rad": 0.2 * _DEG, "pitch_rad": 0.2 * _DEG, "yaw_rad": 0.2 * _DEG,
+}
+
+#: Stick-to-elevator equivalent delay the paper reports [s].
+PAPER_EQUIVALENT_DELAY_S = 0.049
+
+
+def equivalent_delay_s(actuator_tau_s: float, transport_delay_s: float,
+                       fcs_rate_hz: float) -> float:
+    """Low-frequency equivalent stick→elevator delay: τ_a + T_d + half an FCS sample [s]."""
+    return actuator_tau_s + transport_delay_s + 0.5 / fcs_rate_hz
+
+
+def _default_transport_delay() -> float:
+    return PAPER_EQUIVALENT_DELAY_S - 0.020 - 0.5 / 50.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One SITL run's set-up.
+
+    Attributes
+    ----------
+    airspeed_m_s, altitude_m : trim true airspeed [m/s] and altitude [m] (ISA).
+    fcs_rate_hz : SAS sample rate [Hz]; the command is held between samples (ZOH).
+    sensor_rate_hz : sensor sample rate [Hz].
+    integration_rate_hz : RK4 rate [Hz] (≥ 200).
+    noise_scale : multiplies every σ of :data:`DEFAULT_SENSOR_SIGMA` (0 = noise free).
+    turbulence_w20_m_s : Dryden W20 wind speed [m/s]; 0 = no turbulence.
+    k_alpha : SAS α gain [rad/rad]; k_q : SAS pitch-rate gain [rad/(rad/s)] = [s].
+    actuator_tau_s : elevator first-order lag [s].
+    transport_delay_s : elevator transport delay [s]; the default makes the equivalent delay
+        τ_a + T_d + 1/(2 f_fcs) = 0.049 s at 50 Hz.
+    elevator_limit_rad, elevator_rate_limit_rad_s : ±25°, 150°/s.
+    sensor_biases : ((channel, bias), ...) added to the named channels (SI units).
+    prop_advance_ratio : J at which the power-dependent tables are read (0.7 = power-off
+        reference, the tables' zero increment).
+    """
+
+    airspeed_m_s: float = 24.384
+    altitude_m: float = 304.8
+    fcs_rate_hz: float = 50.0
+    sensor_rate_hz: float = 50.0
+    integration_rate_hz: float = 400.0
+    noise_scale: float = 1.0
+    turbulence_w20_m_s: float = 0.0
+    k_alpha: float = 0.0
+    k_q: float = 0.0
+    actuator_tau_s: float = 0.020
+    transport_delay_s: float = field(default_factory=_default_transport_delay)
+    elevator_limit_rad: float = 25.0 * _DEG
+    elevator_rate_limit_rad_s: float = 150.0 * _DEG
+    sensor_biases: tuple[tuple[str, float], ...] = ()
+    prop_advance_ratio: float = 0.7
+
+    def __post_init__(self) -> None:
+        positive = ("airspeed_m_s", "fcs_rate_hz", "sensor_rate_hz", "integration_rate_hz",
+                    "actuator_tau_s", "elevator_limit_rad", "elevator_rate_limit_rad_s")
+        for name in positive:
+            value = getattr(self, name)
+            if not value > 0.0:
+                raise ScenarioError(f"SimConfig.{name} must be positive, got {value!r}")
+        if self.integration_rate_hz < 200.0:
+            raise ScenarioError(
+                "SimConfig.integration_rate_hz must be >= 200 Hz, "
+                f"got {self.integration_rate_hz!r}")
+        for name in ("noise_scale", "turbulence_w20_m_s", "transport_delay_s"):
+            if getattr(self, name) < 0.0:
+                raise ScenarioError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        for channel, _ in self.sensor_biases:
+            if channel not in SENSOR_CHANNELS:
+                raise ScenarioError(f"unknown sensor bias channel {channel!r}; valid: "
+                                 + ", ".join(SENSOR_CHANNELS))
+
+    @property
+    def equivalent_delay_s(self) -> float:
+        """τ_a + T_d + half an FCS sample [s] (≈ 0.049 s by default)."""
+        return equivalent_delay_s(self.actuator_tau_s, self.transport_delay_s, self.fcs_rate_hz)

@@ -1,0 +1,244 @@
+"""Simulation: the airframe, SAS, actuator, sensors, turbulence and scripted pilot in vehicle time.
+
+Time advances in integer ticks of three clocks: the integration grid (RK4, default 400 Hz), the
+FCS (default 50 Hz) and the sensors (default 50 Hz). RK4 steps are split at every event (FCS
+sample, sensor sample, delayed command reaching the actuator), so the actuator, integrated with
+the airframe, sees its exact piecewise-constant input and the airframe a continuous deflection.
+All randomness comes from ``numpy.random.SeedSequence(seed)``: one child stream for sensor noise,
+one for turbulence.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sitl_bridge.config import DEFAULT_SENSOR_SIGMA, SimConfig
+from sitl_bridge.fcs.actuator import ActuatorSpec, TransportDelay, actuator_rate
+from sitl_bridge.fcs.pilot import ScriptedPilot
+from sitl_bridge.fcs.sas import SasGains, sas_command
+from sitl_bridge.fcs.sensors import SensorModel, SensorSample
+from sitl_bridge.fcs.turbulence import DrydenTurbulence
+from sitl_bridge.model.plant import NO_GUST, Plant, TrimResult
+from sitl_bridge.model.ultrastick120 import UltraStick120
+
+if TYPE_CHECKING:
+    from groundtune.core.excitation import ExcitationSpec
+    from groundtune.core.record import ShortPeriodRecord
+
+__all__ = ["Simulation", "SensorSample", "fly_maneuver", "default_plant", "default_trim"]
+
+_TOL_S = 1e-9
+
+
+@lru_cache(maxsize=8)
+def default_plant(advance_ratio: float = 0.7) -> UltraStick120:
+    """The calibrated Ultra Stick 120 (cached: building the tables takes a few ms)."""
+    return UltraStick120(advance_ratio=advance_ratio)
+
+
+@lru_cache(maxsize=64)
+def default_trim(airspeed_m_s: float, altitude_m: float, advance_ratio: float = 0.7) -> TrimResult:
+    """Trim of :func:`default_plant` (cached)."""
+    return default_plant(advance_ratio).trim(airspeed_m_s, altitude_m)
+
+
+class Simulation:
+    """The SITL vehicle, trimmed straight and level at start.
+
+    Parameters
+    ----------
+    config : the run's set-up.
+    seed : seeds every noise source (sensor noise and turbulence).
+    plant : another airframe implementing :class:`sitl_bridge.model.plant.Plant`
+        (default: the calibrated Ultra Stick 120).
+    """
+
+    def __init__(self, config: SimConfig | None = None, *, seed: int = 0,
+                 plant: Plant | None = None) -> None:
+        config = SimConfig() if config is None else config
+        self.config = config
+        self.seed = seed
+        if plant is None:
+            self.plant: Plant = default_plant(config.prop_advance_ratio)
+            self._trim = default_trim(config.airspeed_m_s, config.altitude_m,
+                                      config.prop_advance_ratio)
+        else:
+            self.plant = plant
+            self._trim = plant.trim(config.airspeed_m_s, config.altitude_m)
+        sens_ss, turb_ss = np.random.SeedSequence(seed).spawn(2)
+        sigma = {k: v * config.noise_scale for k, v in DEFAULT_SENSOR_SIGMA.items()}
+        self._sensor_model = SensorModel(sigma, dict(config.sensor_biases),
+                                         np.random.default_rng(sens_ss))
+        self._turbulence = self._make_turbulence(np.random.default_rng(turb_ss))
+        self._gust = NO_GUST
+        self._act = ActuatorSpec(config.actuator_tau_s, config.transport_delay_s,
+                                 config.elevator_limit_rad, config.elevator_rate_limit_rad_s)
+        self._x = [*self._trim.state, self._trim.delta_trim_rad]
+        self._u_fixed = (self._trim.inputs[1], self._trim.inputs[2], self._trim.inputs[3])
+        self._delay = TransportDelay(config.transport_delay_s, self._trim.delta_trim_rad)
+        self._cmd = self._trim.delta_trim_rad
+        self._gains = SasGains(config.k_alpha, config.k_q)
+        self.pilot = ScriptedPilot()
+        self._t = 0.0
+        self._n_grid = self._n_fcs = self._n_sens = 0
+        self._recording: list[SensorSample] | None = None
+        self._sample = self._measure(0.0)
+        self._process_events(0.0)
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def time_s(self) -> float:
+        """Vehicle time since boot [s]."""
+        return self._t
+
+    @property
+    def trim(self) -> TrimResult:
+        """The trim the simulation started from."""
+        return self._trim
+
+    @property
+    def gains(self) -> tuple[float, float]:
+        """Current SAS gains (k_alpha [rad/rad], k_q [s])."""
+        return self._gains.k_alpha, self._gains.k_q
+
+    def set_gains(self, k_alpha: float, k_q: float) -> None:
+        """Set the SAS gains; used from the next FCS sample on."""
+        if not (math.isfinite(k_alpha) and math.isfinite(k_q)):
+            raise ValueError(f"SAS gains must be finite, got k_alpha={k_alpha!r}, k_q={k_q!r}")
+        self._gains = SasGains(float(k_alpha), float(k_q))
+
+    def set_pilot_stick(self, eta_rad: float) -> None:
+        """Hold the stick at ``eta_rad`` (as elevator command, positive = push)."""
+        self.pilot.held_rad = float(eta_rad)
+
+    def start_excitation(self, spec: ExcitationSpec) -> None:
+        """Let the scripted pilot play ``spec`` (added to the held stick) from now."""
+        from groundtune.core.excitation import generate
+
+        signal = generate(spec, 1.0 / self.config.integration_rate_hz)
+        self.start_input(np.asarray(signal.t_s), np.asarray(signal.u_rad))
+
+    def start_input(self, t_s: np.ndarray, u_rad: np.ndarray) -> None:
+        """Play an arbitrary uniformly sampled stick signal ``u_rad(t_s)`` from now."""
+        self.pilot.start(self._t, t_s.tolist(), u_rad.tolist())
+
+    @property
+    def excitation_active(self) -> bool:
+        """True while the scripted pilot is playing an excitation."""
+        return self.pilot.active(self._t)
+
+    def sensors(self) -> SensorSample:
+        """The latest (noisy) sensor sample."""
+        return self._sample
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """True plant state followed by the elevator deflection [rad]."""
+        return tuple(self._x)
+
+    def start_recording(self) -> None:
+        """Collect every sensor sample from now on (the latest one included)."""
+        self._recording = [self._sample]
+
+    def stop_recording(self) -> list[SensorSample]:
+        """Stop collecting and return the samples collected."""
+        out, self._recording = self._recording or [], None
+        return out
+
+    def advance(self, dt_s: float) -> None:
+        """Integrate ``dt_s`` [s] of vehicle time, running FCS and sensors at their rates."""
+        if not dt_s >= 0.0:
+            raise ValueError(f"advance needs dt_s >= 0, got {dt_s!r}")
+        t_end = self._t + dt_s
+        cfg = self.config
+        while self._t < t_end - _TOL_S:
+            t_next = min((self._n_grid + 1) / cfg.integration_rate_hz,
+                         (self._n_fcs + 1) / cfg.fcs_rate_hz,
+                         (self._n_sens + 1) / cfg.sensor_rate_hz,
+                         self._delay.next_change_s, t_end)
+            self._x = self._rk4(self._x, t_next - self._t)
+            self._t = t_next
+            self._process_events(t_next)
+        # ------------------------------------------------------------------ internals
+
+    def _make_turbulence(self, rng: np.random.Generator) -> DrydenTurbulence | None:
+        cfg = self.config
+        if cfg.turbulence_w20_m_s <= 0.0:
+            return None
+        span = float(getattr(getattr(self.plant, "geometry", None), "span_m", 1.9))
+        return DrydenTurbulence(cfg.turbulence_w20_m_s, cfg.altitude_m, cfg.airspeed_m_s, span,
+                                1.0 / cfg.integration_rate_hz, rng)
+
+    def _rk4(self, x: list[float], h: float) -> list[float]:
+        f = self._deriv
+        k1 = f(x)
+        h2 = 0.5 * h
+        k2 = f([a + h2 * b for a, b in zip(x, k1, strict=True)])
+        k3 = f([a + h2 * b for a, b in zip(x, k2, strict=True)])
+        k4 = f([a + h * b for a, b in zip(x, k3, strict=True)])
+        h6 = h / 6.0
+        return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4,
+                                                                        strict=True)]
+
+    def _deriv(self, x: list[float]) -> list[float]:
+        da, dr, thr = self._u_fixed
+        d = self.plant.derivatives(x, (x[12], da, dr, thr), self._gust)
+        d.append(actuator_rate(x[12], self._cmd, self._act))
+        return d
+
+    def _measure(self, t: float) -> SensorSample:
+        u = (self._x[12], *self._u_fixed)
+        y = self.plant.outputs(self._x, u, self._gust)
+        return self._sensor_model.measure(t, y, self.pilot.stick(t), self._x[12], u[3])
+
+    def _process_events(self, t: float) -> None:
+        cfg = self.config
+        self._cmd = self._delay.update(t)
+        if (self._n_grid + 1) / cfg.integration_rate_hz <= t + _TOL_S:
+            self._n_grid += 1
+        if self._turbulence is not None and t > 0.0:
+            self._gust = self._turbulence.step()
+        if self._n_sens / cfg.sensor_rate_hz <= t + _TOL_S:
+            self._sample = self._measure(t) if t > 0.0 else self._sample
+            self._n_sens += 1
+            if self._recording is not None and t > 0.0:
+                self._recording.append(self._sample)
+        if self._n_fcs / cfg.fcs_rate_hz <= t + _TOL_S:
+            self._fcs_tick(t)
+            self._n_fcs += 1
+            self._cmd = self._delay.update(t)
+
+    def _fcs_tick(self, t: float) -> None:
+        s = self._sample if abs(self._sample.t_s - t) <= _TOL_S else self._measure(t)
+        cmd = sas_command(self.pilot.stick(t), s.alpha_rad, s.q_rad_s, self._gains,
+                          self._trim.alpha_rad, self._trim.delta_trim_rad)
+        self._delay.push(t, cmd)
+
+
+def fly_maneuver(sim: Simulation, spec: ExcitationSpec, *, lead_s: float = 1.0,
+                 tail_s: float = 1.0) -> ShortPeriodRecord:
+    """Fly one excitation in-process and return the (noisy) sensor record.
+
+    The record spans ``lead_s`` before the excitation, its duration and ``tail_s`` after, on the
+    sensor grid; signals are absolute (α, δ include trim, a_z ≈ −1 g).
+    """
+    from groundtune.core.record import ShortPeriodRecord
+
+    sim.start_recording()
+    sim.advance(lead_s)
+    sim.start_excitation(spec)
+    sim.advance(spec.duration_s + tail_s)
+    samples = sim.stop_recording()
+    return ShortPeriodRecord(
+        t_s=np.array([s.t_s for s in samples]),
+        alpha_rad=np.array([s.alpha_rad for s in samples]),
+        q_rad_s=np.array([s.q_rad_s for s in samples]),
+        az_g=np.array([s.az_g for s in samples]),
+        eta_rad=np.array([s.eta_rad for s in samples]),
+        delta_rad=np.array([s.delta_rad for s in samples]),
+        v0_m_s=sim.trim.airspeed_m_s,
+    )
