@@ -1,0 +1,151 @@
+"""Equivalent time delay between the measured stick and the measured elevator.
+
+Model (frequency-domain output error on the identification band):
+
+    delta(omega) = K eta(omega) exp(-j omega tau) + v(omega),
+
+with the transforms ``eta``, ``delta`` of the trimmed signals, a real gain ``K`` (closed form for
+each ``tau``: ``K(tau) = Re(sum u^H delta) / sum |eta|^2`` with ``u = eta exp(-j omega tau)``;
+it absorbs a stick/elevator scale mismatch and is 1 for a pure delay) and the delay ``tau``.
+``tau`` minimises the variable-projection cost ``J(tau) = sum |delta - K(tau) u(tau)|^2``.
+
+``J(tau)`` is multimodal (each frequency contributes a term of period ``1/f``), so the search
+starts from the lag of the peak of the time-domain cross-correlation of ``delta`` with ``eta``
+(refined to a fraction of a sample by a parabola through the peak) and is a bounded scalar
+search within a quarter period of ``f_max`` around it. The standard error comes from the
+Gauss-Newton information of ``[K, tau]`` with the sensitivities ``[u, -j omega K u]`` and
+``s2 = sum |r|^2 / (2M - 2)`` (see :mod:`groundtune.core.regression`).
+
+In closed loop the elevator also carries the feedback, so ``delta`` is not a delayed ``eta``;
+the paper estimates ``tau`` on the open-loop first maneuver and then holds it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import optimize, signal
+
+from groundtune.core.regression import complex_least_squares
+from groundtune.errors import IdentificationError
+
+__all__ = ["DelayEstimate", "estimate_delay", "cross_correlation_lag", "held_delay"]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+_TAU_XATOL_S = 1e-10  # tolerance of the bounded search on tau [s]
+
+
+@dataclass(frozen=True)
+class DelayEstimate:
+    """Equivalent delay stick -> elevator.
+
+    Attributes
+    ----------
+    tau_s : delay [s].
+    se_s : its standard error [s] (0 when held).
+    gain : the gain K of ``delta = K eta exp(-j omega tau)`` (1 when held).
+    gain_se : standard error of ``gain``.
+    estimated : False if the delay was given (held), True if estimated.
+    tau_start_s : cross-correlation start of the search [s] (NaN when held).
+    """
+
+    tau_s: float
+    se_s: float
+    gain: float = 1.0
+    gain_se: float = 0.0
+    estimated: bool = False
+    tau_start_s: float = float("nan")
+
+
+def held_delay(tau_s: float) -> DelayEstimate:
+    """A delay fixed by the caller (not estimated): ``se_s = 0``."""
+    if not (np.isfinite(tau_s) and abs(tau_s) < 10.0):
+        raise IdentificationError(f"held delay must be finite and below 10 s, got {tau_s!r}")
+    return DelayEstimate(tau_s=float(tau_s), se_s=0.0)
+
+
+def cross_correlation_lag(
+    eta: FloatArray, delta: FloatArray, dt_s: float, max_lag_s: float
+) -> float:
+    """Lag in ``[0, max_lag_s]`` of the peak cross-correlation of ``delta`` with ``eta`` [s].
+
+    The signals are mean-removed; the integer-sample peak is refined by a parabola.
+    """
+    a = np.asarray(eta, dtype=np.float64) - np.mean(eta)
+    b = np.asarray(delta, dtype=np.float64) - np.mean(delta)
+    corr = signal.correlate(b, a, mode="full", method="auto")
+    lags = signal.correlation_lags(b.size, a.size, mode="full")
+    keep = (lags >= 0) & (lags <= max(1, int(round(max_lag_s / dt_s))))
+    c, lg = corr[keep], lags[keep]
+    i = int(np.argmax(c))
+    shift = 0.0
+    if 0 < i < c.size - 1:
+        denom = c[i - 1] - 2.0 * c[i] + c[i + 1]
+        shift = 0.5 * (c[i - 1] - c[i + 1]) / denom if denom < 0.0 else 0.0
+    return float((lg[i] + shift) * dt_s)
+
+
+def estimate_delay(
+    eta_f: ComplexArray,
+    delta_f: ComplexArray,
+    freq_hz: FloatArray,
+    tau_start_s: float,
+) -> DelayEstimate:
+    """Frequency-domain output-error estimate of the delay, started from ``tau_start_s``.
+
+    Parameters
+    ----------
+    eta_f, delta_f : (M,) transforms of the trimmed stick and elevator on ``freq_hz``.
+    freq_hz : (M,) frequency grid [Hz].
+    tau_start_s : start of the search [s], e.g. :func:`cross_correlation_lag`.
+
+    Returns
+    -------
+    DelayEstimate
+    """
+    omega = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
+    eta_power = float(np.sum(np.abs(eta_f) ** 2))
+    if not eta_power > 0.0:
+        raise IdentificationError("the stick has no power in the band: the delay is undefined")
+    half_width = 0.25 / float(np.max(freq_hz))
+
+    def cost(tau: float) -> float:
+        u = eta_f * np.exp(-1j * omega * tau)
+        k = float(np.real(np.vdot(u, delta_f))) / eta_power
+        return float(np.sum(np.abs(delta_f - k * u) ** 2))
+
+    result = optimize.minimize_scalar(
+        cost,
+        bounds=(tau_start_s - half_width, tau_start_s + half_width),
+        method="bounded",
+        options={"xatol": _TAU_XATOL_S},
+    )
+    tau = float(result.x)
+    return _with_standard_error(eta_f, delta_f, omega, tau, eta_power, tau_start_s)
+
+
+def _with_standard_error(
+    eta_f: ComplexArray,
+    delta_f: ComplexArray,
+    omega: FloatArray,
+    tau: float,
+    eta_power: float,
+    tau_start_s: float,
+) -> DelayEstimate:
+    """Gauss-Newton covariance of ``[K, tau]`` at the optimum."""
+    u = eta_f * np.exp(-1j * omega * tau)
+    gain = float(np.real(np.vdot(u, delta_f))) / eta_power
+    sens = np.column_stack([u, -1j * omega * gain * u])
+    linear = complex_least_squares(sens, delta_f - gain * u + sens[:, 0] * gain)
+    return DelayEstimate(
+        tau_s=tau + float(linear.theta[1]),
+        se_s=float(np.sqrt(linear.cov[1, 1])),
+        gain=float(linear.theta[0]),
+        gain_se=float(np.sqrt(linear.cov[0, 0])),
+        estimated=True,
+        tau_start_s=float(tau_start_s),
+    )

@@ -1,0 +1,267 @@
+"""The identification pipeline: one maneuver record -> delay, LOES, metrics with covariances.
+
+``identify(record, options)`` does, in order:
+
+1. **Grid**: harmonics ``k / T`` of the record span ``T = t[-1] - t[0]`` inside ``band_hz``
+   (default), or a uniform grid of step ``df_hz`` from ``band_hz[0]``. At least
+   :data:`MIN_FREQUENCIES` points are required; ``f_max`` must not exceed ``1 / (2 dt)``.
+2. **Trim removal per window**: each signal minus the mean of its first ``trim_samples``
+   samples (default 1: the first sample; on a 1/T grid the trim cancels anyway).
+3. **Fourier**: finite transforms with the cubic end correction (:mod:`.fourier`).
+4. **Delay**: held at ``tau_s`` if given, else estimated from stick and elevator (:mod:`.delay`).
+5. **LOES**: theta, cov(theta), A, B, poles (:mod:`.loes`).
+6. **Metrics**: gamma(theta) and R by the unscented transform (:mod:`.metrics`).
+
+Deterministic, and well defined on noise-free data (the SITL's truth oracle runs it so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.delay import (
+    DelayEstimate,
+    cross_correlation_lag,
+    estimate_delay,
+    held_delay,
+)
+from groundtune.core.fourier import finite_fourier, harmonic_grid, uniform_grid
+from groundtune.core.loes import ALPHA_EQUATIONS, LoesEstimate, LoesSpectra, fit_short_period
+from groundtune.core.metrics import METRIC_SETS, MetricsEstimate, estimate_metrics
+from groundtune.core.record import ShortPeriodRecord
+from groundtune.errors import DataError, ScenarioError
+
+__all__ = [
+    "IdentifyOptions",
+    "Identification",
+    "DelayEstimate",
+    "LoesEstimate",
+    "MetricsEstimate",
+    "identify",
+    "frequency_grid",
+    "spectra_of",
+    "MIN_FREQUENCIES",
+]
+
+FloatArray = NDArray[np.float64]
+
+MIN_FREQUENCIES = 8  # fewest grid points accepted (6 parameters, 2 equations)
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """Settings of :func:`identify`.
+
+    Attributes
+    ----------
+    band_hz : (f_min, f_max) identification band [Hz].
+    df_hz : grid step [Hz]; None for the harmonics of 1/T (independent bins, honest covariance).
+    tau_s : hold the delay at this value [s]; None to estimate it.
+    metric_set : a key of :data:`groundtune.core.metrics.METRIC_SETS`.
+    alpha_equation : ``"az"`` (kinematic, default) or ``"alpha_dot"`` (see :mod:`.loes`).
+    coloured : use the coloured-residual covariance (see :mod:`.regression`).
+    trim_samples : samples averaged at the start of the record as the trim value.
+    max_delay_s : largest lag searched by the cross-correlation start [s].
+    propagate_tau : add the effect of the delay's standard error to cov(theta).
+    ut_alpha, ut_beta, ut_kappa : unscented-transform parameters (see :mod:`.metrics`).
+    """
+
+    band_hz: tuple[float, float] = (0.1, 2.0)
+    df_hz: float | None = None
+    tau_s: float | None = None
+    metric_set: str = "zeta_wn"
+    alpha_equation: str = "az"
+    coloured: bool = False
+    trim_samples: int = 1
+    max_delay_s: float = 0.5
+    propagate_tau: bool = True
+    ut_alpha: float = 1.0
+    ut_beta: float = 2.0
+    ut_kappa: float = 0.0
+
+    def __post_init__(self) -> None:
+        f_min, f_max = self.band_hz
+        if not (0.0 < f_min < f_max and np.isfinite(f_max)):
+            raise ScenarioError(f"band must satisfy 0 < f_min < f_max, got {self.band_hz!r} Hz")
+        if self.df_hz is not None and not (np.isfinite(self.df_hz) and self.df_hz > 0.0):
+            raise ScenarioError(f"df_hz must be > 0 or None, got {self.df_hz!r}")
+        if self.tau_s is not None and not (np.isfinite(self.tau_s) and 0.0 <= self.tau_s < 2.0):
+            raise ScenarioError(f"tau_s must be in [0, 2) s or None, got {self.tau_s!r}")
+        if self.metric_set not in METRIC_SETS:
+            raise ScenarioError(
+                f"unknown metric set {self.metric_set!r}; valid: {', '.join(METRIC_SETS)}"
+            )
+        if self.alpha_equation not in ALPHA_EQUATIONS:
+            raise ScenarioError(
+                f"unknown alpha equation {self.alpha_equation!r}; "
+                f"valid: {', '.join(ALPHA_EQUATIONS)}"
+            )
+        if self.trim_samples < 1:
+            raise ScenarioError(f"trim_samples must be >= 1, got {self.trim_samples!r}")
+        if not self.max_delay_s > 0.0:
+            raise ScenarioError(f"max_delay_s must be > 0 s, got {self.max_delay_s!r}")
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Everything identified from one maneuver.
+
+    Attributes
+    ----------
+    delay : equivalent delay stick -> elevator (held or estimated).
+    loes : short-period LOES, theta with cov(theta), A, B, poles.
+    metrics : gamma with R.
+    freq_hz : (M,) the identification grid [Hz].
+    duration_s : record span T [s].
+    dt_s : sample interval [s].
+    options : the options used.
+    """
+
+    delay: DelayEstimate
+    loes: LoesEstimate
+    metrics: MetricsEstimate
+    freq_hz: FloatArray
+    duration_s: float
+    dt_s: float
+    options: IdentifyOptions
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dictionary (lists and floats only)."""
+        return {
+            "tau_s": self.delay.tau_s,
+            "tau_se_s": self.delay.se_s,
+            "tau_estimated": self.delay.estimated,
+            "delay_gain": self.delay.gain,
+            "theta_names": list(self.loes.names),
+            "theta": self.loes.theta.tolist(),
+            "theta_se": np.sqrt(np.diag(self.loes.cov)).tolist(),
+            "cov_theta": self.loes.cov.tolist(),
+            "a_matrix": self.loes.a_matrix.tolist(),
+            "b_matrix": self.loes.b_matrix.tolist(),
+            "poles": [[float(p.real), float(p.imag)] for p in self.loes.poles],
+            "r_squared": list(self.loes.r_squared),
+            "metric_set": self.metrics.set_name,
+            "gamma_names": list(self.metrics.names),
+            "gamma": self.metrics.values.tolist(),
+            "gamma_se": np.sqrt(np.diag(self.metrics.cov)).tolist(),
+            "R": self.metrics.cov.tolist(),
+            "freq_hz": [float(self.freq_hz[0]), float(self.freq_hz[-1]), int(self.freq_hz.size)],
+            "duration_s": self.duration_s,
+            "dt_s": self.dt_s,
+            "options": asdict(self.options),
+        }
+
+
+def frequency_grid(record: ShortPeriodRecord, options: IdentifyOptions) -> FloatArray:
+    """The identification grid for a record (see the module docstring) [Hz]."""
+    f_min, f_max = options.band_hz
+    duration = record.duration_s
+    if options.df_hz is None:
+        grid = harmonic_grid(f_min, f_max, duration)
+    else:
+        grid = uniform_grid(f_min, f_max, options.df_hz)
+    if grid.size < MIN_FREQUENCIES:
+        raise DataError(
+            f"record of {duration:.3g} s gives {grid.size} frequencies in the band "
+            f"[{f_min}, {f_max}] Hz; need >= {MIN_FREQUENCIES} (a longer record, a wider band "
+            "or a finer df)"
+        )
+    nyquist = 0.5 / record.dt_s
+    if grid[-1] > nyquist:
+        raise DataError(
+            f"band top {grid[-1]:.6g} Hz is above the Nyquist frequency {nyquist:.6g} Hz of "
+            f"dt = {record.dt_s:.6g} s"
+        )
+    return grid
+
+
+def spectra_of(
+    record: ShortPeriodRecord, freq_hz: FloatArray, trim_samples: int = 1
+) -> tuple[LoesSpectra, ComplexPair]:
+    """Trimmed transforms of the record (LOES signals, and (eta, delta) for the delay)."""
+    signals = np.column_stack(
+        [record.alpha_rad, record.q_rad_s, record.az_g, record.eta_rad, record.delta_rad]
+    )
+    trimmed = signals - np.mean(signals[:trim_samples], axis=0)
+    spectra = finite_fourier(trimmed, record.dt_s, freq_hz)
+    loes = LoesSpectra(
+        freq_hz=np.asarray(freq_hz, dtype=np.float64),
+        duration_s=record.duration_s,
+        alpha=spectra[:, 0],
+        q=spectra[:, 1],
+        az=spectra[:, 2],
+        eta=spectra[:, 3],
+        alpha_ends=(float(trimmed[0, 0]), float(trimmed[-1, 0])),
+        q_ends=(float(trimmed[0, 1]), float(trimmed[-1, 1])),
+        v0_m_s=record.v0_m_s,
+    )
+    return loes, (spectra[:, 3], spectra[:, 4], trimmed[:, 3], trimmed[:, 4])
+
+
+ComplexPair = tuple[NDArray[np.complex128], NDArray[np.complex128], FloatArray, FloatArray]
+
+
+def identify(
+    record: ShortPeriodRecord, options: IdentifyOptions = IdentifyOptions()
+) -> Identification:
+    """Identify delay, short-period LOES and metrics from one maneuver record.
+
+    Parameters
+    ----------
+    record : the maneuver (uniform grid, SI units, ``az_g`` in g).
+    options : grid, delay, metric and covariance settings.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    DataError
+        The record is too short for the band, or the band exceeds Nyquist.
+    IdentificationError
+        Singular regression, no stick power, or metrics undefined (det A <= 0).
+    """
+    freq = frequency_grid(record, options)
+    spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
+    if options.tau_s is not None:
+        delay = held_delay(options.tau_s)
+    else:
+        start = cross_correlation_lag(eta_t, delta_t, record.dt_s, options.max_delay_s)
+        delay = estimate_delay(eta_f, delta_f, freq, start)
+    loes = fit_short_period(
+        spectra,
+        delay.tau_s,
+        tau_se_s=delay.se_s if options.propagate_tau else 0.0,
+        alpha_equation="az" if options.alpha_equation == "az" else "alpha_dot",
+        coloured=options.coloured,
+        bandwidth=_bandwidth(record.duration_s, options.df_hz),
+    )
+    metrics = estimate_metrics(
+        loes.theta,
+        loes.cov,
+        options.metric_set,
+        alpha=options.ut_alpha,
+        beta=options.ut_beta,
+        kappa=options.ut_kappa,
+    )
+    return Identification(
+        delay=delay,
+        loes=loes,
+        metrics=metrics,
+        freq_hz=freq,
+        duration_s=record.duration_s,
+        dt_s=record.dt_s,
+        options=options,
+    )
+
+
+def _bandwidth(duration_s: float, df_hz: float | None) -> int:
+    """Neighbouring bins correlated with each bin: 0 on 1/T harmonics, ~2/(T df) finer."""
+    if df_hz is None or df_hz * duration_s >= 0.99:
+        return 0
+    return int(np.ceil(2.0 / (duration_s * df_hz)))

@@ -1,0 +1,253 @@
+"""Short-period low-order equivalent system (LOES) by frequency-domain equation error.
+
+Model (Grauer's Eq. 1; x = [alpha, q] perturbations from trim, input the measured stick eta
+delayed by the equivalent delay tau):
+
+    d/dt alpha = L_alpha alpha + L_q q + L_eta eta(t - tau)
+    d/dt q     = M_alpha alpha + M_q q + M_eta eta(t - tau)
+
+    theta = [L_alpha, L_q, L_eta, M_alpha, M_q, M_eta],
+    A = [[L_alpha, L_q], [M_alpha, M_q]] (the closed-loop short-period matrix), B = [L_eta, M_eta].
+
+In the frequency domain (finite transforms over the record ``[0, T]``, trim removed per window,
+no bias columns) the two equations are regressed separately on the same regressors
+``X = [alpha(w), q(w), eta(w) exp(-j w tau)]`` (Eq. 3a, 3b). The transform of a derivative over
+a finite record carries an end term:
+
+    integral_0^T xdot exp(-j w t) dt = j w x(w) + x(T) exp(-j w T) - x(0).
+
+q equation (3b)
+    z_q = j w q(w) + q(T) exp(-j w T) - q(0) = M_alpha alpha(w) + M_q q(w) + M_eta eta_tau(w).
+
+alpha equation (3a), two forms (``alpha_equation``):
+
+``"az"`` (default)
+    Kinematics for small perturbations, body z down: ``alpha_dot - q = (g / V0) Delta a_z``
+    (a_z the body-z specific force, in m/s^2 here, gravity-perturbation term ``g sin(theta0)
+    Delta theta / V0`` neglected), so
+
+        z_alpha = q(w) + (g / V0) a_z(w) = L_alpha alpha(w) + L_q q(w) + L_eta eta_tau(w),
+
+    with no derivative and no end term. Noisy alpha then enters only as a regressor. The
+    accelerometer noise (0.03 g) weighs like an alpha noise of 0.03 g / V0 / w in the alpha_dot
+    form, so this form has the lower noise above w ~ 5 rad/s, where the short period lives,
+    and the lower errors-in-variables bias.
+``"alpha_dot"``
+    ``z_alpha = j w alpha(w) + alpha(T) exp(-j w T) - alpha(0)`` (the measured alpha on both
+    sides; its noise is amplified by ``w`` in the dependent variable).
+
+Both keep theta's meaning. The covariance of theta is block-structured: each equation's
+conventional (or coloured) covariance on the diagonal blocks and the cross-equation covariance
+``c12 [Re(X^H X)]^{-1}`` off the diagonal (same regressors). When the delay was estimated with
+standard error ``se_tau``, ``(d theta / d tau)(d theta / d tau)^T se_tau^2`` is added
+(central difference), since theta is computed at tau-hat.
+
+Errors in variables: alpha (and q) are measured with noise and appear as regressors, so equation
+error is biased towards smaller |L_alpha|, |M_alpha| in proportion to the noise-to-signal power
+of alpha in the band; the bias and the coverage of the bands are measured by
+``bench/identification_coverage.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.regression import (
+    RegressionResult,
+    complex_least_squares,
+    cross_covariance,
+    sandwich_covariance,
+)
+from groundtune.errors import IdentificationError
+
+__all__ = [
+    "THETA_NAMES",
+    "ALPHA_EQUATIONS",
+    "G0_M_S2",
+    "LoesSpectra",
+    "LoesEstimate",
+    "fit_short_period",
+    "a_matrix",
+    "b_matrix",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+AlphaEquation = Literal["az", "alpha_dot"]
+
+THETA_NAMES: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
+ALPHA_EQUATIONS: tuple[str, ...] = ("az", "alpha_dot")
+G0_M_S2 = 9.80665  # standard gravity [m/s^2], converts a_z from g
+
+_TAU_STEP_S = 1e-4  # central-difference step for d theta / d tau [s]
+
+
+@dataclass(frozen=True)
+class LoesSpectra:
+    """Transforms of the trimmed signals on the identification grid, and their end values.
+
+    Attributes
+    ----------
+    freq_hz : (M,) grid [Hz].
+    duration_s : T, the span of the transforms [s].
+    alpha, q, az, eta : (M,) transforms [rad s], [rad], [g s], [rad s].
+    alpha_ends, q_ends : (start, end) values of the trimmed alpha [rad] and q [rad/s].
+    v0_m_s : trim airspeed [m/s].
+    """
+
+    freq_hz: FloatArray
+    duration_s: float
+    alpha: ComplexArray
+    q: ComplexArray
+    az: ComplexArray
+    eta: ComplexArray
+    alpha_ends: tuple[float, float]
+    q_ends: tuple[float, float]
+    v0_m_s: float
+
+    @property
+    def omega(self) -> FloatArray:
+        """Angular frequencies [rad/s]."""
+        return np.asarray(2.0 * np.pi * self.freq_hz, dtype=np.float64)
+
+    def derivative(self, x: ComplexArray, ends: tuple[float, float]) -> ComplexArray:
+        """Transform of dx/dt with the finite-record end term."""
+        w = self.omega
+        return np.asarray(
+            1j * w * x + ends[1] * np.exp(-1j * w * self.duration_s) - ends[0],
+            dtype=np.complex128,
+        )
+
+
+@dataclass(frozen=True)
+class LoesEstimate:
+    """Identified short-period LOES.
+
+    Attributes
+    ----------
+    names : parameter names, :data:`THETA_NAMES`.
+    theta : (6,) estimate [1/s, -, 1/s, 1/s^2, 1/s, 1/s^2].
+    cov : (6, 6) covariance of theta.
+    a_matrix : (2, 2) closed-loop short-period matrix.
+    b_matrix : (2, 1) input matrix (input: stick delayed by tau) .
+    poles : (2,) eigenvalues of A [rad/s], the one with non-negative imaginary part first.
+    tau_s : delay applied to the stick [s].
+    alpha_equation : form of the alpha equation used (``"az"`` or ``"alpha_dot"``).
+    r_squared : (alpha equation, q equation) coefficients of determination.
+    s2 : (alpha equation, q equation) residual variances per real observation.
+    """
+
+    names: tuple[str, ...]
+    theta: FloatArray
+    cov: FloatArray
+    a_matrix: FloatArray
+    b_matrix: FloatArray
+    poles: NDArray[np.complex128]
+    tau_s: float
+    alpha_equation: str
+    r_squared: tuple[float, float]
+    s2: tuple[float, float]
+
+
+def a_matrix(theta: FloatArray) -> FloatArray:
+    """A = [[L_alpha, L_q], [M_alpha, M_q]] from theta."""
+    return np.array([[theta[0], theta[1]], [theta[3], theta[4]]], dtype=np.float64)
+
+
+def b_matrix(theta: FloatArray) -> FloatArray:
+    """B = [[L_eta], [M_eta]] from theta."""
+    return np.array([[theta[2]], [theta[5]]], dtype=np.float64)
+
+
+def fit_short_period(
+    spectra: LoesSpectra,
+    tau_s: float,
+    *,
+    tau_se_s: float = 0.0,
+    alpha_equation: AlphaEquation = "az",
+    coloured: bool = False,
+    bandwidth: int = 0,
+) -> LoesEstimate:
+    """Fit theta by frequency-domain equation error (see the module docstring).
+
+    Parameters
+    ----------
+    spectra : transforms of the trimmed signals.
+    tau_s : delay of the stick [s].
+    tau_se_s : standard error of tau [s]; its effect is added to cov(theta) when > 0.
+    alpha_equation : ``"az"`` or ``"alpha_dot"``.
+    coloured, bandwidth : coloured-residual covariance (see :mod:`groundtune.core.regression`).
+
+    Returns
+    -------
+    LoesEstimate
+    """
+    if alpha_equation not in ALPHA_EQUATIONS:
+        raise IdentificationError(
+            f"unknown alpha equation {alpha_equation!r}; valid: {', '.join(ALPHA_EQUATIONS)}"
+        )
+    x, fit_a, fit_q = _fit_pair(spectra, tau_s, alpha_equation, coloured, bandwidth)
+    theta = np.concatenate([fit_a.theta, fit_q.theta])
+    cov = _joint_covariance(x, fit_a, fit_q, bandwidth)
+    if tau_se_s > 0.0:
+        plus = _fit_pair(spectra, tau_s + _TAU_STEP_S, alpha_equation, coloured, bandwidth)
+        minus = _fit_pair(spectra, tau_s - _TAU_STEP_S, alpha_equation, coloured, bandwidth)
+        d_theta = (_theta_of(plus) - _theta_of(minus)) / (2.0 * _TAU_STEP_S)
+        cov = cov + np.outer(d_theta, d_theta) * tau_se_s**2
+    a = a_matrix(theta)
+    return LoesEstimate(
+        names=THETA_NAMES,
+        theta=theta,
+        cov=cov,
+        a_matrix=a,
+        b_matrix=b_matrix(theta),
+        poles=_sorted_poles(a),
+        tau_s=float(tau_s),
+        alpha_equation=alpha_equation,
+        r_squared=(fit_a.r_squared, fit_q.r_squared),
+        s2=(fit_a.s2, fit_q.s2),
+    )
+
+
+def _fit_pair(
+    spectra: LoesSpectra, tau_s: float, alpha_equation: str, coloured: bool, bandwidth: int
+) -> tuple[ComplexArray, RegressionResult, RegressionResult]:
+    """Regressors and the alpha- and q-equation regressions at delay ``tau_s``."""
+    w = spectra.omega
+    eta_tau = spectra.eta * np.exp(-1j * w * tau_s)
+    x = np.column_stack([spectra.alpha, spectra.q, eta_tau])
+    if alpha_equation == "az":
+        z_alpha = spectra.q + (G0_M_S2 / spectra.v0_m_s) * spectra.az
+    else:
+        z_alpha = spectra.derivative(spectra.alpha, spectra.alpha_ends)
+    z_q = spectra.derivative(spectra.q, spectra.q_ends)
+    fit_a = complex_least_squares(x, z_alpha, coloured=coloured, bandwidth=bandwidth)
+    fit_q = complex_least_squares(x, z_q, coloured=coloured, bandwidth=bandwidth)
+    return x, fit_a, fit_q
+
+
+def _theta_of(fits: tuple[ComplexArray, RegressionResult, RegressionResult]) -> FloatArray:
+    return np.concatenate([fits[1].theta, fits[2].theta])
+
+
+def _joint_covariance(
+    x: ComplexArray, fit_a: RegressionResult, fit_q: RegressionResult, bandwidth: int
+) -> FloatArray:
+    """6x6 covariance: per-equation blocks and the cross-equation block."""
+    if fit_a.coloured:
+        residuals = np.column_stack([fit_a.residuals, fit_q.residuals])
+        return sandwich_covariance(x, residuals, fit_a.info_inverse, bandwidth)
+    cross = cross_covariance(fit_a, fit_q)
+    cov = np.block([[fit_a.cov, cross], [cross.T, fit_q.cov]])
+    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+
+
+def _sorted_poles(a: FloatArray) -> NDArray[np.complex128]:
+    """Eigenvalues of A, non-negative imaginary part (or the larger real part) first."""
+    poles = np.linalg.eigvals(a).astype(np.complex128)
+    order = np.lexsort((-poles.real, -poles.imag))
+    return np.asarray(poles[order], dtype=np.complex128)
