@@ -22,10 +22,16 @@ Headless use: nothing opens a window unless ``spawn_viewer=True``; set ``RERUN_A
 from __future__ import annotations
 
 import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
+from urllib.parse import quote
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +52,8 @@ __all__ = [
     "maneuver_poles_path",
     "maneuver_sigma_path",
     "signal_path",
+    "start_web_server",
+    "rerun_executable",
     "ROLES",
     "ROLE_COLORS",
     "TIMELINE_VEHICLE",
@@ -110,6 +118,8 @@ SIGNALS: tuple[tuple[str, str, float, str], ...] = (
     ("delta_deg", "delta_rad", float(np.degrees(1.0)), "elevator δ [deg]"),
 )
 _BAND_NAMES = ["estimate", "-2σ", "+2σ"]
+_ZETA_NAMES = ("zeta",)
+_OMEGA_NAMES = ("omega_n_rad_s", "omega_n")
 _N_SIGMA = 2.0
 
 
@@ -169,7 +179,7 @@ class SinkLayout:
     """
 
     theta_names: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
-    metric_names: tuple[str, ...] = ("zeta", "omega_n")
+    metric_names: tuple[str, ...] = ("zeta", "omega_n_rad_s")
     gain_names: tuple[str, ...] = ("k_alpha", "k_q")
     splane_extent_rad_s: float = 10.0
 
@@ -228,6 +238,50 @@ def _threshold_strips(
     return strips
 
 
+def _metric_targets(zeta: float, omega_n: float, threshold: float) -> dict[str, FloatArray]:
+    """Target rows per metric name of every set in ``core.metrics.METRIC_SETS``.
+
+    ζ and ωn get [target, target·(1-threshold), target·(1+threshold)]; the other sets, whose
+    threshold is not defined in their own units, get [target] only.
+    """
+    upper, _ = _second_order_poles(zeta, omega_n)
+    rows = {
+        name: np.array([zeta, zeta * (1 - threshold), zeta * (1 + threshold)])
+        for name in _ZETA_NAMES
+    }
+    rows.update(
+        {
+            name: np.array([omega_n, omega_n * (1 - threshold), omega_n * (1 + threshold)])
+            for name in _OMEGA_NAMES
+        }
+    )
+    rows["pole_real_rad_s"] = np.array([float(upper.real)])
+    rows["pole_imag_rad_s"] = np.array([float(upper.imag)])
+    rows["settling_time_s"] = np.array([4.0 / (zeta * omega_n)])
+    overshoot = np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)) if zeta < 1.0 else 0.0
+    rows["overshoot"] = np.array([overshoot])
+    return rows
+
+
+def _pole_contours(names: tuple[str, ...], values: FloatArray, cov: FloatArray) -> list[FloatArray]:
+    """±2σ contours of γ mapped to the s-plane, upper and lower; [] when γ has no pole map.
+
+    γ = [ζ, ωn] is mapped through the second-order roots; γ = [Re, Im] of the upper pole is the
+    ellipse itself (mirrored for the lower pole); other metric sets draw no contour.
+    """
+    if len(names) < 2 or values.size < 2 or not np.all(np.isfinite(cov[:2, :2])):
+        return []
+    contour = _sigma_contour(values[:2], cov[:2, :2])
+    if names[0] in _ZETA_NAMES and names[1] in _OMEGA_NAMES:
+        up, low = _second_order_poles(contour[:, 0], np.clip(contour[:, 1], 0.0, None))
+    elif names[:2] == ("pole_real_rad_s", "pole_imag_rad_s"):
+        up = contour[:, 0] + 1j * contour[:, 1]
+        low = np.conj(up)
+    else:
+        return []
+    return [splane_xy(up), splane_xy(low)]
+
+
 def _band(values: ArrayLike, cov_or_sigma: ArrayLike) -> FloatArray:
     """Rows [x, x-2σ, x+2σ] for each value, from a covariance matrix or a vector of σ."""
     x = np.atleast_1d(np.asarray(values, dtype=np.float64))
@@ -256,6 +310,66 @@ def maneuver_sigma_path(role: str, index: int) -> str:
 def signal_path(signal: str, index: int) -> str:
     """Entity of one measured signal (see :data:`SIGNALS`) of maneuver ``index``."""
     return f"{ENTITY_SIGNALS}/{signal}/m{index:02d}"
+
+
+def rerun_executable() -> str:
+    """Path of the ``rerun`` CLI: the one beside this Python (the venv's), else on PATH."""
+    beside = Path(sys.executable).with_name("rerun")
+    found = str(beside) if beside.exists() else shutil.which("rerun")
+    if found is None:
+        raise SinkUsageError("the rerun CLI was not found beside the Python or on PATH")
+    return found
+
+
+def start_web_server(
+    grpc_port: int, web_port: int, rrd_path: str | Path | None = None, *, wait_s: float = 10.0
+) -> subprocess.Popen[bytes]:
+    """Start ``rerun --serve-web`` bound to 127.0.0.1 and wait until it listens.
+
+    Parameters
+    ----------
+    grpc_port : port of the gRPC proxy that SDKs log to and web viewers read from.
+    web_port : port of the HTTP server of the web viewer.
+    rrd_path : serve this recording instead of acting as a proxy for live data.
+    wait_s : how long to wait for both ports to accept connections [s].
+
+    Returns
+    -------
+    The server process; the caller stops it (``terminate()``).
+    """
+    cmd = [
+        rerun_executable(),
+        "--serve-web",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(grpc_port),
+        "--web-viewer-port",
+        str(web_port),
+    ]
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    proc = subprocess.Popen(
+        [*cmd, *([str(rrd_path)] if rrd_path else [])],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + wait_s
+    while not all(_listening(p) for p in (grpc_port, web_port)):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise SinkUsageError(
+                f"rerun --serve-web did not listen on 127.0.0.1:{grpc_port} "
+                f"and :{web_port} within {wait_s} s (ports in use?)"
+            )
+        time.sleep(0.1)
+    return proc
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as sock:
+        sock.settimeout(0.2)
+        return sock.connect_ex(("127.0.0.1", port)) == 0
 
 
 # --- blueprint -----------------------------------------------------------------------------
@@ -307,7 +421,7 @@ def session_blueprint(layout: SinkLayout) -> rrb.Blueprint:
 class _SessionState:
     """What the sink remembers between calls (targets, nominal path, last vehicle time)."""
 
-    targets: tuple[float, float] | None = None
+    metric_targets: dict[str, FloatArray] = field(default_factory=dict)
     nominal_poles: list[ComplexArray] = field(default_factory=list)
     styled: set[str] = field(default_factory=set)
     last_time_s: float = 0.0
@@ -333,6 +447,7 @@ class RerunSink:
         self._rr: Any = None
         self._rec: rr.RecordingStream | None = None
         self._state = _SessionState()
+        self._server: subprocess.Popen[bytes] | None = None
         self.web_url: str | None = None
 
     # -- lifecycle ----------------------------------------------------------------------
@@ -343,7 +458,8 @@ class RerunSink:
         rrd_path: str | Path | None = None,
         spawn_viewer: bool = False,
         serve_web: bool = False,
-        grpc_port: int = 9876,
+        viewer_port: int = 9876,
+        grpc_port: int = 9877,
         web_port: int = 9090,
     ) -> None:
         """Create the recording, attach the sinks asked for, declare the blueprint.
@@ -353,10 +469,10 @@ class RerunSink:
         application_id : Rerun application id (groups recordings and blueprints in the viewer).
         rrd_path : write the recording to this .rrd file.
         spawn_viewer : start a native viewer (opens a window) and stream to it.
-        serve_web : host a gRPC server on 127.0.0.1:``grpc_port`` and the web viewer on
-            ``web_port`` (the web viewer's HTTP server binds all interfaces; rerun has no
-            option for it). The URL to open is then in :attr:`web_url`.
-        grpc_port, web_port : TCP ports for ``serve_web`` and ``spawn_viewer``.
+        serve_web : start ``rerun --serve-web`` bound to 127.0.0.1 (gRPC proxy on ``grpc_port``,
+            web viewer on ``web_port``) and stream to it; the URL to open is :attr:`web_url`.
+        viewer_port : gRPC port of the native viewer (``spawn_viewer``).
+        grpc_port, web_port : TCP ports of the web-viewer server (``serve_web``).
 
         With no sink asked for, the recording is disabled and every call is a no-op.
         """
@@ -368,32 +484,41 @@ class RerunSink:
         rec = rr.RecordingStream(application_id, default_enabled=enabled)
         self._rec = rec
         if enabled:
-            sinks = self._make_sinks(rrd_path, spawn_viewer, serve_web, grpc_port, web_port)
+            ports = (viewer_port, grpc_port, web_port)
+            sinks = self._make_sinks(rrd_path, spawn_viewer, serve_web, ports)
             rec.set_sinks(*sinks, default_blueprint=session_blueprint(self.layout))
         self._log_static_axes()
 
     def _make_sinks(
-        self, rrd_path: str | Path | None, spawn: bool, serve: bool, grpc_port: int, web_port: int
+        self, rrd_path: str | Path | None, spawn: bool, serve: bool, ports: tuple[int, int, int]
     ) -> list[Any]:
         rr, sinks = self._rr, []
+        viewer_port, grpc_port, web_port = ports
         if rrd_path is not None:
             sinks.append(rr.FileSink(str(rrd_path)))
         if spawn:
-            rr.spawn(port=grpc_port, connect=False, hide_welcome_screen=True)
-            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{grpc_port}/proxy"))
-        elif serve:
-            server = rr.GrpcServerSink(bind_ip="127.0.0.1", port=grpc_port)
-            sinks.append(server)
-            rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=server.uri)
-            self.web_url = f"http://127.0.0.1:{web_port}/?url={server.uri}"
+            rr.spawn(port=viewer_port, connect=False, hide_welcome_screen=True)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{viewer_port}/proxy"))
+        if serve:
+            self._server = start_web_server(grpc_port, web_port)
+            proxy = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+            sinks.append(rr.GrpcSink(proxy))
+            self.web_url = f"http://127.0.0.1:{web_port}/?url={quote(proxy, safe='')}"
         return sinks
 
     def close(self) -> None:
-        """Flush and close every sink (the .rrd file is complete afterwards)."""
+        """Flush and close every sink (the .rrd file is complete afterwards).
+
+        A web-viewer server started by ``serve_web`` is stopped too.
+        """
         if self._rec is not None:
             self._rec.flush()
             self._rec.disconnect()
             self._rec = None
+        if self._server is not None:
+            self._server.terminate()
+            self._server.wait(timeout=10)
+            self._server = None
 
     def __enter__(self) -> RerunSink:
         return self
@@ -462,7 +587,7 @@ class RerunSink:
                 f"{zeta!r}, {omega_n!r}, {threshold!r}"
             )
         rr = self._rr
-        self._state.targets = (zeta, omega_n)
+        self._state.metric_targets = _metric_targets(zeta, omega_n, threshold)
         up, low = _second_order_poles(zeta, omega_n)
         self.rec.log(
             ENTITY_TARGET_POLES,
@@ -539,14 +664,12 @@ class RerunSink:
             )
 
     def _pole_contours(self, metrics: _MetricsLike) -> list[FloatArray]:
-        """The ±2σ ellipse of (ζ, ωn) from R, mapped onto the upper and lower pole."""
-        gamma = np.asarray(metrics.values, dtype=np.float64)[:2]
-        cov = np.asarray(metrics.cov, dtype=np.float64)[:2, :2]
-        if gamma.size < 2 or not np.all(np.isfinite(cov)):
-            return []
-        contour = _sigma_contour(gamma, cov)
-        up, low = _second_order_poles(contour[:, 0], np.clip(contour[:, 1], 0.0, None))
-        return [splane_xy(up), splane_xy(low)]
+        """The ±2σ ellipse of γ from R, drawn around the upper and lower pole."""
+        return _pole_contours(
+            tuple(metrics.names),
+            np.asarray(metrics.values, dtype=np.float64),
+            np.asarray(metrics.cov, dtype=np.float64),
+        )
 
     def _log_nominal_path(self) -> None:
         """Join the k-th pole (sorted by Im, descending) of successive nominal maneuvers."""
@@ -569,15 +692,24 @@ class RerunSink:
     def _log_metrics(self, kind: str, metrics: _MetricsLike, *, with_band: bool) -> None:
         values = np.asarray(metrics.values, dtype=np.float64)
         rows = _band(values, metrics.cov)
-        targets = self._state.targets
         for i, name in enumerate(metrics.names):
             base = f"{ENTITY_METRICS}/{_path_part(name)}"
             if with_band:
                 self._log_band(f"{base}/{kind}", rows[i])
             else:
                 self.rec.log(f"{base}/{kind}", self._rr.Scalars([values[i]]))
-            if targets is not None and i < len(targets):
-                self.rec.log(f"{base}/target", self._rr.Scalars([targets[i]]))
+            target = self._state.metric_targets.get(name)
+            if target is not None:
+                self._log_target(f"{base}/target", target)
+
+    def _log_target(self, path: str, row: FloatArray) -> None:
+        """Log [target] or [target, lower, upper threshold] as lines (styled once)."""
+        if path not in self._state.styled:
+            self._state.styled.add(path)
+            names = ["target", "-threshold", "+threshold"][: row.size]
+            colors = [_TARGET_COLOR, (*_TARGET_COLOR, 120), (*_TARGET_COLOR, 120)][: row.size]
+            self.rec.log(path, self._rr.SeriesLines(names=names, colors=colors), static=True)
+        self.rec.log(path, self._rr.Scalars(row))
 
     def _log_band(self, path: str, row: FloatArray) -> None:
         """Log [x, x-2σ, x+2σ] as three point series (styled once per entity)."""

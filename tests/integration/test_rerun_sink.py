@@ -76,7 +76,7 @@ def _identification(zeta: float, omega_n: float) -> _Identification:
         delay=_Delay(0.049, 0.001),
         loes=_Loes(THETA_NAMES, theta, np.diag((0.05 * theta) ** 2), _poles(zeta, omega_n)),
         metrics=_Metrics(
-            ("zeta", "omega_n"),
+            ("zeta", "omega_n_rad_s"),
             np.array([zeta, omega_n]),
             np.array([[0.02**2, 0.0], [0.0, 0.1**2]]),
         ),
@@ -228,7 +228,9 @@ def test_time_series_estimates_and_gains(rrd_chunks: dict[str, list[Any]]) -> No
     np.testing.assert_allclose(tau, [49.0, 47.0, 51.0], atol=1e-9)  # ms, ±2σ with σ = 1 ms
     zeta_rows = _scalar_rows(rrd_chunks["/metrics/zeta/estimate"])
     np.testing.assert_allclose([r[0] for r in zeta_rows], [z for _, _, z, _ in SESSION])
-    assert len(_scalar_rows(rrd_chunks["/metrics/omega_n/target"])) >= len(SESSION)
+    wn_target = _scalar_rows(rrd_chunks["/metrics/omega_n_rad_s/target"])
+    assert len(wn_target) >= len(SESSION)
+    np.testing.assert_allclose(wn_target[-1], [OMEGA_D, 0.98 * OMEGA_D, 1.02 * OMEGA_D])
     kq = _scalar_rows(rrd_chunks["/gains/k_q"])
     np.testing.assert_allclose(kq, [[0.04, 0.036, 0.044]] * len(SESSION))
 
@@ -260,3 +262,15 @@ def test_importing_groundtune_does_not_load_rerun() -> None:
         "sys.exit(int('rerun' in sys.modules))"
     )
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_pole_metric_set_contour_is_the_ellipse_itself() -> None:
+    from groundtune.viz.rerun_sink import _pole_contours
+
+    names = ("pole_real_rad_s", "pole_imag_rad_s")
+    up, low = _pole_contours(names, np.array([-3.0, 4.0]), np.diag([0.1**2, 0.3**2]))
+    # [Re, -Im] view coordinates: upper pole drawn at y = -4, half-widths 2σ = 0.2 and 0.6
+    np.testing.assert_allclose([up[:, 0].min(), up[:, 0].max()], [-3.2, -2.8], atol=1e-2)
+    np.testing.assert_allclose([up[:, 1].min(), up[:, 1].max()], [-4.6, -3.4], atol=1e-2)
+    np.testing.assert_allclose(low[:, 1], -up[:, 1])
+    assert _pole_contours(("settling_time_s", "overshoot"), np.ones(2), np.eye(2)) == []
