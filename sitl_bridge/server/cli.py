@@ -1,0 +1,207 @@
+"""The ``serve`` subcommand (``python -m sitl_bridge serve`` and ``groundtune sitl``).
+
+``register(subparsers)`` adds the parser and sets ``func``; :func:`run_server` is the same thing
+for callers holding a :class:`ServerConfig`. The endpoint prints one line saying where it listens
+(``sitl_bridge listening: udp=HOST:PORT target=HOST:PORT tcp=HOST:PORT speedup=...``) and exits
+with status 0 on SIGINT/SIGTERM.
+
+Signing key file: 32 raw bytes, or 64 hexadecimal characters, or any other text, whose SHA-256
+is the key (MAVProxy's ``signing setup PASSPHRASE`` convention).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from groundtune.errors import ScenarioError
+from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
+
+__all__ = ["register", "add_arguments", "run_server", "config_from_args", "load_signing_key",
+           "main"]
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte signing key in ``path`` (raw, hex, or SHA-256 of a passphrase).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is empty.
+    """
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as err:
+        raise ScenarioError(f"cannot read signing key file {str(path)!r}: {err}") from err
+    if len(raw) == 32:
+        return raw
+    text = raw.decode("utf-8", errors="replace").strip()
+    if not text:
+        raise ScenarioError(f"signing key file {str(path)!r} is empty; expected 32 raw bytes, "
+                            "64 hex characters or a passphrase")
+    try:
+        if len(text) == 64:
+            return bytes.fromhex(text)
+    except ValueError:
+        pass
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host or "127.0.0.1", int(port)
+
+
+def _speedup(text: str) -> float:
+    if text.lower() in ("max", "inf", "lockstep", "0"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"speedup must be a positive number or 'max'/0 (lock-step), got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"speedup must be > 0 or 'max', got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the serve options to ``parser``."""
+    parser.add_argument("--udp", type=_host_port, metavar="HOST:PORT",
+                        help="send UDP telemetry to HOST:PORT and answer whoever speaks "
+                        "(default 127.0.0.1:14550 when --tcp is not given)")
+    parser.add_argument("--udp-bind", type=_host_port, metavar="HOST:PORT",
+                        default=("127.0.0.1", 0), help="local UDP address (default 127.0.0.1:0)")
+    parser.add_argument("--tcp", type=int, metavar="PORT",
+                        help="also listen for TCP clients on 127.0.0.1:PORT (0: any free port)")
+    parser.add_argument("--speedup", type=_speedup, default=1.0, metavar="N",
+                        help="N x real time; 'max' or 0 = lock-step as fast as possible")
+    parser.add_argument("--seed", type=int, default=0, help="seed of all noise (default 0)")
+    parser.add_argument("--scenario", type=Path, metavar="FILE",
+                        help="scenario file (flight condition, noise, initial gains)")
+    parser.add_argument("--signing-key", type=Path, metavar="FILE",
+                        help="enable MAVLink 2 signing with this key file")
+    parser.add_argument("--params", type=Path, metavar="FILE",
+                        help="parameter file loaded at start (if it exists) and used by "
+                        "MAV_CMD_PREFLIGHT_STORAGE")
+    parser.add_argument("--save-params", type=Path, metavar="FILE",
+                        help="write the parameter table to FILE on exit")
+    parser.add_argument("--standin", action="store_true",
+                        help="use the fast linear stand-in plant instead of the 6-DOF model")
+    parser.add_argument("--headless", action="store_true",
+                        help="no periodic status line (for scripts and CI)")
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``serve`` subcommand to an argparse subparsers object."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "serve", help="run the SITL as a MAVLink vehicle",
+        description="Run the SITL as a MAVLink 2 vehicle (system 1, component 1).")
+    add_arguments(parser)
+    parser.set_defaults(func=serve_command)
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> ServerConfig:
+    """The ServerConfig of parsed serve options."""
+    udp = args.udp
+    if udp is None and args.tcp is None:
+        udp = ("127.0.0.1", 14550)
+    key = load_signing_key(args.signing_key) if args.signing_key is not None else None
+    return ServerConfig(udp_target=udp, udp_bind=args.udp_bind,
+                        tcp=("127.0.0.1", args.tcp) if args.tcp is not None else None,
+                        speedup=args.speedup, seed=args.seed, signing_key=key,
+                        params_file=args.params)
+
+
+def _scenario_sim_config(path: Path | None) -> object | None:
+    """SimConfig of a scenario file, if the scenario loader exists (else SimConfig defaults)."""
+    if path is None:
+        return None
+    if not path.exists():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    try:
+        from groundtune import scenario as loader  # type: ignore[attr-defined]
+    except ImportError:
+        print("sitl_bridge: scenario loader not available yet; using SimConfig defaults",
+              file=sys.stderr)
+        return None
+    for name in ("load_scenario", "load"):
+        fn = getattr(loader, name, None)
+        if fn is not None:
+            scenario = fn(path)
+            for attr in ("sim_config", "sim"):
+                if hasattr(scenario, attr):
+                    found: object = getattr(scenario, attr)
+                    return found
+    print("sitl_bridge: scenario has no SimConfig; using SimConfig defaults", file=sys.stderr)
+    return None
+
+
+def run_server(config: ServerConfig, *, sim_config: object | None = None, standin: bool = False,
+               headless: bool = True, save_params: Path | None = None) -> int:
+    """Run the endpoint in this thread until SIGINT/SIGTERM (or another thread's stop()).
+
+    Returns
+    -------
+    int
+        0 on a clean stop.
+    """
+    sim = make_simulation(sim_config, seed=config.seed, standin=standin)
+    server = SitlServer(config, sim=sim)
+    print(server.listening_line(), flush=True)
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, lambda *_: server.stop())
+    status = None if headless else _status_printer(server)
+    try:
+        server.serve_forever()
+    finally:
+        if status is not None:
+            status.set()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if save_params is not None:
+            server.params.save(save_params)
+        server.close()
+    print(f"sitl_bridge stopped at vehicle time {server.vehicle_time_s:.3f} s "
+          f"({server.counters()})", flush=True)
+    return 0
+
+
+def _status_printer(server: SitlServer) -> threading.Event:
+    done = threading.Event()
+
+    def loop() -> None:
+        while not done.wait(10.0):
+            print(f"sitl_bridge: t={server.vehicle_time_s:.1f}s {server.counters()}", flush=True)
+
+    threading.Thread(target=loop, daemon=True).start()
+    return done
+
+
+def serve_command(args: argparse.Namespace) -> int:
+    """``func`` of the serve subcommand."""
+    return run_server(config_from_args(args), sim_config=_scenario_sim_config(args.scenario),
+                      standin=args.standin, headless=args.headless,
+                      save_params=args.save_params)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry: ``python -m sitl_bridge.server.cli [options]``."""
+    parser = argparse.ArgumentParser(prog="sitl_bridge serve")
+    add_arguments(parser)
+    return serve_command(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

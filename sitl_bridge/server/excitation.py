@@ -1,0 +1,67 @@
+"""The onboard excitation command (COMMAND_LONG MAV_CMD_USER_1 = 31010) → ExcitationSpec.
+
+Arguments: param1 shape code (0 multisine, 1 sweep, 2 3211, 3 doublet), param2 amplitude [deg of
+elevator command], param3 duration [s], param4 f_min [Hz], param5 f_max [Hz]. A NaN argument
+(or, for param2–param5, 0) takes the value of the parameter EXC_SHAPE, EXC_AMP, EXC_DUR,
+EXC_FMIN, EXC_FMAX. Values are checked against those parameters' bounds and f_min < f_max.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from sitl_bridge.params import ParamServer
+
+__all__ = ["SHAPE_CODES", "make_spec"]
+
+try:  # the real spec when the excitation module exists
+    from groundtune.core.excitation import SHAPE_CODES as _CODES
+    from groundtune.core.excitation import ExcitationSpec as _Spec
+except ImportError:  # pragma: no cover - only until groundtune.core.excitation lands
+    _CODES = {"multisine": 0, "sweep": 1, "3211": 2, "doublet": 3}
+
+    @dataclass(frozen=True)
+    class _Spec:  # type: ignore[no-redef]
+        shape: str
+        amplitude_rad: float
+        duration_s: float
+        f_min_hz: float = 0.1
+        f_max_hz: float = 2.0
+
+SHAPE_CODES: dict[str, int] = dict(_CODES)
+_NAMES = {code: name for name, code in SHAPE_CODES.items()}
+_ARG_PARAMS = ("EXC_SHAPE", "EXC_AMP", "EXC_DUR", "EXC_FMIN", "EXC_FMAX")
+
+
+def _resolve(args: list[float], params: ParamServer) -> list[float]:
+    values = []
+    for i, name in enumerate(_ARG_PARAMS):
+        arg = args[i] if i < len(args) else math.nan
+        use_param = math.isnan(arg) or (i > 0 and arg == 0.0)
+        value = params.get(name) if use_param else arg
+        spec = params.spec(name)
+        if not spec.minimum <= value <= spec.maximum:
+            raise ValueError(f"{name} argument {value:g} outside "
+                             f"[{spec.minimum:g}, {spec.maximum:g}] {spec.unit}".rstrip())
+        values.append(value)
+    return values
+
+
+def make_spec(args: list[float], params: ParamServer) -> Any:
+    """The ExcitationSpec asked by a MAV_CMD_USER_1's param1..param5.
+
+    Raises
+    ------
+    ValueError
+        Unknown shape code, an argument outside its parameter's bounds, or f_min ≥ f_max.
+    """
+    shape_code, amp_deg, dur_s, f_min, f_max = _resolve(args, params)
+    if shape_code != int(shape_code) or int(shape_code) not in _NAMES:
+        raise ValueError(f"shape code {shape_code:g} unknown; valid: "
+                         + ", ".join(f"{c} {n}" for c, n in sorted(_NAMES.items())))
+    if not f_min < f_max:
+        raise ValueError(f"f_min {f_min:g} Hz must be below f_max {f_max:g} Hz")
+    return _Spec(shape=_NAMES[int(shape_code)], amplitude_rad=math.radians(amp_deg),  # type: ignore[arg-type]
+                 duration_s=dur_s, f_min_hz=f_min, f_max_hz=f_max)

@@ -1,0 +1,374 @@
+"""The SITL MAVLink endpoint: sockets, clock and telemetry around a Simulation.
+
+In-process use (e.g. in tests)::
+
+    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=math.inf))
+    server.start()          # background thread; or server.serve_forever() in this thread
+    ...
+    server.stop()           # thread-safe; closes the sockets
+
+Clock: ``speedup`` 1.0 is real time, N > 0 is N× real time (vehicle time follows the wall clock
+scaled by N; if the simulation cannot keep up it runs as fast as it can and does not burst to
+catch up), ``math.inf`` is lock-step as fast as possible (the simulation advances in 20 ms
+chunks, polls the sockets between chunks, and waits for TCP clients that fall behind).
+HEARTBEAT goes out at its vehicle-time rate and at least once per wall-clock second.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sitl_bridge.params import ParamServer
+from sitl_bridge.server.telemetry import Frame, StreamScheduler, encode_stream, heartbeat
+from sitl_bridge.server.transport import (
+    Channel,
+    Peer,
+    Signing,
+    TcpChannel,
+    TcpListener,
+    UdpChannel,
+)
+from sitl_bridge.server.vehicle import Vehicle
+
+__all__ = ["ServerConfig", "SitlServer", "make_simulation"]
+
+LOCKSTEP_CHUNK_US = 20_000
+MAX_LAG_S = 0.25  # wall seconds the paced clock may lag before it re-anchors
+INPUT_BUDGET_S = 0.005  # wall time spent reading input per loop turn, at most
+UDP_BATCH = 64
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """How to run the endpoint.
+
+    Attributes
+    ----------
+    udp_target : (host, port) or None
+        Where UDP telemetry goes (besides whoever speaks); None disables UDP entirely unless
+        ``udp_bind`` is set.
+    udp_bind : (host, port)
+        Local UDP address (port 0: ephemeral).
+    tcp : (host, port) or None
+        TCP server address (port 0: ephemeral); None for no TCP.
+    speedup : float
+        1.0 real time, N× real time, ``math.inf`` lock-step as fast as possible.
+    seed : int
+        Seed of all noise.
+    signing_key : bytes or None
+        32-byte MAVLink 2 signing key; None: no signing.
+    params_file : Path or None
+        Loaded at start if it exists; target of PREFLIGHT_STORAGE.
+    rates_hz : dict or None
+        Initial stream rates by message id (None: the defaults of telemetry.py).
+    """
+
+    udp_target: tuple[str, int] | None = ("127.0.0.1", 14550)
+    udp_bind: tuple[str, int] = ("127.0.0.1", 0)
+    tcp: tuple[str, int] | None = None
+    speedup: float = 1.0
+    seed: int = 0
+    signing_key: bytes | None = None
+    params_file: Path | None = None
+    rates_hz: dict[int, float] | None = field(default=None, hash=False)
+
+
+def make_simulation(sim_config: object | None = None, *, seed: int = 0,
+                    standin: bool = False) -> Any:
+    """The real :class:`sitl_bridge.sim.Simulation` if importable, else the stand-in.
+
+    Parameters
+    ----------
+    sim_config : SimConfig, optional
+        Passed to the simulation (SimConfig defaults when None).
+    seed : int
+        Noise seed.
+    standin : bool
+        Force the fast linear stand-in (sitl_bridge.server._standin).
+    """
+    if not standin:
+        try:
+            from sitl_bridge.config import SimConfig
+            from sitl_bridge.sim import Simulation
+        except ImportError as err:
+            print(f"sitl_bridge: real simulation unavailable ({err}); using the stand-in",
+                  file=sys.stderr)
+        else:
+            cfg = sim_config if isinstance(sim_config, SimConfig) else SimConfig()
+            return Simulation(cfg, seed=seed)
+    from sitl_bridge.server._standin import StandinSim
+    return StandinSim(sim_config, seed=seed)
+
+
+class SitlServer:
+    """The MAVLink endpoint of the SITL. Sockets are bound by the constructor.
+
+    Parameters
+    ----------
+    config : ServerConfig
+        Addresses, clock, seed, signing, parameter file.
+    sim : Simulation-like, optional
+        The plant; :func:`make_simulation` (real Simulation, else stand-in) when None.
+    params : ParamServer, optional
+        Parameter table; a fresh one when None (SAS gains taken from the simulation, then the
+        parameter file applied).
+    """
+
+    def __init__(self, config: ServerConfig = ServerConfig(), sim: Any = None,
+                 params: ParamServer | None = None) -> None:
+        self.config = config
+        self.sim = sim if sim is not None else make_simulation(seed=config.seed)
+        self.params = params if params is not None else self._initial_params()
+        self.signing = Signing(config.signing_key)
+        self.scheduler = StreamScheduler(config.rates_hz)
+        self._vt_us = int(round(self.sim.time_s * 1e6))
+        self.vehicle = Vehicle(self.sim, self.params, self.scheduler, lambda: self._vt_us,
+                               config.params_file)
+        self.udp: UdpChannel | None = None
+        if config.udp_target is not None:
+            self.udp = UdpChannel(self.signing, config.udp_bind, config.udp_target)
+        self.listener = TcpListener(*config.tcp) if config.tcp is not None else None
+        self.tcp_clients: list[TcpChannel] = []
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._boot_unix_s = time.time()
+        self._last_hb_wall = 0.0
+        self._busy_s = 0.0
+        self._load_permille = 0
+        self.wall_elapsed_s = 0.0
+        self._link_seq = 1
+
+    def _initial_params(self) -> ParamServer:
+        params = ParamServer()
+        k_alpha, k_q = self.sim.gains
+        params.update({"SAS_KALPHA": k_alpha, "SAS_KQ": k_q}, source="simulation gains")
+        file = self.config.params_file
+        if file is not None and Path(file).exists():
+            params.load(file)
+        return params
+
+    # --- public ------------------------------------------------------------------------------
+    @property
+    def udp_address(self) -> tuple[str, int] | None:
+        """Local UDP (host, port), or None."""
+        return self.udp.address if self.udp is not None else None
+
+    @property
+    def tcp_address(self) -> tuple[str, int] | None:
+        """Local TCP listening (host, port), or None."""
+        return self.listener.address if self.listener is not None else None
+
+    @property
+    def vehicle_time_s(self) -> float:
+        """Vehicle time [s]."""
+        return self._vt_us / 1e6
+
+    def listening_line(self) -> str:
+        """One line saying where the endpoint listens (printed by the CLI)."""
+        parts = ["sitl_bridge listening:"]
+        if self.udp is not None:
+            host, port = self.udp.address
+            tgt = self.udp.target
+            parts.append(f"udp={host}:{port}" + (f" target={tgt[0]}:{tgt[1]}" if tgt else ""))
+        if self.listener is not None:
+            host, port = self.listener.address
+            parts.append(f"tcp={host}:{port}")
+        speed = "lockstep" if math.isinf(self.config.speedup) else f"{self.config.speedup:g}x"
+        parts += [f"speedup={speed}", f"seed={self.config.seed}",
+                  f"signing={'on' if self.signing.key else 'off'}",
+                  f"sim={type(self.sim).__module__}.{type(self.sim).__name__}"]
+        return " ".join(parts)
+
+    def counters(self) -> dict[str, int]:
+        """Counters: parse errors, signing rejects, refused PARAM_SETs, dropped messages, ..."""
+        out = dict(self.vehicle.counters)
+        out["signing_rejects"] = self.signing.rejected
+        chans = self._channels()
+        peers = [c.peer for c in self.tcp_clients]
+        out["parse_errors"] = (self.udp.parse_errors() if self.udp else 0) + sum(
+            p.parse_errors for p in peers)
+        out["tx_dropped"] = sum(c.dropped for c in chans)
+        out["tx_sent"] = sum(c.sent for c in chans)
+        return out
+
+    def start(self) -> threading.Thread:
+        """Serve in a daemon thread; returns it."""
+        self._thread = threading.Thread(target=self.serve_forever, name="sitl-server",
+                                        daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Ask the loop to stop (thread- and signal-safe) and wait for the thread if any."""
+        self._stop.set()
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+
+    def __enter__(self) -> SitlServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self.close()
+
+    def close(self) -> None:
+        """Close all sockets (after the loop ended)."""
+        for closable in (self.udp, self.listener, *self.tcp_clients):
+            if closable is not None:
+                closable.close()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    def serve_forever(self) -> None:
+        """Run until :meth:`stop`. Sockets stay open (call :meth:`close`)."""
+        wall0 = time.monotonic()
+        anchor_wall, anchor_vt = wall0, self._vt_us
+        while not self._stop.is_set():
+            turn0 = time.monotonic()
+            self._read_input()
+            if math.isinf(self.config.speedup):
+                if not any(c.backlogged() for c in self.tcp_clients):
+                    self._advance_to(self._vt_us + LOCKSTEP_CHUNK_US)
+                timeout = 0.0 if not any(c.backlogged() for c in self.tcp_clients) else 0.05
+            else:
+                now = time.monotonic()
+                target = anchor_vt + int((now - anchor_wall) * self.config.speedup * 1e6)
+                self._advance_to(min(target, self._vt_us + int(MAX_LAG_S * 1e6)))
+                if target - self._vt_us > MAX_LAG_S * 1e6:  # cannot keep up: re-anchor
+                    anchor_wall, anchor_vt = time.monotonic(), self._vt_us
+                due = self.scheduler.next_due_us()
+                timeout = min(0.05, max(0.0, (due - target) / 1e6 / self.config.speedup))
+            self._flush_misc()
+            self._account(turn0)
+            self._wait(timeout)
+        self.wall_elapsed_s = time.monotonic() - wall0
+
+    # --- loop pieces -------------------------------------------------------------------------
+    def _channels(self) -> list[Channel]:
+        chans: list[Channel] = [self.udp] if self.udp is not None else []
+        return chans + [c for c in self.tcp_clients if not c.closed]
+
+    def _broadcast(self, msg: Any) -> None:
+        for chan in self._channels():
+            chan.send(msg)
+
+    def _advance_to(self, target_us: int) -> None:
+        while True:
+            due = self.scheduler.next_due_us()
+            if due > target_us:
+                break
+            self._step_sim_to(due)
+            self._emit(self.scheduler.pop_due(due))
+        self._step_sim_to(target_us)
+
+    def _step_sim_to(self, t_us: int) -> None:
+        if t_us > self._vt_us:
+            self.sim.advance((t_us - self._vt_us) / 1e6)
+            self._vt_us = t_us
+            self.vehicle.poll_excitation_end(self._broadcast)
+
+    def _frame(self) -> Frame:
+        return Frame(now_s=self._vt_us / 1e6, params=self.params, exc_id=self.vehicle.exc_running,
+                     boot_unix_s=self._boot_unix_s, counters=self.counters(),
+                     load_permille=self._load_permille)
+
+    def _emit(self, msg_ids: list[int]) -> None:
+        if not msg_ids:
+            return
+        sample = self.sim.sensors()
+        frame = self._frame() if 1 in msg_ids else Frame(
+            self._vt_us / 1e6, self.params, self.vehicle.exc_running, self._boot_unix_s, {}, 0)
+        mav = self.vehicle.mav
+        for msg_id in msg_ids:
+            self._broadcast(encode_stream(msg_id, mav, sample, frame))
+            if msg_id == 0:
+                self._last_hb_wall = time.monotonic()
+
+    def _flush_misc(self) -> None:
+        if time.monotonic() - self._last_hb_wall > 1.0:
+            self._broadcast(heartbeat(self.vehicle.mav))
+            self._last_hb_wall = time.monotonic()
+        self._send_param_lists()
+        while self.vehicle.one_shot:
+            msg_id, reply = self.vehicle.one_shot.pop(0)
+            reply(encode_stream(msg_id, self.vehicle.mav, self.sim.sensors(), self._frame()))
+        for client in self.tcp_clients:
+            client.flush()
+        self.tcp_clients = [c for c in self.tcp_clients if not c.closed]
+
+    def _send_param_lists(self) -> None:
+        if not self.vehicle.pending_lists:
+            return
+        chans = {id(c): c for c in self._channels()}
+        for key in self.vehicle.pending_lists:
+            chan = chans.get(key)
+            for index in range(self.params.count if chan is not None else 0):
+                chan.send(self.vehicle.param_value(index))  # type: ignore[union-attr]
+        self.vehicle.pending_lists.clear()
+
+    def _read_input(self) -> None:
+        deadline = time.monotonic() + INPUT_BUDGET_S
+        if self.listener is not None:
+            self._accept()
+        if self.udp is not None:
+            udp = self.udp
+            while time.monotonic() < deadline:
+                if udp.receive(UDP_BATCH, lambda p, m: self._dispatch(p, m, udp)) < UDP_BATCH:
+                    break
+        for client in self.tcp_clients:
+            if time.monotonic() >= deadline:
+                break
+            client.receive(self._dispatcher(client))
+
+    def _accept(self) -> None:
+        assert self.listener is not None
+        while (conn := self.listener.accept()) is not None:
+            sock, addr = conn
+            self.tcp_clients.append(TcpChannel(self.signing, sock, addr, self._link_seq))
+            self._link_seq = (self._link_seq % 255) + 1
+
+    def _dispatcher(self, chan: Channel) -> Callable[[Peer, list[Any]], None]:
+        return lambda peer, msgs: self._dispatch(peer, msgs, chan)
+
+    def _dispatch(self, peer: Peer, msgs: list[Any], chan: Channel) -> None:
+        out = (chan.send, self._broadcast)
+        for msg in msgs:
+            self.vehicle.handle(msg, id(chan), out)
+
+    def _account(self, turn0: float) -> None:
+        busy = time.monotonic() - turn0
+        self._busy_s = 0.98 * self._busy_s + 0.02 * busy
+        self._load_permille = int(1000 * min(1.0, self._busy_s / 0.02))
+
+    def _wait(self, timeout: float) -> None:
+        socks: list[Any] = [self._wake_r]
+        if self.udp is not None:
+            socks.append(self.udp.sock)
+        if self.listener is not None:
+            socks.append(self.listener.sock)
+        socks += [c.sock for c in self.tcp_clients]
+        writers = [c.sock for c in self.tcp_clients if c.out]
+        try:
+            readable, _, _ = select.select(socks, writers, [], timeout)
+        except (OSError, ValueError):
+            return
+        if self._wake_r in readable:
+            try:
+                self._wake_r.recv(64)
+            except OSError:
+                pass

@@ -1,0 +1,305 @@
+"""Transports of the MAVLink endpoint: one UDP channel and TCP client channels.
+
+A *channel* has one outgoing MAVLink state (sequence number, signing timestamp) and one or more
+peers. The UDP channel sends to its target (default 127.0.0.1:14550) and to every address that
+has spoken to it in the last :data:`PEER_TIMEOUT_S` seconds ("answer whoever speaks"). Each peer
+has its own parser, so interleaved partial frames from different peers never mix. Sockets are
+non-blocking; a full socket buffer drops the message (counted), except that in lock-step mode
+the server waits for TCP clients to drain (back-pressure).
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+__all__ = ["Signing", "Peer", "Channel", "UdpChannel", "TcpChannel", "TcpListener",
+           "PROTECTED_MSG_IDS", "PEER_TIMEOUT_S"]
+
+PEER_TIMEOUT_S = 10.0
+TCP_HIGH_WATER = 256 * 1024
+TCP_DROP_LIMIT = 4 * 1024 * 1024
+UDP_MAX_DATAGRAM = 65535
+
+#: Messages refused unless correctly signed (when signing is on).
+PROTECTED_MSG_IDS = frozenset({
+    mavlink.MAVLINK_MSG_ID_PARAM_SET, mavlink.MAVLINK_MSG_ID_COMMAND_LONG,
+    mavlink.MAVLINK_MSG_ID_COMMAND_INT, mavlink.MAVLINK_MSG_ID_MANUAL_CONTROL,
+    mavlink.MAVLINK_MSG_ID_SETUP_SIGNING, mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE,
+    mavlink.MAVLINK_MSG_ID_SET_MODE, mavlink.MAVLINK_MSG_ID_PARAM_EXT_SET,
+})
+
+# 10 µs units since 2015-01-01 (MAVLink 2 signing timestamp)
+_SIGNING_EPOCH_UNIX_S = 1420070400
+
+
+def signing_timestamp_now() -> int:
+    """Current MAVLink 2 signing timestamp (10 µs since 2015-01-01 UTC)."""
+    return int((time.time() - _SIGNING_EPOCH_UNIX_S) * 100_000)
+
+
+@dataclass
+class Signing:
+    """Optional MAVLink 2 signing: the 32-byte key and the count of refused messages."""
+
+    key: bytes | None = None
+    rejected: int = 0
+    rejected_by_id: dict[int, int] = field(default_factory=dict)
+
+    def allow_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
+        """pymavlink callback: accept unsigned/badly signed frames except the protected ones."""
+        if msg_id in PROTECTED_MSG_IDS:
+            self.rejected += 1
+            self.rejected_by_id[msg_id] = self.rejected_by_id.get(msg_id, 0) + 1
+            return False
+        return True
+
+    def configure_parser(self, mav: mavlink.MAVLink) -> None:
+        """Make ``mav`` verify incoming signatures (no-op without a key)."""
+        if self.key is not None:
+            mav.signing.secret_key = self.key
+            mav.signing.timestamp = signing_timestamp_now()
+            mav.signing.allow_unsigned_callback = self.allow_unsigned
+            mav.signing.sign_outgoing = False
+
+    def configure_sender(self, mav: mavlink.MAVLink, link_id: int) -> None:
+        """Make ``mav`` sign what it packs (no-op without a key)."""
+        if self.key is not None:
+            mav.signing.secret_key = self.key
+            mav.signing.timestamp = signing_timestamp_now()
+            mav.signing.link_id = link_id
+            mav.signing.sign_outgoing = True
+
+
+def _new_mav() -> mavlink.MAVLink:
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.robust_parsing = True
+    return mav
+
+
+class Peer:
+    """One remote endpoint: its parser and when it last spoke."""
+
+    def __init__(self, signing: Signing, label: str) -> None:
+        self.parser = _new_mav()
+        signing.configure_parser(self.parser)
+        self.label = label
+        self.last_seen = time.monotonic()
+        self.parse_errors = 0
+
+    def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """Parse bytes; bad frames are counted and dropped, never raised."""
+        self.last_seen = time.monotonic()
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - a hostile peer must never stop the vehicle
+            self.parse_errors += 1
+            self.parser = _reset_parser(self.parser)
+            return []
+        good = []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.parse_errors += 1
+            else:
+                good.append(msg)
+        return good
+
+
+def _reset_parser(old: mavlink.MAVLink) -> mavlink.MAVLink:
+    new = _new_mav()
+    new.signing = old.signing
+    return new
+
+
+class Channel:
+    """Outgoing MAVLink state shared by the peers of one link."""
+
+    def __init__(self, signing: Signing, link_id: int) -> None:
+        self.mav = _new_mav()
+        signing.configure_sender(self.mav, link_id)
+        self.dropped = 0
+        self.sent = 0
+
+    def pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        """Pack with this channel's sequence number (and signature)."""
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+    def send(self, msg: mavlink.MAVLink_message) -> None:
+        """Pack and send to every peer of the channel."""
+        raise NotImplementedError
+
+    def backlogged(self) -> bool:
+        """True when the peer is not keeping up (lock-step waits)."""
+        return False
+
+
+class UdpChannel(Channel):
+    """The UDP link: bound locally, sends to a target and to whoever speaks."""
+
+    def __init__(self, signing: Signing, bind: tuple[str, int],
+                 target: tuple[str, int] | None) -> None:
+        super().__init__(signing, link_id=0)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.target = target
+        self.peers: dict[tuple[str, int], Peer] = {}
+        self._signing = signing
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Local (host, port)."""
+        host, port = self.sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def destinations(self) -> list[tuple[str, int]]:
+        """Target plus the peers heard within PEER_TIMEOUT_S."""
+        now = time.monotonic()
+        out = [self.target] if self.target is not None else []
+        out += [a for a, p in self.peers.items()
+                if now - p.last_seen < PEER_TIMEOUT_S and a != self.target]
+        return out
+
+    def send(self, msg: mavlink.MAVLink_message) -> None:
+        buf = self.pack(msg)
+        for dest in self.destinations():
+            try:
+                self.sock.sendto(buf, dest)
+                self.sent += 1
+            except (BlockingIOError, InterruptedError):
+                self.dropped += 1
+            except OSError as err:  # ECONNREFUSED from an earlier ICMP, ENOBUFS, ...
+                if err.errno not in (errno.ECONNREFUSED, errno.ENOBUFS, errno.EAGAIN):
+                    raise
+                self.dropped += 1
+
+    def receive(self, max_datagrams: int,
+                handle: Callable[[Peer, list[mavlink.MAVLink_message]], None]) -> int:
+        """Read up to ``max_datagrams``; returns the number read."""
+        count = 0
+        while count < max_datagrams:
+            try:
+                data, addr = self.sock.recvfrom(UDP_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # ECONNREFUSED reported for an earlier send
+                continue
+            count += 1
+            key = (str(addr[0]), int(addr[1]))
+            peer = self.peers.get(key)
+            if peer is None:
+                self._forget_stale()
+                peer = self.peers[key] = Peer(self._signing, f"udp:{key[0]}:{key[1]}")
+            handle(peer, peer.feed(data))
+        return count
+
+    def _forget_stale(self) -> None:
+        now = time.monotonic()
+        for addr in [a for a, p in self.peers.items() if now - p.last_seen > PEER_TIMEOUT_S]:
+            del self.peers[addr]
+        if len(self.peers) > 64:  # a flood of spoofed sources: keep the freshest
+            for addr, _ in sorted(self.peers.items(), key=lambda kv: kv[1].last_seen)[:-32]:
+                del self.peers[addr]
+
+    def parse_errors(self) -> int:
+        """Unparsable frames from the current peers."""
+        return sum(p.parse_errors for p in self.peers.values())
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
+
+
+class TcpChannel(Channel):
+    """One accepted TCP client."""
+
+    def __init__(self, signing: Signing, sock: socket.socket, addr: tuple[str, int],
+                 link_id: int) -> None:
+        super().__init__(signing, link_id)
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock = sock
+        self.peer = Peer(signing, f"tcp:{addr[0]}:{addr[1]}")
+        self.out = bytearray()
+        self.closed = False
+
+    def send(self, msg: mavlink.MAVLink_message) -> None:
+        if self.closed:
+            return
+        if len(self.out) > TCP_DROP_LIMIT:
+            self.dropped += 1
+            return
+        self.out += self.pack(msg)
+        self.sent += 1
+
+    def flush(self) -> None:
+        """Write what the socket accepts now."""
+        while self.out and not self.closed:
+            try:
+                n = self.sock.send(self.out)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.close()
+                return
+            del self.out[:n]
+
+    def backlogged(self) -> bool:
+        return len(self.out) > TCP_HIGH_WATER
+
+    def receive(self, handle: Callable[[Peer, list[mavlink.MAVLink_message]], None]) -> None:
+        """Read what is available (up to 64 KiB)."""
+        try:
+            data = self.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self.close()
+            return
+        if not data:
+            self.close()
+            return
+        handle(self.peer, self.peer.feed(data))
+
+    def close(self) -> None:
+        """Close the connection."""
+        if not self.closed:
+            self.closed = True
+            self.sock.close()
+
+
+class TcpListener:
+    """Listening TCP socket (127.0.0.1 unless told otherwise)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, port))
+        self.sock.listen(8)
+        self.sock.setblocking(False)
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Local (host, port)."""
+        host, port = self.sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def accept(self) -> tuple[socket.socket, tuple[str, int]] | None:
+        """One pending connection, or None."""
+        try:
+            sock, addr = self.sock.accept()
+        except (BlockingIOError, InterruptedError):
+            return None
+        return sock, (str(addr[0]), int(addr[1]))
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
