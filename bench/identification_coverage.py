@@ -1,0 +1,159 @@
+"""Monte Carlo coverage of the identifier's +-2 sigma bands against known truth.
+
+A linear short-period LOES with known theta and delay (the paper's open-loop short period,
+zeta = 0.80, omega_n = 7.3 rad/s, tau = 0.049 s) is simulated once, noise-free, with a multisine
+stick (interpolated input on a fine step); each run adds seeded white sensor noise (the Ultra
+Stick 120 levels of ``NoiseLevels``, scaled by ``--noise``) and identifies. Per parameter and per
+configuration it reports
+
+- ``bias/sd``: (mean estimate - truth) / Monte Carlo standard deviation,
+- ``se/sd``: mean reported standard error / Monte Carlo standard deviation (1 is honest),
+- ``cover``: fraction of runs whose +-2 se band contains the truth (0.954 is nominal; with
+  300 runs the binomial 95 % band is about +-0.024).
+
+Configurations: the alpha equation from a_z (default) or from the alpha derivative, with the
+conventional or the coloured-residual covariance. Prints one JSON object, then a table.
+
+Run: ``.venv/bin/python bench/identification_coverage.py`` (about a minute on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.excitation import ExcitationSpec, generate
+from groundtune.core.identify import IdentifyOptions, identify
+from groundtune.core.loes import THETA_NAMES
+from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
+from groundtune.core.metrics import zeta_omega_n
+from groundtune.errors import GroundtuneError
+
+FloatArray = NDArray[np.float64]
+
+THETA_TRUE = np.array([-4.0, 0.98, -0.3, -23.03, -7.68, -60.0])
+TAU_TRUE_S = 0.049
+NAMES = (*THETA_NAMES, "tau_s", "zeta", "omega_n")
+
+
+@dataclass(frozen=True)
+class Config:
+    label: str
+    options: IdentifyOptions
+
+
+CONFIGS = (
+    Config("az, conventional", IdentifyOptions()),
+    Config("az, coloured", IdentifyOptions(coloured=True)),
+    Config("alpha_dot, conventional", IdentifyOptions(alpha_equation="alpha_dot")),
+    Config("alpha_dot, coloured", IdentifyOptions(alpha_equation="alpha_dot", coloured=True)),
+)
+
+
+def _one_run(record: Any, options: IdentifyOptions) -> tuple[FloatArray, FloatArray]:
+    result = identify(record, options)
+    est = np.concatenate([result.loes.theta, [result.delay.tau_s], result.metrics.values])
+    se = np.concatenate(
+        [
+            np.sqrt(np.diag(result.loes.cov)),
+            [result.delay.se_s],
+            np.sqrt(np.diag(result.metrics.cov)),
+        ]
+    )
+    return est, se
+
+
+def _summary(est: FloatArray, se: FloatArray, truth: FloatArray) -> dict[str, dict[str, float]]:
+    sd = est.std(axis=0, ddof=1)
+    inside = np.abs(est - truth) <= 2.0 * se
+    out: dict[str, dict[str, float]] = {}
+    for i, name in enumerate(NAMES):
+        out[name] = {
+            "truth": float(truth[i]),
+            "mean": float(est[:, i].mean()),
+            "bias_over_sd": float((est[:, i].mean() - truth[i]) / sd[i]),
+            "rel_bias": float((est[:, i].mean() - truth[i]) / abs(truth[i])),
+            "se_over_sd": float(se[:, i].mean() / sd[i]),
+            "coverage_2se": float(inside[:, i].mean()),
+        }
+    return out
+
+
+def run(runs: int, seed: int, noise_scale: float, duration_s: float) -> dict[str, Any]:
+    """Run the Monte Carlo for every configuration on the same noise draws."""
+    spec = ExcitationSpec("multisine", float(np.deg2rad(2.0)), duration_s, 0.1, 2.0)
+    clean = simulate_loes(THETA_TRUE, TAU_TRUE_S, generate(spec, 0.001), dt_s=0.02)
+    base = NoiseLevels()
+    noise = replace(
+        base,
+        alpha_rad=base.alpha_rad * noise_scale,
+        q_rad_s=base.q_rad_s * noise_scale,
+        az_g=base.az_g * noise_scale,
+        delta_rad=base.delta_rad * noise_scale,
+    )
+    truth = np.concatenate([THETA_TRUE, [TAU_TRUE_S], zeta_omega_n(THETA_TRUE)])
+    results: dict[str, Any] = {}
+    for config in CONFIGS:
+        rng = np.random.default_rng(seed)
+        ests, ses, failures = [], [], 0
+        for _ in range(runs):
+            try:
+                est, se = _one_run(add_noise(clean, noise, rng), config.options)
+            except GroundtuneError:
+                failures += 1
+                continue
+            ests.append(est)
+            ses.append(se)
+        summary = _summary(np.array(ests), np.array(ses), truth)
+        results[config.label] = {"failures": failures, "parameters": summary}
+    return {
+        "runs": runs,
+        "seed": seed,
+        "noise_scale": noise_scale,
+        "duration_s": duration_s,
+        "excitation": "multisine 0.1-2 Hz, 2 deg peak, 1 s lead and tail, dt 0.02 s",
+        "alpha_rms_deg": float(np.rad2deg(np.std(clean.alpha_rad))),
+        "noise_sigma": {k: float(v) for k, v in vars(noise).items()},
+        "configs": results,
+    }
+
+
+def _table(report: dict[str, Any]) -> str:
+    lines = [
+        f"{report['runs']} runs, seed {report['seed']}, noise x{report['noise_scale']}, "
+        f"T = {report['duration_s']} s, alpha rms {report['alpha_rms_deg']:.2f} deg",
+    ]
+    for label, block in report["configs"].items():
+        lines.append(f"\n{label} (failures: {block['failures']})")
+        lines.append(
+            f"{'param':>10} {'truth':>10} {'rel bias':>9} {'bias/sd':>8} {'se/sd':>6} {'cover':>6}"
+        )
+        for name, row in block["parameters"].items():
+            lines.append(
+                f"{name:>10} {row['truth']:>10.4g} {row['rel_bias']:>9.4f} "
+                f"{row['bias_over_sd']:>8.2f} {row['se_over_sd']:>6.2f} {row['coverage_2se']:>6.3f}"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=300)
+    parser.add_argument("--seed", type=int, default=12345)
+    parser.add_argument("--noise", type=float, default=1.0, help="scale of the sensor noise")
+    parser.add_argument("--duration", type=float, default=10.0, help="excitation length [s]")
+    args = parser.parse_args(argv)
+    report = run(args.runs, args.seed, args.noise, args.duration)
+    print(json.dumps(report))
+    print(_table(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""``groundtune identify FILE``: identify delay, short-period LOES and metrics from a CSV file.
+
+The file format is that of :mod:`groundtune.csvio`. Bad files (missing column, non-monotonic
+time, NaN, too short for the band) raise :class:`~groundtune.errors.DataError`, which the CLI
+prints as one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from groundtune.core.identify import Identification, IdentifyOptions, identify
+from groundtune.core.metrics import METRIC_SETS
+from groundtune.csvio import read_record
+
+__all__ = ["register", "run_identify", "format_report"]
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``identify`` subcommand."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "identify",
+        help="identify delay, short-period LOES and metrics from a CSV record",
+        description="Identify the equivalent delay, the short-period LOES theta = [L_alpha, "
+        "L_q, L_eta, M_alpha, M_q, M_eta] with cov(theta), and the metrics gamma with R, "
+        "from a CSV file with columns t (s), alpha (rad), q (rad/s), az (g, down positive), "
+        "eta (rad), delta (rad).",
+    )
+    parser.add_argument("file", metavar="FILE", help="CSV record")
+    parser.add_argument(
+        "--v0",
+        type=float,
+        default=None,
+        metavar="M_S",
+        help="trim airspeed [m/s] (default: the file's '# v0_m_s = ...' line)",
+    )
+    parser.add_argument(
+        "--band",
+        type=float,
+        nargs=2,
+        default=(0.1, 2.0),
+        metavar=("FMIN", "FMAX"),
+        help="identification band [Hz] (0.1 2.0)",
+    )
+    parser.add_argument(
+        "--df",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="frequency step [Hz] (default: harmonics of 1/T)",
+    )
+    parser.add_argument(
+        "--tau",
+        type=float,
+        default=None,
+        metavar="S",
+        help="hold the delay at this value [s] instead of estimating it",
+    )
+    parser.add_argument(
+        "--metrics",
+        default="zeta_wn",
+        choices=sorted(METRIC_SETS),
+        help="metric set (default zeta_wn)",
+    )
+    parser.add_argument(
+        "--alpha-equation",
+        default="az",
+        choices=("az", "alpha_dot"),
+        help="form of the alpha equation (default az)",
+    )
+    parser.add_argument("--coloured", action="store_true", help="coloured-residual covariance")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (tau, theta, cov, gamma, R, poles)",
+    )
+    parser.set_defaults(func=run_identify)
+    return parser
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status (errors propagate to the CLI)."""
+    record = read_record(args.file, args.v0)
+    options = IdentifyOptions(
+        band_hz=(float(args.band[0]), float(args.band[1])),
+        df_hz=args.df,
+        tau_s=args.tau,
+        metric_set=args.metrics,
+        alpha_equation=args.alpha_equation,
+        coloured=args.coloured,
+    )
+    result = identify(record, options)
+    if args.json:
+        payload = {"file": str(args.file), "v0_m_s": record.v0_m_s, **result.to_dict()}
+        json.dump(payload, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(format_report(result) + "\n")
+    return 0
+
+
+def format_report(result: Identification) -> str:
+    """Human-readable summary: delay, theta +- se, gamma +- se, poles."""
+    f = result.freq_hz
+    lines = [
+        f"record {result.duration_s:.3f} s, dt {result.dt_s:.4g} s, {f.size} frequencies "
+        f"{f[0]:.4g}-{f[-1]:.4g} Hz",
+        f"tau = {result.delay.tau_s:.5f} +- {result.delay.se_s:.5f} s "
+        f"({'estimated' if result.delay.estimated else 'held'})",
+    ]
+    se = np.sqrt(np.diag(result.loes.cov))
+    for name, value, s in zip(result.loes.names, result.loes.theta, se, strict=True):
+        lines.append(f"  {name:>8} = {value:>10.4f} +- {s:.4f}")
+    gse = np.sqrt(np.diag(result.metrics.cov))
+    for name, value, s in zip(result.metrics.names, result.metrics.values, gse, strict=True):
+        lines.append(f"  {name:>14} = {value:>9.4f} +- {s:.4f}")
+    poles = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in result.loes.poles)
+    lines.append(f"  poles: {poles} rad/s")
+    return "\n".join(lines)
