@@ -1,0 +1,139 @@
+"""Maneuver windows and records, scored against the synthetic flight's known signals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from groundtune.core.maneuvers import (
+    Window,
+    WindowChecks,
+    detect_stick_windows,
+    explicit_windows,
+    extract,
+    resample,
+    windows_from_markers,
+)
+from groundtune.core.signals import SignalSeries
+from groundtune.errors import DataError
+from groundtune.link._mav import new_codec
+from groundtune.link.profiles import load_profile
+from groundtune.link.telemetry import Telemetry
+from groundtune.testing.synth import SynthConfig, synth_flight
+
+CFG = SynthConfig(duration_s=20.0, maneuvers=((3.0, 9.0), (12.0, 18.0)))
+FLIGHT = synth_flight(CFG)
+PROFILE = load_profile("sitl")
+
+
+def _signals() -> dict[str, SignalSeries]:
+    tel = Telemetry(PROFILE)
+    codec = new_codec()
+    for _, frame in FLIGHT.frames:
+        tel.feed(codec.decode(bytearray(frame)))
+    return tel.all_series()
+
+
+SIGNALS = _signals()
+CHECKS = WindowChecks(limits_rad=PROFILE.limits_rad)
+
+
+def test_record_values_are_the_flown_signals() -> None:
+    res = extract(Window(3.0, 9.0), SIGNALS, checks=CHECKS)
+    assert res.ok and res.reasons == ()
+    rec = res.record
+    assert rec is not None and rec.t_s.size == 301 and rec.dt_s == pytest.approx(0.02)
+    idx = np.searchsorted(FLIGHT.t_s, rec.t_s - 1e-9)
+    truth = FLIGHT.truth
+    np.testing.assert_allclose(rec.alpha_rad, truth["alpha_rad"][idx], atol=1e-7)
+    np.testing.assert_allclose(rec.q_rad_s, truth["q_rad_s"][idx], atol=1e-7)
+    np.testing.assert_allclose(rec.az_g, truth["az_g"][idx], atol=5e-4 + 1e-9)  # 1 mG steps
+    quantum = math.radians(25.0) / 500.0
+    np.testing.assert_allclose(rec.eta_rad, truth["eta_rad"][idx], atol=quantum / 2 + 1e-12)
+    np.testing.assert_allclose(rec.delta_rad, truth["delta_rad"][idx], atol=quantum / 2 + 1e-12)
+    assert rec.v0_m_s == pytest.approx(CFG.v0_m_s, rel=1e-6)
+
+
+def test_marker_windows_bracket_the_excitations() -> None:
+    wins = windows_from_markers(SIGNALS["excitation_id"], lead_s=1.0, tail_s=1.0)
+    assert [w.label for w in wins] == ["EXC 1", "EXC 2"]
+    for w, (t0, t1) in zip(wins, CFG.maneuvers, strict=True):
+        assert w.t0_s == pytest.approx(t0 - 1.0, abs=0.1) and w.t1_s == pytest.approx(t1 + 1.0,
+                                                                                     abs=0.1)
+
+
+def test_stick_detection_finds_the_maneuvers() -> None:
+    wins = detect_stick_windows(SIGNALS["eta_rad"], lead_s=1.0, tail_s=1.5)
+    assert len(wins) == 2
+    for w, (t0, t1) in zip(wins, CFG.maneuvers, strict=True):
+        assert t0 - 1.1 <= w.t0_s <= t0 - 0.8 and t1 + 1.0 <= w.t1_s <= t1 + 1.6
+
+
+def test_stick_detection_ignores_short_blips_and_merges_close_bursts() -> None:
+    t = np.arange(0.0, 30.0, 0.02)
+    eta = np.zeros_like(t)
+    eta[(t > 2) & (t < 3)] = 0.05  # 1-s blip: too short
+    eta[(t > 10) & (t < 13)] = 0.05
+    eta[(t > 14) & (t < 17)] = -0.05  # 1-s pause: same maneuver
+    wins = detect_stick_windows(SignalSeries(t, eta), lead_s=0.0, tail_s=0.0)
+    assert len(wins) == 1 and wins[0].t0_s == pytest.approx(10.0, abs=0.03)
+    assert wins[0].t1_s == pytest.approx(17.0, abs=0.03)
+
+
+def _without(name: str, keep: np.ndarray) -> dict[str, SignalSeries]:
+    s = SIGNALS[name]
+    out = dict(SIGNALS)
+    out[name] = SignalSeries(s.t_s[keep], s.values[keep])
+    return out
+
+
+def test_gap_is_refused_with_reason() -> None:
+    t = SIGNALS["q_rad_s"].t_s
+    res = extract(Window(3.0, 9.0), _without("q_rad_s", (t < 5.0) | (t > 5.3)), checks=CHECKS)
+    assert not res.ok and any(r.startswith("q_rad_s: gap of 0.3") for r in res.reasons)
+
+
+def test_dropout_is_refused_with_reason() -> None:
+    t = SIGNALS["alpha_rad"].t_s
+    keep = np.arange(t.size) % 8 != 0  # 12.5 % lost, no gap longer than 0.04 s
+    res = extract(Window(3.0, 9.0), _without("alpha_rad", keep), checks=CHECKS)
+    assert not res.ok and any("alpha_rad: 12." in r and "missing" in r for r in res.reasons)
+
+
+def test_saturation_is_refused_with_reason() -> None:
+    s = SIGNALS["delta_rad"]
+    vals = s.values.copy()
+    vals[(s.t_s > 4.0) & (s.t_s < 5.0)] = math.radians(25.0)
+    signals = dict(SIGNALS, delta_rad=SignalSeries(s.t_s, vals))
+    res = extract(Window(3.0, 9.0), signals, checks=CHECKS)
+    assert not res.ok and any(r.startswith("delta_rad: at its limit") for r in res.reasons)
+
+
+def test_window_outside_the_data_is_refused() -> None:
+    res = extract(Window(15.0, 25.0), SIGNALS, checks=CHECKS)
+    assert not res.ok and any("cover" in r for r in res.reasons)
+
+
+def test_missing_airspeed_needs_v0() -> None:
+    signals = {k: v for k, v in SIGNALS.items() if k != "airspeed_m_s"}
+    assert not extract(Window(3.0, 9.0), signals).ok
+    res = extract(Window(3.0, 9.0), signals, v0_m_s=20.0)
+    assert res.record is not None and res.record.v0_m_s == 20.0
+
+
+def test_explicit_windows_validate() -> None:
+    assert explicit_windows([(1.0, 2.0)]) == [Window(1.0, 2.0, "explicit", "W1")]
+    with pytest.raises(DataError, match="window 1: end 1.0 s must be after start 2.0 s"):
+        explicit_windows([(2.0, 1.0)])
+
+
+@given(st.floats(-5, 5), st.floats(-3, 3), st.floats(0.0, 0.9))
+def test_resample_is_exact_for_lines(a: float, b: float, shift: float) -> None:
+    t = np.sort(np.random.default_rng(0).uniform(0, 10, 200))
+    grid = np.linspace(t[0] + shift * 0.1, t[-1] - 0.1, 50)
+    np.testing.assert_allclose(resample(SignalSeries(t, a * t + b), grid), a * grid + b,
+                               atol=1e-9)
