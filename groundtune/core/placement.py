@@ -46,8 +46,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Metric names this module can predict from a 2x2 model.
-SHORT_PERIOD_METRICS: tuple[str, ...] = ("zeta", "omega_n")
+#: Metric names this module can predict from a 2x2 model (``core.metrics`` "zeta_wn" set).
+SHORT_PERIOD_METRICS: tuple[str, ...] = ("zeta", "omega_n_rad_s")
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ def predicted_metrics(a_matrix: FloatArray, metric_names: Sequence[str]) -> Floa
     det = float(np.linalg.det(a_matrix))
     omega_n = math.sqrt(det) if det > 0.0 else math.nan
     zeta = -float(np.trace(a_matrix)) / (2.0 * omega_n) if det > 0.0 else math.nan
-    values = {"zeta": zeta, "omega_n": omega_n}
+    values = {"zeta": zeta, "omega_n": omega_n, "omega_n_rad_s": omega_n}
     for i, name in enumerate(metric_names):
         out[i] = values.get(name, math.nan)
     return out

@@ -41,6 +41,7 @@ FloatArray = NDArray[np.float64]
 _METRIC_RANGES: dict[str, tuple[float, float]] = {
     "zeta": (0.0, 5.0),
     "omega_n": (0.05, 100.0),
+    "omega_n_rad_s": (0.05, 100.0),
 }
 
 
@@ -159,7 +160,7 @@ def check_update(
     pred_m: FloatArray | None = None
     poles: NDArray[np.complex128] | None = None
     if model is not None and feedback is not None and model_gains is not None:
-        names = metrics.names if metrics is not None else ("zeta", "omega_n")
+        names = metrics.names if metrics is not None else ("zeta", "omega_n_rad_s")
         loop = predict_loop(model, feedback, model_gains, gains, names)
         pred_m, poles = loop.metrics, loop.poles
         reasons += _loop_reasons(limits, names, pred_m, poles)

@@ -47,7 +47,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.placement import (
-    SHORT_PERIOD_METRICS,
     FeedbackTerm,
     LinearModel,
     place_gains,
@@ -88,7 +87,7 @@ class MetricEstimate:
 
     Attributes
     ----------
-    names : metric names, e.g. ``("zeta", "omega_n")``.
+    names : metric names, e.g. ``("zeta", "omega_n_rad_s")``.
     values : (m,) values (SI: omega_n in rad/s).
     cov : (m, m) covariance R.
     """
@@ -191,7 +190,7 @@ class TunerConfig:
     max_step: tuple[float, ...]
     perturbation_rel: float = 0.10
     perturbation_floor: tuple[float, ...] = ()
-    floor_sigma: float = 2.0
+    floor_sigma: float = 4.0
     differences: Literal["backward", "central"] = "backward"
     stop: Literal["threshold", "statistical"] = "threshold"
     first_update: Literal["pole_placement", "none"] = "pole_placement"
@@ -363,9 +362,13 @@ def decide(config: TunerConfig, state: TunerState) -> Decision:
         k0 = tuple(float(k) for k in state.start_gains)
         return ManeuverPlan(0, "baseline", k0, k0, None, note="maneuver 1 at the start gains")
     last = state.history[-1]
-    if last.plan.role == "perturbation":
-        return _after_perturbation(config, state)
-    return _after_baseline(config, state)
+    if last.plan.role != "perturbation":
+        return _after_baseline(config, state)
+    if len(state.history) >= config.max_maneuvers:
+        base_gains = state.history[_baseline_index(state)].plan.gains
+        return _stop(config, state, "budget", False, _pooled_at(config, state, base_gains),
+                     f"not converged within the budget of {config.max_maneuvers} maneuvers")
+    return _after_perturbation(config, state)
 
 
 def within_threshold(config: TunerConfig, est: MetricEstimate) -> bool:
@@ -527,12 +530,12 @@ def _placement_plan(config: TunerConfig, state: TunerState) -> Decision:
     rec = state.history[0]
     model = rec.observation.model
     names = config.metric_names
-    if (model is None or config.feedback is None
-            or tuple(sorted(names)) != tuple(sorted(SHORT_PERIOD_METRICS))):
-        return _perturbation_plan(config, state, 0, 0, -1.0)
     goal = dict(zip(names, config.targets, strict=True))
+    omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
+    if model is None or config.feedback is None or "zeta" not in goal or omega is None:
+        return _perturbation_plan(config, state, 0, 0, -1.0)
     try:
-        placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], goal["omega_n"])
+        placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
     except IdentificationError as err:
         return _stop(config, state, "placement_failed", False, _metrics(config, rec), str(err))
     k0 = np.asarray(rec.plan.gains)
