@@ -386,21 +386,19 @@ def session_blueprint(layout: SinkLayout) -> rrb.Blueprint:
     splane = rrb.Spatial2DView(
         origin=ENTITY_SPLANE,
         name="s-plane (Re right, Im up) [rad/s]",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-1.5 * e, 0.3 * e], y_range=[-e, e]),
+        visual_bounds=rrb.VisualBounds2D(x_range=[-1.25 * e, 0.2 * e], y_range=[-e, e]),
     )
     signals = [rrb.TimeSeriesView(origin=f"{ENTITY_SIGNALS}/{s[0]}", name=s[3]) for s in SIGNALS]
     thetas = [
-        rrb.TimeSeriesView(origin=f"{ENTITY_THETA}/{_path_part(n)}", name=f"{n} ±2σ")
-        for n in layout.theta_names
+        _history_view(f"{ENTITY_THETA}/{_path_part(n)}", f"{n} ±2σ") for n in layout.theta_names
     ]
-    thetas.append(rrb.TimeSeriesView(origin=ENTITY_DELAY, name="τ [ms] ±2σ"))
+    thetas.append(_history_view(ENTITY_DELAY, "τ [ms] ±2σ"))
     metrics = [
-        rrb.TimeSeriesView(origin=f"{ENTITY_METRICS}/{_path_part(n)}", name=f"{n} ±2σ vs target")
+        _history_view(f"{ENTITY_METRICS}/{_path_part(n)}", f"{n} ±2σ vs target")
         for n in layout.metric_names
     ]
     gains = [
-        rrb.TimeSeriesView(origin=f"{ENTITY_GAINS}/{_path_part(n)}", name=f"{n} ±2σ")
-        for n in layout.gain_names
+        _history_view(f"{ENTITY_GAINS}/{_path_part(n)}", f"{n} ±2σ") for n in layout.gain_names
     ]
     left = rrb.Vertical(splane, rrb.Horizontal(*metrics, name="Metrics"), row_shares=[0.7, 0.3])
     right = rrb.Vertical(
@@ -411,8 +409,22 @@ def session_blueprint(layout: SinkLayout) -> rrb.Blueprint:
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, right, column_shares=[0.5, 0.5]),
-        rrb.TimePanel(timeline=TIMELINE_VEHICLE),
+        rrb.TimePanel(timeline=TIMELINE_VEHICLE, state="collapsed"),
         collapse_panels=True,
+    )
+
+
+def _history_view(origin: str, name: str) -> rrb.TimeSeriesView:
+    """A time-series view that always shows the whole session (not a window at the cursor)."""
+    import rerun.blueprint as rrb
+    from rerun.encodings import TimeRange, TimeRangeBoundary
+
+    whole = TimeRange(start=TimeRangeBoundary.infinite(), end=TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(
+        origin=origin,
+        name=name,
+        axis_x=rrb.TimeAxis(view_range=whole),
+        plot_legend=rrb.Corner2D.LeftTop,
     )
 
 
@@ -536,12 +548,10 @@ class RerunSink:
     # -- static scene ---------------------------------------------------------------------
     def _log_static_axes(self) -> None:
         rr, e = self._rr, self.layout.splane_extent_rad_s
-        axes = [[[-1.5 * e, 0.0], [0.3 * e, 0.0]], [[0.0, -e], [0.0, e]]]
+        axes = [[[-1.25 * e, 0.0], [0.2 * e, 0.0]], [[0.0, -e], [0.0, e]]]
         self.rec.log(
             ENTITY_AXES,
-            rr.LineStrips2D(
-                axes, colors=[_AXIS_COLOR], radii=0.01 * e, labels=["Re", "Im"], draw_order=0.0
-            ),
+            rr.LineStrips2D(axes, colors=[_AXIS_COLOR], radii=0.01 * e, draw_order=0.0),
             static=True,
         )
         ticks = np.arange(2.0, e + 1e-9, 2.0)
@@ -556,7 +566,7 @@ class RerunSink:
         )
         names = [*ROLES, "open loop", "target"]
         colors = [*(ROLE_COLORS[r] for r in ROLES), _OPEN_LOOP_COLOR, _TARGET_COLOR]
-        legend_xy = [[-1.4 * e, -e * (0.9 - 0.12 * i)] for i in range(len(names))]
+        legend_xy = [[-1.15 * e, -e * (0.9 - 0.12 * i)] for i in range(len(names))]
         self.rec.log(
             ENTITY_LEGEND,
             rr.Points2D(legend_xy, labels=names, colors=colors, radii=0.03 * e, show_labels=True),
@@ -572,7 +582,6 @@ class RerunSink:
             rr.Points2D(
                 xy,
                 colors=[_OPEN_LOOP_COLOR],
-                labels=["OL"] * len(xy),
                 radii=self._radius(1.2),
                 show_labels=True,
             ),
@@ -595,7 +604,6 @@ class RerunSink:
                 splane_xy([up, low]),
                 colors=[_TARGET_COLOR],
                 radii=self._radius(1.0),
-                labels=["target"] * 2,
             ),
             static=True,
         )

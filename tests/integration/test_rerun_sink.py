@@ -6,17 +6,23 @@ the threshold region and the counts per maneuver and role are known without the 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 import subprocess
 import sys
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from groundtune.core.excitation import ExcitationSpec, generate
+from groundtune.core.identify import Identification, identify
+from groundtune.core.loes import THETA_NAMES as CORE_THETA_NAMES
+from groundtune.core.loes_sim import simulate_loes
+from groundtune.core.metrics import metric_names
 from groundtune.core.record import ShortPeriodRecord
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
@@ -35,52 +41,36 @@ THETA_NAMES = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
 N_SAMPLES, DT = 200, 0.02
 
 
-# --- a small stand-in with the fields of core.identify.Identification ---------------------
-@dataclass(frozen=True)
-class _Delay:
-    tau_s: float
-    se_s: float
-
-
-@dataclass(frozen=True)
-class _Loes:
-    names: tuple[str, ...]
-    theta: np.ndarray
-    cov: np.ndarray
-    poles: np.ndarray
-
-
-@dataclass(frozen=True)
-class _Metrics:
-    names: tuple[str, ...]
-    values: np.ndarray
-    cov: np.ndarray
-
-
-@dataclass(frozen=True)
-class _Identification:
-    delay: _Delay
-    loes: _Loes
-    metrics: _Metrics
-
-
 def _poles(zeta: float, omega_n: float) -> np.ndarray:
     """Textbook under-damped pair -ζωn ± jωn√(1-ζ²) [rad/s], upper first."""
     wd = omega_n * np.sqrt(1.0 - zeta**2)
     return np.array([complex(-zeta * omega_n, wd), complex(-zeta * omega_n, -wd)])
 
 
-def _identification(zeta: float, omega_n: float) -> _Identification:
+@functools.cache
+def _real_identification() -> Identification:
+    """One genuine Identification (LOES simulator + core.identify) to copy the shape from."""
+    theta = np.array([-1.5, 1.0, -0.1, -45.0, -6.0, -60.0])
+    excitation = generate(ExcitationSpec("sweep", float(np.deg2rad(2.0)), 6.0), DT)
+    return identify(simulate_loes(theta, 0.049, excitation))
+
+
+def _identification(zeta: float, omega_n: float) -> Identification:
+    """The real dataclasses with made-up, known values: poles of (ζ, ωn), R, θ and τ."""
+    base = _real_identification()
     theta = np.array([-1.5, 1.0, -0.1, -50.0, -8.0, -60.0])
-    return _Identification(
-        delay=_Delay(0.049, 0.001),
-        loes=_Loes(THETA_NAMES, theta, np.diag((0.05 * theta) ** 2), _poles(zeta, omega_n)),
-        metrics=_Metrics(
-            ("zeta", "omega_n_rad_s"),
-            np.array([zeta, omega_n]),
-            np.array([[0.02**2, 0.0], [0.0, 0.1**2]]),
-        ),
+    loes = dataclasses.replace(
+        base.loes, theta=theta, cov=np.diag((0.05 * theta) ** 2), poles=_poles(zeta, omega_n)
     )
+    gamma = np.array([zeta, omega_n])
+    metrics = dataclasses.replace(
+        base.metrics,
+        names=("zeta", "omega_n_rad_s"),
+        values=gamma,
+        cov=np.diag([0.02**2, 0.1**2]),
+    )
+    delay = dataclasses.replace(base.delay, tau_s=0.049, se_s=0.001)
+    return dataclasses.replace(base, delay=delay, loes=loes, metrics=metrics)
 
 
 def _record(index: int) -> ShortPeriodRecord:
@@ -274,3 +264,27 @@ def test_pole_metric_set_contour_is_the_ellipse_itself() -> None:
     np.testing.assert_allclose([up[:, 1].min(), up[:, 1].max()], [-4.6, -3.4], atol=1e-2)
     np.testing.assert_allclose(low[:, 1], -up[:, 1])
     assert _pole_contours(("settling_time_s", "overshoot"), np.ones(2), np.eye(2)) == []
+
+
+def test_real_identification_is_logged(tmp_path: Path) -> None:
+    """A maneuver of the LOES simulator, identified by core.identify, goes through the sink."""
+    from rerun.chunk import RrdReader
+
+    from groundtune.viz.rerun_sink import RerunSink, SinkLayout
+
+    assert SinkLayout().theta_names == CORE_THETA_NAMES  # the blueprint has a view for each
+    assert SinkLayout().metric_names == metric_names("zeta_wn")
+    ident = _real_identification()
+    path = tmp_path / "real.rrd"
+    sink = RerunSink()
+    sink.open("groundtune_test_real", rrd_path=path)
+    sink.log_maneuver(1, "baseline", _record(1), ident)
+    sink.close()
+    chunks: dict[str, list[Any]] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        chunks[chunk.entity_path].append(chunk.to_record_batch())
+    (row,) = _positions(chunks["/splane/baseline/m01/poles"])
+    poles = np.asarray(ident.loes.poles)
+    np.testing.assert_allclose(row, np.column_stack([poles.real, -poles.imag]), atol=1e-4)
+    assert {f"/estimates/theta/{n}" for n in CORE_THETA_NAMES} <= set(chunks)
+    assert len(_strips(chunks["/splane/baseline/m01/sigma2"])[0]) == 2
