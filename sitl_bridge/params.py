@@ -208,6 +208,11 @@ def _to_float32(value: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
+def _bound(limit: float, spec: ParamSpec) -> float:
+    """A bound as the wire can carry it (float32 for REAL32 parameters)."""
+    return limit if spec.is_integer else _to_float32(limit)
+
+
 class ParamServer:
     """Current values of the parameter table, and the decisions of the parameter protocol.
 
@@ -231,7 +236,8 @@ class ParamServer:
         for spec in self._specs:
             if len(spec.name) > MAX_NAME_LEN or spec.name not in self._index:
                 raise ValueError(f"bad parameter table row {spec.name!r}")
-        self._values: list[float] = [s.default for s in self._specs]
+        self._values: list[float] = [s.default if s.is_integer else _to_float32(s.default)
+                                     for s in self._specs]
         if overrides:
             self.update(overrides, source="overrides")
 
@@ -339,7 +345,7 @@ class ParamServer:
             return (ParamErrorCode.TYPE_MISMATCH,
                     f"{spec.name} is an integer parameter, got {value!r}", value)
         coerced = float(round(value)) if spec.is_integer else _to_float32(value)
-        if not spec.minimum <= coerced <= spec.maximum:
+        if not _bound(spec.minimum, spec) <= coerced <= _bound(spec.maximum, spec):
             return (ParamErrorCode.VALUE_OUT_OF_RANGE,
                     f"{spec.name} = {value!r} outside [{spec.minimum:g}, {spec.maximum:g}]"
                     f" {spec.unit}".rstrip(), value)

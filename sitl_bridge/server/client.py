@@ -8,14 +8,19 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-__all__ = ["UdpClient"]
+if TYPE_CHECKING:
+    from sitl_bridge.server.server import SitlServer
+
+__all__ = ["UdpClient", "serving"]
 
 
 class UdpClient:
@@ -99,3 +104,22 @@ class UdpClient:
     def close(self) -> None:
         """Close the socket."""
         self.conn.close()
+
+
+@contextmanager
+def serving(client: UdpClient, *, speedup: float = 10.0, seed: int = 0, standin: bool = False,
+            signing_key: bytes | None = None, tcp: bool = False,
+            params_file: Path | None = None) -> Iterator[SitlServer]:
+    """Run a SitlServer in a thread, sending UDP to ``client``; stopped and closed on exit."""
+    from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
+
+    config = ServerConfig(udp_target=("127.0.0.1", client.port), speedup=speedup, seed=seed,
+                          signing_key=signing_key, tcp=("127.0.0.1", 0) if tcp else None,
+                          params_file=params_file)
+    server = SitlServer(config, sim=make_simulation(seed=seed, standin=standin))
+    server.start()
+    try:
+        yield server
+    finally:
+        server.stop()
+        server.close()
