@@ -17,10 +17,20 @@ from typing import Any
 
 import numpy as np
 
+from groundtune.core.maneuvers import (
+    Window,
+    WindowChecks,
+    WindowResult,
+    detect_stick_windows,
+    extract,
+    windows_from_markers,
+)
+from groundtune.core.record import SIGNAL_FIELDS
 from groundtune.core.signals import SignalSeries, SignalSource, VehicleProfile
+from groundtune.errors import ScenarioError
 from groundtune.protocol.params import Encoding, decode_value
 
-__all__ = ["Telemetry", "TelemetryStats"]
+__all__ = ["Telemetry", "TelemetryStats", "find_windows", "extract_window"]
 
 _U32_US = 2**32
 
@@ -144,3 +154,41 @@ class Telemetry:
             k = next((i for i, ti in enumerate(t) if ti >= t_s), len(t))
             del t[:k]
             del self._raw[name][:k]
+
+
+def find_windows(
+    tel: Telemetry, mode: str = "auto", *, lead_s: float = 1.0, tail_s: float = 1.5
+) -> list[Window]:
+    """Maneuver windows in the telemetry so far.
+
+    ``mode``: ``"markers"`` (onboard excitation marker), ``"stick"`` (stick activity) or
+    ``"auto"`` (markers when the profile has them and they show any, else stick activity).
+    """
+    if mode not in ("auto", "markers", "stick"):
+        raise ScenarioError(f"window detection {mode!r}; valid: auto, markers, stick")
+    has_markers = "excitation_id" in tel.profile.sources
+    if mode == "markers" and not has_markers:
+        raise ScenarioError(f"profile {tel.profile.name!r} has no excitation marker signal")
+    if mode in ("auto", "markers") and has_markers:
+        wins = windows_from_markers(tel.series("excitation_id"), lead_s=lead_s, tail_s=tail_s)
+        if wins or mode == "markers":
+            return wins
+    return detect_stick_windows(tel.series("eta_rad"), lead_s=lead_s, tail_s=tail_s)
+
+
+def extract_window(
+    tel: Telemetry,
+    window: Window,
+    *,
+    dt_s: float = 0.02,
+    v0_m_s: float | None = None,
+    checks: WindowChecks | None = None,
+) -> WindowResult:
+    """The window's checked record (see :func:`groundtune.core.maneuvers.extract`); the
+    saturation limits default to the profile's. Raises DataError if the profile lacks a signal
+    the record needs, naming it."""
+    prof = tel.profile
+    prof.require(SIGNAL_FIELDS)
+    chk = checks if checks is not None else WindowChecks(limits_rad=prof.limits_rad)
+    signals = {name: tel.series(name) for name in prof.sources}
+    return extract(window, signals, dt_s=dt_s, v0_m_s=v0_m_s, checks=chk, missing=prof.missing)

@@ -1,0 +1,194 @@
+"""``groundtune replay FILE.tlog``: identify every maneuver of a recorded flight.
+
+Reads the tlog exactly as the live link delivers messages (damage skipped and counted, with a
+warning), extracts the profile's signals on vehicle time, takes the maneuver windows given with
+``--window T0 T1`` or detects them (onboard excitation marker, else stick activity), and runs
+:func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
+τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``.
+Replay never opens a link and never writes anything to a vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from groundtune.core.identify import Identification, IdentifyOptions, identify
+from groundtune.core.maneuvers import Window, WindowResult, explicit_windows
+from groundtune.errors import DataError, GroundtuneError
+from groundtune.link.profiles import available_profiles, load_profile
+from groundtune.link.telemetry import Telemetry, extract_window, find_windows
+from groundtune.link.tlog import TlogReader, TlogStats
+
+__all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
+           "format_table", "to_json"]
+
+
+@dataclass(frozen=True)
+class ManeuverOutcome:
+    """One window: its checks, and the identification or the reason there is none."""
+
+    window: Window
+    extraction: WindowResult
+    identification: Identification | None
+    error: str | None
+
+    @property
+    def ok(self) -> bool:
+        return self.identification is not None
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    path: str
+    profile: str
+    stats: TlogStats
+    maneuvers: tuple[ManeuverOutcome, ...]
+
+
+def identify_windows(
+    tel: Telemetry,
+    windows: list[Window],
+    *,
+    options: IdentifyOptions | None = None,
+    dt_s: float = 0.02,
+    v0_m_s: float | None = None,
+) -> list[ManeuverOutcome]:
+    """Extract and identify each window (the same code path for live and replayed data)."""
+    opts = options if options is not None else IdentifyOptions()
+    out = []
+    for w in windows:
+        res = extract_window(tel, w, dt_s=dt_s, v0_m_s=v0_m_s)
+        if res.record is None:
+            out.append(ManeuverOutcome(w, res, None, "; ".join(res.reasons)))
+            continue
+        try:
+            ident = identify(res.record, opts)
+        except GroundtuneError as err:
+            out.append(ManeuverOutcome(w, res, None, f"{type(err).__name__}: {err}"))
+            continue
+        out.append(ManeuverOutcome(w, res, ident, None))
+    return out
+
+
+def replay_tlog(
+    path: str | Path,
+    *,
+    profile: str = "sitl",
+    spans: list[tuple[float, float]] | None = None,
+    detect: str = "auto",
+    options: IdentifyOptions | None = None,
+    dt_s: float = 0.02,
+    v0_m_s: float | None = None,
+) -> ReplayResult:
+    """Read ``path`` and identify its maneuvers (``spans``: explicit windows [s])."""
+    prof = load_profile(profile)
+    tel = Telemetry(prof)
+    reader = TlogReader(path)
+    for entry in reader:
+        tel.feed(entry.msg)
+    windows = explicit_windows(spans) if spans else find_windows(tel, detect)
+    outcomes = identify_windows(tel, windows, options=options, dt_s=dt_s, v0_m_s=v0_m_s)
+    return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+
+
+def _pm(value: float, sigma: float, digits: int = 4) -> str:
+    return f"{value:.{digits}g} ± {2.0 * sigma:.2g}"
+
+
+def format_table(result: ReplayResult) -> str:
+    """Human-readable table: one line per maneuver (τ̂, γ), then θ, each ± 2σ."""
+    lines = [f"{result.path}: {len(result.maneuvers)} maneuver(s), profile {result.profile}"]
+    for m in result.maneuvers:
+        w = m.window
+        head = f"{w.label or w.source:<8} {w.t0_s:8.2f}-{w.t1_s:8.2f} s"
+        ident = m.identification
+        if ident is None:
+            lines.append(f"{head}  refused: {m.error}")
+            continue
+        gse = np.sqrt(np.diag(ident.metrics.cov))
+        gam = "  ".join(f"{n} = {_pm(v, s)}" for n, v, s in
+                        zip(ident.metrics.names, ident.metrics.values, gse, strict=True))
+        lines.append(f"{head}  tau = {_pm(ident.delay.tau_s, ident.delay.se_s)} s  {gam}")
+        tse = np.sqrt(np.diag(ident.loes.cov))
+        lines.append("    theta: " + ", ".join(
+            f"{n} = {_pm(v, s)}" for n, v, s in zip(ident.loes.names, ident.loes.theta, tse,
+                                                     strict=True)))
+    return "\n".join(lines)
+
+
+def to_json(result: ReplayResult) -> dict[str, Any]:
+    st = result.stats
+    return {
+        "file": result.path,
+        "profile": result.profile,
+        "tlog": {"messages": st.messages, "corrupt_regions": st.corrupt_regions,
+                 "skipped_bytes": st.skipped_bytes, "truncated_tail_bytes":
+                 st.truncated_tail_bytes, "time_jumps": st.time_jumps,
+                 "unknown_messages": st.unknown_messages},
+        "maneuvers": [
+            {"label": m.window.label, "source": m.window.source, "t0_s": m.window.t0_s,
+             "t1_s": m.window.t1_s, "ok": m.ok, "error": m.error,
+             "identification": m.identification.to_dict() if m.identification else None}
+            for m in result.maneuvers
+        ],
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``replay`` subcommand."""
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "replay", help="identify the maneuvers of a recorded flight (.tlog); never writes",
+        description="Replay a .tlog: detect (or take --window) maneuvers and identify each: "
+        "delay tau, LOES theta and metrics gamma with ±2 sigma. Nothing is sent to a vehicle.")
+    p.add_argument("file", metavar="FILE.tlog")
+    p.add_argument("--window", type=float, nargs=2, action="append", metavar=("T0", "T1"),
+                   help="maneuver window in vehicle time [s] (repeatable; default: detect)")
+    p.add_argument("--profile", default="sitl",
+                   help=f"vehicle profile: {', '.join(available_profiles())} or a .toml file")
+    p.add_argument("--detect", default="auto", choices=("auto", "markers", "stick"),
+                   help="window detection when no --window is given (default auto)")
+    p.add_argument("--band", type=float, nargs=2, default=(0.1, 2.0), metavar=("FMIN", "FMAX"),
+                   help="identification band [Hz] (0.1 2.0)")
+    p.add_argument("--tau", type=float, default=None, metavar="S",
+                   help="hold the delay at this value [s]")
+    p.add_argument("--dt", type=float, default=0.02, metavar="S",
+                   help="resampling step [s] (0.02)")
+    p.add_argument("--v0", type=float, default=None, metavar="M_S",
+                   help="trim airspeed [m/s] (default: mean airspeed in each window)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=run_replay)
+    return p
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    if not path.is_file():
+        raise DataError(f"tlog file {str(path)!r} does not exist")
+    options = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
+    result = replay_tlog(path, profile=args.profile, spans=args.window, detect=args.detect,
+                         options=options, dt_s=args.dt, v0_m_s=args.v0)
+    if result.stats.damaged:
+        print(f"groundtune: warning: {path}: damaged recording: {result.stats.summary()}",
+              file=sys.stderr)
+    if not result.maneuvers:
+        print(f"groundtune: warning: {path}: no maneuver found", file=sys.stderr)
+    if args.json:
+        print(json.dumps(to_json(result), indent=2))
+    else:
+        print(format_table(result))
+    return 0 if any(m.ok for m in result.maneuvers) else 1
