@@ -1,0 +1,468 @@
+"""The one scenario loader: a TOML file -> a frozen :class:`Scenario` -> configuration objects.
+
+A scenario is everything one tuning session needs: the vehicle and its profile, the flight
+condition and SITL settings, the gains (parameter names, start values, bounds, maximum step,
+perturbation, how each enters the loop), the metrics with targets and thresholds, the
+excitation, the identification band, the strategy and stop rule, the seeds and the safety
+limits. The schema is :data:`SCHEMA` (documented in ``scenarios/README.md``). Unknown keys,
+wrong types and out-of-range values raise :class:`~groundtune.errors.ScenarioError` naming the
+key (``[gains.SAS_KQ] max_step``) and the valid values.
+
+Precedence: command-line argument > scenario file > the defaults in :data:`SCHEMA`; the CLI
+applies its overrides with :func:`dataclasses.replace` or the ``*_config`` arguments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from groundtune.core.placement import FeedbackTerm
+from groundtune.core.safety import SafetyLimits
+from groundtune.core.tuner import TunerConfig
+from groundtune.errors import ScenarioError
+from groundtune.protocol.session import ExcitationPlan, SessionConfig
+
+if TYPE_CHECKING:
+    from groundtune.core.excitation import ExcitationSpec
+    from groundtune.core.identify import IdentifyOptions
+    from sitl_bridge.config import SimConfig
+
+__all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
+           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario"]
+
+_DEG = math.pi / 180.0
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
+#: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
+LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
+
+#: SITL gain fields fed by the start value of the gain with this parameter name.
+_SIM_GAIN_FIELDS: dict[str, str] = {"SAS_KALPHA": "k_alpha", "SAS_KQ": "k_q"}
+
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class _Key:
+    """One key of the schema: type, default, range (open/closed), choices."""
+
+    kind: type | tuple[type, ...]
+    default: Any = _REQUIRED
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    choices: tuple[Any, ...] | None = None
+    length: int | None = None
+    doc: str = ""
+
+
+def _f(default: Any = _REQUIRED, lo: float | None = None, hi: float | None = None,
+       open_lo: bool = False, doc: str = "") -> _Key:
+    return _Key(float, default, lo, hi, open_lo, doc=doc)
+
+
+def _c(default: Any, *choices: str, doc: str = "") -> _Key:
+    return _Key(str, default, choices=choices, doc=doc)
+
+
+#: The schema: section -> key -> rule. ``gains.<PARAM>`` and ``metrics.<name>`` are tables of
+#: :data:`GAIN_KEYS` and :data:`METRIC_KEYS`; ``sitl`` keys are ``sitl_bridge.config.SimConfig``
+#: fields (except the SAS gains, which come from the gains' start values).
+SCHEMA: dict[str, dict[str, _Key]] = {
+    "scenario": {"name": _Key(str), "description": _Key(str, "")},
+    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120")},
+    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0)},
+    "excitation": {
+        "source": _c("onboard", "onboard", "gcs", "pilot"),
+        "shape": _c("multisine", "multisine", "sweep", "3211", "doublet"),
+        "amplitude_deg": _f(2.0, 0.0, 25.0, open_lo=True),
+        "duration_s": _f(10.0, 0.5, 120.0),
+        "f_min_hz": _f(0.1, 0.0, 25.0, open_lo=True), "f_max_hz": _f(2.0, 0.0, 25.0, open_lo=True),
+        "lead_s": _f(1.5, 0.0, 30.0), "tail_s": _f(1.5, 0.0, 30.0),
+    },
+    "identification": {
+        "band_hz": _Key(list, [0.1, 2.0], length=2),
+        "df_hz": _f(None, 0.0, 10.0, open_lo=True),
+        "metric_set": _Key(str, "zeta_wn"),
+        "coloured": _Key(bool, False),
+    },
+    "strategy": {
+        "name": _c("paper", "paper"),
+        "differences": _c("backward", "backward", "central"),
+        "first_update": _c("pole_placement", "pole_placement", "none"),
+        "hold_tau": _Key(bool, True),
+        "floor_sigma": _f(4.0, 0.0, 100.0),
+        "max_maneuvers": _Key(int, 12, 1, 200),
+    },
+    "stop": {"rule": _c("threshold", "threshold", "statistical")},
+    "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
+    "safety": {
+        "min_zeta": _f(0.15, 0.0, 2.0), "max_pole_real_rad_s": _f(-0.1, -100.0, 0.0),
+        "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True),
+        "min_input_rms_deg": _f(0.0, 0.0, 25.0),
+        "tau_min_s": _f(0.0, 0.0, 1.0), "tau_max_s": _f(0.5, 0.0, 2.0, open_lo=True),
+    },
+    "session": {
+        "settle_s": _f(1.0, 0.0, 60.0), "write_timeout_s": _f(20.0, 0.1, 600.0),
+        "identify_timeout_s": _f(60.0, 0.1, 3600.0), "revert_timeout_s": _f(20.0, 0.1, 600.0),
+        "window_margin_s": _f(10.0, 0.0, 600.0), "pilot_timeout_s": _f(120.0, 1.0, 3600.0),
+        "max_rejects": _Key(int, 2, 0, 20),
+    },
+}
+
+GAIN_KEYS: dict[str, _Key] = {
+    "start": _f(None, doc="value of maneuver 1; omitted: the vehicle's current value"),
+    "min": _f(), "max": _f(),
+    "max_step": _f(_REQUIRED, 0.0, None, open_lo=True),
+    "perturbation": _f(0.10, 0.0, 1.0, open_lo=True),
+    "perturbation_floor": _f(0.0, 0.0, None),
+    "feedback_state": _Key(str, None, choices=tuple(LOES_STATES)),
+    "feedback_sign": _f(-1.0, -1.0, 1.0),
+}
+
+METRIC_KEYS: dict[str, _Key] = {
+    "target": _f(),
+    "threshold": _f(0.02, 0.0, 1.0, open_lo=True),
+}
+
+
+@dataclass(frozen=True)
+class GainSpec:
+    """One tuned gain (vehicle parameter), SI."""
+
+    name: str
+    start: float | None
+    lower: float
+    upper: float
+    max_step: float
+    perturbation: float
+    perturbation_floor: float
+    feedback_state: str | None
+    feedback_sign: float
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """One metric with its target and relative threshold."""
+
+    name: str
+    target: float
+    threshold: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Sections are dicts of validated values (SI, defaults filled)."""
+
+    name: str
+    description: str
+    source: str
+    vehicle: Mapping[str, Any]
+    flight: Mapping[str, Any]
+    sitl: Mapping[str, Any]
+    gains: tuple[GainSpec, ...]
+    metrics: tuple[MetricSpec, ...]
+    excitation: Mapping[str, Any]
+    identification: Mapping[str, Any]
+    strategy: Mapping[str, Any]
+    stop_rule: str
+    seeds: Mapping[str, int]
+    safety: Mapping[str, Any]
+    session: Mapping[str, Any]
+    raw: Mapping[str, Any] = field(compare=False, repr=False)
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        """Parameter names of the tuned gains, in order."""
+        return tuple(g.name for g in self.gains)
+
+    @property
+    def start_gains(self) -> tuple[float, ...] | None:
+        """Start values, or None when any gain starts from the vehicle's value."""
+        starts = tuple(g.start for g in self.gains)
+        if any(s is None for s in starts):
+            return None
+        return tuple(float(s or 0.0) for s in starts)
+
+    def tuner_config(self) -> TunerConfig:
+        """The strategy as :class:`~groundtune.core.tuner.TunerConfig`."""
+        g, st = self.gains, self.strategy
+        feedback = None
+        if all(x.feedback_state is not None for x in g):
+            feedback = tuple(FeedbackTerm(LOES_STATES[x.feedback_state or ""], x.feedback_sign)
+                             for x in g)
+        return TunerConfig(
+            gain_names=self.gain_names, metric_names=tuple(m.name for m in self.metrics),
+            targets=tuple(m.target for m in self.metrics),
+            thresholds=tuple(m.threshold for m in self.metrics),
+            lower=tuple(x.lower for x in g), upper=tuple(x.upper for x in g),
+            max_step=tuple(x.max_step for x in g), perturbation_rel=g[0].perturbation,
+            perturbation_floor=tuple(x.perturbation_floor for x in g),
+            floor_sigma=st["floor_sigma"], differences=st["differences"], stop=self.stop_rule,  # type: ignore[arg-type]
+            first_update=st["first_update"], hold_tau=st["hold_tau"],
+            max_maneuvers=st["max_maneuvers"], feedback=feedback,
+        )
+
+    def safety_limits(self) -> SafetyLimits:
+        """The limits as :class:`~groundtune.core.safety.SafetyLimits`."""
+        s, g = self.safety, self.gains
+        return SafetyLimits(
+            gain_names=self.gain_names, lower=tuple(x.lower for x in g),
+            upper=tuple(x.upper for x in g), max_step=tuple(x.max_step for x in g),
+            min_zeta=s["min_zeta"], max_pole_real_rad_s=s["max_pole_real_rad_s"],
+            max_rel_sigma=s["max_rel_sigma"], min_input_rms_rad=s["min_input_rms_deg"] * _DEG,
+            tau_range_s=(s["tau_min_s"], s["tau_max_s"]),
+        )
+
+    def excitation_plan(self) -> ExcitationPlan:
+        """What the session asks to fly."""
+        e = self.excitation
+        return ExcitationPlan(e["shape"], e["amplitude_deg"] * _DEG, e["duration_s"],
+                              e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"])
+
+    def excitation_spec(self) -> ExcitationSpec:
+        """The excitation as ``groundtune.core.excitation.ExcitationSpec``."""
+        from groundtune.core.excitation import ExcitationSpec
+
+        p = self.excitation_plan()
+        return ExcitationSpec(p.shape, p.amplitude_rad, p.duration_s, p.f_min_hz,  # type: ignore[arg-type]
+                              p.f_max_hz)
+
+    def identify_options(self, tau_s: float | None = None) -> IdentifyOptions:
+        """The identification settings (``tau_s``: hold this delay)."""
+        from groundtune.core.identify import IdentifyOptions
+
+        i = self.identification
+        return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
+                               df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
+                               coloured=i["coloured"])
+
+    def sim_config(self, **overrides: Any) -> SimConfig:
+        """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""
+        from sitl_bridge.config import SimConfig
+
+        values: dict[str, Any] = {"airspeed_m_s": self.flight["airspeed_m_s"],
+                                  "altitude_m": self.flight["altitude_m"], **self.sitl}
+        for g in self.gains:
+            if g.name in _SIM_GAIN_FIELDS and g.start is not None:
+                values[_SIM_GAIN_FIELDS[g.name]] = g.start
+        values.update(overrides)
+        try:
+            return SimConfig(**values)
+        except (TypeError, ValueError) as err:
+            raise ScenarioError(f"{self.source}: [sitl] {err}") from err
+
+    def session_config(self, *, keep: bool = False, mode: str = "live",
+                       start_gains: tuple[float, ...] | None = None) -> SessionConfig:
+        """The whole session configuration (CLI overrides as arguments)."""
+        s = self.session
+        return SessionConfig(
+            tuner=self.tuner_config(), safety=self.safety_limits(),
+            excitation=self.excitation_plan(), source=self.excitation["source"],
+            start_gains=start_gains if start_gains is not None else self.start_gains,
+            settle_s=s["settle_s"], write_timeout_s=s["write_timeout_s"],
+            identify_timeout_s=s["identify_timeout_s"], revert_timeout_s=s["revert_timeout_s"],
+            window_margin_s=s["window_margin_s"], pilot_timeout_s=s["pilot_timeout_s"],
+            max_rejects=s["max_rejects"], keep=keep, mode=mode,  # type: ignore[arg-type]
+        )
+
+
+# --- loading --------------------------------------------------------------------------------
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or parsed, or any key is unknown, mistyped or out of range.
+    """
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ScenarioError(f"cannot read scenario {p}: {err.strerror}") from err
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"scenario {p} is not valid TOML: {err}") from err
+    return scenario_from_dict(raw, source=p.name)
+
+
+def builtin_scenario(name: str = "paper_baseline") -> Scenario:
+    """A scenario shipped in ``scenarios/`` by name (without ``.toml``)."""
+    path = SCENARIO_DIR / f"{name}.toml"
+    if not path.is_file():
+        known = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise ScenarioError(f"no built-in scenario {name!r}; valid: {', '.join(known)}")
+    return load_scenario(path)
+
+
+def scenario_from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> Scenario:
+    """Validate a parsed TOML document (also used to rebuild a scenario from a journal)."""
+    if not isinstance(raw, Mapping):
+        raise ScenarioError(f"{source}: a scenario is a table, got {type(raw).__name__}")
+    known = set(SCHEMA) | {"gains", "metrics", "sitl"}
+    _no_unknown(raw, known, source, "top level")
+    sec = {name: _section(raw.get(name, {}), keys, f"{source}: [{name}]")
+           for name, keys in SCHEMA.items()}
+    gains = _gains(raw.get("gains"), source)
+    metrics = _metrics(raw.get("metrics"), sec["identification"]["metric_set"], source)
+    sitl = _sitl(raw.get("sitl", {}), source)
+    _cross_checks(sec, source)
+    return Scenario(
+        name=sec["scenario"]["name"], description=sec["scenario"]["description"], source=source,
+        vehicle=sec["vehicle"], flight=sec["flight"], sitl=sitl, gains=gains, metrics=metrics,
+        excitation=sec["excitation"], identification=sec["identification"],
+        strategy=sec["strategy"], stop_rule=sec["stop"]["rule"], seeds=sec["seeds"],
+        safety=sec["safety"], session=sec["session"], raw=dict(raw),
+    )
+
+
+def _no_unknown(table: Mapping[str, Any], known: set[str], source: str, where: str) -> None:
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ScenarioError(f"{source}: unknown key {unknown[0]!r} in {where}; valid keys: "
+                            + ", ".join(sorted(known)))
+
+
+def _section(table: Any, keys: Mapping[str, _Key], where: str) -> dict[str, Any]:
+    if not isinstance(table, Mapping):
+        raise ScenarioError(f"{where} must be a table, got {type(table).__name__}")
+    unknown = sorted(set(table) - set(keys))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; valid keys: "
+                            + ", ".join(keys))
+    out: dict[str, Any] = {}
+    for name, rule in keys.items():
+        if name not in table:
+            if rule.default is _REQUIRED:
+                raise ScenarioError(f"{where} {name}: required key missing")
+            out[name] = rule.default
+        else:
+            out[name] = _value(table[name], rule, f"{where} {name}")
+    return out
+
+
+def _value(value: Any, rule: _Key, where: str) -> Any:
+    if rule.kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(value, bool) and rule.kind is not bool:
+        raise ScenarioError(f"{where} = {value!r}: expected {_kind_name(rule)}")
+    if not isinstance(value, rule.kind):
+        raise ScenarioError(f"{where} = {value!r}: expected {_kind_name(rule)}")
+    if rule.choices is not None and value not in rule.choices:
+        raise ScenarioError(f"{where} = {value!r}; valid: {', '.join(map(str, rule.choices))}")
+    if isinstance(value, list):
+        return _float_list(value, rule, where)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        _range(float(value), rule, where)
+    return value
+
+
+def _kind_name(rule: _Key) -> str:
+    names = {float: "a number", int: "an integer", str: "a string", bool: "true or false",
+             list: "an array"}
+    kinds = rule.kind if isinstance(rule.kind, tuple) else (rule.kind,)
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
+
+
+def _float_list(value: list[Any], rule: _Key, where: str) -> list[float]:
+    if rule.length is not None and len(value) != rule.length:
+        raise ScenarioError(f"{where} = {value!r}: expected {rule.length} numbers")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected numbers")
+    out = [float(v) for v in value]
+    if not all(math.isfinite(v) and v >= 0.0 for v in out) or out != sorted(out) or (
+            len(out) == 2 and out[0] == out[1]):
+        raise ScenarioError(f"{where} = {value!r}: expected increasing non-negative numbers")
+    return out
+
+
+def _range(x: float, rule: _Key, where: str) -> None:
+    if not math.isfinite(x):
+        raise ScenarioError(f"{where} = {x!r}: must be finite")
+    lo_ok = rule.lo is None or (x > rule.lo if rule.open_lo else x >= rule.lo)
+    hi_ok = rule.hi is None or x <= rule.hi
+    if not (lo_ok and hi_ok):
+        lo = "-inf" if rule.lo is None else f"{rule.lo:g}"
+        hi = "inf" if rule.hi is None else f"{rule.hi:g}"
+        raise ScenarioError(f"{where} = {x!r} out of range {'(' if rule.open_lo else '['}"
+                            f"{lo}, {hi}]")
+
+
+def _gains(table: Any, source: str) -> tuple[GainSpec, ...]:
+    if not isinstance(table, Mapping) or not table:
+        raise ScenarioError(f"{source}: [gains] needs at least one [gains.<PARAMETER>] table")
+    out = []
+    for name, entry in table.items():
+        where = f"{source}: [gains.{name}]"
+        v = _section(entry, GAIN_KEYS, where)
+        if v["min"] >= v["max"]:
+            raise ScenarioError(f"{where} min = {v['min']!r} must be < max = {v['max']!r}")
+        if v["start"] is not None and not v["min"] <= v["start"] <= v["max"]:
+            raise ScenarioError(f"{where} start = {v['start']!r} outside [min, max] = "
+                                f"[{v['min']!r}, {v['max']!r}]")
+        if v["feedback_sign"] not in (-1.0, 1.0):
+            raise ScenarioError(f"{where} feedback_sign = {v['feedback_sign']!r}; valid: -1, 1")
+        out.append(GainSpec(str(name), v["start"], v["min"], v["max"], v["max_step"],
+                            v["perturbation"], v["perturbation_floor"], v["feedback_state"],
+                            v["feedback_sign"]))
+    if len({g.perturbation for g in out}) > 1:
+        raise ScenarioError(f"{source}: [gains.*] perturbation must be the same for every gain")
+    return tuple(out)
+
+
+def _metrics(table: Any, metric_set: str, source: str) -> tuple[MetricSpec, ...]:
+    from groundtune.core.metrics import METRIC_SETS
+
+    if metric_set not in METRIC_SETS:
+        raise ScenarioError(f"{source}: [identification] metric_set = {metric_set!r}; valid: "
+                            + ", ".join(METRIC_SETS))
+    valid = METRIC_SETS[metric_set][0]
+    if not isinstance(table, Mapping) or not table:
+        raise ScenarioError(f"{source}: [metrics] needs a table per metric; valid names for "
+                            f"metric set {metric_set!r}: {', '.join(valid)}")
+    _no_unknown(table, set(valid), source, f"[metrics] (metric set {metric_set!r})")
+    out = []
+    for name, entry in table.items():
+        v = _section(entry, METRIC_KEYS, f"{source}: [metrics.{name}]")
+        out.append(MetricSpec(str(name), v["target"], v["threshold"]))
+    return tuple(out)
+
+
+def _sitl(table: Any, source: str) -> dict[str, Any]:
+    from sitl_bridge.config import SimConfig
+
+    if not isinstance(table, Mapping):
+        raise ScenarioError(f"{source}: [sitl] must be a table")
+    allowed = {f.name for f in dataclasses.fields(SimConfig)} - set(_SIM_GAIN_FIELDS.values())
+    allowed -= {"airspeed_m_s", "altitude_m", "sensor_biases"}
+    _no_unknown(table, allowed, source, "[sitl]")
+    out: dict[str, Any] = {}
+    for name, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a number")
+        out[name] = float(value)
+    try:
+        SimConfig(**out)
+    except ValueError as err:
+        raise ScenarioError(f"{source}: [sitl] {err}") from err
+    return out
+
+
+def _cross_checks(sec: Mapping[str, Mapping[str, Any]], source: str) -> None:
+    e, i, s = sec["excitation"], sec["identification"], sec["safety"]
+    if e["f_min_hz"] >= e["f_max_hz"]:
+        raise ScenarioError(f"{source}: [excitation] f_min_hz = {e['f_min_hz']!r} must be < "
+                            f"f_max_hz = {e['f_max_hz']!r}")
+    if i["band_hz"][0] <= 0.0:
+        raise ScenarioError(f"{source}: [identification] band_hz = {i['band_hz']!r}: the lower "
+                            "edge must be > 0")
+    if s["tau_min_s"] >= s["tau_max_s"]:
+        raise ScenarioError(f"{source}: [safety] tau_min_s must be < tau_max_s")
