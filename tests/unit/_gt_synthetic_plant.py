@@ -87,3 +87,94 @@ def limits(**overrides: object) -> SafetyLimits:
                                    max_step=(0.3, 0.1))
     base.update(overrides)
     return SafetyLimits(**base)  # type: ignore[arg-type]
+
+
+# --- an in-process vehicle that executes session commands --------------------------------
+
+from groundtune.protocol import session as ses  # noqa: E402
+
+WINDOW_S = 13.0
+
+
+def excitation() -> ses.ExcitationPlan:
+    """A 10-s multisine with 1.5 s lead and tail."""
+    return ses.ExcitationPlan("multisine", 0.035, 10.0, 0.2, 2.0, 1.5, 1.5)
+
+
+def session_config(**overrides: object) -> ses.SessionConfig:
+    """Session configuration on the synthetic plant."""
+    tuner_over = overrides.pop("tuner", {})
+    safety_over = overrides.pop("safety", {})
+    base: dict[str, object] = dict(
+        tuner=config(**tuner_over),  # type: ignore[arg-type]
+        safety=limits(**safety_over),  # type: ignore[arg-type]
+        excitation=excitation(), start_gains=(0.0, 0.0))
+    base.update(overrides)
+    return ses.SessionConfig(**base)  # type: ignore[arg-type]
+
+
+@dataclass
+class FakeVehicle:
+    """Executes commands like app.py would; hooks inject faults.
+
+    ``on_write(cmd) -> bool``: False drops the echo (the value is still set). ``on_excite(cmd) -> Event | None``: an
+    event to feed instead of the window. ``on_identify(cmd) -> Event | None`` likewise.
+    """
+
+    plant: NoisyPlant
+    params: dict[str, float]
+    t_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.events: list[ses.Event] = []
+        self.commands: list[ses.Command] = []
+        self.writes: list[tuple[tuple[str, float], ...]] = []
+        self.on_write = lambda cmd: True
+        self.on_excite = lambda cmd: None
+        self.on_identify = lambda cmd: None
+
+    def gains(self) -> tuple[tuple[str, float], ...]:
+        return tuple((n, self.params[n]) for n in GAINS)
+
+    def run(self, session: ses.Session, first: ses.Event | None = None,
+            max_events: int = 500) -> ses.Outcome:
+        queue: list[ses.Event] = [first or ses.Start(self.t_s, self.gains())]
+        while queue and len(self.events) < max_events:
+            ev = queue.pop(0)
+            self.events.append(ev)
+            cmds = session.handle(ev)
+            self.commands.extend(cmds)
+            for cmd in cmds:
+                queue.extend(self._execute(cmd, session))
+            if not queue and session.state not in ses.TERMINAL_STATES:
+                deadline = session.next_deadline()
+                if deadline is not None:
+                    self.t_s = max(self.t_s, deadline)
+                    queue.append(ses.Tick(self.t_s))
+        assert session.outcome is not None, f"session stuck in {session.state}"
+        return session.outcome
+
+    def _execute(self, cmd: ses.Command, session: ses.Session) -> list[ses.Event]:
+        if isinstance(cmd, (ses.WriteGains, ses.RevertGains)):
+            self.writes.append(cmd.values)
+            self.params.update(dict(cmd.values))  # the write lands ...
+            if not self.on_write(cmd):
+                return []  # ... but its echo is lost
+            return [ses.ParamConfirmed(self.t_s, n, v) for n, v in cmd.values]
+        if isinstance(cmd, ses.Wait):
+            self.t_s = max(self.t_s, cmd.until_s)
+            return [ses.Tick(self.t_s)]
+        if isinstance(cmd, ses.StartExcitation):
+            injected = self.on_excite(cmd)
+            if injected is not None:
+                return [injected]
+            self.t_s += WINDOW_S
+            return [ses.ManeuverWindowReady(self.t_s, cmd.maneuver, self.t_s - WINDOW_S,
+                                            self.t_s)]
+        if isinstance(cmd, ses.Identify):
+            injected = self.on_identify(cmd)
+            if injected is not None:
+                return [injected]
+            obs = self.plant.fly(tuple(self.params[n] for n in GAINS))
+            return [ses.EstimateReady(self.t_s, cmd.maneuver, obs)]
+        return []
