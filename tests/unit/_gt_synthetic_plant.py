@@ -117,8 +117,9 @@ def session_config(**overrides: object) -> ses.SessionConfig:
 class FakeVehicle:
     """Executes commands like app.py would; hooks inject faults.
 
-    ``on_write(cmd) -> bool``: False drops the echo (the value is still set). ``on_excite(cmd) -> Event | None``: an
-    event to feed instead of the window. ``on_identify(cmd) -> Event | None`` likewise.
+    ``on_write(cmd) -> bool``: False drops the echo (the value is still set).
+    ``on_excite(cmd) -> Event | None``: an event to feed instead of the window.
+    ``on_identify(cmd) -> Event | None``: likewise instead of the estimate.
     """
 
     plant: NoisyPlant

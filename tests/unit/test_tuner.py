@@ -201,7 +201,7 @@ def test_statistical_stop_pools_repeats_until_the_band_fits() -> None:
     cfg = config(stop="statistical", first_update="none")
     k = tuple(gains_for(0.7, 5.0))
     state = TunerState(k)
-    for i in range(6):
+    for _ in range(6):
         d = decide(cfg, state)
         if isinstance(d, Stop):
             break
