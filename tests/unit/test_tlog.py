@@ -137,3 +137,73 @@ def test_unknown_message_between_valid_frames_is_counted() -> None:
     assert 0xEE not in mavlink.mavlink_map
     reader = TlogReader(b"".join(chunks[:2] + [bytes(unknown)] + chunks[3:]))
     assert len(list(reader)) == 4 and reader.stats.unknown_messages == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# groundtune replay on a recorded flight with known truth (the synthetic model's derivatives)
+
+TRUTH_CFG = SynthConfig(noise=1.0, seed=4)
+TRUTH_THETA = {"L_alpha": TRUTH_CFG.za, "L_q": 1.0, "M_alpha": TRUTH_CFG.ma,
+               "M_q": TRUTH_CFG.mq, "M_eta": TRUTH_CFG.md}
+
+
+def _replay_json(path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[dict, str]:  # type: ignore[type-arg]
+    import json
+
+    from groundtune.cli import main
+
+    status = main(["replay", str(path), "--json"])
+    out = capsys.readouterr()
+    assert status == 0
+    return json.loads(out.out), out.err
+
+
+def test_replay_recovers_the_known_model(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from groundtune.testing.synth import write_synth_tlog
+
+    write_synth_tlog(str(tmp_path / "f.tlog"), TRUTH_CFG)
+    doc, err = _replay_json(tmp_path / "f.tlog", capsys)
+    assert err == "" and [m["label"] for m in doc["maneuvers"]] == ["EXC 1", "EXC 2"]
+    for m in doc["maneuvers"]:
+        ident = m["identification"]
+        assert ident["tau_s"] == pytest.approx(TRUTH_CFG.tau_s, abs=0.004)
+        got = dict(zip(ident["theta_names"], zip(ident["theta"], ident["theta_se"],
+                                                  strict=True), strict=True))
+        for name, true in TRUTH_THETA.items():
+            value, se = got[name]
+            assert abs(value - true) < max(4 * se, 0.08 * abs(true)), (name, value, se, true)
+
+
+def test_damaged_tlog_replays_with_warning_and_intact_windows_unchanged(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    flight = synth_flight(TRUTH_CFG)
+    chunks = _tlog_bytes(flight.frames)
+    clean = tmp_path / "clean.tlog"
+    clean.write_bytes(b"".join(chunks))
+    ref, _ = _replay_json(clean, capsys)
+    rng = random.Random(11)
+    times = [t - TRUTH_CFG.boot_unix_s for t, _ in flight.frames]
+    between = {i for i, t in enumerate(times) if 15.5 < t < 17.0}  # between the maneuvers
+    inside1 = {i for i, t in enumerate(times) if 6.0 < t < 12.0}
+    attitude2 = [i for i, (_, f) in enumerate(flight.frames)
+                 if 22.0 < times[i] < 24.0 and f[7] == 30]  # ATTITUDE frames, maneuver 2
+    out = bytearray()
+    for i, c in enumerate(chunks):
+        if i in between and i % 40 == 0 or i in inside1 and i % 97 == 0:
+            out += bytes(rng.randrange(256) for _ in range(rng.randrange(5, 200)))
+        if i == attitude2[10]:
+            out += c[:20] + b"\xfd\x00garbage" + c[20:]  # this frame is lost
+            continue
+        out += c
+    damaged = tmp_path / "damaged.tlog"
+    damaged.write_bytes(bytes(out[: len(out) - 5 * len(chunks[-1]) - 7]))
+    doc, err = _replay_json(damaged, capsys)
+    assert "warning" in err and "damaged" in err and "corrupt regions" in err
+    assert doc["tlog"]["corrupt_regions"] > 3 and doc["tlog"]["truncated_tail_bytes"] > 0
+    w1, w2 = (m["identification"] for m in doc["maneuvers"])
+    r1, r2 = (m["identification"] for m in ref["maneuvers"])
+    assert w1["theta"] == r1["theta"] and w1["gamma"] == r1["gamma"]  # intact: identical
+    for a, b, se in zip(w2["theta"], r2["theta"], r2["theta_se"], strict=True):
+        assert abs(a - b) < 0.5 * se  # one lost q sample, interpolated
