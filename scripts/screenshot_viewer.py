@@ -33,9 +33,9 @@ from urllib.parse import quote
 import numpy as np
 
 from groundtune.core.excitation import ExcitationSpec, generate
-from groundtune.core.identify import identify
+from groundtune.core.identify import IdentifyOptions, identify
 from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
-from groundtune.viz.rerun_sink import RerunSink, start_web_server
+from groundtune.viz.rerun_sink import RerunSink, SinkLayout, start_web_server
 
 # (role, zeta, omega_n [rad/s]) of the demo maneuvers, and the gains flown in each
 DEMO_SESSION = [
@@ -72,18 +72,24 @@ def theta_for(zeta: float, omega_n: float, l_alpha: float = -1.5) -> np.ndarray:
 
 
 def log_demo_session(sink: RerunSink, seed: int = 1) -> None:
-    """Fly the demo maneuvers on the LOES simulator, identify them and log everything."""
+    """Fly the demo maneuvers on the LOES simulator, identify them and log everything.
+
+    The delay is estimated on maneuver 1 (zero gains) and held afterwards, as in the paper:
+    with feedback in the elevator, stick -> elevator is no longer a pure delay.
+    """
     rng = np.random.default_rng(seed)
     excitation = generate(ExcitationSpec("multisine", float(np.deg2rad(2.0)), 10.0), 0.02)
-    ol = simulate_loes(theta_for(0.80, 7.30), 0.049, excitation)
-    sink.log_open_loop(identify(ol).loes.poles)
+    sink.log_open_loop(identify(simulate_loes(theta_for(0.80, 7.30), 0.049, excitation)).loes.poles)
     sink.log_targets(*TARGET)
+    options = IdentifyOptions()
     for index, (role, zeta, omega_n, gains) in enumerate(DEMO_SESSION, start=1):
         record = simulate_loes(theta_for(zeta, omega_n), 0.049, excitation, gains=gains)
         record = add_noise(record, NoiseLevels(), rng)
         record = dataclasses.replace(record, t_s=record.t_s + 20.0 * index)
+        ident = identify(record, options)
+        options = IdentifyOptions(tau_s=ident.delay.tau_s)
         sink.log_gains(index, ["k_alpha", "k_q"], gains, [0.01, 0.004], t_s=20.0 * index)
-        sink.log_maneuver(index, role, record, identify(record))
+        sink.log_maneuver(index, role, record, ident)
 
 
 def free_port() -> int:
@@ -158,7 +164,7 @@ def main() -> int:
             server.terminate()
             server.wait(timeout=10)
     else:
-        with RerunSink() as sink:
+        with RerunSink(SinkLayout(target=TARGET)) as sink:
             sink.open(
                 "groundtune_demo",
                 rrd_path=args.save_rrd,

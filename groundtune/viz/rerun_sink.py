@@ -176,12 +176,15 @@ class SinkLayout:
     metric_names : metric names, as ``Identification.metrics.names`` (gamma = [zeta, omega_n]).
     gain_names : gain names, as passed to :meth:`RerunSink.log_gains`.
     splane_extent_rad_s : half-height of the visible s-plane [rad/s].
+    target : (zeta, omega_n [rad/s], threshold) when known at open: adds a zoomed view of the
+        target region.
     """
 
     theta_names: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
     metric_names: tuple[str, ...] = ("zeta", "omega_n_rad_s")
     gain_names: tuple[str, ...] = ("k_alpha", "k_q")
     splane_extent_rad_s: float = 10.0
+    target: tuple[float, float, float] | None = None
 
 
 # --- pure helpers --------------------------------------------------------------------------
@@ -400,7 +403,8 @@ def session_blueprint(layout: SinkLayout) -> rrb.Blueprint:
     gains = [
         _history_view(f"{ENTITY_GAINS}/{_path_part(n)}", f"{n} ±2σ") for n in layout.gain_names
     ]
-    left = rrb.Vertical(splane, rrb.Horizontal(*metrics, name="Metrics"), row_shares=[0.7, 0.3])
+    bottom = [*_zoom_view(layout), *metrics]
+    left = rrb.Vertical(splane, rrb.Horizontal(*bottom, name="Metrics"), row_shares=[0.7, 0.3])
     right = rrb.Vertical(
         rrb.Grid(*signals, grid_columns=2, name="Time series"),
         rrb.Grid(*thetas, grid_columns=4, name="Estimates"),
@@ -412,6 +416,23 @@ def session_blueprint(layout: SinkLayout) -> rrb.Blueprint:
         rrb.TimePanel(timeline=TIMELINE_VEHICLE, state="collapsed"),
         collapse_panels=True,
     )
+
+
+def _zoom_view(layout: SinkLayout) -> list[rrb.Spatial2DView]:
+    """A second s-plane view centred on the upper target pole ([] when no target is given)."""
+    import rerun.blueprint as rrb
+
+    if layout.target is None:
+        return []
+    zeta, omega_n, threshold = layout.target
+    (x, y), half = (
+        splane_xy(_second_order_poles(zeta, omega_n)[0])[0],
+        max(5 * threshold * omega_n, 0.25),
+    )
+    bounds = rrb.VisualBounds2D(x_range=[x - half, x + half], y_range=[y - half, y + half])
+    return [
+        rrb.Spatial2DView(origin=ENTITY_SPLANE, name="target region (zoom)", visual_bounds=bounds)
+    ]
 
 
 def _history_view(origin: str, name: str) -> rrb.TimeSeriesView:
@@ -551,7 +572,7 @@ class RerunSink:
         axes = [[[-1.25 * e, 0.0], [0.2 * e, 0.0]], [[0.0, -e], [0.0, e]]]
         self.rec.log(
             ENTITY_AXES,
-            rr.LineStrips2D(axes, colors=[_AXIS_COLOR], radii=0.01 * e, draw_order=0.0),
+            rr.LineStrips2D(axes, colors=[_AXIS_COLOR], radii=self._radius(1.5), draw_order=0.0),
             static=True,
         )
         ticks = np.arange(2.0, e + 1e-9, 2.0)
@@ -561,7 +582,7 @@ class RerunSink:
         tick_labels = [f"{-t:g}" for t in ticks] + [f"{t:g}j" for t in ticks]
         self.rec.log(
             f"{ENTITY_AXES}/ticks",
-            rr.Points2D(tick_xy, labels=tick_labels, radii=0.02 * e, colors=[_AXIS_COLOR]),
+            rr.Points2D(tick_xy, labels=tick_labels, radii=self._radius(3.0), colors=[_AXIS_COLOR]),
             static=True,
         )
         names = [*ROLES, "open loop", "target"]
@@ -569,7 +590,9 @@ class RerunSink:
         legend_xy = [[-1.15 * e, -e * (0.9 - 0.12 * i)] for i in range(len(names))]
         self.rec.log(
             ENTITY_LEGEND,
-            rr.Points2D(legend_xy, labels=names, colors=colors, radii=0.03 * e, show_labels=True),
+            rr.Points2D(
+                legend_xy, labels=names, colors=colors, radii=self._radius(7.0), show_labels=True
+            ),
             static=True,
         )
 
@@ -582,7 +605,7 @@ class RerunSink:
             rr.Points2D(
                 xy,
                 colors=[_OPEN_LOOP_COLOR],
-                radii=self._radius(1.2),
+                radii=self._radius(8.0),
                 show_labels=True,
             ),
             static=True,
@@ -603,14 +626,14 @@ class RerunSink:
             rr.Points2D(
                 splane_xy([up, low]),
                 colors=[_TARGET_COLOR],
-                radii=self._radius(1.0),
+                radii=self._radius(5.0),
             ),
             static=True,
         )
         strips = _threshold_strips(zeta, omega_n, threshold)
         self.rec.log(
             ENTITY_THRESHOLD,
-            rr.LineStrips2D(strips, colors=[(*_TARGET_COLOR, 160)], radii=self._radius(0.15)),
+            rr.LineStrips2D(strips, colors=[(*_TARGET_COLOR, 160)], radii=self._radius(1.0)),
             static=True,
         )
 
@@ -659,7 +682,7 @@ class RerunSink:
             rr.Points2D(
                 splane_xy(poles),
                 colors=[ROLE_COLORS[role]],
-                radii=self._radius(1.0),
+                radii=self._radius(6.0),
                 labels=[str(index)] * poles.size,
                 show_labels=True,
             ),
@@ -668,7 +691,7 @@ class RerunSink:
         if contours:
             self.rec.log(
                 maneuver_sigma_path(role, index),
-                rr.LineStrips2D(contours, colors=[ROLE_COLORS[role]], radii=self._radius(0.15)),
+                rr.LineStrips2D(contours, colors=[ROLE_COLORS[role]], radii=self._radius(1.0)),
             )
 
     def _pole_contours(self, metrics: _MetricsLike) -> list[FloatArray]:
@@ -686,7 +709,7 @@ class RerunSink:
         strips = [splane_xy([p[k] for p in sets]) for k in range(n)]
         self.rec.log(
             ENTITY_NOMINAL_PATH,
-            self._rr.LineStrips2D(strips, colors=[(200, 200, 200)], radii=self._radius(0.1)),
+            self._rr.LineStrips2D(strips, colors=[(200, 200, 200)], radii=self._radius(1.0)),
         )
 
     def _log_estimates(self, ident: IdentificationLike) -> None:
@@ -778,7 +801,7 @@ class RerunSink:
         self.rec.log(
             ENTITY_LIVE_POLES,
             self._rr.Points2D(
-                poles, colors=[_LIVE_COLOR], radii=self._radius(0.6), labels=["live"] * len(poles)
+                poles, colors=[_LIVE_COLOR], radii=self._radius(4.0), labels=["live"] * len(poles)
             ),
         )
         self._log_metrics("live", identification.metrics, with_band=False)
@@ -789,6 +812,7 @@ class RerunSink:
         self.rec.set_time(TIMELINE_MANEUVER, sequence=index)
         self._state.last_time_s = t_s
 
-    def _radius(self, factor: float) -> float:
-        """Point or line radius in scene units [rad/s], scaled with the s-plane extent."""
-        return 0.02 * factor * self.layout.splane_extent_rad_s
+    @staticmethod
+    def _radius(points: float) -> float:
+        """Radius in UI points (stored negative by rerun), the same size at any zoom."""
+        return -abs(points)

@@ -225,6 +225,13 @@ def test_time_series_estimates_and_gains(rrd_chunks: dict[str, list[Any]]) -> No
     np.testing.assert_allclose(kq, [[0.04, 0.036, 0.044]] * len(SESSION))
 
 
+def test_live_estimates(rrd_chunks: dict[str, list[Any]]) -> None:
+    live = _positions(rrd_chunks["/splane/live"])
+    assert len(live) == len(SESSION) and all(row.shape == (2, 2) for row in live)
+    zeta_live = _scalar_rows(rrd_chunks["/metrics/zeta/live"])
+    np.testing.assert_allclose([r[0] for r in zeta_live], [z for _, _, z, _ in SESSION])
+
+
 def _scalar_rows(batches: list[Any]) -> list[list[float]]:
     rows: list[list[float]] = []
     for batch in batches:
