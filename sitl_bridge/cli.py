@@ -117,9 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_truth.set_defaults(func=lambda a: _print(truth_report(a), a.json))
     try:
         from sitl_bridge.server import cli as server_cli
-    except ImportError:
-        server_cli = None
-    if server_cli is not None:
+    except ImportError:  # the MAVLink server is optional for trim/truth
+        pass
+    else:
         server_cli.register(sub)
     return parser
 

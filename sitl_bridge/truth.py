@@ -198,7 +198,7 @@ def fr_match(cfg: SimConfig, band_hz: tuple[float, float],
              start: tuple[float, ...] | None) -> FrequencyMatch:
     """Fit the LOES (θ, τ) to the closed-loop α/η and q/η over ``band_hz``."""
     omega = 2.0 * math.pi * np.geomspace(band_hz[0], band_hz[1], _N_FREQ)
-    s = 1j * omega
+    s: ComplexArray = (1j * omega).astype(np.complex128)
     g_alpha, g_q = closed_loop_response(cfg, omega)
     x0 = np.array(start if start is not None else (-6.0, 1.0, -2.0, -20.0, -5.0, -90.0, 0.05))
 

@@ -1,11 +1,13 @@
 """Scripted pilot: a held stick plus an optional excitation signal played from a start time.
 
-The excitation is any uniformly sampled signal (e.g. from ``groundtune.core.excitation.generate``)
-and is interpolated linearly in time; it is zero outside its span.
+The excitation is any sampled signal (e.g. from ``groundtune.core.excitation.generate``; times
+strictly increasing, not necessarily uniform), interpolated linearly in time and zero outside its
+span.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 
 __all__ = ["ScriptedPilot"]
@@ -17,19 +19,22 @@ class ScriptedPilot:
     def __init__(self) -> None:
         self.held_rad = 0.0
         self._start_s = 0.0
-        self._dt_s = 1.0
+        self._t: list[float] = []
         self._u: list[float] = []
         self._end_s = -1.0
 
     def start(self, t_now_s: float, t_s: Sequence[float], u_rad: Sequence[float]) -> None:
-        """Play the uniformly sampled signal ``u_rad(t_s)`` starting at ``t_now_s`` [s]."""
+        """Play the signal ``u_rad(t_s)`` so that ``t_s[0]`` falls at ``t_now_s`` [s]."""
         if len(t_s) < 2 or len(t_s) != len(u_rad):
             raise ValueError(f"an excitation needs >= 2 samples with matching time, got "
                              f"{len(t_s)} times and {len(u_rad)} values")
-        self._dt_s = (float(t_s[-1]) - float(t_s[0])) / (len(t_s) - 1)
-        self._start_s = t_now_s - float(t_s[0])
+        t = [float(v) - float(t_s[0]) for v in t_s]
+        if any(b <= a for a, b in zip(t, t[1:], strict=False)):
+            raise ValueError("excitation times must be strictly increasing")
+        self._t = t
+        self._start_s = t_now_s
         self._u = [float(v) for v in u_rad]
-        self._end_s = self._start_s + float(t_s[-1])
+        self._end_s = t_now_s + t[-1]
 
     def stop(self) -> None:
         """Abort the excitation."""
@@ -44,10 +49,10 @@ class ScriptedPilot:
         """Stick at time ``t_s`` [rad]."""
         if not self._u:
             return self.held_rad
-        f = (t_s - self._start_s) / self._dt_s
-        n = len(self._u)
-        if f < 0.0 or f > n - 1 + 1e-9:
+        x = t_s - self._start_s
+        t = self._t
+        if x < -1e-12 or x > t[-1] + 1e-12:
             return self.held_rad
-        i = min(int(f), n - 2)
-        w = f - i
+        i = min(max(bisect.bisect_right(t, x) - 1, 0), len(t) - 2)
+        w = (x - t[i]) / (t[i + 1] - t[i])
         return self.held_rad + (1.0 - w) * self._u[i] + w * self._u[i + 1]
