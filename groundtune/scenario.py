@@ -315,13 +315,20 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> Scenar
     metrics = _metrics(raw.get("metrics"), sec["identification"]["metric_set"], source)
     sitl = _sitl(raw.get("sitl", {}), source)
     _cross_checks(sec, source)
-    return Scenario(
+    scenario = Scenario(
         name=sec["scenario"]["name"], description=sec["scenario"]["description"], source=source,
         vehicle=sec["vehicle"], flight=sec["flight"], sitl=sitl, gains=gains, metrics=metrics,
         excitation=sec["excitation"], identification=sec["identification"],
         strategy=sec["strategy"], stop_rule=sec["stop"]["rule"], seeds=sec["seeds"],
         safety=sec["safety"], session=sec["session"], raw=dict(raw),
     )
+    try:  # the consumers' own validation, at load time
+        scenario.excitation_spec()
+        scenario.identify_options()
+        scenario.session_config()
+    except ScenarioError as err:
+        raise ScenarioError(f"{source}: {err}") from err
+    return scenario
 
 
 def _no_unknown(table: Mapping[str, Any], known: set[str], source: str, where: str) -> None:
@@ -361,7 +368,7 @@ def _value(value: Any, rule: _Key, where: str) -> Any:
     if isinstance(value, list):
         return _float_list(value, rule, where)
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        _range(float(value), rule, where)
+        _range(value, rule, where)
     return value
 
 
@@ -384,15 +391,16 @@ def _float_list(value: list[Any], rule: _Key, where: str) -> list[float]:
     return out
 
 
-def _range(x: float, rule: _Key, where: str) -> None:
+def _range(value: float, rule: _Key, where: str) -> None:
+    x = float(value)
     if not math.isfinite(x):
-        raise ScenarioError(f"{where} = {x!r}: must be finite")
+        raise ScenarioError(f"{where} = {value!r}: must be finite")
     lo_ok = rule.lo is None or (x > rule.lo if rule.open_lo else x >= rule.lo)
     hi_ok = rule.hi is None or x <= rule.hi
     if not (lo_ok and hi_ok):
         lo = "-inf" if rule.lo is None else f"{rule.lo:g}"
         hi = "inf" if rule.hi is None else f"{rule.hi:g}"
-        raise ScenarioError(f"{where} = {x!r} out of range {'(' if rule.open_lo else '['}"
+        raise ScenarioError(f"{where} = {value!r} out of range {'(' if rule.open_lo else '['}"
                             f"{lo}, {hi}]")
 
 

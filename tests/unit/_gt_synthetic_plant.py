@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -133,6 +134,7 @@ class FakeVehicle:
         self.on_write = lambda cmd: True
         self.on_excite = lambda cmd: None
         self.on_identify = lambda cmd: None
+        self.journal: Any = None  # a groundtune.journal.JournalWriter, or None
 
     def gains(self) -> tuple[tuple[str, float], ...]:
         return tuple((n, self.params[n]) for n in GAINS)
@@ -144,6 +146,8 @@ class FakeVehicle:
             ev = queue.pop(0)
             self.events.append(ev)
             cmds = session.handle(ev)
+            if self.journal is not None:
+                self.journal.record(ev, cmds, session.state)
             self.commands.extend(cmds)
             for cmd in cmds:
                 queue.extend(self._execute(cmd, session))

@@ -1,0 +1,145 @@
+"""The scenario loader: the shipped files, unknown keys, ranges, and a fuzz of the loader."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from groundtune.errors import ScenarioError
+from groundtune.scenario import SCENARIO_DIR, builtin_scenario, load_scenario, scenario_from_dict
+
+PAPER = tomllib.loads((SCENARIO_DIR / "paper_baseline.toml").read_text())
+
+
+def _with(path: tuple[str, ...], value: Any) -> dict[str, Any]:
+    raw = copy.deepcopy(PAPER)
+    node = raw
+    for key in path[:-1]:
+        node = node.setdefault(key, {})
+    node[path[-1]] = value
+    return raw
+
+
+def test_paper_baseline_is_the_papers_case() -> None:
+    s = builtin_scenario("paper_baseline")
+    assert s.flight["airspeed_m_s"] == pytest.approx(80 * 0.3048)
+    assert s.flight["altitude_m"] == pytest.approx(1000 * 0.3048)
+    assert s.gain_names == ("SAS_KALPHA", "SAS_KQ") and s.start_gains == (0.0, 0.0)
+    t = s.tuner_config()
+    assert t.targets == (0.7, 5.0) and t.thresholds == (0.02, 0.02)
+    assert t.metric_names == ("zeta", "omega_n_rad_s") and t.perturbation_rel == 0.10
+    assert t.feedback is not None and [f.state_index for f in t.feedback] == [0, 1]
+    assert all(f.sign == -1.0 for f in t.feedback)
+    plan = s.excitation_plan()
+    assert plan.shape == "multisine" and 5 * plan.window_s == pytest.approx(65.0)
+    assert plan.amplitude_rad == pytest.approx(math.radians(2.0))
+    sim = s.sim_config()
+    assert (sim.k_alpha, sim.k_q, sim.noise_scale) == (0.0, 0.0, 1.0)
+    assert s.identify_options().band_hz == (0.2, 2.0)
+    assert s.session_config(keep=True).keep
+
+
+@pytest.mark.parametrize("name", ["paper_baseline", "nonzero_start", "turbulence",
+                                  "target_06_6"])
+def test_every_shipped_scenario_loads_and_builds_its_configs(name: str) -> None:
+    s = builtin_scenario(name)
+    assert s.name == name
+    s.session_config(), s.sim_config(), s.excitation_spec(), s.identify_options()
+
+
+def test_the_variants_differ_where_they_should() -> None:
+    nz, tb, t6 = (builtin_scenario(n) for n in ("nonzero_start", "turbulence", "target_06_6"))
+    assert nz.start_gains == (-0.08, 0.02) and nz.sim_config().k_alpha == -0.08
+    assert tb.sim_config().turbulence_w20_m_s > 0 and tb.sim_config().noise_scale > 1
+    assert t6.tuner_config().targets == (0.6, 6.0)
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "fragment"),
+    [
+        (("strategy", "bogus"), 1, "unknown key 'bogus'"),
+        (("bogus",), {}, "unknown key 'bogus' in top level"),
+        (("gains", "SAS_KQ", "max_stp"), 0.1, "[gains.SAS_KQ]: unknown key 'max_stp'"),
+        (("gains", "SAS_KQ", "max_step"), -1.0, "[gains.SAS_KQ] max_step = -1.0 out of range"),
+        (("gains", "SAS_KQ", "start"), 0.5, "start = 0.5 outside [min, max]"),
+        (("gains", "SAS_KQ", "feedback_state"), "r", "feedback_state = 'r'; valid: alpha, q"),
+        (("metrics", "omega"), {"target": 5.0}, "unknown key 'omega' in [metrics]"),
+        (("metrics", "zeta", "threshold"), 0.0, "[metrics.zeta] threshold = 0.0 out of range"),
+        (("excitation", "source"), "radio", "source = 'radio'; valid: onboard, gcs, pilot"),
+        (("excitation", "amplitude_deg"), "2", "amplitude_deg = '2': expected a number"),
+        (("excitation", "f_min_hz"), 3.0, "f_min_hz = 3.0 must be < f_max_hz"),
+        (("stop", "rule"), "never", "rule = 'never'; valid: threshold, statistical"),
+        (("strategy", "max_maneuvers"), 0, "max_maneuvers = 0 out of range"),
+        (("strategy", "hold_tau"), 1, "hold_tau = 1: expected true or false"),
+        (("sitl", "fcs_rate"), 50.0, "unknown key 'fcs_rate' in [sitl]"),
+        (("sitl", "noise_scale"), -1.0, "noise_scale must be >= 0"),
+        (("identification", "band_hz"), [2.0, 0.1], "band_hz = [2.0, 0.1]"),
+        (("identification", "metric_set"), "xyz", "metric_set = 'xyz'; valid"),
+        (("seeds", "sim"), -3, "[seeds] sim = -3 out of range"),
+    ],
+)
+def test_bad_values_name_the_key(path: tuple[str, ...], value: Any, fragment: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(_with(path, value), source="x.toml")
+    assert fragment in str(info.value) and "x.toml" in str(info.value)
+
+
+def test_missing_required_keys_and_files(tmp_path: Path) -> None:
+    raw = copy.deepcopy(PAPER)
+    del raw["gains"]["SAS_KQ"]["max_step"]
+    with pytest.raises(ScenarioError, match=r"\[gains.SAS_KQ\] max_step: required key missing"):
+        scenario_from_dict(raw)
+    with pytest.raises(ScenarioError, match="cannot read scenario"):
+        load_scenario(tmp_path / "nope.toml")
+    (tmp_path / "bad.toml").write_text("[scenario\nname=")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(tmp_path / "bad.toml")
+    with pytest.raises(ScenarioError, match="valid: .*paper_baseline"):
+        builtin_scenario("nope")
+
+
+def test_start_omitted_means_the_vehicles_gains() -> None:
+    raw = copy.deepcopy(PAPER)
+    del raw["gains"]["SAS_KQ"]["start"]
+    s = scenario_from_dict(raw)
+    assert s.start_gains is None and s.session_config().start_gains is None
+
+
+_leaf = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                  st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
+                  st.lists(st.floats(-10, 10), max_size=3))
+
+
+def _paths() -> list[tuple[str, ...]]:
+    out: list[tuple[str, ...]] = []
+    for sec, table in PAPER.items():
+        for key, val in table.items():
+            if isinstance(val, dict):
+                out += [(sec, key, k) for k in val]
+            else:
+                out.append((sec, key))
+    return out
+
+
+@given(path=st.sampled_from(_paths()), value=_leaf,
+       extra=st.one_of(st.none(), st.text(min_size=1, max_size=6)))
+def test_fuzz_the_loader_only_ever_raises_scenario_error(
+        path: tuple[str, ...], value: Any, extra: str | None) -> None:
+    raw = _with(path, value)
+    if extra is not None:
+        raw = _with(path[:-1] + (extra,), value)
+    try:
+        s = scenario_from_dict(raw)
+    except ScenarioError:
+        return
+    s.session_config()  # whatever loads also builds
+    s.sim_config()
+    s.excitation_spec()
+    s.identify_options()
