@@ -295,3 +295,44 @@ def test_real_identification_is_logged(tmp_path: Path) -> None:
     np.testing.assert_allclose(row, np.column_stack([poles.real, -poles.imag]), atol=1e-4)
     assert {f"/estimates/theta/{n}" for n in CORE_THETA_NAMES} <= set(chunks)
     assert len(_strips(chunks["/splane/baseline/m01/sigma2"])[0]) == 2
+
+
+@pytest.mark.integration
+def test_serve_web_binds_localhost_and_serves_the_viewer() -> None:
+    import socket
+    import urllib.request
+
+    from groundtune.viz.rerun_sink import RerunSink
+
+    def free_port() -> int:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            return int(sock.getsockname()[1])
+
+    grpc_port, web_port = free_port(), free_port()
+    with RerunSink() as sink:
+        sink.open("groundtune_test_web", serve_web=True, grpc_port=grpc_port, web_port=web_port)
+        sink.log_open_loop(_poles(*OPEN_LOOP))
+        assert sink.web_url == (
+            f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+        )
+        with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=10) as reply:
+            assert reply.status == 200 and b"<html" in reply.read().lower()
+        listeners = _tcp_listeners()
+        assert listeners[grpc_port] == {"127.0.0.1"} and listeners[web_port] == {"127.0.0.1"}
+        server = sink._server
+    assert server is not None and server.poll() is not None  # stopped by close()
+
+
+def _tcp_listeners() -> dict[int, set[str]]:
+    """Listening TCP sockets from /proc/net/tcp{,6}: port -> local addresses (hex for IPv6)."""
+    found: dict[int, set[str]] = defaultdict(set)
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state != "0A":  # LISTEN
+                continue
+            addr, port = local.split(":")
+            ip = ".".join(str(b) for b in bytes.fromhex(addr)[::-1]) if len(addr) == 8 else addr
+            found[int(port, 16)].add(ip)
+    return found
