@@ -22,8 +22,9 @@ Rules (all of them live here):
    to rule 1) after a mismatching echo, up to ``tries`` transmissions in all.
 3. A matching echo at any time confirms the write; echoes for names without an operation only
    update the cache. A late duplicate of an echo after confirmation is therefore harmless.
-4. After the last try: no echo at all -> :class:`~groundtune.errors.ParamTimeout`; an echo with
-   another value -> :class:`~groundtune.errors.ParamRejected` naming the value echoed.
+4. The last try always gets its full timeout (a matching echo may still be on its way). Then:
+   no echo at all -> :class:`~groundtune.errors.ParamTimeout`; an echo with another value ->
+   :class:`~groundtune.errors.ParamRejected` naming the value echoed.
 5. PARAM_ERROR for a name being written or read ends that operation with ParamRejected.
 6. Read-all: PARAM_REQUEST_LIST, collect by index, and when the stream pauses for ``list_gap_s``
    re-request the missing indices one by one (at most ``tries`` rounds).
@@ -364,7 +365,8 @@ class ParamClient:
             times.append(self._read_all.deadline)
         if self._writes:
             w = self._writes[0]
-            times.append(self._last_set_s + self.min_set_interval_s if w.resend_now else w.deadline)
+            resend = w.resend_now and w.tries < self.tries
+            times.append(self._last_set_s + self.min_set_interval_s if resend else w.deadline)
         return min(times) if times else None
 
     def _cached_type(self, name: str) -> int:
@@ -441,13 +443,14 @@ class ParamClient:
     def _tick_writes(self, now_s: float) -> None:
         while self._writes:
             w = self._writes[0]
-            due = w.resend_now or now_s >= w.deadline
-            if not due:
-                return
-            if w.tries >= self.tries:
+            if w.tries >= self.tries:  # no more tries: the last one gets its full timeout
+                if now_s < w.deadline:
+                    return
                 self._writes.popleft()
                 self._results.append(OpFailed("write", w.name, self._write_error(w)))
                 continue
+            if not (w.resend_now or now_s >= w.deadline):
+                return
             if now_s < self._last_set_s + self.min_set_interval_s:
                 return
             wire = encode_value(w.name, w.value, w.param_type, self.encoding)

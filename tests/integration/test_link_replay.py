@@ -60,13 +60,17 @@ def test_live_run_and_its_tlog_identify_identically(tmp_path: Path) -> None:
     tel = Telemetry(profile)
     conn = Connection(f"udpin:127.0.0.1:{port}", tlog=tlog)
     conn.add_listener(tel.feed)
+    t_open = time.monotonic()
     try:
         conn.wait_vehicle(5.0)
         _fly(conn, tel)
+        on_disk, wall_s = tlog.stat().st_size, time.monotonic() - t_open  # before closing
     finally:
         conn.close()
         server.stop()
         server.close()
+    final = tlog.stat().st_size
+    assert final - on_disk <= final / wall_s * 1.0  # a crash would lose at most ~1 s
     windows = find_windows(tel)
     assert len(windows) == 1 and windows[0].source == "excitation"
     assert windows[0].duration_s == pytest.approx(EXC_DURATION_S + 2.5, abs=0.2)  # lead 1, tail 1.5

@@ -183,3 +183,41 @@ def test_signed_link(tmp_path: Path) -> None:
     loose = _key_file(tmp_path, key, 0o644)
     with pytest.raises(ScenarioError, match="chmod 600"):
         Connection(f"udpin:127.0.0.1:{free_udp_port()}", signing_key=loose)
+
+
+def test_tcp_link_reads_parameters_and_sets_stream_rates() -> None:
+    sim = make_simulation(seed=1)
+    server = SitlServer(ServerConfig(udp_target=None, tcp=("127.0.0.1", 0), seed=1), sim=sim)
+    server.start()
+    host, port = server.tcp_address  # type: ignore[misc]
+    conn = Connection(f"tcp:{host}:{port}")
+    try:
+        conn.wait_vehicle(5.0)
+        assert ParamIO(conn).read("RC2_TRIM") == 1500.0
+        conn.request_streams({"ATTITUDE": 10.0})
+        conn.pump(0.5)  # let the new rate settle
+        times: list[float] = []
+        conn.add_listener(lambda m: times.append(m.time_boot_ms / 1000)
+                          if m.get_type() == "ATTITUDE" else None)
+        conn.pump(1.5)
+        assert len(times) > 5
+        rate = (len(times) - 1) / (times[-1] - times[0])
+        assert rate == pytest.approx(10.0, rel=0.1)
+    finally:
+        conn.close()
+        server.stop()
+        server.close()
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [(bytes(range(32)), bytes(range(32))), (bytes(range(32)).hex().encode(), bytes(range(32))),
+     (b"my passphrase\n", __import__("hashlib").sha256(b"my passphrase").digest())],
+)
+def test_signing_key_formats(tmp_path: Path, content: bytes, expected: bytes) -> None:
+    from groundtune.link.connection import load_signing_key
+
+    path = tmp_path / "k"
+    path.write_bytes(content)
+    os.chmod(path, 0o600)
+    assert load_signing_key(path) == expected

@@ -291,3 +291,17 @@ def test_bytewise_round_trip(ptype: int, value: int) -> None:
     if (struct.unpack("<I", bits)[0] >> 23) & 0xFF == 0xFF:
         return  # NaN bit patterns are not guaranteed to survive a float round trip
     assert decode_value(wire, ptype, "bytewise") == value
+
+
+def test_last_try_waits_its_full_timeout_for_a_late_matching_echo() -> None:
+    c = client(tries=2)
+    c.write("SAS_KQ", 0.3, now_s=0.0)
+    c.take_commands()
+    c.receive(echo("SAS_KQ", 0.1), now_s=0.05)  # mismatch: try again
+    c.tick(0.1)
+    assert len(c.take_commands()) == 1
+    c.receive(echo("SAS_KQ", 0.1), now_s=0.15)  # a duplicate of the stale echo
+    assert c.take_results() == [] and c.next_deadline() == pytest.approx(1.1)
+    c.receive(echo("SAS_KQ", f32(0.3)), now_s=0.6)
+    [res] = c.take_results()
+    assert isinstance(res, WriteConfirmed) and res.tries == 2

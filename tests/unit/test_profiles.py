@@ -99,3 +99,14 @@ def test_telemetry_calibration_duplicates_foreign_and_wrap() -> None:
         tel.feed(_pkt(vehicle, vehicle.servo_output_raw_encode(us, 0, 1500, 1500, *([0] * 6))))
     t = tel.series("delta_rad").t_s
     np.testing.assert_allclose(np.diff(t), [0.01999, 0.00501], rtol=1e-9)
+
+
+def test_forget_before_bounds_the_buffers() -> None:
+    vehicle = new_codec(1, 1)
+    tel = Telemetry(SITL)
+    for ms in range(0, 1000, 20):
+        tel.feed(_pkt(vehicle, vehicle.attitude_encode(ms, 0, 0, 0, 0, ms / 1000, 0)))
+    tel.forget_before(0.5)
+    q = tel.series("q_rad_s")
+    assert q.t_s[0] == pytest.approx(0.5) and len(q) == 25
+    np.testing.assert_allclose(q.values, q.t_s, rtol=1e-6)
