@@ -5,7 +5,7 @@ Model (frequency-domain output error on the identification band):
     delta(omega) = K eta(omega) exp(-j omega tau) + v(omega),
 
 with the transforms ``eta``, ``delta`` of the trimmed signals, a real gain ``K`` (closed form for
-each ``tau``: ``K(tau) = Re(sum u^H delta) / sum |eta|^2`` with ``u = eta exp(-j omega tau)``;
+each ``tau``: ``K(tau) = Re(sum u^H delta) / sum |u|^2`` with ``u = eta exp(-j omega tau)``;
 it absorbs a stick/elevator scale mismatch and is 1 for a pure delay) and the delay ``tau``.
 ``tau`` minimises the variable-projection cost ``J(tau) = sum |delta - K(tau) u(tau)|^2``.
 
@@ -13,8 +13,20 @@ it absorbs a stick/elevator scale mismatch and is 1 for a pure delay) and the de
 starts from the lag of the peak of the time-domain cross-correlation of ``delta`` with ``eta``
 (refined to a fraction of a sample by a parabola through the peak) and is a bounded scalar
 search within a quarter period of ``f_max`` around it. The standard error comes from the
-Gauss-Newton information of ``[K, tau]`` with the sensitivities ``[u, -j omega K u]`` and
+Gauss-Newton information of ``[K, tau]`` with the sensitivities ``[u, K du/dtau]`` and
 ``s2 = sum |r|^2 / (2M - 2)`` (see :mod:`groundtune.core.regression`).
+
+Finite record: ``eta(w) exp(-j w tau)`` is the transform of the delayed stick over ``[0, T]`` only
+if the stick is at trim near both ends. When the samples are given, :func:`delayed_input` uses
+the exact finite-record form
+
+    u(w) = integral_0^T eta(t - tau) exp(-j w t) dt
+         = exp(-j w tau) [eta(w) - I(T - tau, T) + I(-tau, 0)],
+    I(a, b) = integral_a^b eta(s) exp(-j w s) ds,
+
+with the stick interpolated linearly between samples and held at its end values outside the
+record (trapezoid rule on the short edge pieces), and
+``du/dtau = -(j w u + eta(T - tau) exp(-j w T) - eta(-tau))``.
 
 In closed loop the elevator also carries the feedback, so ``delta`` is not a delayed ``eta``;
 the paper estimates ``tau`` on the open-loop first maneuver and then holds it.
@@ -31,12 +43,20 @@ from scipy import optimize, signal
 from groundtune.core.regression import complex_least_squares
 from groundtune.errors import IdentificationError
 
-__all__ = ["DelayEstimate", "estimate_delay", "cross_correlation_lag", "held_delay"]
+__all__ = [
+    "DelayEstimate",
+    "estimate_delay",
+    "cross_correlation_lag",
+    "held_delay",
+    "delayed_input",
+    "delayed_input_rate",
+]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 _TAU_XATOL_S = 1e-10  # tolerance of the bounded search on tau [s]
+_EDGE_NODES = 33  # trapezoid nodes for the record-edge pieces of a delayed transform
 
 
 @dataclass(frozen=True)
@@ -89,11 +109,67 @@ def cross_correlation_lag(
     return float((lg[i] + shift) * dt_s)
 
 
+def delayed_input(
+    eta_f: ComplexArray,
+    freq_hz: FloatArray,
+    tau_s: float,
+    eta_samples: FloatArray | None = None,
+    dt_s: float | None = None,
+) -> ComplexArray:
+    """Transform over ``[0, T]`` of the stick delayed by ``tau_s`` (see module docstring).
+
+    Without samples, the plain ``eta(w) exp(-j w tau)`` (exact only for a stick at trim near
+    both ends of the record).
+    """
+    omega = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
+    shift = np.exp(-1j * omega * tau_s)
+    if eta_samples is None or dt_s is None or tau_s == 0.0:
+        return np.asarray(eta_f * shift, dtype=np.complex128)
+    t_end = (eta_samples.size - 1) * dt_s
+    edges = _edge_integral(eta_samples, dt_s, omega, -tau_s, 0.0) - _edge_integral(
+        eta_samples, dt_s, omega, t_end - tau_s, t_end
+    )
+    return np.asarray(shift * (eta_f + edges), dtype=np.complex128)
+
+
+def delayed_input_rate(
+    u: ComplexArray,
+    freq_hz: FloatArray,
+    tau_s: float,
+    eta_samples: FloatArray | None = None,
+    dt_s: float | None = None,
+) -> ComplexArray:
+    """d u / d tau of :func:`delayed_input` ``u`` (with the record-edge terms if sampled)."""
+    omega = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
+    if eta_samples is None or dt_s is None:
+        return np.asarray(-1j * omega * u, dtype=np.complex128)
+    t = np.arange(eta_samples.size) * dt_s
+    at_end = float(np.interp(t[-1] - tau_s, t, eta_samples))
+    at_start = float(np.interp(-tau_s, t, eta_samples))
+    return np.asarray(
+        -(1j * omega * u + at_end * np.exp(-1j * omega * t[-1]) - at_start), dtype=np.complex128
+    )
+
+
+def _edge_integral(
+    samples: FloatArray, dt_s: float, omega: FloatArray, a: float, b: float
+) -> ComplexArray:
+    """``integral_a^b eta(s) exp(-j w s) ds`` (signed), eta linear, held outside the record."""
+    s = np.linspace(a, b, _EDGE_NODES)
+    t = np.arange(samples.size) * dt_s
+    values = np.interp(s, t, samples)
+    integrand = values[None, :] * np.exp(-1j * np.outer(omega, s))
+    return np.asarray(np.trapezoid(integrand, s, axis=1), dtype=np.complex128)
+
+
 def estimate_delay(
     eta_f: ComplexArray,
     delta_f: ComplexArray,
     freq_hz: FloatArray,
     tau_start_s: float,
+    *,
+    eta_samples: FloatArray | None = None,
+    dt_s: float | None = None,
 ) -> DelayEstimate:
     """Frequency-domain output-error estimate of the delay, started from ``tau_start_s``.
 
@@ -102,20 +178,24 @@ def estimate_delay(
     eta_f, delta_f : (M,) transforms of the trimmed stick and elevator on ``freq_hz``.
     freq_hz : (M,) frequency grid [Hz].
     tau_start_s : start of the search [s], e.g. :func:`cross_correlation_lag`.
+    eta_samples, dt_s : the trimmed stick samples and their interval [s], for the exact
+        finite-record delayed transform (optional).
 
     Returns
     -------
     DelayEstimate
     """
-    omega = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
     eta_power = float(np.sum(np.abs(eta_f) ** 2))
     if not eta_power > 0.0:
         raise IdentificationError("the stick has no power in the band: the delay is undefined")
     half_width = 0.25 / float(np.max(freq_hz))
 
+    def shifted(tau: float) -> ComplexArray:
+        return delayed_input(eta_f, freq_hz, tau, eta_samples, dt_s)
+
     def cost(tau: float) -> float:
-        u = eta_f * np.exp(-1j * omega * tau)
-        k = float(np.real(np.vdot(u, delta_f))) / eta_power
+        u = shifted(tau)
+        k = float(np.real(np.vdot(u, delta_f))) / float(np.sum(np.abs(u) ** 2))
         return float(np.sum(np.abs(delta_f - k * u) ** 2))
 
     result = optimize.minimize_scalar(
@@ -125,21 +205,21 @@ def estimate_delay(
         options={"xatol": _TAU_XATOL_S},
     )
     tau = float(result.x)
-    return _with_standard_error(eta_f, delta_f, omega, tau, eta_power, tau_start_s)
+    u = shifted(tau)
+    rate = delayed_input_rate(u, freq_hz, tau, eta_samples, dt_s)
+    return _with_standard_error(delta_f, u, rate, tau, tau_start_s)
 
 
 def _with_standard_error(
-    eta_f: ComplexArray,
     delta_f: ComplexArray,
-    omega: FloatArray,
+    u: ComplexArray,
+    rate: ComplexArray,
     tau: float,
-    eta_power: float,
     tau_start_s: float,
 ) -> DelayEstimate:
-    """Gauss-Newton covariance of ``[K, tau]`` at the optimum."""
-    u = eta_f * np.exp(-1j * omega * tau)
-    gain = float(np.real(np.vdot(u, delta_f))) / eta_power
-    sens = np.column_stack([u, -1j * omega * gain * u])
+    """Gauss-Newton covariance of ``[K, tau]`` at the optimum (one linearised step)."""
+    gain = float(np.real(np.vdot(u, delta_f))) / float(np.sum(np.abs(u) ** 2))
+    sens = np.column_stack([u, gain * rate])
     linear = complex_least_squares(sens, delta_f - gain * u + sens[:, 0] * gain)
     return DelayEstimate(
         tau_s=tau + float(linear.theta[1]),

@@ -4,8 +4,10 @@ Four shapes, all starting at zero and returning to zero at the end of ``duration
 
 ``multisine``
     Sum of cosines at harmonics ``k/T`` of the record length ``T`` inside the band
-    ``[f_min, f_max]`` (flat power), Schroeder-phased (Schroeder 1970) and then refined by
-    iterative clipping to lower the relative peak factor
+    ``[f_min, f_max]`` (flat power), Schroeder-phased (Schroeder 1970) and then refined
+    (p-norm minimisation of the waveform with p = 8 then 32, then iterative clipping, from
+    Schroeder's and two seeded random starting phases; the best is kept) to lower the
+    relative peak factor
     ``RPF = (max u - min u) / (2 sqrt(2) rms(u))`` (1 for a single sine). All components are
     then shifted together in time to the first zero crossing, so the signal starts at zero and,
     being periodic in ``T``, ends at zero too.
@@ -51,7 +53,7 @@ SHAPE_CODES: dict[str, int] = {"multisine": 0, "sweep": 1, "3211": 2, "doublet":
 
 _CLIP_ITERATIONS = 100  # iterations of the clipping peak-factor reduction
 _CLIP_LEVEL = 0.9  # clip the waveform at this fraction of its current peak each iteration
-_RANDOM_STARTS = 3  # seeded random phase starts tried besides Schroeder's
+_RANDOM_STARTS = 2  # seeded random phase starts tried besides Schroeder's
 _PHASE_SEED = 20240613  # fixed: generate() is deterministic
 
 
@@ -206,8 +208,8 @@ def _multisine(t: FloatArray, freqs: FloatArray, period_s: float) -> FloatArray:
 def _optimised_phases(freqs: tuple[float, ...], period_s: float) -> tuple[float, ...]:
     """Phases of lowest peak factor over a few deterministic starts (Schroeder + seeded).
 
-    Each start is refined by minimising the p-norm of the waveform (p = 8, 16, 32 in turn,
-    a smooth stand-in for its peak) with L-BFGS-B, then by iterative clipping.
+    Each start is refined by minimising the p-norm of the waveform (p = 8, then 32,
+    a smooth stand-in for its peak) with BFGS, then by iterative clipping.
     """
     f = np.asarray(freqs)
     basis = _PeriodBasis(f, period_s)
@@ -216,7 +218,7 @@ def _optimised_phases(freqs: tuple[float, ...], period_s: float) -> tuple[float,
     starts += [rng.uniform(-np.pi, np.pi, f.size) for _ in range(_RANDOM_STARTS)]
     best, best_pf = starts[0], np.inf
     for phases in starts:
-        for p in (8, 16, 32):
+        for p in (8, 32):
             phases = _pnorm_phases(basis, phases, p)
         phases = _clip_phases(basis, phases)
         pf = relative_peak_factor(basis.waveform(phases))
@@ -238,7 +240,7 @@ class _PeriodBasis:
 
 
 def _pnorm_phases(basis: _PeriodBasis, phases: FloatArray, p: int) -> FloatArray:
-    """Phases minimising the p-norm ``mean(u^p)^(1/p)`` of the waveform (L-BFGS-B)."""
+    """Phases minimising the p-norm ``mean(u^p)^(1/p)`` of the waveform (BFGS)."""
     n_t = basis.arg.shape[0]
 
     def cost(ph: FloatArray) -> tuple[float, FloatArray]:
@@ -251,7 +253,7 @@ def _pnorm_phases(basis: _PeriodBasis, phases: FloatArray, p: int) -> FloatArray
         du = mean_p ** (1.0 / p - 1.0) * v ** (p - 1) / n_t
         return value, np.asarray(-(du[:, None] * np.sin(arg)).sum(axis=0), dtype=np.float64)
 
-    result = optimize.minimize(cost, phases, jac=True, method="L-BFGS-B", options={"maxiter": 300})
+    result = optimize.minimize(cost, phases, jac=True, method="BFGS", options={"maxiter": 150})
     return np.asarray(result.x, dtype=np.float64)
 
 
@@ -268,7 +270,9 @@ def _clip_phases(basis: _PeriodBasis, phases: FloatArray) -> FloatArray:
         if pf < best_pf:
             best, best_pf = phases, pf
         level = _CLIP_LEVEL * float(np.max(np.abs(u)))
-        phases = np.angle(modes.conj().T @ np.clip(u, -level, level))
+        # elementwise product and sum, not a BLAS matrix product (slow under thread contention)
+        projection = np.sum(modes.conj() * np.clip(u, -level, level)[:, None], axis=0)
+        phases = np.angle(projection)
     return np.asarray(best, dtype=np.float64)
 
 

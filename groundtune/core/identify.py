@@ -198,6 +198,8 @@ def spectra_of(
         alpha_ends=(float(trimmed[0, 0]), float(trimmed[-1, 0])),
         q_ends=(float(trimmed[0, 1]), float(trimmed[-1, 1])),
         v0_m_s=record.v0_m_s,
+        eta_samples=trimmed[:, 3].copy(),
+        dt_s=record.dt_s,
     )
     return loes, (spectra[:, 3], spectra[:, 4], trimmed[:, 3], trimmed[:, 4])
 
@@ -232,7 +234,7 @@ def identify(
         delay = held_delay(options.tau_s)
     else:
         start = cross_correlation_lag(eta_t, delta_t, record.dt_s, options.max_delay_s)
-        delay = estimate_delay(eta_f, delta_f, freq, start)
+        delay = estimate_delay(eta_f, delta_f, freq, start, eta_samples=eta_t, dt_s=record.dt_s)
     loes = fit_short_period(
         spectra,
         delay.tau_s,

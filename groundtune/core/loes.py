@@ -11,7 +11,9 @@ delayed by the equivalent delay tau):
 
 In the frequency domain (finite transforms over the record ``[0, T]``, trim removed per window,
 no bias columns) the two equations are regressed separately on the same regressors
-``X = [alpha(w), q(w), eta(w) exp(-j w tau)]`` (Eq. 3a, 3b). The transform of a derivative over
+``X = [alpha(w), q(w), eta_tau(w)]`` (Eq. 3a, 3b), ``eta_tau(w) = eta(w) exp(-j w tau)`` plus the
+record-edge terms of :func:`groundtune.core.delay.delayed_input` when the stick is not at trim at
+the ends of the record. The transform of a derivative over
 a finite record carries an end term:
 
     integral_0^T xdot exp(-j w t) dt = j w x(w) + x(T) exp(-j w T) - x(0).
@@ -56,6 +58,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.delay import delayed_input
 from groundtune.core.regression import (
     RegressionResult,
     complex_least_squares,
@@ -108,6 +111,8 @@ class LoesSpectra:
     alpha_ends: tuple[float, float]
     q_ends: tuple[float, float]
     v0_m_s: float
+    eta_samples: FloatArray | None = None
+    dt_s: float | None = None
 
     @property
     def omega(self) -> FloatArray:
@@ -217,8 +222,7 @@ def _fit_pair(
     spectra: LoesSpectra, tau_s: float, alpha_equation: str, coloured: bool, bandwidth: int
 ) -> tuple[ComplexArray, RegressionResult, RegressionResult]:
     """Regressors and the alpha- and q-equation regressions at delay ``tau_s``."""
-    w = spectra.omega
-    eta_tau = spectra.eta * np.exp(-1j * w * tau_s)
+    eta_tau = delayed_input(spectra.eta, spectra.freq_hz, tau_s, spectra.eta_samples, spectra.dt_s)
     x = np.column_stack([spectra.alpha, spectra.q, eta_tau])
     if alpha_equation == "az":
         z_alpha = spectra.q + (G0_M_S2 / spectra.v0_m_s) * spectra.az

@@ -1,0 +1,105 @@
+"""``groundtune identify FILE``: the shipped example reproduces its truth; bad files exit 2."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from groundtune.cli import main
+from groundtune.csvio import read_record
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "shortperiod_example.csv"
+TRUTH = ROOT / "examples" / "shortperiod_example.truth.json"
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_json_output_reproduces_the_example_truth_within_two_sigma(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    status, out, _ = _run(capsys, "identify", "--json", str(EXAMPLE))
+    assert status == 0
+    got = json.loads(out)
+    truth = json.loads(TRUTH.read_text())
+    assert got["theta_names"] == truth["theta_names"]
+    est = np.array([*got["theta"], got["tau_s"], *got["gamma"]])
+    se = np.array([*got["theta_se"], got["tau_se_s"], *got["gamma_se"]])
+    true = np.array([*truth["theta"], truth["tau_s"], *truth["gamma"]])
+    assert np.all(se > 0.0)
+    assert np.all(np.abs(est - true) <= 2.0 * se), (est - true) / se
+    assert len(got["cov_theta"]) == 6 and len(got["R"]) == 2 and len(got["poles"]) == 2
+
+
+def test_held_delay_option_is_used(capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = _run(capsys, "identify", "--json", "--tau", "0.03", str(EXAMPLE))
+    got = json.loads(out)
+    assert status == 0 and got["tau_s"] == 0.03 and got["tau_estimated"] is False
+
+
+def test_text_output_names_the_estimates(capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = _run(capsys, "identify", "--band", "0.2", "2.0", str(EXAMPLE))
+    assert status == 0
+    assert "tau =" in out and "M_alpha" in out and "zeta" in out and "poles" in out
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / f"bad{len(list(tmp_path.iterdir()))}.csv"
+    path.write_text(text)
+    return path
+
+
+def _example_lines() -> list[str]:
+    return EXAMPLE.read_text().splitlines()
+
+
+def _bad_files(tmp_path: Path) -> dict[str, tuple[Path, str]]:
+    lines = _example_lines()
+    header_at = next(i for i, ln in enumerate(lines) if ln.startswith("t,"))
+    rows = lines[header_at + 1 :]
+    no_q = [",".join(c for j, c in enumerate(ln.split(",")) if j != 2) for ln in lines[header_at:]]
+    swapped = rows.copy()
+    swapped[10], swapped[11] = swapped[11], swapped[10]
+    nan_row = rows.copy()
+    cells = nan_row[5].split(",")
+    cells[1] = "nan"
+    nan_row[5] = ",".join(cells)
+    head = lines[: header_at + 1]
+    return {
+        "missing column": (_write(tmp_path, "\n".join(lines[:header_at] + no_q)), "missing"),
+        "non-monotonic": (_write(tmp_path, "\n".join(head + swapped)), "increasing"),
+        "nan": (_write(tmp_path, "\n".join(head + nan_row)), "NaN"),
+        "too short": (_write(tmp_path, "\n".join(head + rows[:150])), "frequencies"),
+        "not a number": (_write(tmp_path, "\n".join(head + ["x" + rows[0]])), "not a number"),
+        "no airspeed": (_write(tmp_path, "\n".join(lines[header_at:])), "airspeed"),
+    }
+
+
+@pytest.mark.parametrize(
+    "case", ["missing column", "non-monotonic", "nan", "too short", "not a number", "no airspeed"]
+)
+def test_bad_file_gives_one_error_line_and_status_2(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, fragment = _bad_files(tmp_path)[case]
+    status, out, err = _run(capsys, "identify", str(path))
+    assert status == 2
+    assert out == ""
+    assert len(err.strip().splitlines()) == 1 and fragment in err, err
+
+
+def test_missing_file_is_an_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status, _, err = _run(capsys, "identify", str(tmp_path / "nope.csv"))
+    assert status == 2 and "cannot read" in err
+
+
+def test_v0_option_overrides_the_file(tmp_path: Path) -> None:
+    assert read_record(EXAMPLE).v0_m_s == pytest.approx(24.384)
+    assert read_record(EXAMPLE, 30.0).v0_m_s == 30.0
