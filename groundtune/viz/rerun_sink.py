@@ -27,6 +27,7 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -507,14 +508,16 @@ class RerunSink:
         viewer_port : gRPC port of the native viewer (``spawn_viewer``).
         grpc_port, web_port : TCP ports of the web-viewer server (``serve_web``).
 
-        With no sink asked for, the recording is disabled and every call is a no-op.
+        With no sink asked for, the recording is disabled and every call is a no-op. Opening
+        again closes the previous recording and starts a new one (new recording id).
         """
         os.environ.setdefault("RERUN_ANALYTICS", "0")
         import rerun as rr
 
-        self._rr = rr
+        self.close()
+        self._rr, self._state = rr, _SessionState()
         enabled = rrd_path is not None or spawn_viewer or serve_web
-        rec = rr.RecordingStream(application_id, default_enabled=enabled)
+        rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), default_enabled=enabled)
         self._rec = rec
         if enabled:
             ports = (viewer_port, grpc_port, web_port)
@@ -525,6 +528,7 @@ class RerunSink:
     def _make_sinks(
         self, rrd_path: str | Path | None, spawn: bool, serve: bool, ports: tuple[int, int, int]
     ) -> list[Any]:
+        """The rerun sinks for a file, a spawned native viewer and a localhost web viewer."""
         rr, sinks = self._rr, []
         viewer_port, grpc_port, web_port = ports
         if rrd_path is not None:
