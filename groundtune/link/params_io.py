@@ -10,9 +10,10 @@ operation ended: ``write`` returns the value the vehicle echoed, or raises
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from typing import Any
 
-from groundtune.errors import ReplayWriteRefused
+from groundtune.errors import ParamRejected, ReplayWriteRefused
 from groundtune.link.connection import Connection
 from groundtune.protocol.params import (
     Encoding,
@@ -160,3 +161,18 @@ class ParamIO:
     def write_many(self, values: dict[str, float]) -> dict[str, float]:
         """Write several (in order, rate-limited); stops at the first failure (raised)."""
         return {name: self.write(name, v) for name, v in values.items()}
+
+    def read_calibration(self, names: Iterable[str]) -> dict[str, float]:
+        """Current values of ``names`` (e.g. ``profile.calibration_params()``), from the cache
+        when a read-all was done, else read one by one. Names the vehicle does not have
+        (PARAM_ERROR) are left out, so that the profile's defaults apply; a timeout raises."""
+        out: dict[str, float] = {}
+        for name in names:
+            if name in self.cache:
+                out[name] = self.cache[name].value
+                continue
+            try:
+                out[name] = self.read(name)
+            except ParamRejected:
+                continue
+        return out

@@ -79,6 +79,7 @@ def test_live_run_and_its_tlog_identify_identically(tmp_path: Path) -> None:
     assert live.ok, live.error
     replayed = replay_tlog(tlog, spans=[(windows[0].t0_s, windows[0].t1_s)], options=options)
     assert not replayed.stats.damaged and replayed.stats.messages >= conn.received
+    assert replayed.stats.by_type.get("COMMAND_LONG") == 1  # what we sent is recorded too
     [again] = replayed.maneuvers
     a, b = live.identification, again.identification
     assert a is not None and b is not None

@@ -89,6 +89,15 @@ def test_write_gain_takes_effect_and_errors_are_clear(direct: tuple[Sitl, Connec
     assert pio.read("SAS_KQ") == pytest.approx(0.12, rel=1e-6)
 
 
+def test_calibration_is_read_from_the_vehicle(direct: tuple[Sitl, Connection]) -> None:
+    from groundtune.link.profiles import load_profile
+
+    _, conn = direct
+    names = load_profile("sitl").calibration_params() + ["RC2_REVERSED"]  # not on the SITL
+    cal = ParamIO(conn, timeout_s=0.5).read_calibration(names)
+    assert cal == {k: float(v) for k, v in DOCUMENTED.items() if k in names}
+
+
 FAULTS = Faults(drop=0.2, duplicate=0.1, reorder=0.1, corrupt=0.02, delay_s=(0.0, 0.03),
                 reorder_s=0.06)
 
@@ -180,6 +189,19 @@ def test_signed_link(tmp_path: Path) -> None:
     finally:
         conn.close()
         sitl.close()
+    wrong = tmp_path / "wrong.bin"
+    wrong.write_bytes(bytes(32))
+    os.chmod(wrong, 0o600)
+    port2 = free_udp_port()
+    sitl2 = Sitl(("127.0.0.1", port2), key=key)
+    conn = Connection(f"udpin:127.0.0.1:{port2}", signing_key=wrong)
+    try:  # every vehicle packet fails our signature check: no vehicle at all
+        with pytest.raises(LinkLost, match="no vehicle heartbeat"):
+            conn.wait_vehicle(1.5)
+        assert conn.signing_rejects > 0
+    finally:
+        conn.close()
+        sitl2.close()
     loose = _key_file(tmp_path, key, 0o644)
     with pytest.raises(ScenarioError, match="chmod 600"):
         Connection(f"udpin:127.0.0.1:{free_udp_port()}", signing_key=loose)

@@ -207,3 +207,24 @@ def test_damaged_tlog_replays_with_warning_and_intact_windows_unchanged(
     assert w1["theta"] == r1["theta"] and w1["gamma"] == r1["gamma"]  # intact: identical
     for a, b, se in zip(w2["theta"], r2["theta"], r2["theta_se"], strict=True):
         assert abs(a - b) < 0.5 * se  # one lost q sample, interpolated
+
+
+def test_replay_paces_at_the_requested_speed() -> None:
+    data = b"".join(_tlog_bytes(FLIGHT.frames))
+    waits: list[float] = []
+    entries = list(TlogReader(data).replay(speed=4.0, sleep=waits.append))
+    span = entries[-1].t_unix_s - entries[0].t_unix_s
+    assert len(entries) == len(FLIGHT.frames) and span > 1.5
+    assert max(waits) == pytest.approx(span / 4.0, abs=0.05)  # the clock here does not advance
+    fast = list(TlogReader(data).replay(speed=None, sleep=lambda s: waits.append(-1.0)))
+    assert len(fast) == len(entries) and -1.0 not in waits  # as fast as possible: no sleeping
+
+
+def test_replay_with_the_px4_profile_refuses_naming_alpha(tmp_path: Path) -> None:
+    from groundtune.commands.replay import replay_tlog
+    from groundtune.errors import DataError
+    from groundtune.testing.synth import write_synth_tlog
+
+    write_synth_tlog(str(tmp_path / "f.tlog"), CFG)
+    with pytest.raises(DataError, match="alpha_rad.*px4_fixedwing"):
+        replay_tlog(tmp_path / "f.tlog", profile="px4_fixedwing", spans=[(0.5, 1.5)])
