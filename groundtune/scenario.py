@@ -122,6 +122,8 @@ GAIN_KEYS: dict[str, _Key] = {
     "max_step": _f(_REQUIRED, 0.0, None, open_lo=True),
     "perturbation": _f(0.10, 0.0, 1.0, open_lo=True),
     "perturbation_floor": _f(0.0, 0.0, None),
+    "perturbation_max": _f(None, 0.0, None, open_lo=True,
+                           doc="largest absolute perturbation; omitted: max_step"),
     "feedback_state": _Key(str, None, choices=tuple(LOES_STATES)),
     "feedback_sign": _f(-1.0, -1.0, 1.0),
 }
@@ -143,6 +145,7 @@ class GainSpec:
     max_step: float
     perturbation: float
     perturbation_floor: float
+    perturbation_max: float | None
     feedback_state: str | None
     feedback_sign: float
 
@@ -204,6 +207,8 @@ class Scenario:
             lower=tuple(x.lower for x in g), upper=tuple(x.upper for x in g),
             max_step=tuple(x.max_step for x in g), perturbation_rel=g[0].perturbation,
             perturbation_floor=tuple(x.perturbation_floor for x in g),
+            perturbation_max=tuple(x.max_step if x.perturbation_max is None
+                                   else x.perturbation_max for x in g),
             floor_sigma=st["floor_sigma"], differences=st["differences"], stop=self.stop_rule,  # type: ignore[arg-type]
             first_update=st["first_update"], hold_tau=st["hold_tau"],
             max_maneuvers=st["max_maneuvers"], feedback=feedback,
@@ -419,8 +424,8 @@ def _gains(table: Any, source: str) -> tuple[GainSpec, ...]:
         if v["feedback_sign"] not in (-1.0, 1.0):
             raise ScenarioError(f"{where} feedback_sign = {v['feedback_sign']!r}; valid: -1, 1")
         out.append(GainSpec(str(name), v["start"], v["min"], v["max"], v["max_step"],
-                            v["perturbation"], v["perturbation_floor"], v["feedback_state"],
-                            v["feedback_sign"]))
+                            v["perturbation"], v["perturbation_floor"], v["perturbation_max"],
+                            v["feedback_state"], v["feedback_sign"]))
     if len({g.perturbation for g in out}) > 1:
         raise ScenarioError(f"{source}: [gains.*] perturbation must be the same for every gain")
     return tuple(out)

@@ -172,6 +172,8 @@ class TunerConfig:
     lower, upper : absolute gain bounds; max_step : largest change per update, per gain.
     perturbation_rel : backward perturbation as a fraction of the gain (0.10).
     perturbation_floor : absolute minimum perturbation per gain.
+    perturbation_max : absolute maximum perturbation per gain (default: ``max_step``); caps
+        the floor, which is sized from a possibly poor sensitivity guess.
     floor_sigma : minimum signal-to-noise ratio of a finite difference (see module doc).
     differences : ``"backward"`` (paper) or ``"central"``.
     stop : ``"threshold"`` (paper) or ``"statistical"``.
@@ -190,6 +192,7 @@ class TunerConfig:
     max_step: tuple[float, ...]
     perturbation_rel: float = 0.10
     perturbation_floor: tuple[float, ...] = ()
+    perturbation_max: tuple[float, ...] = ()
     floor_sigma: float = 4.0
     differences: Literal["backward", "central"] = "backward"
     stop: Literal["threshold", "statistical"] = "threshold"
@@ -202,7 +205,9 @@ class TunerConfig:
         n, m = len(self.gain_names), len(self.metric_names)
         if not self.perturbation_floor:
             object.__setattr__(self, "perturbation_floor", (0.0,) * n)
-        per_gain = ("lower", "upper", "max_step", "perturbation_floor")
+        if not self.perturbation_max:
+            object.__setattr__(self, "perturbation_max", tuple(self.max_step))
+        per_gain = ("lower", "upper", "max_step", "perturbation_floor", "perturbation_max")
         per_metric = ("targets", "thresholds")
         for name, size in [(f, n) for f in per_gain] + [(f, m) for f in per_metric]:
             if len(getattr(self, name)) != size:
@@ -577,7 +582,7 @@ def _perturbation_size(config: TunerConfig, state: TunerState, base: int, gain: 
         snr_per_unit = math.sqrt(max(float(column @ r_inv @ column), 0.0)) / math.sqrt(2.0)
         if snr_per_unit > 0.0:
             size = max(size, config.floor_sigma / snr_per_unit)
-    return min(size, config.max_step[gain])
+    return min(size, config.perturbation_max[gain], config.max_step[gain])
 
 
 def _known_sensitivity_column(config: TunerConfig, state: TunerState, base: int,

@@ -17,7 +17,8 @@ Theory of operation
         next maneuver: WRITING (or SETTLING when the gains are already on the vehicle)
         stop, converged: DONE (tuned gains kept)
         stop, not converged: REVERTING (unless keep) -> DONE
-    estimate rejected or failed: fly the same maneuver again (at most ``max_rejects`` times)
+    estimate rejected or failed: fly the same maneuver again (at most ``max_rejects`` times;
+        a perturbation whose loop could not be identified is flown again at half the size)
     LinkLost | OperatorAbort | Timeout | deadline | ParamFailed | ExcitationRefused |
         unsafe update: REVERTING (unless keep) --all confirmed--> ABORTED
     REVERTING --ParamFailed | deadline--> FAILED (pre-session gains NOT confirmed)
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Literal
 
@@ -616,10 +617,14 @@ class Session:
     def _reject(self, now: float, reasons: tuple[str, ...]) -> list[Command]:
         assert self._plan is not None
         self._rejects += 1
-        head: list[Command] = [Rejected(self._plan.index, reasons)]
+        plan = self._plan
+        head: list[Command] = [Rejected(plan.index, reasons)]
         if self._rejects > self.config.max_rejects:
-            return head + self._abort(now, f"maneuver {self._plan.index + 1}: "
+            return head + self._abort(now, f"maneuver {plan.index + 1}: "
                                       f"{self._rejects} estimates rejected ({reasons[0]})")
+        if plan.role == "perturbation" and not any("excitation" in r for r in reasons):
+            # the perturbed loop could not be identified: fly half the perturbation
+            return head + self._begin(_halved(plan), now, check=True)
         return head + self._settle(now)
 
     def _stop(self, now: float, stop: Stop) -> list[Command]:
@@ -667,6 +672,14 @@ class Session:
         if self.config.mode == "replay":
             raise ReplayWriteRefused(f"replay tried to write {cmd.values}")
         return cmd
+
+
+def _halved(plan: ManeuverPlan) -> ManeuverPlan:
+    i = plan.perturbed if plan.perturbed is not None else 0
+    gains = list(plan.reference)
+    gains[i] += 0.5 * plan.delta
+    return replace(plan, gains=tuple(gains), delta=0.5 * plan.delta,
+                   note=f"{plan.note}, halved after a rejected estimate")
 
 
 def _matches(got: float, want: float, rtol: float) -> bool:

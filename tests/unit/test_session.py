@@ -201,3 +201,27 @@ def test_pilot_source_prompts_and_allows_a_long_maneuver() -> None:
     (dec, exc) = s.handle(ses.Start(0.0, tuple(PRE.items())))
     assert isinstance(exc, ses.StartExcitation) and exc.source == "pilot"
     assert s.next_deadline() == pytest.approx(120.0)
+
+
+def test_a_perturbation_that_cannot_be_identified_is_flown_again_at_half_size() -> None:
+    v = _vehicle()
+    failed: list[int] = []
+
+    def fail_first_perturbation(cmd: ses.Identify) -> ses.Event | None:
+        if cmd.maneuver == 2 and not failed:
+            failed.append(cmd.maneuver)
+            return ses.EstimateFailed(v.t_s, cmd.maneuver, "det A <= 0")
+        return None
+
+    v.on_identify = fail_first_perturbation
+    s = ses.Session(session_config())
+    out = v.run(s)
+    assert out.converged and s.tuner_state is not None
+    writes = [c for c in v.commands if isinstance(c, ses.WriteGains) and c.maneuver == 2]
+    assert len(writes) == 2
+    first, second = (dict(w.values) for w in writes)
+    base = dict(zip(GAINS, s.tuner_state.history[1].plan.gains, strict=True))
+    d1 = first["SAS_KALPHA"] - base["SAS_KALPHA"]
+    d2 = second.get("SAS_KALPHA", first["SAS_KALPHA"]) - base["SAS_KALPHA"]
+    assert d2 == pytest.approx(0.5 * d1)
+    assert s.tuner_state.history[2].plan.delta == pytest.approx(d2)
