@@ -35,7 +35,7 @@ import numpy as np
 from groundtune.core.excitation import ExcitationSpec, generate
 from groundtune.core.identify import IdentifyOptions, identify
 from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
-from groundtune.viz.rerun_sink import RerunSink, SinkLayout, start_web_server
+from groundtune.viz.rerun_sink import RerunSink, SinkLayout, start_web_server, stop_web_server
 
 # (role, zeta, omega_n [rad/s]) of the demo maneuvers, and the gains flown in each
 DEMO_SESSION = [
@@ -161,8 +161,7 @@ def main() -> int:
         try:
             screenshot(f"http://127.0.0.1:{web_port}/?url={proxy}", args.out, args)
         finally:
-            server.terminate()
-            server.wait(timeout=10)
+            stop_web_server(server)
     else:
         with RerunSink(SinkLayout(target=TARGET)) as sink:
             sink.open(

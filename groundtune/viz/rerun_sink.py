@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -55,6 +56,7 @@ __all__ = [
     "maneuver_sigma_path",
     "signal_path",
     "start_web_server",
+    "stop_web_server",
     "rerun_executable",
     "ROLES",
     "ROLE_COLORS",
@@ -340,7 +342,7 @@ def start_web_server(
 
     Returns
     -------
-    The server process; the caller stops it (``terminate()``).
+    The server process, leader of its own process group; stop it with :func:`stop_web_server`.
     """
     cmd = [
         rerun_executable(),
@@ -358,17 +360,29 @@ def start_web_server(
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        start_new_session=True,  # the venv's `rerun` is a wrapper: stop its whole group
     )
     deadline = time.monotonic() + wait_s
     while not all(_listening(p) for p in (grpc_port, web_port)):
         if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
+            stop_web_server(proc)
             raise SinkUsageError(
                 f"rerun --serve-web did not listen on 127.0.0.1:{grpc_port} "
                 f"and :{web_port} within {wait_s} s (ports in use?)"
             )
         time.sleep(0.1)
     return proc
+
+
+def stop_web_server(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> None:
+    """Stop a server from :func:`start_web_server` and its children (its process group)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=timeout_s)
 
 
 def _listening(port: int) -> bool:
@@ -554,8 +568,7 @@ class RerunSink:
             self._rec.disconnect()
             self._rec = None
         if self._server is not None:
-            self._server.terminate()
-            self._server.wait(timeout=10)
+            stop_web_server(self._server)
             self._server = None
 
     def __enter__(self) -> RerunSink:

@@ -11,6 +11,7 @@ import functools
 import os
 import subprocess
 import sys
+import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -321,7 +322,11 @@ def test_serve_web_binds_localhost_and_serves_the_viewer() -> None:
         listeners = _tcp_listeners()
         assert listeners[grpc_port] == {"127.0.0.1"} and listeners[web_port] == {"127.0.0.1"}
         server = sink._server
-    assert server is not None and server.poll() is not None  # stopped by close()
+    assert server is not None and server.poll() is not None  # stopped by close() ...
+    deadline = time.monotonic() + 5.0  # ... with the real server behind the venv's wrapper
+    while {grpc_port, web_port} & set(_tcp_listeners()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not {grpc_port, web_port} & set(_tcp_listeners())
 
 
 def _tcp_listeners() -> dict[int, set[str]]:
