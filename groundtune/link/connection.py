@@ -192,16 +192,15 @@ class Connection:
         while True:
             self._service()
             msg = self.master.recv_msg()
-            if msg is not None:
-                if msg.get_type() == "BAD_DATA":
-                    self.bad_data += 1
-                    continue
+            if msg is not None and msg.get_type() != "BAD_DATA":
                 self._deliver(msg)
                 return msg
+            self.bad_data += msg is not None
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            self.master.select(min(left, 0.05))
+            if msg is None:
+                self.master.select(min(left, 0.05))
 
     def _deliver(self, msg: Any) -> None:
         self.received += 1

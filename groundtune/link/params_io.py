@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterable
 from typing import Any
 
-from groundtune.errors import ParamRejected, ReplayWriteRefused
+from groundtune.errors import LinkError, ParamRejected, ReplayWriteRefused
 from groundtune.link.connection import Connection
 from groundtune.protocol.params import (
     Encoding,
@@ -106,6 +106,8 @@ class ParamIO:
             for i, res in enumerate(self._done):
                 if match(res):
                     return self._done.pop(i)
+            if not self.client.busy:
+                raise LinkError("parameter client went idle without the awaited result")
             deadline = self.client.next_deadline()
             now = time.monotonic()
             wait = 0.05 if deadline is None else min(0.05, max(0.0, deadline - now))

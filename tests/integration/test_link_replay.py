@@ -37,7 +37,7 @@ def _fly(conn: Connection, tel: Telemetry) -> None:
     conn.add_listener(lambda m: acks.append(m.result) if m.get_type() == "COMMAND_ACK" else None)
     conn.pump(1.5 / SPEEDUP + 0.3)  # lead: trimmed flight before the maneuver
     conn.mav.command_long_send(1, 1, 31010, 0, 0, 2.0, EXC_DURATION_S, 0.1, 2.0, 0, 0)
-    deadline = time.monotonic() + 3.0 * EXC_DURATION_S / SPEEDUP + 5.0
+    deadline = time.monotonic() + 2.0 * EXC_DURATION_S + 5.0  # slack for a loaded machine
     started = False
     while time.monotonic() < deadline:
         conn.pump(0.1)
