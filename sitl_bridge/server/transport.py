@@ -11,6 +11,7 @@ the server waits for TCP clients to drain (back-pressure).
 from __future__ import annotations
 
 import errno
+import re
 import socket
 import time
 from collections.abc import Callable
@@ -82,38 +83,112 @@ def _new_mav() -> mavlink.MAVLink:
     return mav
 
 
+_MAGIC = re.compile(rb"[\xfd\xfe]")
+MAX_PENDING = 280  # longest MAVLink 2 frame (signed, 255-byte payload)
+
+
+class FrameScanner:
+    """Byte-level resynchronising MAVLink frame scanner around ``mav.decode``.
+
+    pymavlink's own robust parser drops a whole bogus frame (up to 280 bytes) when a random
+    0xFD starts one, losing good frames behind it. This scanner tries every magic byte and moves
+    on by one byte when a candidate frame fails its CRC, so good frames after garbage are kept.
+    A frame with a valid CRC but a refused signature is skipped whole.
+    """
+
+    def __init__(self, mav: mavlink.MAVLink) -> None:
+        self.mav = mav
+        self.pending = bytearray()
+        self.errors = 0
+
+    def feed(self, data: bytes, *, datagram: bool) -> list[mavlink.MAVLink_message]:
+        """Frames decoded from ``data``; a datagram's incomplete tail is dropped (counted)."""
+        buf = bytes(data) if datagram else bytes(self.pending) + bytes(data)
+        out: list[mavlink.MAVLink_message] = []
+        i, n = 0, len(buf)
+        while i < n:
+            if buf[i] not in (0xFD, 0xFE):
+                found = _MAGIC.search(buf, i)
+                self.errors += 1
+                if found is None:
+                    i = n
+                    break
+                i = found.start()
+                continue
+            total = self._frame_length(buf, i)
+            if total == 0:
+                self.errors += 1
+                i += 1
+                continue
+            if total is None or n - i < total:
+                break
+            i = self._decode_at(buf, i, total, out)
+        rest = buf[i:]
+        if datagram:
+            self.errors += 1 if rest else 0
+            self.pending = bytearray()
+        else:
+            self.pending = bytearray(rest[-MAX_PENDING:])
+        return out
+
+    @staticmethod
+    def _frame_length(buf: bytes, i: int) -> int | None:
+        """Length of the frame starting at ``i``; 0 if the header is implausible, None if short.
+
+        Plausible: known incompat flags, a message id of the dialect, and a payload no longer
+        than that message's (so random bytes rarely make the scanner wait for more data).
+        """
+        v2 = buf[i] == 0xFD
+        if len(buf) - i < (10 if v2 else 6):
+            return None
+        length = buf[i + 1]
+        if v2:
+            if buf[i + 2] & ~0x01:
+                return 0
+            msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+        else:
+            msg_id = buf[i + 5]
+        msgtype = mavlink.mavlink_map.get(msg_id)
+        if msgtype is None or length > msgtype.unpacker.size:
+            return 0
+        if v2:
+            return 10 + length + 2 + (13 if buf[i + 2] & 0x01 else 0)
+        return 6 + length + 2
+
+    def _decode_at(self, buf: bytes, i: int, total: int,
+                   out: list[mavlink.MAVLink_message]) -> int:
+        try:
+            out.append(self.mav.decode(bytearray(buf[i:i + total])))
+        except mavlink.MAVError as err:
+            if "signature" in str(err).lower():
+                return i + total  # well-formed, refused by signing (counted there)
+            self.errors += 1
+            return i + 1
+        except Exception:  # noqa: BLE001 - a hostile peer must never stop the vehicle
+            self.errors += 1
+            return i + 1
+        return i + total
+
+
 class Peer:
-    """One remote endpoint: its parser and when it last spoke."""
+    """One remote endpoint: its frame scanner and when it last spoke."""
 
     def __init__(self, signing: Signing, label: str) -> None:
-        self.parser = _new_mav()
-        signing.configure_parser(self.parser)
+        parser = _new_mav()
+        signing.configure_parser(parser)
+        self.scanner = FrameScanner(parser)
         self.label = label
         self.last_seen = time.monotonic()
-        self.parse_errors = 0
 
-    def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
-        """Parse bytes; bad frames are counted and dropped, never raised."""
+    @property
+    def parse_errors(self) -> int:
+        """Unparsable stretches of input so far."""
+        return self.scanner.errors
+
+    def feed(self, data: bytes, *, datagram: bool) -> list[mavlink.MAVLink_message]:
+        """Decode bytes; bad frames are counted and dropped, never raised."""
         self.last_seen = time.monotonic()
-        try:
-            msgs = self.parser.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - a hostile peer must never stop the vehicle
-            self.parse_errors += 1
-            self.parser = _reset_parser(self.parser)
-            return []
-        good = []
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.parse_errors += 1
-            else:
-                good.append(msg)
-        return good
-
-
-def _reset_parser(old: mavlink.MAVLink) -> mavlink.MAVLink:
-    new = _new_mav()
-    new.signing = old.signing
-    return new
+        return self.scanner.feed(data, datagram=datagram)
 
 
 class Channel:
@@ -198,7 +273,7 @@ class UdpChannel(Channel):
             if peer is None:
                 self._forget_stale()
                 peer = self.peers[key] = Peer(self._signing, f"udp:{key[0]}:{key[1]}")
-            handle(peer, peer.feed(data))
+            handle(peer, peer.feed(data, datagram=True))
         return count
 
     def _forget_stale(self) -> None:
@@ -267,7 +342,7 @@ class TcpChannel(Channel):
         if not data:
             self.close()
             return
-        handle(self.peer, self.peer.feed(data))
+        handle(self.peer, self.peer.feed(data, datagram=False))
 
     def close(self) -> None:
         """Close the connection."""

@@ -1,0 +1,97 @@
+"""MANUAL_CONTROL stick and the onboard excitation command over real loopback UDP."""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+import pytest  # noqa: E402
+
+from sitl_bridge.server.client import UdpClient, serving  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+USER_1 = 31010
+
+
+def manual_control(client: UdpClient, x: int) -> None:
+    client.mav.manual_control_send(1, x, 0, 500, 0, 0)
+
+
+def test_manual_control_x_moves_the_stick_and_the_elevator() -> None:
+    client = UdpClient()
+    with serving(client, speedup=5.0, seed=1) as server:
+        assert client.wait_type("HEARTBEAT", 3.0) is not None
+        manual_control(client, 400)  # push 40 %: 0.4 * 25 deg of elevator command
+        rc = client.wait_type("RC_CHANNELS", 2.0, lambda m: m.chan2_raw != 1500)
+        assert rc is not None and rc.chan2_raw == 1500 - 200  # push = below trim
+        assert server.sim.sensors().eta_rad == pytest.approx(math.radians(10.0), abs=1e-9)
+        servo0 = server.sim.trim.delta_trim_rad
+        # the elevator follows (TE down = below trim): wait for the actuator to settle
+        client.collect(0.3)
+        servo = client.wait_type("SERVO_OUTPUT_RAW", 1.0)
+        assert servo is not None
+        trim_pwm = 1500 - servo0 / math.radians(25.0) * 500
+        assert servo.servo2_raw < trim_pwm - 50
+        manual_control(client, 0)
+        assert client.wait_type("RC_CHANNELS", 2.0, lambda m: m.chan2_raw == 1500) is not None
+    client.close()
+
+
+def events(msgs: list[Any]) -> list[tuple[str, Any]]:
+    out = []
+    for m in msgs:
+        if m.get_type() == "STATUSTEXT" and m.text.startswith("EXC"):
+            out.append(("text", m.text))
+        elif m.get_type() == "NAMED_VALUE_INT" and m.name == "EXC_ID":
+            out.append(("id", (m.time_boot_ms, m.value)))
+    return out
+
+
+def test_onboard_excitation_is_acknowledged_and_its_window_reported() -> None:
+    client = UdpClient()
+    with serving(client, speedup=10.0, seed=2) as server:
+        assert client.wait_type("HEARTBEAT", 3.0) is not None
+        client.command_long(USER_1, 3, 2.0, 1.5, 0, 0)  # doublet, 2 deg, 1.5 s
+        ack = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        assert ack is not None and ack.result == 0
+        msgs = client.collect(0.5)
+        while server.sim.excitation_active:
+            msgs += client.collect(0.1)
+        msgs += client.collect(0.3)
+        client.command_long(USER_1, 7)  # unknown shape code
+        deny = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        assert deny is not None and deny.result == 2  # DENIED
+    client.close()
+    ev = events(msgs)
+    texts = [v for k, v in ev if k == "text"]
+    assert texts[0] == "EXC START 1" and "EXC END 1" in texts
+    ids = [v for k, v in ev if k == "id"]
+    on = [t for t, v in ids if v == 1]
+    assert on and all(v in (0, 1) for _, v in ids)
+    window_s = (max(on) - min(on)) / 1000.0
+    assert 1.5 - 0.11 <= window_s <= 1.5  # EXC_ID at 10 Hz while it plays
+    stick = [m.chan2_raw for m in msgs if m.get_type() == "RC_CHANNELS"]
+    assert min(stick) == 1500 - 40 and max(stick) == 1500 + 40  # ±2 deg of 25 deg = ±40 µs
+
+
+def test_excitation_defaults_come_from_the_parameters() -> None:
+    client = UdpClient()
+    with serving(client, speedup=10.0, standin=True) as server:
+        assert client.wait_type("HEARTBEAT", 3.0) is not None
+        client.mav.param_set_send(1, 1, b"EXC_SHAPE", 2, 2)
+        client.mav.param_set_send(1, 1, b"EXC_DUR", 3.5, 9)
+        assert client.wait_type("PARAM_VALUE", 1.0, lambda m: m.param_id == "EXC_DUR")
+        client.command_long(USER_1, math.nan)  # everything from EXC_*
+        ack = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        assert ack is not None and ack.result == 0
+        detail = client.wait_type("STATUSTEXT", 1.0, lambda m: m.text.startswith("EXC 1:"))
+        assert detail is not None and "3211" in detail.text and "3.5s" in detail.text
+        client.command_long(USER_1, 3)  # busy: denied
+        busy = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        assert busy is not None and busy.result == 2
+        assert server.vehicle.exc_id == 1
+    client.close()
