@@ -178,6 +178,35 @@ def _saturated_fraction(values: FloatArray, limit: float, margin: float) -> floa
     return float(np.mean(np.abs(values) >= limit * (1.0 - margin)))
 
 
+def _timing_reasons(
+    parts: Mapping[str, SignalSeries], checks: WindowChecks
+) -> tuple[list[str], dict[str, float], float]:
+    """Gap and dropout problems of each signal, the dropout fractions and the worst gap [s]."""
+    reasons: list[str] = []
+    dropout: dict[str, float] = {}
+    worst_gap = 0.0
+    for name, s in parts.items():
+        gap, dropout[name] = _gap_and_dropout(s)
+        worst_gap = max(worst_gap, gap)
+        if gap > checks.max_gap_s:
+            reasons.append(f"{name}: gap of {gap:.3f} s (limit {checks.max_gap_s:.3f} s)")
+        if dropout[name] > checks.max_dropout:
+            reasons.append(f"{name}: {dropout[name]:.1%} samples missing "
+                           f"(limit {checks.max_dropout:.1%})")
+    return reasons, dropout, worst_gap
+
+
+def _saturation_reasons(values: Mapping[str, FloatArray], checks: WindowChecks) -> list[str]:
+    reasons = []
+    for name, limit in checks.limits_rad.items():
+        if name in values:
+            frac = _saturated_fraction(values[name], limit, checks.saturation_margin)
+            if frac > checks.max_saturated:
+                reasons.append(f"{name}: at its limit ±{np.degrees(limit):.1f}° for {frac:.1%} "
+                               f"of the window (limit {checks.max_saturated:.1%})")
+    return reasons
+
+
 def extract(
     window: Window,
     signals: Mapping[str, SignalSeries],
@@ -204,23 +233,10 @@ def extract(
         reasons += _coverage_reasons(name, s, window, checks)
     if reasons:
         return WindowResult(window, None, tuple(reasons))
-    dropout, worst_gap = {}, 0.0
-    for name, s in parts.items():
-        gap, dropout[name] = _gap_and_dropout(s)
-        worst_gap = max(worst_gap, gap)
-        if gap > checks.max_gap_s:
-            reasons.append(f"{name}: gap of {gap:.3f} s (limit {checks.max_gap_s:.3f} s)")
-        if dropout[name] > checks.max_dropout:
-            reasons.append(f"{name}: {dropout[name]:.1%} samples missing "
-                           f"(limit {checks.max_dropout:.1%})")
+    reasons, dropout, worst_gap = _timing_reasons(parts, checks)
     grid = _uniform_grid(window, dt_s)
     values = {name: resample(s, grid) for name, s in parts.items()}
-    for name, limit in checks.limits_rad.items():
-        if name in values:
-            frac = _saturated_fraction(values[name], limit, checks.saturation_margin)
-            if frac > checks.max_saturated:
-                reasons.append(f"{name}: at its limit ±{np.degrees(limit):.1f}° for {frac:.1%} "
-                               f"of the window (limit {checks.max_saturated:.1%})")
+    reasons += _saturation_reasons(values, checks)
     v0 = v0_m_s if v0_m_s is not None else _mean_airspeed(signals, window)
     if v0 is None:
         reasons.append("airspeed_m_s: no airspeed in the window and no v0_m_s given")
