@@ -5,7 +5,8 @@ FCS (default 50 Hz) and the sensors (default 50 Hz). RK4 steps are split at ever
 sample, sensor sample, delayed command reaching the actuator), so the actuator, integrated with
 the airframe, sees its exact piecewise-constant input and the airframe a continuous deflection.
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child stream for sensor noise,
-one for turbulence.
+one for turbulence. With numba installed the default airframe runs on a compiled path
+(:mod:`sitl_bridge.model._jit`, same equations and step boundaries); otherwise pure Python.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from sitl_bridge.fcs.pilot import ScriptedPilot
 from sitl_bridge.fcs.sas import SasGains, sas_command
 from sitl_bridge.fcs.sensors import SensorModel, SensorSample
 from sitl_bridge.fcs.turbulence import DrydenTurbulence
+from sitl_bridge.model._jit import FastPlant, make_fast_plant
 from sitl_bridge.model.plant import NO_GUST, Plant, TrimResult
 from sitl_bridge.model.ultrastick120 import UltraStick120
 
@@ -55,10 +57,11 @@ class Simulation:
     seed : seeds every noise source (sensor noise and turbulence).
     plant : another airframe implementing :class:`sitl_bridge.model.plant.Plant`
         (default: the calibrated Ultra Stick 120).
+    fast : use the compiled path (None: whenever numba is available for this plant).
     """
 
     def __init__(self, config: SimConfig | None = None, *, seed: int = 0,
-                 plant: Plant | None = None) -> None:
+                 plant: Plant | None = None, fast: bool | None = None) -> None:
         config = SimConfig() if config is None else config
         self.config = config
         self.seed = seed
@@ -79,6 +82,11 @@ class Simulation:
                                  config.elevator_limit_rad, config.elevator_rate_limit_rad_s)
         self._x = [*self._trim.state, self._trim.delta_trim_rad]
         self._u_fixed = (self._trim.inputs[1], self._trim.inputs[2], self._trim.inputs[3])
+        self._fast: FastPlant | None = (make_fast_plant(self.plant, self._act)
+                                        if fast is None or fast else None)
+        if fast and self._fast is None:
+            raise ValueError("fast=True needs numba and the default UltraStick120 plant")
+        self._u3 = np.array(self._u_fixed, dtype=np.float64)
         self._delay = TransportDelay(config.transport_delay_s, self._trim.delta_trim_rad)
         self._cmd = self._trim.delta_trim_rad
         self._gains = SasGains(config.k_alpha, config.k_q)
@@ -155,14 +163,31 @@ class Simulation:
             raise ValueError(f"advance needs dt_s >= 0, got {dt_s!r}")
         t_end = self._t + dt_s
         cfg = self.config
+        fast = self._fast
+        gusty = self._turbulence is not None
         while self._t < t_end - _TOL_S:
-            t_next = min((self._n_grid + 1) / cfg.integration_rate_hz,
-                         (self._n_fcs + 1) / cfg.fcs_rate_hz,
-                         (self._n_sens + 1) / cfg.sensor_rate_hz,
-                         self._delay.next_change_s, t_end)
-            self._x = self._rk4(self._x, t_next - self._t)
-            self._t = t_next
-            self._process_events(t_next)
+            t_event = min(self._n_fcs / cfg.fcs_rate_hz, self._n_sens / cfg.sensor_rate_hz,
+                          self._delay.next_change_s, t_end)
+            if gusty:  # the gust changes at every grid tick
+                t_event = min(t_event, (self._n_grid + 1) / cfg.integration_rate_hz)
+            n_grid = self._n_grid
+            if fast is not None:  # compiled: through the grid ticks up to the next event
+                xa = np.array(self._x, dtype=np.float64)
+                _, self._n_grid = fast.integrate(
+                    xa, self._t, t_event, self._n_grid, cfg.integration_rate_hz, self._cmd,
+                    self._u3, np.asarray(self._gust, dtype=np.float64), _TOL_S)
+                self._x = xa.tolist()
+                self._t = t_event
+            else:
+                t_next = min((self._n_grid + 1) / cfg.integration_rate_hz, t_event)
+                self._x = self._rk4(self._x, t_next - self._t)
+                self._t = t_next
+                if (self._n_grid + 1) / cfg.integration_rate_hz <= t_next + _TOL_S:
+                    self._n_grid += 1
+            if gusty and self._n_grid != n_grid:
+                assert self._turbulence is not None
+                self._gust = self._turbulence.step()
+            self._process_events(self._t)
         # ------------------------------------------------------------------ internals
 
     def _make_turbulence(self, rng: np.random.Generator) -> DrydenTurbulence | None:
@@ -198,10 +223,6 @@ class Simulation:
     def _process_events(self, t: float) -> None:
         cfg = self.config
         self._cmd = self._delay.update(t)
-        if (self._n_grid + 1) / cfg.integration_rate_hz <= t + _TOL_S:
-            self._n_grid += 1
-        if self._turbulence is not None and t > 0.0:
-            self._gust = self._turbulence.step()
         if self._n_sens / cfg.sensor_rate_hz <= t + _TOL_S:
             self._sample = self._measure(t) if t > 0.0 else self._sample
             self._n_sens += 1

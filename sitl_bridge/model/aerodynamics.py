@@ -155,6 +155,15 @@ class AeroModel:
             rates = [float(v) for v in t[f"{name}__{axis}"]]
             self._rot.append((rates, [float(v) for v in data.reshape(-1)]))
 
+    def packed(self) -> dict[str, NDArray[np.float64]]:
+        """The fine-grid tables as flat float arrays (for the compiled fast path)."""
+        (prates, ptab), (rrates, rtab) = self._rot
+        return {"base": np.array(self._base), "ele": np.array(self._ele),
+                "ail": np.array(self._ail), "rud": np.array(self._rud),
+                "prates": np.array(prates), "ptab": np.array(ptab),
+                "rrates": np.array(rrates), "rtab": np.array(rtab),
+                "dims": np.array([self._na, self._nb, self._nd, self._npos], dtype=np.float64)}
+
     # ------------------------------------------------------------------ evaluation
     def coefficients(self, alpha: float, beta: float, phat: float, qhat: float, rhat: float,
                      de: float, da: float, dr: float) -> tuple[float, float, float, float,

@@ -105,5 +105,6 @@ def test_calibration_terms() -> None:
     m0 = AeroModel(load_tables(), NO_CAL, 0.7)
     m1 = AeroModel(load_tables(), cal, 0.7)
     a = 0.1
-    d = m1.coefficients(a, 0, 0, 0.01, 0, 0, 0, 0)[4] - m0.coefficients(a, 0, 0, 0.01, 0, 0, 0, 0)[4]
+    args = (a, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0)
+    d = m1.coefficients(*args)[4] - m0.coefficients(*args)[4]
     assert d == pytest.approx(0.25 * (a - 0.04) - 4.83 * 0.01, abs=1e-12)

@@ -109,3 +109,14 @@ def test_stall_is_reached_at_table_alpha() -> None:
     i = int(np.argmax(np.where(first_pass, cl_clean, -np.inf)))
     assert math.degrees(alpha[i]) == pytest.approx(12.5, abs=0.5)
     assert np.max(alpha) > math.radians(16.0)  # flown through the stall
+
+
+@pytest.mark.parametrize("turbulence", [0.0, 2.0])
+def test_compiled_and_pure_paths_agree(turbulence: float) -> None:
+    pytest.importorskip("numba")
+    spec = ExcitationSpec("3211", math.radians(1.0), 3.0)
+    cfg = SimConfig(k_alpha=-0.04, k_q=0.05, turbulence_w20_m_s=turbulence)
+    fast = fly_maneuver(Simulation(cfg, seed=2, fast=True), spec, lead_s=0.2, tail_s=0.2)
+    pure = fly_maneuver(Simulation(cfg, seed=2, fast=False), spec, lead_s=0.2, tail_s=0.2)
+    for name in ("alpha_rad", "q_rad_s", "az_g", "eta_rad", "delta_rad"):
+        assert np.allclose(getattr(fast, name), getattr(pure, name), rtol=0, atol=1e-9), name
