@@ -12,6 +12,7 @@ one for turbulence. With numba installed the default airframe runs on a compiled
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -24,6 +25,7 @@ from sitl_bridge.fcs.sas import SasGains, sas_command
 from sitl_bridge.fcs.sensors import SensorModel, SensorSample
 from sitl_bridge.fcs.turbulence import DrydenTurbulence
 from sitl_bridge.model._jit import FastPlant, make_fast_plant
+from sitl_bridge.model.integration import rk4_step
 from sitl_bridge.model.plant import NO_GUST, Plant, TrimResult
 from sitl_bridge.model.ultrastick120 import UltraStick120
 
@@ -199,17 +201,10 @@ class Simulation:
                                 1.0 / cfg.integration_rate_hz, rng)
 
     def _rk4(self, x: list[float], h: float) -> list[float]:
-        f = self._deriv
-        k1 = f(x)
-        h2 = 0.5 * h
-        k2 = f([a + h2 * b for a, b in zip(x, k1, strict=True)])
-        k3 = f([a + h2 * b for a, b in zip(x, k2, strict=True)])
-        k4 = f([a + h * b for a, b in zip(x, k3, strict=True)])
-        h6 = h / 6.0
-        return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4,
-                                                                        strict=True)]
+        return rk4_step(self._deriv, self._t, x, h)
 
-    def _deriv(self, x: list[float]) -> list[float]:
+    def _deriv(self, t: float, x: Sequence[float]) -> list[float]:
+        """Airframe + actuator derivative (the delayed command is constant within a step)."""
         da, dr, thr = self._u_fixed
         d = self.plant.derivatives(x, (x[12], da, dr, thr), self._gust)
         d.append(actuator_rate(x[12], self._cmd, self._act))

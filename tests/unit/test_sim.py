@@ -120,3 +120,26 @@ def test_compiled_and_pure_paths_agree(turbulence: float) -> None:
     pure = fly_maneuver(Simulation(cfg, seed=2, fast=False), spec, lead_s=0.2, tail_s=0.2)
     for name in ("alpha_rad", "q_rad_s", "az_g", "eta_rad", "delta_rad"):
         assert np.allclose(getattr(fast, name), getattr(pure, name), rtol=0, atol=1e-9), name
+
+
+def test_cli_trim_json(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from sitl_bridge.cli import main
+
+    assert main(["trim", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 2.0 <= out["alpha_deg"] <= 2.8
+    assert out["modes"]["short_period"]["zeta"] == pytest.approx(0.80, abs=0.01)
+    assert out["modes"]["short_period"]["omega_n_rad_s"] == pytest.approx(7.30, abs=0.05)
+
+
+def test_cli_truth_json(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from sitl_bridge.cli import main
+
+    assert main(["truth", "--gains", "0", "0", "--band", "0.3", "2.0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["tau_s"] == pytest.approx(0.049, abs=2e-3)
+    assert 0.7 < out["zeta"] < 0.9 and 6.5 < out["omega_n_rad_s"] < 8.5
