@@ -26,6 +26,9 @@ Rules (all of them live here):
    no echo at all -> :class:`~groundtune.errors.ParamTimeout`; an echo with another value ->
    :class:`~groundtune.errors.ParamRejected` naming the value echoed.
 5. PARAM_ERROR for a name being written or read ends that operation with ParamRejected.
+   A write to a name is not sent before ``timeout_s`` after the last PARAM_SET of the previous
+   write to that name: a retry still on its way (one-way latency < timeout) must not land after
+   the newer value and overwrite it unseen.
 6. Read-all: PARAM_REQUEST_LIST, collect by index, and when the stream pauses for ``list_gap_s``
    re-request the missing indices one by one (at most ``tries`` rounds).
 
@@ -319,6 +322,7 @@ class ParamClient:
         self._reads: dict[str, _Read] = {}
         self._read_all: _ReadAll | None = None
         self._last_set_s = -math.inf
+        self._last_set_by_name: dict[str, float] = {}
         self._commands: list[Command] = []
         self._results: list[Result] = []
 
@@ -366,7 +370,7 @@ class ParamClient:
         if self._writes:
             w = self._writes[0]
             resend = w.resend_now and w.tries < self.tries
-            times.append(self._last_set_s + self.min_set_interval_s if resend else w.deadline)
+            times.append(self._earliest_send(w) if resend else w.deadline)
         return min(times) if times else None
 
     def _cached_type(self, name: str) -> int:
@@ -451,7 +455,7 @@ class ParamClient:
                 continue
             if not (w.resend_now or now_s >= w.deadline):
                 return
-            if now_s < self._last_set_s + self.min_set_interval_s:
+            if now_s < self._earliest_send(w):
                 return
             wire = encode_value(w.name, w.value, w.param_type, self.encoding)
             self._commands.append(SendParamSet(w.name, wire, w.param_type))
@@ -459,7 +463,14 @@ class ParamClient:
             w.resend_now = False
             w.deadline = now_s + self.timeout_s
             self._last_set_s = now_s
+            self._last_set_by_name[w.name] = now_s
             return
+
+    def _earliest_send(self, w: _Write) -> float:
+        t = self._last_set_s + self.min_set_interval_s
+        if w.tries == 0:  # a new write: let the previous write's retries to this name land
+            t = max(t, self._last_set_by_name.get(w.name, -math.inf) + self.timeout_s)
+        return t
 
     def _write_error(self, w: _Write) -> ParamTimeout | ParamRejected:
         if w.last_echo is None:

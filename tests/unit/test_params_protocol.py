@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import heapq
 import math
+import random
 import struct
 
 import pytest
@@ -149,18 +151,31 @@ def test_late_duplicate_echo_does_not_confirm_the_next_write() -> None:
     c.take_commands()
     c.tick(1.0)  # echo lost; re-sent
     c.take_commands()
-    c.receive(echo("SAS_KQ", f32(0.3)), now_s=1.01)
+    c.receive(echo("SAS_KQ", f32(0.3)), now_s=1.01)  # the first try's echo, late
     assert isinstance(c.take_results()[0], WriteConfirmed)
     c.write("SAS_KQ", 0.5, now_s=1.2)
+    assert c.take_commands() == []  # the re-sent 0.3 may still be on its way: wait for it
+    assert c.next_deadline() == pytest.approx(2.0)
+    c.tick(2.0)
     assert len(c.take_commands()) == 1
-    c.receive(echo("SAS_KQ", f32(0.3)), now_s=1.21)  # late duplicate of the first echo
-    c.receive(echo("SAS_KQ", f32(0.3)), now_s=1.22)
+    c.receive(echo("SAS_KQ", f32(0.3)), now_s=2.01)  # late duplicates of the old echo
+    c.receive(echo("SAS_KQ", f32(0.3)), now_s=2.02)
     assert c.take_results() == []
-    c.tick(1.3)
+    c.tick(2.1)
     assert len(c.take_commands()) == 1  # mismatch: sent again
-    c.receive(echo("SAS_KQ", f32(0.5)), now_s=1.35)
+    c.receive(echo("SAS_KQ", f32(0.5)), now_s=2.15)
     [res] = c.take_results()
     assert isinstance(res, WriteConfirmed) and res.value == pytest.approx(0.5)
+
+
+def test_other_names_are_not_held_by_the_settle_time() -> None:
+    c = client(min_set_interval_s=0.1)
+    c.write("A", 1.0, now_s=0.0)
+    c.take_commands()
+    c.receive(echo("A", 1.0), now_s=0.02)
+    c.write("B", 2.0, now_s=0.05)
+    c.tick(0.1)
+    assert c.take_commands() == [SendParamSet("B", 2.0, REAL32)]
 
 
 def test_echo_before_first_send_is_ignored() -> None:
@@ -305,3 +320,78 @@ def test_last_try_waits_its_full_timeout_for_a_late_matching_echo() -> None:
     c.receive(echo("SAS_KQ", f32(0.3)), now_s=0.6)
     [res] = c.take_results()
     assert isinstance(res, WriteConfirmed) and res.tries == 2
+
+
+class _LossyVehicle:
+    """A vehicle behind a lossy link (delays < the client's timeout); time-stepped."""
+
+    LIMIT = 1.0  # values beyond are refused: old value echoed, or PARAM_ERROR
+
+    def __init__(self, rng: random.Random, drop: float, dup: float, max_delay_s: float) -> None:
+        self.rng, self.drop, self.dup, self.max_delay = rng, drop, dup, max_delay_s
+        self.values = {"K": 0.0, "J": 0.0}
+        self.queue: list[tuple[float, int, str, object]] = []
+        self.seq = 0
+
+    def post(self, now: float, way: str, item: object) -> None:
+        if self.rng.random() < self.drop:
+            return
+        for _ in range(2 if self.rng.random() < self.dup else 1):
+            self.seq += 1
+            heapq.heappush(self.queue, (now + self.rng.uniform(0, self.max_delay), self.seq,
+                                        way, item))
+
+    def apply(self, now: float, cmd: SendParamSet) -> None:
+        if abs(cmd.wire_value) <= self.LIMIT:
+            self.values[cmd.name] = f32(cmd.wire_value)
+        elif self.rng.random() < 0.5:
+            self.post(now, "down", ParamError(cmd.name, -1, 2))
+            return
+        self.post(now, "down", echo(cmd.name, self.values[cmd.name]))
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 0.4), st.floats(0.0, 0.3))
+def test_a_lossy_link_never_confirms_a_value_the_vehicle_does_not_hold(
+    seed: int, drop: float, dup: float
+) -> None:
+    rng = random.Random(seed)
+    veh = _LossyVehicle(rng, drop, dup, max_delay_s=0.25)
+    c = ParamClient("c_cast", timeout_s=0.3, tries=4, min_set_interval_s=0.05)
+    plan = [(rng.choice("KJ"), round(rng.uniform(-1.5, 1.5), 3)) for _ in range(6)]
+    last_ok: dict[str, float | None] = {}
+    t, step = 0.0, 0.005
+    c.write(*plan[0], now_s=t)
+    done = 0
+    while done < len(plan) and t < 60.0:
+        t += step
+        while veh.queue and veh.queue[0][0] <= t:
+            _, _, way, item = heapq.heappop(veh.queue)
+            if way == "up":
+                veh.apply(t, item)  # type: ignore[arg-type]
+            else:
+                c.receive(item, t)  # type: ignore[arg-type]
+        c.tick(t)
+        for cmd in c.take_commands():
+            veh.post(t, "up", cmd)
+        for res in c.take_results():
+            name, value = plan[done]
+            if isinstance(res, WriteConfirmed):
+                assert abs(value) <= veh.LIMIT, "a refused value was confirmed"
+                assert veh.values[name] == pytest.approx(res.value, rel=1e-6)
+                assert res.value == pytest.approx(value, rel=1e-4)
+                last_ok[name] = res.value
+            else:
+                assert isinstance(res, OpFailed)
+                last_ok[name] = None  # unknown now
+            done += 1
+            if done < len(plan):
+                c.write(*plan[done], now_s=t)
+    assert done == len(plan)
+    t_end = t + 1.0
+    while veh.queue and veh.queue[0][0] <= t_end:  # let everything in flight land
+        _, _, way, item = heapq.heappop(veh.queue)
+        if way == "up":
+            veh.apply(t_end, item)  # type: ignore[arg-type]
+    for name, value in last_ok.items():
+        if value is not None:  # nothing in flight may overwrite a confirmed value later
+            assert veh.values[name] == pytest.approx(value, rel=1e-6)
