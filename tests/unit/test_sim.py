@@ -143,3 +143,16 @@ def test_cli_truth_json(capsys: pytest.CaptureFixture[str]) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["tau_s"] == pytest.approx(0.049, abs=2e-3)
     assert 0.7 < out["zeta"] < 0.9 and 6.5 < out["omega_n_rad_s"] < 8.5
+
+
+def test_pure_fallback_without_numba() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['numba'] = None\n"
+            "from sitl_bridge.model._jit import HAVE_NUMBA\n"
+            "from sitl_bridge.sim import Simulation\n"
+            "s = Simulation(); s.advance(0.5)\n"
+            "print(HAVE_NUMBA, s._fast is None, round(s.time_s, 6))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True", "0.5"]
