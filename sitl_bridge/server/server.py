@@ -28,7 +28,13 @@ from pathlib import Path
 from typing import Any
 
 from sitl_bridge.params import ParamServer
-from sitl_bridge.server.telemetry import Frame, StreamScheduler, encode_stream, heartbeat
+from sitl_bridge.server.telemetry import (
+    Frame,
+    StreamScheduler,
+    encode_stream,
+    heartbeat,
+    stream_message,
+)
 from sitl_bridge.server.transport import (
     Channel,
     Peer,
@@ -293,9 +299,11 @@ class SitlServer:
         sample = self.sim.sensors()
         frame = self._frame() if 1 in msg_ids else Frame(
             self._vt_us / 1e6, self.params, self.vehicle.exc_running, self._boot_unix_s, {}, 0)
-        mav = self.vehicle.mav
+        chans = self._channels()
         for msg_id in msg_ids:
-            self._broadcast(encode_stream(msg_id, mav, sample, frame))
+            values = encode_stream(msg_id, sample, frame)
+            for chan in chans:
+                chan.send_values(msg_id, values)
             if msg_id == 0:
                 self._last_hb_wall = time.monotonic()
 
@@ -306,7 +314,8 @@ class SitlServer:
         self._send_param_lists()
         while self.vehicle.one_shot:
             msg_id, reply = self.vehicle.one_shot.pop(0)
-            reply(encode_stream(msg_id, self.vehicle.mav, self.sim.sensors(), self._frame()))
+            values = encode_stream(msg_id, self.sim.sensors(), self._frame())
+            reply(stream_message(msg_id, values))
         for client in self.tcp_clients:
             client.flush()
         self.tcp_clients = [c for c in self.tcp_clients if not c.closed]

@@ -38,7 +38,7 @@ from sitl_bridge.params import ParamServer
 from sitl_bridge.server.mapping import servo_pwm, stick_pwm
 
 __all__ = ["STREAM_NAMES", "DEFAULT_RATES_HZ", "MAX_RATE_HZ", "StreamScheduler", "Frame",
-           "encode_stream", "heartbeat"]
+           "encode_stream", "stream_message", "heartbeat", "Values"]
 
 G0 = 9.80665
 MAX_RATE_HZ = 400.0
@@ -132,91 +132,96 @@ def _isa(alt_m: float) -> tuple[float, float]:
     return 101325.0 * theta**5.25588, 1.225 * theta**4.25588
 
 
+_MODE = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+         | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
+_HEARTBEAT = (mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, _MODE, 0,
+              mavlink.MAV_STATE_ACTIVE, 3)
+_SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+            | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+            | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION)
+_HIGHRES_FIELDS = 0x3F | (1 << 9) | (1 << 10) | (1 << 11)
+
+#: Field values of a message in pymavlink's ``fieldnames`` order (extensions included).
+Values = tuple[Any, ...]
+
+
 def heartbeat(mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
     """HEARTBEAT of a flying fixed-wing vehicle (armed, manual input, stabilised)."""
-    mode = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-            | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
-    return mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC,
-                                mode, 0, mavlink.MAV_STATE_ACTIVE)
+    return mavlink.MAVLink_heartbeat_message(*_HEARTBEAT)
 
 
-def _attitude(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.attitude_encode(_ms(s.t_s), s.roll_rad, s.pitch_rad, s.yaw_rad, s.p_rad_s,
-                               s.q_rad_s, s.r_rad_s)
+def _attitude(s: Any, f: Frame) -> Values:
+    return (_ms(s.t_s), s.roll_rad, s.pitch_rad, s.yaw_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s)
 
 
-def _highres_imu(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
+def _highres_imu(s: Any, f: Frame) -> Values:
     p_pa, rho = _isa(s.altitude_m)
     qbar_hpa = 0.5 * rho * s.airspeed_m_s**2 / 100.0
-    fields = 0x3F | (1 << 9) | (1 << 10) | (1 << 11)
-    return mav.highres_imu_encode(_us(s.t_s), s.ax_g * G0, s.ay_g * G0, s.az_g * G0, s.p_rad_s,
-                                  s.q_rad_s, s.r_rad_s, 0.0, 0.0, 0.0, p_pa / 100.0, qbar_hpa,
-                                  s.altitude_m, 15.0, fields)
+    return (_us(s.t_s), s.ax_g * G0, s.ay_g * G0, s.az_g * G0, s.p_rad_s, s.q_rad_s, s.r_rad_s,
+            0.0, 0.0, 0.0, p_pa / 100.0, qbar_hpa, s.altitude_m, 15.0, _HIGHRES_FIELDS, 0)
 
 
-def _scaled_imu(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.scaled_imu_encode(_ms(s.t_s), _i16(s.ax_g * 1000), _i16(s.ay_g * 1000),
-                                 _i16(s.az_g * 1000), _i16(s.p_rad_s * 1000),
-                                 _i16(s.q_rad_s * 1000), _i16(s.r_rad_s * 1000), 0, 0, 0, 1500)
+def _scaled_imu(s: Any, f: Frame) -> Values:
+    return (_ms(s.t_s), _i16(s.ax_g * 1000), _i16(s.ay_g * 1000), _i16(s.az_g * 1000),
+            _i16(s.p_rad_s * 1000), _i16(s.q_rad_s * 1000), _i16(s.r_rad_s * 1000), 0, 0, 0,
+            1500)
 
 
-def _aoa_ssa(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.aoa_ssa_encode(_us(s.t_s), math.degrees(s.alpha_rad), math.degrees(s.beta_rad))
+def _aoa_ssa(s: Any, f: Frame) -> Values:
+    return (_us(s.t_s), math.degrees(s.alpha_rad), math.degrees(s.beta_rad))
 
 
 def _throttle_pwm(s: Any) -> int:
     return int(round(1000 + 1000 * max(0.0, min(1.0, float(s.throttle)))))
 
 
-def _rc_channels(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    rest = [UINT16_UNUSED] * 14
-    return mav.rc_channels_encode(_ms(s.t_s), 4, 1500, stick_pwm(s.eta_rad, f.params),
-                                  _throttle_pwm(s), 1500, *rest, 255)
+def _rc_channels(s: Any, f: Frame) -> Values:
+    return (_ms(s.t_s), 4, 1500, stick_pwm(s.eta_rad, f.params), _throttle_pwm(s), 1500,
+            *([UINT16_UNUSED] * 14), 255)
 
 
-def _servo_output_raw(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.servo_output_raw_encode(_us(s.t_s) & 0xFFFFFFFF, 0, 1500,
-                                       servo_pwm(s.delta_rad, f.params), _throttle_pwm(s),
-                                       1500, 0, 0, 0, 0)
+def _servo_output_raw(s: Any, f: Frame) -> Values:
+    return (_us(s.t_s) & 0xFFFFFFFF, 0, 1500, servo_pwm(s.delta_rad, f.params),
+            _throttle_pwm(s), 1500, *([0] * 12))
 
 
-def _vfr_hud(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
+def _vfr_hud(s: Any, f: Frame) -> Values:
     heading = int(round(math.degrees(s.yaw_rad))) % 360
     climb = s.airspeed_m_s * math.sin(s.pitch_rad - s.alpha_rad)
     throttle = int(round(100 * max(0.0, min(1.0, float(s.throttle)))))
-    return mav.vfr_hud_encode(s.airspeed_m_s, s.airspeed_m_s, heading, throttle, s.altitude_m,
-                              climb)
+    return (s.airspeed_m_s, s.airspeed_m_s, heading, throttle, s.altitude_m, climb)
 
 
-def _sys_status(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-               | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-               | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-               | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-               | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION)
+def _sys_status(s: Any, f: Frame) -> Values:
     c = {k: min(65535, v) for k, v in f.counters.items()}
-    return mav.sys_status_encode(sensors, sensors, sensors, min(1000, f.load_permille), 12600, -1,
-                                 -1, 0, c.get("parse_errors", 0), c.get("signing_rejects", 0),
-                                 c.get("param_refused", 0), c.get("tx_dropped", 0), 0)
+    return (_SENSORS, _SENSORS, _SENSORS, min(1000, f.load_permille), 12600, -1, -1, 0,
+            c.get("parse_errors", 0), c.get("signing_rejects", 0), c.get("param_refused", 0),
+            c.get("tx_dropped", 0), 0, 0, 0, 0)
 
 
-def _system_time(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.system_time_encode(_us(f.boot_unix_s + f.now_s), _ms(f.now_s))
+def _system_time(s: Any, f: Frame) -> Values:
+    return (_us(f.boot_unix_s + f.now_s), _ms(f.now_s))
 
 
-def _exc_id(mav: mavlink.MAVLink, s: Any, f: Frame) -> mavlink.MAVLink_message:
-    return mav.named_value_int_encode(_ms(f.now_s), b"EXC_ID", f.exc_id)
+def _exc_id(s: Any, f: Frame) -> Values:
+    return (_ms(f.now_s), b"EXC_ID", f.exc_id)
 
 
-_Encoder = Callable[[mavlink.MAVLink, Any, Frame], mavlink.MAVLink_message]
+_Encoder = Callable[[Any, Frame], Values]
 _ENCODERS: dict[int, _Encoder] = {
-    0: lambda mav, s, f: heartbeat(mav), 1: _sys_status, 2: _system_time, 26: _scaled_imu,
+    0: lambda s, f: _HEARTBEAT, 1: _sys_status, 2: _system_time, 26: _scaled_imu,
     30: _attitude, 36: _servo_output_raw, 65: _rc_channels, 74: _vfr_hud, 105: _highres_imu,
     252: _exc_id, 11020: _aoa_ssa,
 }
 
 
-def encode_stream(msg_id: int, mav: mavlink.MAVLink, sample: Any,
-                  frame: Frame) -> mavlink.MAVLink_message:
-    """The message of stream ``msg_id`` for ``sample`` (a SensorSample) and ``frame``."""
-    return _ENCODERS[msg_id](mav, sample, frame)
+def encode_stream(msg_id: int, sample: Any, frame: Frame) -> Values:
+    """Field values of stream ``msg_id`` for ``sample`` (a SensorSample) and ``frame``."""
+    return _ENCODERS[msg_id](sample, frame)
+
+
+def stream_message(msg_id: int, values: Values) -> mavlink.MAVLink_message:
+    """The pymavlink message object of ``values`` (for one-shot replies and signed links)."""
+    return mavlink.mavlink_map[msg_id](*values)

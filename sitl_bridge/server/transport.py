@@ -13,10 +13,12 @@ from __future__ import annotations
 import errno
 import re
 import socket
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from fastcrc.crc16 import mcrf4xx  # a dependency of pymavlink ≥ 2.4.4x
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 __all__ = ["Signing", "Peer", "Channel", "UdpChannel", "TcpChannel", "TcpListener",
@@ -191,12 +193,46 @@ class Peer:
         return self.scanner.feed(data, datagram=datagram)
 
 
+class _WireType:
+    """Struct, field order and CRC extra of one message type, for :func:`frame_values`."""
+
+    def __init__(self, msg_id: int) -> None:
+        cls = mavlink.mavlink_map[msg_id]
+        self.struct = cls.unpacker
+        self.order = [cls.fieldnames.index(n) for n in cls.ordered_fieldnames]
+        self.crc_extra = bytes([cls.crc_extra])
+        self.id_bytes = struct.pack("<I", msg_id)[:3]
+        if any(n > 0 and not cls.fieldtypes[cls.fieldnames.index(f)].startswith("char")
+               for f, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)):
+            raise ValueError(f"message {msg_id} has numeric arrays: use pymavlink's pack")
+
+
+_WIRE: dict[int, _WireType] = {}
+
+
+def frame_values(msg_id: int, values: tuple[object, ...], seq: int, sys_id: int = 1,
+                 comp_id: int = 1) -> bytes:
+    """Unsigned MAVLink 2 frame of ``values`` (pymavlink ``fieldnames`` order), like pymavlink's
+    pack but without building a message object (the streams' hot path)."""
+    wire = _WIRE.get(msg_id)
+    if wire is None:
+        wire = _WIRE[msg_id] = _WireType(msg_id)
+    payload: bytes = wire.struct.pack(*[values[i] for i in wire.order])
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:
+        plen -= 1
+    frame = bytes((0xFD, plen, 0, 0, seq, sys_id, comp_id)) + wire.id_bytes + payload[:plen]
+    crc: int = mcrf4xx(frame[1:] + wire.crc_extra)
+    return frame + struct.pack("<H", crc)
+
+
 class Channel:
     """Outgoing MAVLink state shared by the peers of one link."""
 
     def __init__(self, signing: Signing, link_id: int) -> None:
         self.mav = _new_mav()
         signing.configure_sender(self.mav, link_id)
+        self._signed = signing.key is not None
         self.dropped = 0
         self.sent = 0
 
@@ -208,6 +244,19 @@ class Channel:
 
     def send(self, msg: mavlink.MAVLink_message) -> None:
         """Pack and send to every peer of the channel."""
+        self.write(self.pack(msg))
+
+    def send_values(self, msg_id: int, values: tuple[object, ...]) -> None:
+        """Send a message given as field values (fast path when the link is unsigned)."""
+        if self._signed:
+            self.send(mavlink.mavlink_map[msg_id](*values))
+            return
+        buf = frame_values(msg_id, values, self.mav.seq)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.write(buf)
+
+    def write(self, buf: bytes) -> None:
+        """Send one packed frame to every peer of the channel."""
         raise NotImplementedError
 
     def backlogged(self) -> bool:
@@ -228,6 +277,8 @@ class UdpChannel(Channel):
         self.target = target
         self.peers: dict[tuple[str, int], Peer] = {}
         self._signing = signing
+        self._dest: list[tuple[str, int]] = []
+        self._dest_time = -1.0
 
     @property
     def address(self) -> tuple[str, int]:
@@ -243,9 +294,11 @@ class UdpChannel(Channel):
                 if now - p.last_seen < PEER_TIMEOUT_S and a != self.target]
         return out
 
-    def send(self, msg: mavlink.MAVLink_message) -> None:
-        buf = self.pack(msg)
-        for dest in self.destinations():
+    def write(self, buf: bytes) -> None:
+        now = time.monotonic()
+        if now - self._dest_time > 0.05:
+            self._dest, self._dest_time = self.destinations(), now
+        for dest in self._dest:
             try:
                 self.sock.sendto(buf, dest)
                 self.sent += 1
@@ -273,6 +326,7 @@ class UdpChannel(Channel):
             if peer is None:
                 self._forget_stale()
                 peer = self.peers[key] = Peer(self._signing, f"udp:{key[0]}:{key[1]}")
+                self._dest_time = -1.0  # answer the new peer from now on
             handle(peer, peer.feed(data, datagram=True))
         return count
 
@@ -306,13 +360,13 @@ class TcpChannel(Channel):
         self.out = bytearray()
         self.closed = False
 
-    def send(self, msg: mavlink.MAVLink_message) -> None:
+    def write(self, buf: bytes) -> None:
         if self.closed:
             return
         if len(self.out) > TCP_DROP_LIMIT:
             self.dropped += 1
             return
-        self.out += self.pack(msg)
+        self.out += buf
         self.sent += 1
 
     def flush(self) -> None:

@@ -154,3 +154,20 @@ def test_scanner_recovers_every_good_frame_after_garbage() -> None:
     indices = [m.param_index for m in got if m.get_type() == "PARAM_REQUEST_READ"]
     assert indices == list(range(200))
     assert scanner.errors > 0
+
+
+def test_fast_framing_is_byte_identical_to_pymavlink() -> None:
+    from sitl_bridge.params import ParamServer
+    from sitl_bridge.server._standin import StandinSim
+    from sitl_bridge.server.telemetry import STREAM_NAMES, Frame, encode_stream, stream_message
+    from sitl_bridge.server.transport import frame_values
+
+    sim = StandinSim(seed=2)
+    sim.advance(0.5)
+    frame = Frame(0.5, ParamServer(), 3, 1.7e9, {"parse_errors": 7, "tx_dropped": 70000}, 12)
+    mav = mavlink.MAVLink(None, 1, 1)
+    for seq, msg_id in enumerate(STREAM_NAMES):
+        values = encode_stream(msg_id, sim.sensors(), frame)
+        mav.seq = seq
+        reference = bytes(stream_message(msg_id, values).pack(mav))
+        assert frame_values(msg_id, values, seq) == reference, STREAM_NAMES[msg_id]

@@ -1,0 +1,149 @@
+"""Benchmark: real-time factor of the SITL streaming all telemetry at 50 Hz to a pymavlink reader,
+and the highest message rate a pymavlink reader on loopback receives without loss.
+
+Side by side in one run (absolute times on shared machines are noisy):
+
+1. ``sim_only``: the Simulation advanced in 20 ms steps, no MAVLink at all (the ceiling);
+2. ``stream_50hz``: the endpoint in lock-step (as fast as possible), 10 streams at 50 Hz +
+   HEARTBEAT (≈ 501 messages per vehicle second), a pymavlink ``udpin`` reader in another
+   process counting what arrives (loss from the MAVLink sequence numbers);
+3. ``rate_sweep``: the fast stand-in plant at N× real time with the same streams, N increasing:
+   sent and received messages per wall second; the maximum sustainable rate is the highest
+   received rate with < 1 % loss and the requested speed reached.
+
+Usage: ``.venv/bin/python bench/sitl_stream.py [--vehicle-s 60] [--quick]``. Prints a JSON
+object and a table. Never asserts timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from multiprocessing.connection import Connection
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation  # noqa: E402
+
+ALL_50HZ = {30: 50.0, 105: 50.0, 26: 50.0, 11020: 50.0, 65: 50.0, 36: 50.0, 74: 50.0, 1: 50.0,
+            2: 50.0, 252: 50.0, 0: 1.0}
+MSGS_PER_VEHICLE_S = sum(ALL_50HZ.values())
+
+
+def reader(port_out: Connection, stop: Any) -> None:
+    """pymavlink udpin reader: counts messages and sequence gaps until ``stop`` and idle."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", dialect="ardupilotmega")
+    conn.port.setsockopt(mavutil.socket.SOL_SOCKET, mavutil.socket.SO_RCVBUF, 1 << 22)
+    port_out.send(conn.port.getsockname()[1])
+    count = lost = 0
+    last_seq: int | None = None
+    idle_since = time.monotonic()
+    while True:
+        msg = conn.recv_match(blocking=True, timeout=0.2)
+        if msg is None:
+            if stop.is_set() and time.monotonic() - idle_since > 0.5:
+                break
+            continue
+        idle_since = time.monotonic()
+        if msg.get_type() == "BAD_DATA":
+            continue
+        seq = msg.get_seq()
+        if last_seq is not None:
+            lost += (seq - last_seq - 1) % 256
+        last_seq = seq
+        count += 1
+    port_out.send((count, lost))
+
+
+def sim_only(vehicle_s: float, standin: bool) -> float:
+    """Real-time factor of the bare simulation."""
+    sim = make_simulation(seed=1, standin=standin)
+    steps = int(round(vehicle_s / 0.02))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.advance(0.02)
+    return vehicle_s / (time.perf_counter() - t0)
+
+
+def streamed(vehicle_s: float, speedup: float, standin: bool,
+             rates: dict[int, float]) -> dict[str, float]:
+    """Serve ``vehicle_s`` of vehicle time to a reader process; RTF, rates and loss."""
+    ctx = mp.get_context("fork")
+    here, there = ctx.Pipe()
+    stop = ctx.Event()
+    proc = ctx.Process(target=reader, args=(there, stop), daemon=True)
+    proc.start()
+    port = here.recv()
+    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=speedup,
+                                     rates_hz=rates), sim=make_simulation(seed=1, standin=standin))
+    thread = server.start()
+    t0 = time.perf_counter()
+    while server.vehicle_time_s < vehicle_s and thread.is_alive():
+        time.sleep(0.01)
+    wall = time.perf_counter() - t0
+    vt = server.vehicle_time_s
+    server.stop()
+    sent = server.counters()["tx_sent"]
+    server.close()
+    stop.set()
+    received, lost = here.recv()
+    proc.join(5)
+    return {"requested_speedup": speedup, "rtf": vt / wall, "vehicle_s": vt, "wall_s": wall,
+            "sent": sent, "received": received, "lost": lost,
+            "sent_per_s": sent / wall, "received_per_s": received / wall,
+            "loss_fraction": 1.0 - received / sent if sent else math.nan}
+
+
+def sweep(vehicle_s: float, factors: list[float]) -> tuple[list[dict[str, float]], float]:
+    """Message-rate sweep on the stand-in; returns the rows and the max sustainable rate."""
+    rows, best = [], 0.0
+    for factor in factors:
+        row = streamed(vehicle_s * factor / factors[0], factor, True, ALL_50HZ)
+        rows.append(row)
+        ok = row["loss_fraction"] < 0.01 and row["rtf"] >= 0.95 * factor
+        if ok:
+            best = max(best, row["received_per_s"])
+    return rows, best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--vehicle-s", type=float, default=60.0)
+    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    args = parser.parse_args()
+    vs = 15.0 if args.quick else args.vehicle_s
+    result: dict[str, Any] = {
+        "messages_per_vehicle_s": MSGS_PER_VEHICLE_S,
+        "sim_only_rtf": {"simulation": sim_only(vs, False), "standin": sim_only(vs, True)},
+        "stream_50hz": {"simulation": streamed(vs, math.inf, False, ALL_50HZ),
+                        "standin": streamed(vs, math.inf, True, ALL_50HZ)},
+    }
+    factors = [20.0, 50.0, 100.0, 200.0, 400.0]
+    rows, best = sweep(2.0 if args.quick else 4.0, factors)
+    result["rate_sweep"] = rows
+    result["max_sustainable_msgs_per_s"] = best
+    print(json.dumps(result, indent=1, default=float))
+    print()
+    print(f"{'case':34s} {'RTF':>8s} {'sent/s':>9s} {'recv/s':>9s} {'loss':>7s}")
+    for name, rtf in result["sim_only_rtf"].items():
+        print(f"{'sim only (' + name + ')':34s} {rtf:8.1f}")
+    for name, row in result["stream_50hz"].items():
+        print(f"{'lock-step, all at 50 Hz (' + name + ')':34s} {row['rtf']:8.1f} "
+              f"{row['sent_per_s']:9.0f} {row['received_per_s']:9.0f} "
+              f"{100 * row['loss_fraction']:6.2f}%")
+    for row in rows:
+        label = f"stand-in at {row['requested_speedup']:g}x"
+        print(f"{label:34s} {row['rtf']:8.1f} {row['sent_per_s']:9.0f} "
+              f"{row['received_per_s']:9.0f} {100 * row['loss_fraction']:6.2f}%")
+    print(f"max sustainable message rate (loss < 1 %, speed reached): {best:.0f} msg/s")
+
+
+if __name__ == "__main__":
+    main()
