@@ -11,10 +11,13 @@ configuration it reports
 - ``cover``: fraction of runs whose +-2 se band contains the truth (0.954 is nominal; with
   300 runs the binomial 95 % band is about +-0.024).
 
-Configurations: the alpha equation from a_z (default) or from the alpha derivative, with the
-conventional or the coloured-residual covariance. Prints one JSON object, then a table.
+Scenarios: open loop at a 2 deg stick (alpha rms ~1.1 deg), open loop at the paper's alpha
+signal-to-noise ratio (alpha rms ~0.6 deg against sigma 0.15 deg), and a closed loop with the
+delay held at its true value (the paper's procedure after maneuver 1). Configurations: the alpha
+equation from a_z (default) or from the alpha derivative, with or without the errors-in-variables
+correction, conventional or coloured-residual covariance. Prints one JSON object, then a table.
 
-Run: ``.venv/bin/python bench/identification_coverage.py`` (about a minute on 2 cores).
+Run: ``.venv/bin/python bench/identification_coverage.py`` (well under a minute on 2 cores).
 """
 
 from __future__ import annotations
@@ -48,12 +51,55 @@ class Config:
     options: IdentifyOptions
 
 
-CONFIGS = (
-    Config("az, conventional", IdentifyOptions()),
-    Config("az, coloured", IdentifyOptions(coloured=True)),
-    Config("alpha_dot, conventional", IdentifyOptions(alpha_equation="alpha_dot")),
-    Config("alpha_dot, coloured", IdentifyOptions(alpha_equation="alpha_dot", coloured=True)),
+@dataclass(frozen=True)
+class Scenario:
+    label: str
+    amplitude_deg: float
+    closed_loop: bool
+    configs: tuple[Config, ...]
+
+
+GAINS_CLOSED = (-0.05, 0.06)  # (k_alpha, k_q): elevator feedback of the closed-loop scenario
+
+OPEN_CONFIGS = (
+    Config("az, EIV-corrected, coloured (default)", IdentifyOptions()),
+    Config("az, EIV-corrected, conventional", IdentifyOptions(coloured=False)),
+    Config("az, plain LS, conventional", IdentifyOptions(eiv_correction=False, coloured=False)),
+    Config("alpha_dot, EIV-corrected, coloured", IdentifyOptions(alpha_equation="alpha_dot")),
+    Config(
+        "alpha_dot, plain LS, conventional",
+        IdentifyOptions(alpha_equation="alpha_dot", eiv_correction=False, coloured=False),
+    ),
 )
+CLOSED_CONFIGS = (
+    Config("az, EIV-corrected, coloured (default), tau held", IdentifyOptions(tau_s=TAU_TRUE_S)),
+    Config(
+        "az, plain LS, conventional, tau held",
+        IdentifyOptions(tau_s=TAU_TRUE_S, eiv_correction=False, coloured=False),
+    ),
+)
+
+
+def scenarios(amplitude_deg: float) -> tuple[Scenario, ...]:
+    """Open loop at the given stick amplitude and at the paper's alpha SNR; closed loop."""
+    return (
+        Scenario(f"open loop, stick {amplitude_deg} deg", amplitude_deg, False, OPEN_CONFIGS),
+        Scenario("open loop, paper alpha SNR (stick 1.13 deg)", 1.13, False, OPEN_CONFIGS),
+        Scenario(
+            f"closed loop k={GAINS_CLOSED}, stick {amplitude_deg} deg",
+            amplitude_deg,
+            True,
+            CLOSED_CONFIGS,
+        ),
+    )
+
+
+def closed_loop_theta(k_alpha: float, k_q: float) -> FloatArray:
+    """theta of delta = eta - k_alpha alpha - k_q q around THETA_TRUE (A - B k, B kept)."""
+    th = THETA_TRUE.copy()
+    th[[0, 1]] -= th[2] * np.array([k_alpha, k_q])
+    th[[3, 4]] -= th[5] * np.array([k_alpha, k_q])
+    return th
 
 
 def _one_run(record: Any, options: IdentifyOptions) -> tuple[FloatArray, FloatArray]:
@@ -74,6 +120,8 @@ def _summary(est: FloatArray, se: FloatArray, truth: FloatArray) -> dict[str, di
     inside = np.abs(est - truth) <= 2.0 * se
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(NAMES):
+        if sd[i] < 1e-12 * max(abs(truth[i]), 1.0):  # held (not estimated): nothing to cover
+            continue
         out[name] = {
             "truth": float(truth[i]),
             "mean": float(est[:, i].mean()),
@@ -85,21 +133,30 @@ def _summary(est: FloatArray, se: FloatArray, truth: FloatArray) -> dict[str, di
     return out
 
 
-def run(runs: int, seed: int, noise_scale: float, duration_s: float) -> dict[str, Any]:
-    """Run the Monte Carlo for every configuration on the same noise draws."""
-    spec = ExcitationSpec("multisine", float(np.deg2rad(2.0)), duration_s, 0.1, 2.0)
-    clean = simulate_loes(THETA_TRUE, TAU_TRUE_S, generate(spec, 0.001), dt_s=0.02)
+def _noise(noise_scale: float) -> NoiseLevels:
     base = NoiseLevels()
-    noise = replace(
+    return replace(
         base,
         alpha_rad=base.alpha_rad * noise_scale,
         q_rad_s=base.q_rad_s * noise_scale,
         az_g=base.az_g * noise_scale,
         delta_rad=base.delta_rad * noise_scale,
     )
-    truth = np.concatenate([THETA_TRUE, [TAU_TRUE_S], zeta_omega_n(THETA_TRUE)])
-    results: dict[str, Any] = {}
-    for config in CONFIGS:
+
+
+def run_scenario(
+    scenario: Scenario, runs: int, seed: int, noise: NoiseLevels, duration_s: float
+) -> dict[str, Any]:
+    """All configurations of one scenario on the same noise draws."""
+    spec = ExcitationSpec(
+        "multisine", float(np.deg2rad(scenario.amplitude_deg)), duration_s, 0.1, 2.0
+    )
+    gains = GAINS_CLOSED if scenario.closed_loop else (0.0, 0.0)
+    theta = closed_loop_theta(*gains) if scenario.closed_loop else THETA_TRUE
+    clean = simulate_loes(theta, TAU_TRUE_S, generate(spec, 0.001), dt_s=0.02, gains=gains)
+    truth = np.concatenate([theta, [TAU_TRUE_S], zeta_omega_n(theta)])
+    configs: dict[str, Any] = {}
+    for config in scenario.configs:
         rng = np.random.default_rng(seed)
         ests, ses, failures = [], [], 0
         for _ in range(runs):
@@ -111,34 +168,52 @@ def run(runs: int, seed: int, noise_scale: float, duration_s: float) -> dict[str
             ests.append(est)
             ses.append(se)
         summary = _summary(np.array(ests), np.array(ses), truth)
-        results[config.label] = {"failures": failures, "parameters": summary}
+        configs[config.label] = {"failures": failures, "parameters": summary}
+    return {
+        "alpha_rms_deg": float(np.rad2deg(np.std(clean.alpha_rad))),
+        "gains": list(gains),
+        "configs": configs,
+    }
+
+
+def run(
+    runs: int, seed: int, noise_scale: float, duration_s: float, amplitude_deg: float = 2.0
+) -> dict[str, Any]:
+    """Run the Monte Carlo for every scenario and configuration."""
+    noise = _noise(noise_scale)
     return {
         "runs": runs,
         "seed": seed,
         "noise_scale": noise_scale,
         "duration_s": duration_s,
-        "excitation": "multisine 0.1-2 Hz, 2 deg peak, 1 s lead and tail, dt 0.02 s",
-        "alpha_rms_deg": float(np.rad2deg(np.std(clean.alpha_rad))),
+        "excitation": "multisine 0.1-2 Hz, 1 s lead and tail, dt 0.02 s",
         "noise_sigma": {k: float(v) for k, v in vars(noise).items()},
-        "configs": results,
+        "scenarios": {
+            sc.label: run_scenario(sc, runs, seed, noise, duration_s)
+            for sc in scenarios(amplitude_deg)
+        },
     }
 
 
 def _table(report: dict[str, Any]) -> str:
     lines = [
-        f"{report['runs']} runs, seed {report['seed']}, noise x{report['noise_scale']}, "
-        f"T = {report['duration_s']} s, alpha rms {report['alpha_rms_deg']:.2f} deg",
+        f"{report['runs']} runs per configuration, seed {report['seed']}, noise "
+        f"x{report['noise_scale']}, excitation {report['duration_s']} s",
     ]
-    for label, block in report["configs"].items():
-        lines.append(f"\n{label} (failures: {block['failures']})")
-        lines.append(
-            f"{'param':>10} {'truth':>10} {'rel bias':>9} {'bias/sd':>8} {'se/sd':>6} {'cover':>6}"
-        )
-        for name, row in block["parameters"].items():
+    for sc_label, sc in report["scenarios"].items():
+        lines.append(f"\n=== {sc_label}: alpha rms {sc['alpha_rms_deg']:.2f} deg ===")
+        for label, block in sc["configs"].items():
+            lines.append(f"\n{label} (failures: {block['failures']})")
             lines.append(
-                f"{name:>10} {row['truth']:>10.4g} {row['rel_bias']:>9.4f} "
-                f"{row['bias_over_sd']:>8.2f} {row['se_over_sd']:>6.2f} {row['coverage_2se']:>6.3f}"
+                f"{'param':>10} {'truth':>10} {'rel bias':>9} {'bias/sd':>8} "
+                f"{'se/sd':>6} {'cover':>6}"
             )
+            for name, row in block["parameters"].items():
+                lines.append(
+                    f"{name:>10} {row['truth']:>10.4g} {row['rel_bias']:>9.4f} "
+                    f"{row['bias_over_sd']:>8.2f} {row['se_over_sd']:>6.2f} "
+                    f"{row['coverage_2se']:>6.3f}"
+                )
     return "\n".join(lines)
 
 
@@ -148,8 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--noise", type=float, default=1.0, help="scale of the sensor noise")
     parser.add_argument("--duration", type=float, default=10.0, help="excitation length [s]")
+    parser.add_argument("--amplitude", type=float, default=2.0, help="stick peak [deg]")
     args = parser.parse_args(argv)
-    report = run(args.runs, args.seed, args.noise, args.duration)
+    report = run(args.runs, args.seed, args.noise, args.duration, args.amplitude)
     print(json.dumps(report))
     print(_table(report))
     return 0

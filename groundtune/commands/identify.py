@@ -73,7 +73,18 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         choices=("az", "alpha_dot"),
         help="form of the alpha equation (default az)",
     )
-    parser.add_argument("--coloured", action="store_true", help="coloured-residual covariance")
+    parser.add_argument(
+        "--coloured",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="coloured-residual (HC3 sandwich) covariance (default: on)",
+    )
+    parser.add_argument(
+        "--eiv",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="errors-in-variables correction for the noise of alpha and q (default: on)",
+    )
     parser.add_argument(
         "--json",
         action="store_true",
@@ -93,6 +104,7 @@ def run_identify(args: argparse.Namespace) -> int:
         metric_set=args.metrics,
         alpha_equation=args.alpha_equation,
         coloured=args.coloured,
+        eiv_correction=args.eiv,
     )
     result = identify(record, options)
     if args.json:

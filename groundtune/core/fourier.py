@@ -29,7 +29,14 @@ from scipy import signal
 
 from groundtune.errors import DataError
 
-__all__ = ["finite_fourier", "harmonic_grid", "uniform_grid", "check_grid", "RecursiveFourier"]
+__all__ = [
+    "finite_fourier",
+    "harmonic_grid",
+    "uniform_grid",
+    "check_grid",
+    "RecursiveFourier",
+    "white_noise_sigma",
+]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -182,6 +189,26 @@ def _series_alphas(t: FloatArray) -> ComplexArray:
         7.0 / 360.0 - t2 / 840.0 + 11.0 * t4 / 362880.0 - 13.0 * t6 / 29937600.0
     )
     return np.asarray(np.stack([a0, a1, a2, a3], axis=1), dtype=np.complex128)
+
+
+def white_noise_sigma(x: FloatArray, dt_s: float, f_from_hz: float | None = None) -> float:
+    """Standard deviation of white measurement noise, from the spectrum above ``f_from_hz``.
+
+    The line through the end points is removed (no end-step leakage), then
+    ``sigma^2 = mean |DFT_k|^2 / N`` over the bins at or above ``f_from_hz`` (default: half the
+    Nyquist frequency). Valid when the signal itself has no power there and the noise is white
+    at the sample rate (not pre-filtered or interpolated); a noise-free record gives ~0.
+    """
+    data = np.asarray(x, dtype=np.float64)
+    n = data.size
+    ramp = data[0] + (data[-1] - data[0]) * np.arange(n) / (n - 1)
+    spectrum = np.fft.rfft(data - ramp)
+    freqs = np.fft.rfftfreq(n, dt_s)
+    start = 0.25 / dt_s if f_from_hz is None else f_from_hz
+    select = freqs >= start
+    if not np.any(select):
+        raise DataError(f"no frequency at or above {start:.6g} Hz below Nyquist {0.5 / dt_s:.6g}")
+    return float(np.sqrt(np.mean(np.abs(spectrum[select]) ** 2) / n))
 
 
 class RecursiveFourier:

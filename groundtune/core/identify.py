@@ -29,7 +29,12 @@ from groundtune.core.delay import (
     estimate_delay,
     held_delay,
 )
-from groundtune.core.fourier import finite_fourier, harmonic_grid, uniform_grid
+from groundtune.core.fourier import (
+    finite_fourier,
+    harmonic_grid,
+    uniform_grid,
+    white_noise_sigma,
+)
 from groundtune.core.loes import ALPHA_EQUATIONS, LoesEstimate, LoesSpectra, fit_short_period
 from groundtune.core.metrics import METRIC_SETS, MetricsEstimate, estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
@@ -63,7 +68,13 @@ class IdentifyOptions:
     tau_s : hold the delay at this value [s]; None to estimate it.
     metric_set : a key of :data:`groundtune.core.metrics.METRIC_SETS`.
     alpha_equation : ``"az"`` (kinematic, default) or ``"alpha_dot"`` (see :mod:`.loes`).
-    coloured : use the coloured-residual covariance (see :mod:`.regression`).
+    coloured : use the coloured-residual (HC3 sandwich) covariance (see :mod:`.regression`);
+        the default, because the Monte Carlo (bench/identification_coverage.py) shows it
+        calibrated (se/sd 0.95-1.06) where the conventional one is slightly optimistic for
+        M_q, M_eta and zeta (0.87-0.91).
+    eiv_correction : bias-compensate the regressions for the measurement noise of alpha and q,
+        estimated from their spectra above half the Nyquist frequency (white noise assumed;
+        see :mod:`.loes` and :func:`.fourier.white_noise_sigma`).
     trim_samples : samples averaged at the start of the record as the trim value.
     max_delay_s : largest lag searched by the cross-correlation start [s].
     propagate_tau : add the effect of the delay's standard error to cov(theta).
@@ -75,7 +86,8 @@ class IdentifyOptions:
     tau_s: float | None = None
     metric_set: str = "zeta_wn"
     alpha_equation: str = "az"
-    coloured: bool = False
+    coloured: bool = True
+    eiv_correction: bool = True
     trim_samples: int = 1
     max_delay_s: float = 0.5
     propagate_tau: bool = True
@@ -242,6 +254,8 @@ def identify(
         alpha_equation="az" if options.alpha_equation == "az" else "alpha_dot",
         coloured=options.coloured,
         bandwidth=_bandwidth(record.duration_s, options.df_hz),
+        noise_power=_noise_power(record) if options.eiv_correction else None,
+        end_noise_var=_noise_variance(record) if options.eiv_correction else None,
     )
     metrics = estimate_metrics(
         loes.theta,
@@ -260,6 +274,19 @@ def identify(
         dt_s=record.dt_s,
         options=options,
     )
+
+
+def _noise_variance(record: ShortPeriodRecord) -> tuple[float, float]:
+    """White-noise variances of the alpha and q samples (spectrum above Nyquist/2)."""
+    dt = record.dt_s
+    return white_noise_sigma(record.alpha_rad, dt) ** 2, white_noise_sigma(record.q_rad_s, dt) ** 2
+
+
+def _noise_power(record: ShortPeriodRecord) -> tuple[float, float]:
+    """Per-bin noise power ``sigma^2 dt^2 N`` of the alpha and q transforms."""
+    scale = record.dt_s**2 * record.t_s.size
+    var_alpha, var_q = _noise_variance(record)
+    return var_alpha * scale, var_q * scale
 
 
 def _bandwidth(duration_s: float, df_hz: float | None) -> int:

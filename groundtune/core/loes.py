@@ -45,9 +45,14 @@ standard error ``se_tau``, ``(d theta / d tau)(d theta / d tau)^T se_tau^2`` is 
 (central difference), since theta is computed at tau-hat.
 
 Errors in variables: alpha (and q) are measured with noise and appear as regressors, so equation
-error is biased towards smaller |L_alpha|, |M_alpha| in proportion to the noise-to-signal power
-of alpha in the band; the bias and the coverage of the bands are measured by
-``bench/identification_coverage.py``.
+error is biased (mostly towards smaller |L_alpha|, |M_alpha|, hence a low omega_n) in proportion
+to the noise-to-signal power of alpha in the band. With ``noise_power = (P_alpha, P_q)``, the
+expected per-bin noise power ``E|N(w)|^2 = sigma^2 dt T`` of the alpha and q transforms, the fit
+is bias-compensated (:func:`groundtune.core.regression.bias_compensated_least_squares`) with
+``noise_xx = M diag(P_alpha, P_q, 0)`` for both equations and ``noise_xz = M [0, P_q, 0]`` for the
+``"az"`` alpha equation (q appears in z_alpha and among the regressors); the q equation and the
+``"alpha_dot"`` alpha equation need no ``noise_xz``, because ``Re(conj(N) j w N) = 0``. The bias
+and the coverage of the bands are measured by ``bench/identification_coverage.py``.
 """
 
 from __future__ import annotations
@@ -61,6 +66,7 @@ from numpy.typing import NDArray
 from groundtune.core.delay import delayed_input
 from groundtune.core.regression import (
     RegressionResult,
+    bias_compensated_least_squares,
     complex_least_squares,
     cross_covariance,
     sandwich_covariance,
@@ -176,6 +182,8 @@ def fit_short_period(
     alpha_equation: AlphaEquation = "az",
     coloured: bool = False,
     bandwidth: int = 0,
+    noise_power: tuple[float, float] | None = None,
+    end_noise_var: tuple[float, float] | None = None,
 ) -> LoesEstimate:
     """Fit theta by frequency-domain equation error (see the module docstring).
 
@@ -186,6 +194,11 @@ def fit_short_period(
     tau_se_s : standard error of tau [s]; its effect is added to cov(theta) when > 0.
     alpha_equation : ``"az"`` or ``"alpha_dot"``.
     coloured, bandwidth : coloured-residual covariance (see :mod:`groundtune.core.regression`).
+    noise_power : (P_alpha, P_q) per-bin noise power of the alpha and q transforms
+        [rad^2 s^2, rad^2]; None for plain least squares (no errors-in-variables correction).
+    end_noise_var : (sigma_alpha^2, sigma_q^2) noise variances of single samples [rad^2,
+        rad^2/s^2]; adds the effect of the noisy end values in the derivative end terms
+        (identical in every bin, so not seen by the per-bin residual variance) to cov(theta).
 
     Returns
     -------
@@ -195,12 +208,15 @@ def fit_short_period(
         raise IdentificationError(
             f"unknown alpha equation {alpha_equation!r}; valid: {', '.join(ALPHA_EQUATIONS)}"
         )
-    x, fit_a, fit_q = _fit_pair(spectra, tau_s, alpha_equation, coloured, bandwidth)
+    fit = _Fit(alpha_equation, coloured, bandwidth, noise_power)
+    x, fit_a, fit_q = fit.pair(spectra, tau_s)
     theta = np.concatenate([fit_a.theta, fit_q.theta])
     cov = _joint_covariance(x, fit_a, fit_q, bandwidth)
+    if end_noise_var is not None:
+        cov = cov + _end_term_covariance(spectra, x, fit_a, alpha_equation, end_noise_var)
     if tau_se_s > 0.0:
-        plus = _fit_pair(spectra, tau_s + _TAU_STEP_S, alpha_equation, coloured, bandwidth)
-        minus = _fit_pair(spectra, tau_s - _TAU_STEP_S, alpha_equation, coloured, bandwidth)
+        plus = fit.pair(spectra, tau_s + _TAU_STEP_S)
+        minus = fit.pair(spectra, tau_s - _TAU_STEP_S)
         d_theta = (_theta_of(plus) - _theta_of(minus)) / (2.0 * _TAU_STEP_S)
         cov = cov + np.outer(d_theta, d_theta) * tau_se_s**2
     a = a_matrix(theta)
@@ -218,20 +234,41 @@ def fit_short_period(
     )
 
 
-def _fit_pair(
-    spectra: LoesSpectra, tau_s: float, alpha_equation: str, coloured: bool, bandwidth: int
-) -> tuple[ComplexArray, RegressionResult, RegressionResult]:
-    """Regressors and the alpha- and q-equation regressions at delay ``tau_s``."""
-    eta_tau = delayed_input(spectra.eta, spectra.freq_hz, tau_s, spectra.eta_samples, spectra.dt_s)
-    x = np.column_stack([spectra.alpha, spectra.q, eta_tau])
-    if alpha_equation == "az":
-        z_alpha = spectra.q + (G0_M_S2 / spectra.v0_m_s) * spectra.az
-    else:
-        z_alpha = spectra.derivative(spectra.alpha, spectra.alpha_ends)
-    z_q = spectra.derivative(spectra.q, spectra.q_ends)
-    fit_a = complex_least_squares(x, z_alpha, coloured=coloured, bandwidth=bandwidth)
-    fit_q = complex_least_squares(x, z_q, coloured=coloured, bandwidth=bandwidth)
-    return x, fit_a, fit_q
+@dataclass(frozen=True)
+class _Fit:
+    """How the two equations are regressed."""
+
+    alpha_equation: str
+    coloured: bool
+    bandwidth: int
+    noise_power: tuple[float, float] | None
+
+    def pair(
+        self, spectra: LoesSpectra, tau_s: float
+    ) -> tuple[ComplexArray, RegressionResult, RegressionResult]:
+        """Regressors and the alpha- and q-equation regressions at delay ``tau_s``."""
+        eta_tau = delayed_input(
+            spectra.eta, spectra.freq_hz, tau_s, spectra.eta_samples, spectra.dt_s
+        )
+        x = np.column_stack([spectra.alpha, spectra.q, eta_tau])
+        if self.alpha_equation == "az":
+            z_alpha = spectra.q + (G0_M_S2 / spectra.v0_m_s) * spectra.az
+        else:
+            z_alpha = spectra.derivative(spectra.alpha, spectra.alpha_ends)
+        z_q = spectra.derivative(spectra.q, spectra.q_ends)
+        return x, self._regress(x, z_alpha, alpha_eq=True), self._regress(x, z_q, alpha_eq=False)
+
+    def _regress(self, x: ComplexArray, z: ComplexArray, *, alpha_eq: bool) -> RegressionResult:
+        if self.noise_power is None:
+            return complex_least_squares(x, z, coloured=self.coloured, bandwidth=self.bandwidth)
+        m = x.shape[0]
+        p_alpha, p_q = self.noise_power
+        noise_xx = m * np.diag([p_alpha, p_q, 0.0])
+        share_q = alpha_eq and self.alpha_equation == "az"
+        noise_xz = m * np.array([0.0, p_q if share_q else 0.0, 0.0])
+        return bias_compensated_least_squares(
+            x, z, noise_xx, noise_xz, coloured=self.coloured, bandwidth=self.bandwidth
+        )
 
 
 def _theta_of(fits: tuple[ComplexArray, RegressionResult, RegressionResult]) -> FloatArray:
@@ -248,6 +285,32 @@ def _joint_covariance(
     cross = cross_covariance(fit_a, fit_q)
     cov = np.block([[fit_a.cov, cross], [cross.T, fit_q.cov]])
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+
+
+def _end_term_covariance(
+    spectra: LoesSpectra,
+    x: ComplexArray,
+    fit_a: RegressionResult,
+    alpha_equation: str,
+    end_noise_var: tuple[float, float],
+) -> FloatArray:
+    """cov(theta) from the noise of x(0) and x(T) in the derivative end terms.
+
+    A noise e on the end value x(T) adds ``e exp(-j w T)`` to z in every bin, so theta moves by
+    ``e [Re(X^H X)]^{-1} Re(X^H exp(-j w T))``; likewise ``-e [..] Re(X^H 1)`` for x(0).
+    """
+    info_inv = fit_a.info_inverse
+    w = spectra.omega
+    gains = [
+        info_inv @ np.real(x.conj().T @ np.exp(-1j * w * spectra.duration_s)),
+        info_inv @ np.real(x.conj().T @ np.ones_like(w)),
+    ]
+    block = sum(np.outer(g, g) for g in gains)
+    cov = np.zeros((6, 6))
+    if alpha_equation == "alpha_dot":
+        cov[:3, :3] = end_noise_var[0] * block
+    cov[3:, 3:] = end_noise_var[1] * block
+    return cov
 
 
 def _sorted_poles(a: FloatArray) -> NDArray[np.complex128]:

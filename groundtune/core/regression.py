@@ -18,11 +18,21 @@ Covariance, conventional
 
 Covariance, coloured residuals (``coloured=True``)
     A sandwich ``cov = M^{-1} S M^{-1}`` with ``M = Re(X^H X)`` and
-    ``S = 1/2 Re(sum_{i,j} w_{|i-j|} g_i g_j^H) * 2M / (2M - p)``, ``g_i = conj(X_i) r_i``, with
+    ``S = 1/2 Re(sum_{i,j} w_{|i-j|} g_i g_j^H)``, ``g_i = conj(X_i) r_i / (1 - h_i)`` (the HC3
+    leverage adjustment, ``h_i = 1/2 X_i M^{-1} X_i^H``, sum 2 h_i = p; it corrects the small-sample
+    optimism of the plain sandwich, which the Monte Carlo showed at M ~ 20 bins), with
     Bartlett weights ``w_l = 1 - l / (L + 1)`` over ``L`` neighbouring bins (``L = 0`` for 1/T
     harmonics: heteroscedasticity-consistent, for residual power that varies with frequency, as
     coloured time-domain residuals give; ``L ~ 2 / (T df)`` for a finer grid, whose neighbours are
     correlated). It reduces to the conventional value for white residuals.
+
+Errors in variables (``bias_compensated_least_squares``)
+    When the regressors carry measurement noise of known per-bin power (``E[N^H N]`` summed
+    over the bins: ``noise_xx``, p x p; its correlation with the noise in ``z``: ``noise_xz``, p),
+    least squares is biased towards zero. The bias-compensated estimate is
+    ``theta = [Re(X^H X) - noise_xx]^{-1} [Re(X^H z) - noise_xz]`` with
+    ``cov = s2 [Re(X^H X) - noise_xx]^{-1}``, ``s2`` from its residuals as above (they contain
+    the regressor noise, which is what scatters the estimate).
 
 Two regressions on the same ``X`` (the two LOES equations) have the cross-covariance
 ``c12 [Re(X^H X)]^{-1}`` with ``c12 = Re(sum_k r1_k conj(r2_k)) / (2M - p)``
@@ -43,6 +53,7 @@ __all__ = [
     "complex_least_squares",
     "cross_covariance",
     "sandwich_covariance",
+    "bias_compensated_least_squares",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -129,6 +140,51 @@ def complex_least_squares(
     )
 
 
+def bias_compensated_least_squares(
+    x: ComplexArray,
+    z: ComplexArray,
+    noise_xx: FloatArray,
+    noise_xz: FloatArray,
+    *,
+    coloured: bool = False,
+    bandwidth: int = 0,
+) -> RegressionResult:
+    """Least squares corrected for noise in the regressors (see the module docstring).
+
+    Parameters
+    ----------
+    x, z : regressors (M, p) and dependent variable (M,).
+    noise_xx : (p, p) summed noise power of the regressors, ``sum_k E[n_k n_k^H]`` (real part).
+    noise_xz : (p,) summed cross power of the regressor noise with the noise in ``z``.
+    coloured, bandwidth : as in :func:`complex_least_squares`.
+    """
+    xm = np.asarray(x, dtype=np.complex128)
+    zv = np.asarray(z, dtype=np.complex128)
+    m, p = xm.shape
+    if zv.shape != (m,) or 2 * m <= p:
+        raise IdentificationError(f"need z of shape ({m},) and 2M > p; got z {zv.shape}")
+    info = np.real(xm.conj().T @ xm) - np.asarray(noise_xx, dtype=np.float64)
+    info_inv = _inverse_checked(info)
+    theta = info_inv @ (np.real(xm.conj().T @ zv) - np.asarray(noise_xz, dtype=np.float64))
+    resid = zv - xm @ theta
+    dof = 2 * m - p
+    s2 = float(np.sum(np.abs(resid) ** 2) / dof)
+    cov_conv = s2 * info_inv
+    cov = _sandwich(xm, resid, info_inv, bandwidth, m, p) if coloured else cov_conv
+    z_power = float(np.sum(np.abs(zv) ** 2))
+    return RegressionResult(
+        theta=np.asarray(theta, dtype=np.float64),
+        cov=_symmetric(cov),
+        cov_conventional=_symmetric(cov_conv),
+        s2=s2,
+        residuals=np.asarray(resid, dtype=np.complex128),
+        info_inverse=_symmetric(info_inv),
+        dof=dof,
+        coloured=coloured,
+        r_squared=1.0 - float(np.sum(np.abs(resid) ** 2)) / z_power if z_power > 0.0 else 0.0,
+    )
+
+
 def cross_covariance(first: RegressionResult, second: RegressionResult) -> FloatArray:
     """Cross-covariance of two fits on the same regressors, ``c12 [Re(X^H X)]^{-1}``."""
     if first.residuals.shape != second.residuals.shape:
@@ -139,11 +195,16 @@ def cross_covariance(first: RegressionResult, second: RegressionResult) -> Float
 
 def _information_inverse(xm: ComplexArray) -> FloatArray:
     """``[Re(X^H X)]^{-1}`` via column scaling; raises if it is numerically singular."""
-    info = np.real(xm.conj().T @ xm)
-    scale = np.sqrt(np.diag(info))
-    if np.any(scale == 0.0) or not np.all(np.isfinite(scale)):
-        bad = [int(i) for i in np.nonzero(~(scale > 0.0))[0]]
+    return _inverse_checked(np.real(xm.conj().T @ xm))
+
+
+def _inverse_checked(info: FloatArray) -> FloatArray:
+    """Inverse of a symmetric information matrix via column scaling; raises if singular."""
+    diag = np.diag(info)
+    if np.any(~(diag > 0.0)) or not np.all(np.isfinite(diag)):
+        bad = [int(i) for i in np.nonzero(~(diag > 0.0))[0]]
         raise IdentificationError(f"regressor columns {bad} are zero or not finite")
+    scale = np.sqrt(diag)
     scaled = info / np.outer(scale, scale)
     cond = float(np.linalg.cond(scaled))
     if not cond < _COND_LIMIT:
@@ -189,13 +250,15 @@ def sandwich_covariance(
     """
     m, p = x.shape
     k = residuals.shape[1]
-    g = np.concatenate([np.conj(x) * residuals[:, [i]] for i in range(k)], axis=1)  # (M, kp)
+    leverage = 0.5 * np.real(np.einsum("ij,jk,ik->i", x, info_inverse, x.conj()))
+    adjusted = residuals / (1.0 - np.clip(leverage, 0.0, 0.99))[:, None]  # HC3
+    g = np.concatenate([np.conj(x) * adjusted[:, [i]] for i in range(k)], axis=1)  # (M, kp)
     middle = np.real(g.T @ g.conj())
     for lag in range(1, min(bandwidth, m - 1) + 1):
         weight = 1.0 - lag / (bandwidth + 1.0)
         cross = np.real(g[:-lag].T @ g[lag:].conj())
         middle = middle + weight * (cross + cross.T)
-    middle = 0.5 * middle * (2.0 * m / (2.0 * m - p))
+    middle = 0.5 * middle
     bread = np.kron(np.eye(k), info_inverse)
     return _symmetric(np.asarray(bread @ middle @ bread, dtype=np.float64))
 
