@@ -95,6 +95,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
     "strategy": {
         "name": _c("paper", "paper"),
         "differences": _c("backward", "backward", "central"),
+        "sensitivity_update": _c("perturb", "perturb", "broyden"),
         "first_update": _c("pole_placement", "pole_placement", "none"),
         "hold_tau": _Key(bool, True),
         "floor_sigma": _f(4.0, 0.0, 100.0),
@@ -209,7 +210,8 @@ class Scenario:
             perturbation_floor=tuple(x.perturbation_floor for x in g),
             perturbation_max=tuple(x.max_step if x.perturbation_max is None
                                    else x.perturbation_max for x in g),
-            floor_sigma=st["floor_sigma"], differences=st["differences"], stop=self.stop_rule,  # type: ignore[arg-type]
+            floor_sigma=st["floor_sigma"], differences=st["differences"],
+            sensitivity_update=st["sensitivity_update"], stop=self.stop_rule,  # type: ignore[arg-type]
             first_update=st["first_update"], hold_tau=st["hold_tau"],
             max_maneuvers=st["max_maneuvers"], feedback=feedback,
         )

@@ -74,6 +74,7 @@ __all__ = [
     "band_within_threshold",
     "pooled_estimate",
     "finite_difference_sensitivity",
+    "broyden_update",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -176,6 +177,10 @@ class TunerConfig:
         the floor, which is sized from a possibly poor sensitivity guess.
     floor_sigma : minimum signal-to-noise ratio of a finite difference (see module doc).
     differences : ``"backward"`` (paper) or ``"central"``.
+    sensitivity_update : after a Gauss-Newton update that did not converge, ``"perturb"``
+        measures the sensitivity again around the new gains (the paper's procedure repeated);
+        ``"broyden"`` corrects the last S by the rank-one (Broyden) update from the observed
+        step and steps again at once, perturbing again only if the weighted error grew.
     stop : ``"threshold"`` (paper) or ``"statistical"``.
     first_update : ``"pole_placement"`` or ``"none"`` (go straight to perturbations).
     hold_tau : estimate tau on maneuver 1 only and hold it afterwards (paper).
@@ -195,6 +200,7 @@ class TunerConfig:
     perturbation_max: tuple[float, ...] = ()
     floor_sigma: float = 4.0
     differences: Literal["backward", "central"] = "backward"
+    sensitivity_update: Literal["perturb", "broyden"] = "perturb"
     stop: Literal["threshold", "statistical"] = "threshold"
     first_update: Literal["pole_placement", "none"] = "pole_placement"
     hold_tau: bool = True
@@ -221,6 +227,9 @@ class TunerConfig:
             raise ScenarioError(f"gain bounds need lower < upper: {self.lower} / {self.upper}")
         if self.differences not in ("backward", "central"):
             raise ScenarioError(f"differences {self.differences!r}; valid: backward, central")
+        if self.sensitivity_update not in ("perturb", "broyden"):
+            raise ScenarioError(f"sensitivity_update {self.sensitivity_update!r}; valid: "
+                                "perturb, broyden")
         if self.stop not in ("threshold", "statistical"):
             raise ScenarioError(f"stop rule {self.stop!r}; valid: threshold, statistical")
         if self.first_update not in ("pole_placement", "none"):
@@ -528,7 +537,37 @@ def _after_baseline(config: TunerConfig, state: TunerState) -> Decision:
                             note="repeat at the same gains to pool the estimate")
     if n_flown == 1 and config.first_update == "pole_placement":
         return _placement_plan(config, state)
+    if config.sensitivity_update == "broyden":
+        plan = _broyden_plan(config, state, est)
+        if plan is not None:
+            return plan
     return _perturbation_plan(config, state, _baseline_index(state), 0, -1.0)
+
+
+def broyden_update(sens: FloatArray, dk: FloatArray, dgamma: FloatArray) -> FloatArray:
+    """Rank-one (Broyden) correction of S so that S_new dk = dgamma."""
+    return np.asarray(sens + np.outer(dgamma - sens @ dk, dk) / float(dk @ dk), dtype=np.float64)
+
+
+def _broyden_plan(config: TunerConfig, state: TunerState, est: MetricEstimate
+                  ) -> ManeuverPlan | None:
+    last = state.history[-1].plan
+    prop = last.proposal
+    if last.role != "update" or prop is None or prop.sensitivity is None:
+        return None
+    before = _pooled_at(config, state, prop.gains_from)
+    dk = np.asarray(last.gains) - np.asarray(prop.gains_from)
+    targets = np.asarray(config.targets)
+    w = np.linalg.pinv(before.cov)
+    nu_old, nu_new = targets - before.values, targets - est.values
+    if not np.any(dk) or float(nu_new @ w @ nu_new) >= float(nu_old @ w @ nu_old):
+        return None  # no step, or the error grew: measure the sensitivity again
+    matrix = broyden_update(prop.sensitivity.matrix, dk, est.values - before.values)
+    sens = Sensitivity(matrix, last.gains, tuple(float(x) for x in dk), "broyden")
+    new = gauss_newton(config, last.gains, est, sens)
+    return ManeuverPlan(len(state.history), "update", new.gains_to, last.gains,
+                        _tau(config, state), note="Gauss-Newton update (Broyden sensitivity)",
+                        proposal=new)
 
 
 def _placement_plan(config: TunerConfig, state: TunerState) -> Decision:

@@ -624,7 +624,8 @@ class Session:
                                       f"{self._rejects} estimates rejected ({reasons[0]})")
         if plan.role == "perturbation" and not any("excitation" in r for r in reasons):
             # the perturbed loop could not be identified: fly half the perturbation
-            return head + self._begin(_halved(plan), now, check=True)
+            smaller = _halved(plan)
+            return head + [Decided(smaller)] + self._begin(smaller, now, check=True)
         return head + self._settle(now)
 
     def _stop(self, now: float, stop: Stop) -> list[Command]:

@@ -26,6 +26,7 @@ from groundtune.core.tuner import (
     TunerConfig,
     TunerState,
     band_within_threshold,
+    broyden_update,
     decide,
     finite_difference_sensitivity,
     gauss_newton,
@@ -262,3 +263,29 @@ def test_gauss_newton_refuses_nan_sensitivity() -> None:
     sens = Sensitivity(np.full((2, 2), np.nan), (0.0, 0.0), (0.0, 0.0), "backward")
     with pytest.raises(IdentificationError, match="not finite"):
         gauss_newton(config(), (0.0, 0.0), est, sens)
+
+
+def test_broyden_update_is_exact_along_the_step_and_unchanged_across_it() -> None:
+    s = np.array([[1.0, 2.0], [3.0, 4.0]])
+    dk = np.array([0.1, 0.0])
+    dg = np.array([0.5, 0.2])
+    new = broyden_update(s, dk, dg)
+    np.testing.assert_allclose(new @ dk, dg, atol=1e-15)
+    np.testing.assert_allclose(new @ np.array([0.0, 1.0]), s @ np.array([0.0, 1.0]))
+
+
+def test_broyden_iterations_need_fewer_maneuvers_than_re_perturbing() -> None:
+    # a plant where the first step is step-limited, so several updates are needed
+    cfg = dict(first_update="none", max_step=(0.1, 0.03), max_maneuvers=30)
+    n = {}
+    for mode in ("perturb", "broyden"):
+        state, stop = _run(config(sensitivity_update=mode, **cfg),
+                           NoisyPlant((0.001, 0.001), 1.0, seed=6))
+        assert stop.converged, mode
+        assert np.all(np.abs(true_metrics(stop.gains) / TARGET - 1.0) < 0.02)
+        n[mode] = len(state.history)
+        if mode == "broyden":
+            assert any(r.plan.proposal is not None and r.plan.proposal.sensitivity is not None
+                       and r.plan.proposal.sensitivity.method == "broyden"
+                       for r in state.history)
+    assert n["broyden"] < n["perturb"]
