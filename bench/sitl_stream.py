@@ -101,33 +101,43 @@ def streamed(vehicle_s: float, speedup: float, standin: bool,
             "loss_fraction": 1.0 - received / sent if sent else math.nan}
 
 
-def sweep(vehicle_s: float, factors: list[float]) -> tuple[list[dict[str, float]], float]:
-    """Message-rate sweep on the stand-in; returns the rows and the max sustainable rate."""
-    rows, best = [], 0.0
-    for factor in factors:
-        row = streamed(vehicle_s * factor / factors[0], factor, True, ALL_50HZ)
-        rows.append(row)
-        ok = row["loss_fraction"] < 0.01 and row["rtf"] >= 0.95 * factor
-        if ok:
-            best = max(best, row["received_per_s"])
-    return rows, best
+def sweep(wall_s: float, factors: list[float]) -> list[dict[str, float]]:
+    """Paced-clock sweep on the stand-in (about ``wall_s`` wall seconds per factor)."""
+    return [streamed(wall_s * factor, factor, True, ALL_50HZ) for factor in factors]
+
+
+def median_run(repeats: int, vehicle_s: float, standin: bool) -> dict[str, float]:
+    """The lock-step run with the median real-time factor of ``repeats``."""
+    runs = sorted((streamed(vehicle_s, math.inf, standin, ALL_50HZ) for _ in range(repeats)),
+                  key=lambda r: r["rtf"])
+    return runs[len(runs) // 2]
+
+
+def sustainable(rows: list[dict[str, float]]) -> float:
+    """Highest received rate [msg/s] of the runs with < 1 % loss that reached their speed."""
+    ok = [r["received_per_s"] for r in rows if r["loss_fraction"] < 0.01
+          and (math.isinf(r["requested_speedup"]) or r["rtf"] >= 0.95 * r["requested_speedup"])]
+    return max(ok, default=0.0)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--vehicle-s", type=float, default=60.0)
-    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    parser.add_argument("--repeats", type=int, default=3, help="lock-step runs (median kept)")
+    parser.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
     args = parser.parse_args()
     vs = 15.0 if args.quick else args.vehicle_s
+    reps = 1 if args.quick else args.repeats
+    sims = sorted(sim_only(vs, False) for _ in range(reps))
     result: dict[str, Any] = {
         "messages_per_vehicle_s": MSGS_PER_VEHICLE_S,
-        "sim_only_rtf": {"simulation": sim_only(vs, False), "standin": sim_only(vs, True)},
-        "stream_50hz": {"simulation": streamed(vs, math.inf, False, ALL_50HZ),
-                        "standin": streamed(vs, math.inf, True, ALL_50HZ)},
+        "sim_only_rtf": {"simulation": sims[len(sims) // 2], "standin": sim_only(vs, True)},
+        "stream_50hz": {"simulation": median_run(reps, vs, False),
+                        "standin": median_run(reps, vs, True)},
     }
-    factors = [20.0, 50.0, 100.0, 200.0, 400.0]
-    rows, best = sweep(2.0 if args.quick else 4.0, factors)
+    rows = sweep(0.5 if args.quick else 1.0, [50.0, 100.0, 150.0, 200.0, 300.0])
     result["rate_sweep"] = rows
+    best = sustainable(rows + list(result["stream_50hz"].values()))
     result["max_sustainable_msgs_per_s"] = best
     print(json.dumps(result, indent=1, default=float))
     print()

@@ -12,6 +12,7 @@ is the key (MAVProxy's ``signing setup PASSPHRASE`` convention).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import math
 import signal
@@ -84,7 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also listen for TCP clients on 127.0.0.1:PORT (0: any free port)")
     parser.add_argument("--speedup", type=_speedup, default=1.0, metavar="N",
                         help="N x real time; 'max' or 0 = lock-step as fast as possible")
-    parser.add_argument("--seed", type=int, default=0, help="seed of all noise (default 0)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed of all noise (default: the scenario's seeds.sim, else 0)")
     parser.add_argument("--scenario", type=Path, metavar="FILE",
                         help="scenario file (flight condition, noise, initial gains)")
     parser.add_argument("--signing-key", type=Path, metavar="FILE",
@@ -118,32 +120,32 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
     key = load_signing_key(args.signing_key) if args.signing_key is not None else None
     return ServerConfig(udp_target=udp, udp_bind=args.udp_bind,
                         tcp=("127.0.0.1", args.tcp) if args.tcp is not None else None,
-                        speedup=args.speedup, seed=args.seed, signing_key=key,
+                        speedup=args.speedup, seed=args.seed or 0, signing_key=key,
                         params_file=args.params)
 
 
-def _scenario_sim_config(path: Path | None) -> object | None:
-    """SimConfig of a scenario file, if the scenario loader exists (else SimConfig defaults)."""
+def _scenario(path: Path | None) -> Any:
+    """The scenario of ``path`` (groundtune.scenario.load_scenario), or None."""
     if path is None:
         return None
     if not path.exists():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:
-        from groundtune import scenario as loader  # type: ignore[attr-defined]
-    except ImportError:
-        print("sitl_bridge: scenario loader not available yet; using SimConfig defaults",
+        from groundtune.scenario import load_scenario
+    except ImportError:  # pragma: no cover - the loader is part of the package now
+        print("sitl_bridge: scenario loader not available; using SimConfig defaults",
               file=sys.stderr)
         return None
-    for name in ("load_scenario", "load"):
-        fn = getattr(loader, name, None)
-        if fn is not None:
-            scenario = fn(path)
-            for attr in ("sim_config", "sim"):
-                if hasattr(scenario, attr):
-                    found: object = getattr(scenario, attr)
-                    return found
-    print("sitl_bridge: scenario has no SimConfig; using SimConfig defaults", file=sys.stderr)
-    return None
+    return load_scenario(path)
+
+
+def _scenario_sim_config(scenario: Any) -> object | None:
+    """SimConfig of a scenario (flight condition, [sitl] section, start gains), or None."""
+    if scenario is None:
+        return None
+    make = getattr(scenario, "sim_config", None)
+    config: object = make() if callable(make) else make
+    return config
 
 
 def run_server(config: ServerConfig, *, sim_config: object | None = None, standin: bool = False,
@@ -190,10 +192,14 @@ def _status_printer(server: SitlServer) -> threading.Event:
 
 
 def serve_command(args: argparse.Namespace) -> int:
-    """``func`` of the serve subcommand."""
-    return run_server(config_from_args(args), sim_config=_scenario_sim_config(args.scenario),
-                      standin=args.standin, headless=args.headless,
-                      save_params=args.save_params)
+    """``func`` of the serve subcommand (``--seed`` overrides the scenario's ``seeds.sim``)."""
+    scenario = _scenario(args.scenario)
+    config = config_from_args(args)
+    if args.seed is None:
+        seed = int(scenario.seeds.get("sim", 0)) if scenario is not None else 0
+        config = dataclasses.replace(config, seed=seed)
+    return run_server(config, sim_config=_scenario_sim_config(scenario), standin=args.standin,
+                      headless=args.headless, save_params=args.save_params)
 
 
 def main(argv: list[str] | None = None) -> int:

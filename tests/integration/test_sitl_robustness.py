@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"
@@ -171,3 +172,35 @@ def test_fast_framing_is_byte_identical_to_pymavlink() -> None:
         mav.seq = seq
         reference = bytes(stream_message(msg_id, values).pack(mav))
         assert frame_values(msg_id, values, seq) == reference, STREAM_NAMES[msg_id]
+
+
+def test_scenario_start_gains_become_the_sas_parameters() -> None:
+    client = UdpClient()
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "nonzero_start.toml"
+    env = dict(os.environ, MAVLINK20="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "serve", "--scenario",
+                             str(scenario), "--udp", f"127.0.0.1:{client.port}", "--headless"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout is not None
+        from groundtune.scenario import load_scenario
+
+        loaded = load_scenario(scenario)
+        line = proc.stdout.readline()
+        assert f"seed={loaded.seeds['sim']} " in line, line
+        assert client.wait_type("HEARTBEAT", 10.0) is not None
+        values = {}
+        for name in ("SAS_KALPHA", "SAS_KQ"):
+            client.mav.param_request_read_send(1, 1, name.encode(), -1)
+            msg = client.wait_type("PARAM_VALUE", 2.0, lambda m, n=name: m.param_id == n)
+            assert msg is not None
+            values[name] = msg.param_value
+        expected = loaded.sim_config()
+        assert (expected.k_alpha, expected.k_q) != (0.0, 0.0)
+        assert values == pytest.approx({"SAS_KALPHA": expected.k_alpha, "SAS_KQ": expected.k_q},
+                                       rel=1e-6)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=15)
+        client.close()
+    assert proc.returncode == 0
