@@ -25,7 +25,7 @@ import datetime as _dt
 import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -36,6 +36,7 @@ import numpy as np
 from groundtune.core import placement, tuner
 from groundtune.errors import DataError
 from groundtune.protocol import session as ses
+from groundtune.scenario import Scenario, scenario_from_dict
 
 __all__ = [
     "FORMAT",
@@ -48,6 +49,8 @@ __all__ = [
     "read_journal",
     "rebuild_session",
     "replay_journal",
+    "journal_header",
+    "config_from_header",
 ]
 
 FORMAT = "groundtune-journal/1"
@@ -300,3 +303,45 @@ def replay_journal(journal: Journal, config: ses.SessionConfig) -> ReplayReport:
         else:
             mismatches.append((entry.seq, entry.commands, got))
     return ReplayReport(machine, matched, tuple(mismatches))
+
+
+def journal_header(scenario: Scenario, *, keep: bool = False, mode: str = "live",
+                   start_gains: tuple[float, ...] | None = None,
+                   **extra: Any) -> dict[str, Any]:
+    """Header data for a new journal: the scenario (raw table) and the session options.
+
+    ``extra`` (e.g. ``seed``, ``connect``) is stored as well, for the record.
+    """
+    return {"scenario": {"source": scenario.source, "raw": encode(dict(scenario.raw))},
+            "options": {"keep": keep, "mode": mode,
+                        "start_gains": None if start_gains is None else list(start_gains),
+                        **encode(extra)}}
+
+
+def config_from_header(header: Mapping[str, Any], *, keep: bool | None = None
+                       ) -> ses.SessionConfig:
+    """Rebuild the session configuration a journal was written with (``keep`` may override).
+
+    Raises
+    ------
+    DataError
+        If the header lacks the scenario.
+    """
+    try:
+        raw, source = header["scenario"]["raw"], header["scenario"]["source"]
+        opts = header["options"]
+    except (KeyError, TypeError) as err:
+        raise DataError(f"journal header has no scenario/options: {err}") from err
+    scenario = scenario_from_dict(_plain_tree(raw), source=f"journal ({source})")
+    start = opts.get("start_gains")
+    return scenario.session_config(
+        keep=opts.get("keep", False) if keep is None else keep, mode=opts.get("mode", "live"),
+        start_gains=None if start is None else tuple(float(x) for x in start))
+
+
+def _plain_tree(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain_tree(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain_tree(v) for v in value]
+    return value

@@ -41,6 +41,7 @@ __all__ = [
     "predicted_metrics",
     "predicted_sensitivity",
     "place_gains",
+    "open_loop_model",
     "SHORT_PERIOD_METRICS",
 ]
 
@@ -230,3 +231,11 @@ def place_gains(
         raise IdentificationError("the gains do not move the closed-loop poles (B = 0?)")
     sol, *_ = np.linalg.lstsq(jac, target - c0, rcond=None)
     return np.asarray(sol, dtype=np.float64)
+
+
+def open_loop_model(
+    model: LinearModel, terms: Sequence[FeedbackTerm], gains_flown: Sequence[float] | FloatArray
+) -> LinearModel:
+    """The model with the declared feedback removed (the loop at zero gains)."""
+    zeros = np.zeros(len(terms))
+    return LinearModel(predict_loop(model, terms, gains_flown, zeros).a_matrix, model.b_matrix)

@@ -308,6 +308,7 @@ class Outcome:
     vehicle_gains : gains on the vehicle at the end, as last confirmed.
     stop : the tuner's stop decision (None when interrupted).
     maneuvers_used : maneuvers identified and used; excitations : maneuvers started.
+    flight_s : seconds of maneuver data recorded (excitations x window length).
     """
 
     state: str
@@ -318,6 +319,7 @@ class Outcome:
     stop: Stop | None
     maneuvers_used: int
     excitations: int
+    flight_s: float
 
 
 @dataclass(frozen=True)
@@ -665,8 +667,10 @@ class Session:
         self._deadline = self._wait_until = None
         self._pending = {}
         used = 0 if self._tuner is None else len(self._tuner.history)
+        flight_s = self._excitations * self.config.excitation.window_s
         self._outcome = Outcome(state.value, converged, reason, restored,
-                                tuple(self._vehicle.items()), stop, used, self._excitations)
+                                tuple(self._vehicle.items()), stop, used, self._excitations,
+                                flight_s)
         return [Finish(self._outcome)]
 
     def _write(self, cmd: WriteGains | RevertGains) -> WriteGains | RevertGains:

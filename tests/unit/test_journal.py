@@ -158,3 +158,19 @@ def test_appending_needs_an_existing_journal_and_a_new_one_needs_a_header(tmp_pa
         JournalWriter(tmp_path / "empty.jsonl", append=True)
     with pytest.raises(DataError, match="cannot journal"):
         encode(object())
+
+
+def test_the_header_rebuilds_the_session_configuration(tmp_path: Path) -> None:
+    from groundtune.journal import config_from_header, journal_header
+    from groundtune.scenario import builtin_scenario
+
+    sc = builtin_scenario("nonzero_start")
+    path = tmp_path / "j.jsonl"
+    with JournalWriter(path, journal_header(sc, keep=True, mode="sim", seed=3)):
+        pass
+    header = read_journal(path).header
+    assert header["options"]["seed"] == 3
+    assert config_from_header(header) == sc.session_config(keep=True, mode="sim")
+    assert not config_from_header(header, keep=False).keep
+    with pytest.raises(DataError, match="no scenario"):
+        config_from_header({"format": "groundtune-journal/1"})

@@ -39,7 +39,7 @@ def test_paper_baseline_is_the_papers_case() -> None:
     assert all(f.sign == -1.0 for f in t.feedback)
     plan = s.excitation_plan()
     assert plan.shape == "multisine" and 5 * plan.window_s == pytest.approx(65.0)
-    assert plan.amplitude_rad == pytest.approx(math.radians(2.0))
+    assert plan.amplitude_rad == pytest.approx(math.radians(1.0))
     sim = s.sim_config()
     assert (sim.k_alpha, sim.k_q, sim.noise_scale) == (0.0, 0.0, 1.0)
     assert s.identify_options().band_hz == (0.2, 2.0)
@@ -143,3 +143,12 @@ def test_fuzz_the_loader_only_ever_raises_scenario_error(
     s.sim_config()
     s.excitation_spec()
     s.identify_options()
+
+
+def test_strategy_options_reach_the_tuner() -> None:
+    s = scenario_from_dict(_with(("strategy", "sensitivity_update"), "broyden"))
+    assert s.tuner_config().sensitivity_update == "broyden"
+    t = builtin_scenario("paper_baseline").tuner_config()
+    assert t.perturbation_max == (0.05, 0.01) and t.perturbation_floor == (0.01, 0.002)
+    with pytest.raises(ScenarioError, match=r"perturbation_max = 0.0 out of range \(0"):
+        scenario_from_dict(_with(("gains", "SAS_KQ", "perturbation_max"), 0.0))

@@ -38,6 +38,7 @@ def test_a_full_session_converges_and_keeps_the_tuned_gains() -> None:
     assert np.all(np.abs(true_metrics(gains) / [0.7, 5.0] - 1.0) < 0.02)  # truth, not estimate
     assert dict(out.vehicle_gains) == pytest.approx(v.params)
     assert out.maneuvers_used == out.excitations == len(_of(v.commands, ses.StartExcitation))
+    assert out.flight_s == pytest.approx(13.0 * out.excitations)
     # maneuver 1 estimates tau; every later identification holds it
     ids = _of(v.commands, ses.Identify)
     assert ids[0].tau_s is None and all(i.tau_s == pytest.approx(0.049) for i in ids[1:])

@@ -289,3 +289,11 @@ def test_broyden_iterations_need_fewer_maneuvers_than_re_perturbing() -> None:
                        and r.plan.proposal.sensitivity.method == "broyden"
                        for r in state.history)
     assert n["broyden"] < n["perturb"]
+
+
+def test_open_loop_model_removes_the_declared_feedback() -> None:
+    from groundtune.core.placement import open_loop_model
+
+    k = (0.3, 0.07)
+    ol = open_loop_model(LinearModel(a_closed(k), np.array([-0.1, -40.0])), FEEDBACK, k)
+    np.testing.assert_allclose(ol.a_matrix, a_closed((0.0, 0.0)), atol=1e-12)
