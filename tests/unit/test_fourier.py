@@ -13,6 +13,7 @@ from groundtune.core.fourier import (
     finite_fourier,
     harmonic_grid,
     uniform_grid,
+    white_noise_sigma,
 )
 from groundtune.errors import DataError
 
@@ -135,3 +136,14 @@ def test_any_perturbed_grid_is_rejected(bump: float, index: int) -> None:
     grid[index] += bump * 0.1
     with pytest.raises(DataError):
         check_grid(grid, 0.02)
+
+
+def test_white_noise_sigma_is_read_from_the_upper_spectrum() -> None:
+    dt = 0.02
+    t = np.arange(601) * dt
+    smooth = 0.05 * np.sin(2.0 * np.pi * 0.8 * t) + 0.02 * t  # in-band signal plus a ramp
+    rng = np.random.default_rng(8)
+    sigma = 0.003
+    estimate = white_noise_sigma(smooth + sigma * rng.standard_normal(t.size), dt)
+    assert abs(estimate / sigma - 1.0) < 0.1
+    assert white_noise_sigma(smooth, dt) < 0.05 * sigma  # slope-mismatch leakage only

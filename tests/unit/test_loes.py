@@ -14,8 +14,10 @@ from shortperiod_cases import (
     closed_loop_theta,
 )
 
+from groundtune.core.excitation import ExcitationSpec, generate
 from groundtune.core.identify import IdentifyOptions, frequency_grid, identify, spectra_of
 from groundtune.core.loes import THETA_NAMES, a_matrix, fit_short_period
+from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
 from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.record import SIGNAL_FIELDS, ShortPeriodRecord
 from groundtune.errors import DataError, IdentificationError, ScenarioError
@@ -117,3 +119,19 @@ def test_identify_is_deterministic() -> None:
     b = identify(clean_record())
     np.testing.assert_array_equal(a.loes.theta, b.loes.theta)
     assert a.delay == b.delay
+
+
+def test_errors_in_variables_correction_removes_the_omega_n_bias() -> None:
+    # paper-like alpha signal-to-noise ratio: alpha rms 0.6 deg against sigma 0.15 deg
+    spec = ExcitationSpec("multisine", float(np.deg2rad(1.13)), 10.0, 0.1, 2.0)
+    clean = simulate_loes(THETA_TRUE, TAU_TRUE_S, generate(spec, 0.001), dt_s=0.02)
+    rng = np.random.default_rng(77)
+    wn_true = zeta_omega_n(THETA_TRUE)[1]
+    plain, corrected = [], []
+    for _ in range(80):
+        noisy = add_noise(clean, NoiseLevels(), rng)
+        corrected.append(identify(noisy, IdentifyOptions()).metrics.values[1])
+        plain.append(identify(noisy, IdentifyOptions(eiv_correction=False)).metrics.values[1])
+    se_mean = np.std(corrected, ddof=1) / np.sqrt(80)
+    assert np.mean(plain) - wn_true < -2.0 * se_mean  # plain LS: omega_n biased low
+    assert abs(np.mean(corrected) - wn_true) < 2.0 * se_mean

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from groundtune.core.regression import (
+    bias_compensated_least_squares,
     complex_least_squares,
     cross_covariance,
     sandwich_covariance,
@@ -110,3 +111,20 @@ def test_zero_regressor_is_refused() -> None:
 def test_too_few_observations_refused() -> None:
     with pytest.raises(IdentificationError):
         complex_least_squares(np.ones((1, 3), complex), np.ones(1, complex))
+
+
+def test_bias_compensation_removes_the_errors_in_variables_attenuation() -> None:
+    rng = np.random.default_rng(21)
+    m = 4000
+    x_true = _regressors(rng, m, 2)
+    theta = np.array([2.0, -1.0])
+    z = x_true @ theta + _circular(rng, (m,), 0.1)
+    noise_power = np.array([0.5, 0.0])  # E|n|^2 per bin of each regressor
+    x_meas = x_true.copy()
+    x_meas[:, 0] += _circular(rng, (m,), float(np.sqrt(noise_power[0])))
+    plain = complex_least_squares(x_meas, z)
+    corrected = bias_compensated_least_squares(x_meas, z, m * np.diag(noise_power), np.zeros(2))
+    # plain LS shrinks theta_0 by 2 / (2 + 0.5) = 0.8; the corrected estimate does not
+    assert plain.theta[0] == pytest.approx(2.0 * 2.0 / 2.5, rel=0.03)
+    assert corrected.theta[0] == pytest.approx(2.0, rel=0.03)
+    assert abs(corrected.theta[0] - 2.0) < 3.0 * np.sqrt(corrected.cov[0, 0])
