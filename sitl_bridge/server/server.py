@@ -154,6 +154,7 @@ class SitlServer:
         self._load_permille = 0
         self.wall_elapsed_s = 0.0
         self._link_seq = 1
+        self.handler_errors = 0
 
     def _initial_params(self) -> ParamServer:
         params = ParamServer()
@@ -206,6 +207,7 @@ class SitlServer:
             p.parse_errors for p in peers)
         out["tx_dropped"] = sum(c.dropped for c in chans)
         out["tx_sent"] = sum(c.sent for c in chans)
+        out["handler_errors"] = self.handler_errors
         return out
 
     def start(self) -> threading.Thread:
@@ -357,7 +359,13 @@ class SitlServer:
     def _dispatch(self, peer: Peer, msgs: list[Any], chan: Channel) -> None:
         out = (chan.send, self._broadcast)
         for msg in msgs:
-            self.vehicle.handle(msg, id(chan), out)
+            try:
+                self.vehicle.handle(msg, id(chan), out)
+            except Exception as err:  # noqa: BLE001 - one bad message must not down the vehicle
+                self.handler_errors += 1
+                if self.handler_errors <= 10:
+                    print(f"sitl_bridge: {peer.label}: {msg.get_type()} not handled: {err!r}",
+                          file=sys.stderr)
 
     def _account(self, turn0: float) -> None:
         busy = time.monotonic() - turn0

@@ -25,8 +25,9 @@ __all__ = ["Signing", "Peer", "Channel", "UdpChannel", "TcpChannel", "TcpListene
            "PROTECTED_MSG_IDS", "PEER_TIMEOUT_S"]
 
 PEER_TIMEOUT_S = 10.0
-TCP_HIGH_WATER = 256 * 1024
-TCP_DROP_LIMIT = 4 * 1024 * 1024
+TCP_HIGH_WATER = 64 * 1024
+TCP_SNDBUF = 128 * 1024
+TCP_DROP_LIMIT = 512 * 1024
 UDP_MAX_DATAGRAM = 65535
 
 #: Messages refused unless correctly signed (when signing is on).
@@ -355,6 +356,8 @@ class TcpChannel(Channel):
         super().__init__(signing, link_id)
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        # bounded kernel buffering: a slow client sees fresh telemetry, lock-step waits sooner
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, TCP_SNDBUF)
         self.sock = sock
         self.peer = Peer(signing, f"tcp:{addr[0]}:{addr[1]}")
         self.out = bytearray()

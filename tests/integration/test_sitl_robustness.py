@@ -3,6 +3,7 @@ floods, TCP clients, clean exit on SIGTERM/SIGINT."""
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import re
@@ -204,3 +205,28 @@ def test_scenario_start_gains_become_the_sas_parameters() -> None:
         proc.communicate(timeout=15)
         client.close()
     assert proc.returncode == 0
+
+
+def test_lockstep_waits_for_a_tcp_client_that_does_not_read() -> None:
+    from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
+
+    server = SitlServer(ServerConfig(udp_target=None, tcp=("127.0.0.1", 0), speedup=math.inf),
+                        sim=make_simulation(standin=True))
+    assert server.tcp_address is not None
+    server.start()
+    try:
+        with socket.create_connection(server.tcp_address, timeout=2.0) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+            time.sleep(1.0)  # not reading: the vehicle must wait, not drop
+            stalled_at = server.vehicle_time_s
+            time.sleep(0.5)
+            assert server.vehicle_time_s == stalled_at
+            parser = mavlink.MAVLink(None, 254, 190)
+            count, deadline = 0, time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                count += len(parser.parse_buffer(sock.recv(1 << 20)) or [])
+            assert server.vehicle_time_s > stalled_at + 1.0  # resumes once read
+    finally:
+        server.stop()
+        server.close()
+    assert server.counters()["tx_dropped"] == 0 and count > 0
