@@ -14,6 +14,8 @@ from _gt_synthetic_plant import (
     session_config,
     true_metrics,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from groundtune.core.tuner import MetricEstimate, Observation
 from groundtune.protocol import session as ses
@@ -226,3 +228,46 @@ def test_a_perturbation_that_cannot_be_identified_is_flown_again_at_half_size() 
     d2 = second.get("SAS_KALPHA", first["SAS_KALPHA"]) - base["SAS_KALPHA"]
     assert d2 == pytest.approx(0.5 * d1)
     assert s.tuner_state.history[2].plan.delta == pytest.approx(d2)
+
+
+_FAULTS = st.sampled_from(["none", "none", "none", "link", "abort", "drop_echo", "fail_id"])
+
+
+@given(faults=st.lists(_FAULTS, min_size=1, max_size=12), keep=st.booleans(),
+       seed=st.integers(0, 50))
+@settings(max_examples=40, deadline=None)
+def test_any_fault_sequence_ends_cleanly_with_gains_restored_or_kept(
+        faults: list[str], keep: bool, seed: int) -> None:
+    v = _vehicle(seed=seed, noise=(0.01, 0.01))
+    plan = iter(faults)
+    lim = session_config().safety
+
+    def excite(cmd: ses.StartExcitation) -> ses.Event | None:
+        f = next(plan, "none")
+        if f == "link":
+            return ses.LinkLost(v.t_s)
+        if f == "abort":
+            return ses.OperatorAbort(v.t_s, "Ctrl-C")
+        return None
+
+    def identify(cmd: ses.Identify) -> ses.Event | None:
+        return ses.EstimateFailed(v.t_s, cmd.maneuver, "x") if next(plan, "none") == "fail_id" \
+            else None
+
+    v.on_excite, v.on_identify = excite, identify
+    v.on_write = lambda cmd: not (isinstance(cmd, ses.WriteGains) and next(plan, "none")
+                                  == "drop_echo")
+    s = ses.Session(session_config(keep=keep, write_timeout_s=5.0))
+    out = v.run(s)
+    assert s.state in ses.TERMINAL_STATES and out.state == s.state.value
+    for values in v.writes:  # nothing outside the bounds ever reached the vehicle
+        for i, (name, value) in enumerate(values):
+            assert name == GAINS[i] or name in GAINS
+            j = GAINS.index(name)
+            assert lim.lower[j] <= value <= lim.upper[j]
+    if out.restored:
+        assert v.params == PRE
+    if out.state == "aborted" and not keep and v.writes:
+        assert out.restored and v.params == PRE
+    if out.state == "done" and out.converged:
+        assert dict(out.vehicle_gains) == pytest.approx(v.params)
