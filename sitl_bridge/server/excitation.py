@@ -3,7 +3,8 @@
 Arguments: param1 shape code (0 multisine, 1 sweep, 2 3211, 3 doublet), param2 amplitude [deg of
 elevator command], param3 duration [s], param4 f_min [Hz], param5 f_max [Hz]. A NaN argument
 (or, for param2–param5, 0) takes the value of the parameter EXC_SHAPE, EXC_AMP, EXC_DUR,
-EXC_FMIN, EXC_FMAX. Values are checked against those parameters' bounds and f_min < f_max.
+EXC_FMIN, EXC_FMAX. Values are checked against those parameters' bounds and f_min < f_max, and
+rounded to 7 significant digits (they travel as float32).
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ def _resolve(args: list[float], params: ParamServer) -> list[float]:
     for i, name in enumerate(_ARG_PARAMS):
         arg = args[i] if i < len(args) else math.nan
         use_param = math.isnan(arg) or (i > 0 and arg == 0.0)
-        value = params.get(name) if use_param else arg
+        # float32 on the wire: 0.1 arrives as 0.10000000149, which would drop the 1/T harmonic
+        # of a 10-s multisine from a 0.1-Hz band; keep the decimal value that was meant
+        value = float(f"{(params.get(name) if use_param else arg):.7g}")
         spec = params.spec(name)
         if not spec.minimum <= value <= spec.maximum:
             raise ValueError(f"{name} argument {value:g} outside "

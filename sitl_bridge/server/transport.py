@@ -280,6 +280,7 @@ class UdpChannel(Channel):
         self._signing = signing
         self._dest: list[tuple[str, int]] = []
         self._dest_time = -1.0
+        self._forgotten_errors = 0
 
     @property
     def address(self) -> tuple[str, int]:
@@ -333,15 +334,15 @@ class UdpChannel(Channel):
 
     def _forget_stale(self) -> None:
         now = time.monotonic()
-        for addr in [a for a, p in self.peers.items() if now - p.last_seen > PEER_TIMEOUT_S]:
-            del self.peers[addr]
-        if len(self.peers) > 64:  # a flood of spoofed sources: keep the freshest
-            for addr, _ in sorted(self.peers.items(), key=lambda kv: kv[1].last_seen)[:-32]:
-                del self.peers[addr]
+        stale = [a for a, p in self.peers.items() if now - p.last_seen > PEER_TIMEOUT_S]
+        if len(self.peers) - len(stale) > 64:  # a flood of spoofed sources: keep the freshest
+            stale = [a for a, _ in sorted(self.peers.items(), key=lambda kv: kv[1].last_seen)][:-32]
+        for addr in stale:
+            self._forgotten_errors += self.peers.pop(addr).parse_errors
 
     def parse_errors(self) -> int:
-        """Unparsable frames from the current peers."""
-        return sum(p.parse_errors for p in self.peers.values())
+        """Unparsable input stretches so far (forgotten peers included)."""
+        return self._forgotten_errors + sum(p.parse_errors for p in list(self.peers.values()))
 
     def close(self) -> None:
         """Close the socket."""

@@ -139,3 +139,19 @@ def test_pwm_inverse_within_half_a_microsecond(angle: float, lo: int, trim: int,
     step = math.radians(25.0) / min(hi - trim, trim - lo)
     clamped = max(-math.radians(25.0), min(math.radians(25.0), angle))
     assert abs(back - clamped) <= 0.5 * step + 1e-12
+
+
+def test_excitation_command_arguments_and_defaults() -> None:
+    from sitl_bridge.server.excitation import make_spec
+
+    server = ParamServer()
+    spec = make_spec([math.nan] * 5, server)  # all from EXC_*
+    assert (spec.shape, spec.duration_s, spec.f_min_hz, spec.f_max_hz) == (
+        "multisine", 10.0, 0.1, 2.0)  # exact decimals although EXC_FMIN is float32
+    assert spec.amplitude_rad == pytest.approx(math.radians(2.0))
+    spec = make_spec([3, f32(1.5), 4, f32(0.2), 0], server)  # float32 as COMMAND_LONG carries
+    assert (spec.shape, spec.duration_s, spec.f_min_hz, spec.f_max_hz) == ("doublet", 4.0, 0.2,
+                                                                          2.0)
+    for bad in ([9], [0, 30.0], [0, 2, 10, 3.0, 1.0]):
+        with pytest.raises(ValueError):
+            make_spec([*bad, *([math.nan] * (5 - len(bad)))], server)
