@@ -95,7 +95,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
     "strategy": {
         "name": _c("paper", "paper"),
         "differences": _c("backward", "backward", "central"),
-        "sensitivity_update": _c("perturb", "perturb", "broyden"),
+        "sensitivity_update": _c("perturb", "perturb", "broyden", "reuse"),
         "first_update": _c("pole_placement", "pole_placement", "none"),
         "hold_tau": _Key(bool, True),
         "floor_sigma": _f(4.0, 0.0, 100.0),

@@ -200,7 +200,7 @@ class TunerConfig:
     perturbation_max: tuple[float, ...] = ()
     floor_sigma: float = 4.0
     differences: Literal["backward", "central"] = "backward"
-    sensitivity_update: Literal["perturb", "broyden"] = "perturb"
+    sensitivity_update: Literal["perturb", "broyden", "reuse"] = "perturb"
     stop: Literal["threshold", "statistical"] = "threshold"
     first_update: Literal["pole_placement", "none"] = "pole_placement"
     hold_tau: bool = True
@@ -227,9 +227,9 @@ class TunerConfig:
             raise ScenarioError(f"gain bounds need lower < upper: {self.lower} / {self.upper}")
         if self.differences not in ("backward", "central"):
             raise ScenarioError(f"differences {self.differences!r}; valid: backward, central")
-        if self.sensitivity_update not in ("perturb", "broyden"):
+        if self.sensitivity_update not in ("perturb", "broyden", "reuse"):
             raise ScenarioError(f"sensitivity_update {self.sensitivity_update!r}; valid: "
-                                "perturb, broyden")
+                                "perturb, broyden, reuse")
         if self.stop not in ("threshold", "statistical"):
             raise ScenarioError(f"stop rule {self.stop!r}; valid: threshold, statistical")
         if self.first_update not in ("pole_placement", "none"):
@@ -537,7 +537,7 @@ def _after_baseline(config: TunerConfig, state: TunerState) -> Decision:
                             note="repeat at the same gains to pool the estimate")
     if n_flown == 1 and config.first_update == "pole_placement":
         return _placement_plan(config, state)
-    if config.sensitivity_update == "broyden":
+    if config.sensitivity_update != "perturb":
         plan = _broyden_plan(config, state, est)
         if plan is not None:
             return plan
@@ -562,11 +562,14 @@ def _broyden_plan(config: TunerConfig, state: TunerState, est: MetricEstimate
     nu_old, nu_new = targets - before.values, targets - est.values
     if not np.any(dk) or float(nu_new @ w @ nu_new) >= float(nu_old @ w @ nu_old):
         return None  # no step, or the error grew: measure the sensitivity again
-    matrix = broyden_update(prop.sensitivity.matrix, dk, est.values - before.values)
-    sens = Sensitivity(matrix, last.gains, tuple(float(x) for x in dk), "broyden")
+    matrix = prop.sensitivity.matrix
+    if config.sensitivity_update == "broyden":
+        matrix = broyden_update(matrix, dk, est.values - before.values)
+    how = config.sensitivity_update
+    sens = Sensitivity(matrix, last.gains, tuple(float(x) for x in dk), how)
     new = gauss_newton(config, last.gains, est, sens)
     return ManeuverPlan(len(state.history), "update", new.gains_to, last.gains,
-                        _tau(config, state), note="Gauss-Newton update (Broyden sensitivity)",
+                        _tau(config, state), note=f"Gauss-Newton update ({how} sensitivity)",
                         proposal=new)
 
 

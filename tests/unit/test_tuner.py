@@ -274,21 +274,23 @@ def test_broyden_update_is_exact_along_the_step_and_unchanged_across_it() -> Non
     np.testing.assert_allclose(new @ np.array([0.0, 1.0]), s @ np.array([0.0, 1.0]))
 
 
-def test_broyden_iterations_need_fewer_maneuvers_than_re_perturbing() -> None:
+@pytest.mark.parametrize("quick", ["broyden", "reuse"])
+def test_iterating_on_a_known_sensitivity_needs_fewer_maneuvers_than_re_perturbing(
+        quick: str) -> None:
     # a plant where the first step is step-limited, so several updates are needed
     cfg = dict(first_update="none", max_step=(0.1, 0.03), max_maneuvers=30)
     n = {}
-    for mode in ("perturb", "broyden"):
+    for mode in ("perturb", quick):
         state, stop = _run(config(sensitivity_update=mode, **cfg),
                            NoisyPlant((0.001, 0.001), 1.0, seed=6))
         assert stop.converged, mode
         assert np.all(np.abs(true_metrics(stop.gains) / TARGET - 1.0) < 0.02)
         n[mode] = len(state.history)
-        if mode == "broyden":
+        if mode == quick:
             assert any(r.plan.proposal is not None and r.plan.proposal.sensitivity is not None
-                       and r.plan.proposal.sensitivity.method == "broyden"
+                       and r.plan.proposal.sensitivity.method == quick
                        for r in state.history)
-    assert n["broyden"] < n["perturb"]
+    assert n[quick] < n["perturb"]
 
 
 def test_open_loop_model_removes_the_declared_feedback() -> None:
