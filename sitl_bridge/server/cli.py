@@ -80,7 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="send UDP telemetry to HOST:PORT and answer whoever speaks "
                         "(default 127.0.0.1:14550 when --tcp is not given)")
     parser.add_argument("--udp-bind", type=_host_port, metavar="HOST:PORT",
-                        default=("127.0.0.1", 0), help="local UDP address (default 127.0.0.1:0)")
+                        help="local UDP address (default 127.0.0.1:0, or 0.0.0.0:0 when the "
+                        "--udp target is not a loopback address)")
     parser.add_argument("--tcp", type=int, metavar="PORT",
                         help="also listen for TCP clients on 127.0.0.1:PORT (0: any free port)")
     parser.add_argument("--speedup", type=_speedup, default=1.0, metavar="N",
@@ -118,7 +119,11 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
     if udp is None and args.tcp is None:
         udp = ("127.0.0.1", 14550)
     key = load_signing_key(args.signing_key) if args.signing_key is not None else None
-    return ServerConfig(udp_target=udp, udp_bind=args.udp_bind,
+    bind = args.udp_bind
+    if bind is None:
+        loopback = udp is None or udp[0].startswith("127.") or udp[0] == "localhost"
+        bind = ("127.0.0.1", 0) if loopback else ("0.0.0.0", 0)
+    return ServerConfig(udp_target=udp, udp_bind=bind,
                         tcp=("127.0.0.1", args.tcp) if args.tcp is not None else None,
                         speedup=args.speedup, seed=args.seed or 0, signing_key=key,
                         params_file=args.params)
