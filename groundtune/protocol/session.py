@@ -25,8 +25,12 @@ Theory of operation
     Resume (after a restart, in any live state): re-fly the maneuver in progress
 
 Each state has a deadline; a :class:`Tick` past it is a timeout. Events that a state does not
-expect (a duplicate PARAM_VALUE echo, a late window) are ignored. In ``replay`` mode nothing is
-ever written: :class:`ExpectGains` replaces :class:`WriteGains` and the gains count as set.
+expect (a duplicate PARAM_VALUE echo, a late window) are ignored. :class:`ParamConfirmed` means
+"the parameter client confirmed a write of this value" (``protocol.params`` WriteConfirmed); one
+whose value is not the value pending is the confirmation of an earlier write and is ignored; a
+refused write arrives as :class:`ParamFailed` (``protocol.params`` OpFailed). In ``replay`` mode
+nothing is ever written: :class:`ExpectGains` replaces :class:`WriteGains` and the gains count
+as set.
 """
 
 from __future__ import annotations
@@ -474,10 +478,8 @@ class Session:
     def _on_confirmed(self, ev: ParamConfirmed) -> list[Command]:
         if ev.name not in self._pending:
             return []
-        want = self._pending[ev.name]
-        if not _matches(ev.value, want, self.config.value_rtol):
-            return self._on_write_failed(
-                ParamFailed(ev.t_s, ev.name, f"echoed {ev.value!r}, requested {want!r}"))
+        if not _matches(ev.value, self._pending[ev.name], self.config.value_rtol):
+            return []  # the confirmation of an earlier write (a refusal comes as ParamFailed)
         self._vehicle[ev.name] = float(ev.value)
         del self._pending[ev.name]
         if self._pending:

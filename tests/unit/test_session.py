@@ -179,11 +179,20 @@ def test_stale_and_unexpected_events_are_ignored() -> None:
     assert s.state is ses.State.WRITING
 
 
-def test_a_mismatching_echo_counts_as_a_failed_write() -> None:
+def test_a_confirmation_of_another_value_is_stale_and_ignored() -> None:
+    # WHEN Ctrl-C comes while a write is in flight, its late confirmation arrives during the
+    # revert: it must neither count as the restore nor fail it
     s = ses.Session(session_config(start_gains=(0.1, 0.05)))
     s.handle(ses.Start(0.0, tuple(PRE.items())))
-    cmds = s.handle(ses.ParamConfirmed(0.5, "SAS_KALPHA", 0.0))  # vehicle kept the old value
-    assert isinstance(cmds[0], ses.RevertGains) and s.state is ses.State.REVERTING
+    s.handle(ses.ParamConfirmed(0.2, "SAS_KALPHA", 0.1))
+    (rev,) = s.handle(ses.OperatorAbort(0.3, "Ctrl-C"))
+    assert isinstance(rev, ses.RevertGains) and s.state is ses.State.REVERTING
+    assert s.handle(ses.ParamConfirmed(0.4, "SAS_KQ", 0.05)) == []  # stale
+    s.handle(ses.ParamConfirmed(0.5, "SAS_KALPHA", 0.0))
+    assert s.state is ses.State.REVERTING
+    (fin,) = s.handle(ses.ParamConfirmed(0.6, "SAS_KQ", 0.0))
+    assert isinstance(fin, ses.Finish) and fin.outcome.restored
+    assert dict(fin.outcome.vehicle_gains) == PRE
 
 
 def test_missing_vehicle_parameter_ends_cleanly() -> None:
