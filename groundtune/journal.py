@@ -140,6 +140,7 @@ class JournalWriter:
                  append: bool = False, fsync: bool = False) -> None:
         self.path = Path(path)
         self._fsync = fsync
+        self._last: ses.State | None = None
         if append:
             self._seq = _last_seq(self.path) + 1
             self._fh: IO[str] = self.path.open("a", encoding="utf-8")
@@ -152,7 +153,7 @@ class JournalWriter:
 
     def record(self, event: ses.Event, commands: Sequence[ses.Command], state: ses.State) -> None:
         """Write one handled event with the commands it produced and the state after it."""
-        if isinstance(event, ses.Tick) and not commands and getattr(self, "_last", None) == state:
+        if isinstance(event, ses.Tick) and not commands and self._last == state:
             return
         self._last = state
         self._line({"kind": "event", "event": encode(event),
