@@ -15,7 +15,10 @@ Scenarios: open loop at a 2 deg stick (alpha rms ~1.1 deg), open loop at the pap
 signal-to-noise ratio (alpha rms ~0.6 deg against sigma 0.15 deg), and a closed loop with the
 delay held at its true value (the paper's procedure after maneuver 1). Configurations: the alpha
 equation from a_z (default) or from the alpha derivative, with or without the errors-in-variables
-correction, conventional or coloured-residual covariance. Prints one JSON object, then a table.
+correction, conventional, coloured-residual or sensor-noise covariance. Then the same against
+the SITL (``sitl_bridge``, nonlinear Ultra Stick 120 with actuator and sensors; the truth is its
+noise-free truth oracle for the same options), without and with light turbulence
+(``--no-sitl`` skips it). Prints one JSON object, then a table.
 
 Run: ``.venv/bin/python bench/identification_coverage.py`` (well under a minute on 2 cores).
 """
@@ -64,6 +67,7 @@ GAINS_CLOSED = (-0.05, 0.06)  # (k_alpha, k_q): elevator feedback of the closed-
 OPEN_CONFIGS = (
     Config("az, EIV-corrected, coloured (default)", IdentifyOptions()),
     Config("az, EIV-corrected, conventional", IdentifyOptions(coloured=False)),
+    Config("az, EIV-corrected, sensor-noise covariance", IdentifyOptions(covariance="sensor")),
     Config("az, plain LS, conventional", IdentifyOptions(eiv_correction=False, coloured=False)),
     Config("alpha_dot, EIV-corrected, coloured", IdentifyOptions(alpha_equation="alpha_dot")),
     Config(
@@ -73,6 +77,10 @@ OPEN_CONFIGS = (
 )
 CLOSED_CONFIGS = (
     Config("az, EIV-corrected, coloured (default), tau held", IdentifyOptions(tau_s=TAU_TRUE_S)),
+    Config(
+        "az, EIV-corrected, sensor-noise covariance, tau held",
+        IdentifyOptions(tau_s=TAU_TRUE_S, covariance="sensor"),
+    ),
     Config(
         "az, plain LS, conventional, tau held",
         IdentifyOptions(tau_s=TAU_TRUE_S, eiv_correction=False, coloured=False),
@@ -195,6 +203,44 @@ def run(
     }
 
 
+SITL_CONFIGS = (
+    Config("SITL, default options", IdentifyOptions()),
+    Config("SITL, sensor-noise covariance", IdentifyOptions(covariance="sensor")),
+)
+
+
+def run_sitl(runs: int, seed: int, turbulence_w20_m_s: float) -> dict[str, Any]:
+    """Noisy SITL maneuvers (open loop, 1 deg multisine) against the SITL's truth oracle."""
+    from sitl_bridge.config import SimConfig
+    from sitl_bridge.sim import Simulation, fly_maneuver
+    from sitl_bridge.truth import truth
+
+    spec = ExcitationSpec("multisine", float(np.deg2rad(1.0)), 10.0, 0.1, 2.0)
+    cfg = SimConfig(turbulence_w20_m_s=turbulence_w20_m_s)
+    records = [fly_maneuver(Simulation(cfg, seed=seed + i), spec) for i in range(runs)]
+    configs: dict[str, Any] = {}
+    for config in SITL_CONFIGS:
+        oracle = truth(0.0, 0.0, config=cfg, excitation=spec, options=config.options)
+        true = np.concatenate([oracle.theta, [oracle.tau_s], oracle.metrics])
+        ests, ses, failures = [], [], 0
+        for record in records:
+            try:
+                est, se = _one_run(record, config.options)
+            except GroundtuneError:
+                failures += 1
+                continue
+            ests.append(est)
+            ses.append(se)
+        summary = _summary(np.array(ests), np.array(ses), true)
+        configs[config.label] = {"failures": failures, "parameters": summary}
+    return {
+        "alpha_rms_deg": float(np.rad2deg(np.std(records[0].alpha_rad))),
+        "gains": [0.0, 0.0],
+        "turbulence_w20_m_s": turbulence_w20_m_s,
+        "configs": configs,
+    }
+
+
 def _table(report: dict[str, Any]) -> str:
     lines = [
         f"{report['runs']} runs per configuration, seed {report['seed']}, noise "
@@ -224,8 +270,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", type=float, default=1.0, help="scale of the sensor noise")
     parser.add_argument("--duration", type=float, default=10.0, help="excitation length [s]")
     parser.add_argument("--amplitude", type=float, default=2.0, help="stick peak [deg]")
+    parser.add_argument("--no-sitl", action="store_true", help="skip the SITL scenarios")
     args = parser.parse_args(argv)
     report = run(args.runs, args.seed, args.noise, args.duration, args.amplitude)
+    if not args.no_sitl:
+        for w20 in (0.0, 2.0):
+            label = f"SITL open loop vs truth oracle, turbulence W20 = {w20} m/s"
+            report["scenarios"][label] = run_sitl(args.runs, args.seed, w20)
     print(json.dumps(report))
     print(_table(report))
     return 0

@@ -35,7 +35,14 @@ from groundtune.core.fourier import (
     uniform_grid,
     white_noise_sigma,
 )
-from groundtune.core.loes import ALPHA_EQUATIONS, LoesEstimate, LoesSpectra, fit_short_period
+from groundtune.core.loes import (
+    ALPHA_EQUATIONS,
+    COVARIANCES,
+    LoesEstimate,
+    LoesSpectra,
+    SensorNoise,
+    fit_short_period,
+)
 from groundtune.core.metrics import METRIC_SETS, MetricsEstimate, estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError, ScenarioError
@@ -75,6 +82,9 @@ class IdentifyOptions:
     eiv_correction : bias-compensate the regressions for the measurement noise of alpha and q,
         estimated from their spectra above half the Nyquist frequency (white noise assumed;
         see :mod:`.loes` and :func:`.fourier.white_noise_sigma`).
+    covariance : ``"residual"`` (default, from the fit residuals: includes what the LOES cannot
+        fit) or ``"sensor"`` (propagated from the estimated white sensor noise alone: the scatter
+        over repeated maneuvers; see :mod:`.loes`).
     trim_samples : samples averaged at the start of the record as the trim value.
     max_delay_s : largest lag searched by the cross-correlation start [s].
     propagate_tau : add the effect of the delay's standard error to cov(theta).
@@ -88,6 +98,7 @@ class IdentifyOptions:
     alpha_equation: str = "az"
     coloured: bool = True
     eiv_correction: bool = True
+    covariance: str = "residual"
     trim_samples: int = 1
     max_delay_s: float = 0.5
     propagate_tau: bool = True
@@ -111,6 +122,10 @@ class IdentifyOptions:
             raise ScenarioError(
                 f"unknown alpha equation {self.alpha_equation!r}; "
                 f"valid: {', '.join(ALPHA_EQUATIONS)}"
+            )
+        if self.covariance not in COVARIANCES:
+            raise ScenarioError(
+                f"unknown covariance {self.covariance!r}; valid: {', '.join(COVARIANCES)}"
             )
         if self.trim_samples < 1:
             raise ScenarioError(f"trim_samples must be >= 1, got {self.trim_samples!r}")
@@ -254,8 +269,9 @@ def identify(
         alpha_equation="az" if options.alpha_equation == "az" else "alpha_dot",
         coloured=options.coloured,
         bandwidth=_bandwidth(record.duration_s, options.df_hz),
-        noise_power=_noise_power(record) if options.eiv_correction else None,
-        end_noise_var=_noise_variance(record) if options.eiv_correction else None,
+        noise=_sensor_noise(record) if _needs_noise(options) else None,
+        eiv=options.eiv_correction,
+        covariance=options.covariance,
     )
     metrics = estimate_metrics(
         loes.theta,
@@ -276,17 +292,19 @@ def identify(
     )
 
 
-def _noise_variance(record: ShortPeriodRecord) -> tuple[float, float]:
-    """White-noise variances of the alpha and q samples (spectrum above Nyquist/2)."""
+def _needs_noise(options: IdentifyOptions) -> bool:
+    return options.eiv_correction or options.covariance == "sensor"
+
+
+def _sensor_noise(record: ShortPeriodRecord) -> SensorNoise:
+    """White-noise variances of alpha, q, a_z from their spectra above Nyquist/2."""
     dt = record.dt_s
-    return white_noise_sigma(record.alpha_rad, dt) ** 2, white_noise_sigma(record.q_rad_s, dt) ** 2
-
-
-def _noise_power(record: ShortPeriodRecord) -> tuple[float, float]:
-    """Per-bin noise power ``sigma^2 dt^2 N`` of the alpha and q transforms."""
-    scale = record.dt_s**2 * record.t_s.size
-    var_alpha, var_q = _noise_variance(record)
-    return var_alpha * scale, var_q * scale
+    return SensorNoise(
+        alpha_var=white_noise_sigma(record.alpha_rad, dt) ** 2,
+        q_var=white_noise_sigma(record.q_rad_s, dt) ** 2,
+        az_var=white_noise_sigma(record.az_g, dt) ** 2,
+        bin_scale=dt * dt * record.t_s.size,
+    )
 
 
 def _bandwidth(duration_s: float, df_hz: float | None) -> int:

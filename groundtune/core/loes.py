@@ -38,11 +38,16 @@ alpha equation (3a), two forms (``alpha_equation``):
     ``z_alpha = j w alpha(w) + alpha(T) exp(-j w T) - alpha(0)`` (the measured alpha on both
     sides; its noise is amplified by ``w`` in the dependent variable).
 
-Both keep theta's meaning. The covariance of theta is block-structured: each equation's
+Both keep theta's meaning. Covariance ``"residual"`` (default): block-structured, each equation's
 conventional (or coloured) covariance on the diagonal blocks and the cross-equation covariance
 ``c12 [Re(X^H X)]^{-1}`` off the diagonal (same regressors). When the delay was estimated with
 standard error ``se_tau``, ``(d theta / d tau)(d theta / d tau)^T se_tau^2`` is added
-(central difference), since theta is computed at tau-hat.
+(central difference), since theta is computed at tau-hat. Covariance ``"sensor"``: propagated
+from the white sensor noise alone (each equation error as a per-bin combination of the alpha,
+q and a_z noises, e.g. ``(j w - M_q) N_q - M_alpha N_alpha`` for the q equation). It leaves out
+whatever residual the LOES structure cannot fit (deterministic, the same on every repetition)
+and any process noise (turbulence): it predicts the scatter over repeated noisy maneuvers, which
+is what is compared with the noise-free truth oracle, not the total model uncertainty.
 
 Errors in variables: alpha (and q) are measured with noise and appear as regressors, so equation
 error is biased (mostly towards smaller |L_alpha|, |M_alpha|, hence a low omega_n) in proportion
@@ -77,6 +82,8 @@ __all__ = [
     "THETA_NAMES",
     "ALPHA_EQUATIONS",
     "G0_M_S2",
+    "COVARIANCES",
+    "SensorNoise",
     "LoesSpectra",
     "LoesEstimate",
     "fit_short_period",
@@ -90,9 +97,41 @@ AlphaEquation = Literal["az", "alpha_dot"]
 
 THETA_NAMES: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
 ALPHA_EQUATIONS: tuple[str, ...] = ("az", "alpha_dot")
+COVARIANCES: tuple[str, ...] = ("residual", "sensor")
 G0_M_S2 = 9.80665  # standard gravity [m/s^2], converts a_z from g
 
 _TAU_STEP_S = 1e-4  # central-difference step for d theta / d tau [s]
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """White measurement noise of single samples, and the per-bin power of its transform.
+
+    Attributes
+    ----------
+    alpha_var, q_var, az_var : variances [rad^2], [rad^2/s^2], [g^2].
+    bin_scale : ``dt^2 N`` [s^2]; a transform bin of white noise has ``E|N(w)|^2 = var bin_scale``.
+    """
+
+    alpha_var: float
+    q_var: float
+    az_var: float
+    bin_scale: float
+
+    @property
+    def p_alpha(self) -> float:
+        """Per-bin noise power of the alpha transform [rad^2 s^2]."""
+        return self.alpha_var * self.bin_scale
+
+    @property
+    def p_q(self) -> float:
+        """Per-bin noise power of the q transform [rad^2]."""
+        return self.q_var * self.bin_scale
+
+    @property
+    def p_az(self) -> float:
+        """Per-bin noise power of the a_z transform [g^2 s^2]."""
+        return self.az_var * self.bin_scale
 
 
 @dataclass(frozen=True)
@@ -182,8 +221,9 @@ def fit_short_period(
     alpha_equation: AlphaEquation = "az",
     coloured: bool = False,
     bandwidth: int = 0,
-    noise_power: tuple[float, float] | None = None,
-    end_noise_var: tuple[float, float] | None = None,
+    noise: SensorNoise | None = None,
+    eiv: bool = True,
+    covariance: str = "residual",
 ) -> LoesEstimate:
     """Fit theta by frequency-domain equation error (see the module docstring).
 
@@ -194,11 +234,13 @@ def fit_short_period(
     tau_se_s : standard error of tau [s]; its effect is added to cov(theta) when > 0.
     alpha_equation : ``"az"`` or ``"alpha_dot"``.
     coloured, bandwidth : coloured-residual covariance (see :mod:`groundtune.core.regression`).
-    noise_power : (P_alpha, P_q) per-bin noise power of the alpha and q transforms
-        [rad^2 s^2, rad^2]; None for plain least squares (no errors-in-variables correction).
-    end_noise_var : (sigma_alpha^2, sigma_q^2) noise variances of single samples [rad^2,
-        rad^2/s^2]; adds the effect of the noisy end values in the derivative end terms
-        (identical in every bin, so not seen by the per-bin residual variance) to cov(theta).
+    noise : white measurement noise of the samples; None: plain least squares, no
+        sensor-noise terms.
+    eiv : with ``noise``, bias-compensate the regressions (errors in variables).
+    covariance : ``"residual"`` (from the fit residuals, default) or ``"sensor"`` (propagated
+        from ``noise`` alone; see the module docstring). With ``noise`` both include the
+        effect of the noisy end values of the derivative end terms, which is identical in
+        every bin and so not seen by the per-bin residual variance.
 
     Returns
     -------
@@ -208,12 +250,22 @@ def fit_short_period(
         raise IdentificationError(
             f"unknown alpha equation {alpha_equation!r}; valid: {', '.join(ALPHA_EQUATIONS)}"
         )
-    fit = _Fit(alpha_equation, coloured, bandwidth, noise_power)
+    if covariance not in COVARIANCES or (covariance == "sensor" and noise is None):
+        raise IdentificationError(
+            f"covariance {covariance!r} needs one of {', '.join(COVARIANCES)} "
+            "('sensor' also needs the sensor noise)"
+        )
+    fit = _Fit(alpha_equation, coloured, bandwidth, noise if eiv else None)
     x, fit_a, fit_q = fit.pair(spectra, tau_s)
     theta = np.concatenate([fit_a.theta, fit_q.theta])
-    cov = _joint_covariance(x, fit_a, fit_q, bandwidth)
-    if end_noise_var is not None:
-        cov = cov + _end_term_covariance(spectra, x, fit_a, alpha_equation, end_noise_var)
+    if covariance == "sensor" and noise is not None:
+        cov = _sensor_covariance(spectra, x, fit_a.info_inverse, theta, alpha_equation, noise)
+    else:
+        cov = _joint_covariance(x, fit_a, fit_q, bandwidth)
+    if noise is not None:
+        cov = cov + _end_term_covariance(
+            spectra, x, fit_a, alpha_equation, (noise.alpha_var, noise.q_var)
+        )
     if tau_se_s > 0.0:
         plus = fit.pair(spectra, tau_s + _TAU_STEP_S)
         minus = fit.pair(spectra, tau_s - _TAU_STEP_S)
@@ -241,7 +293,7 @@ class _Fit:
     alpha_equation: str
     coloured: bool
     bandwidth: int
-    noise_power: tuple[float, float] | None
+    noise: SensorNoise | None
 
     def pair(
         self, spectra: LoesSpectra, tau_s: float
@@ -259,10 +311,10 @@ class _Fit:
         return x, self._regress(x, z_alpha, alpha_eq=True), self._regress(x, z_q, alpha_eq=False)
 
     def _regress(self, x: ComplexArray, z: ComplexArray, *, alpha_eq: bool) -> RegressionResult:
-        if self.noise_power is None:
+        if self.noise is None:
             return complex_least_squares(x, z, coloured=self.coloured, bandwidth=self.bandwidth)
         m = x.shape[0]
-        p_alpha, p_q = self.noise_power
+        p_alpha, p_q = self.noise.p_alpha, self.noise.p_q
         noise_xx = m * np.diag([p_alpha, p_q, 0.0])
         share_q = alpha_eq and self.alpha_equation == "az"
         noise_xz = m * np.array([0.0, p_q if share_q else 0.0, 0.0])
@@ -284,6 +336,49 @@ def _joint_covariance(
         return sandwich_covariance(x, residuals, fit_a.info_inverse, bandwidth)
     cross = cross_covariance(fit_a, fit_q)
     cov = np.block([[fit_a.cov, cross], [cross.T, fit_q.cov]])
+    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+
+
+def _equation_noise_coefficients(
+    omega: FloatArray, theta: FloatArray, alpha_equation: str, g_over_v: float
+) -> tuple[dict[str, ComplexArray], dict[str, ComplexArray]]:
+    """Per-bin coefficients of each sensor's noise in the alpha- and q-equation errors."""
+    jw = 1j * omega
+    one = np.ones_like(jw)
+    if alpha_equation == "az":
+        alpha_eq = {"q": (1.0 - theta[1]) * one, "az": g_over_v * one, "alpha": -theta[0] * one}
+    else:
+        alpha_eq = {"alpha": jw - theta[0], "q": -theta[1] * one}
+    q_eq = {"q": jw - theta[4], "alpha": -theta[3] * one}
+    return alpha_eq, q_eq
+
+
+def _sensor_covariance(
+    spectra: LoesSpectra,
+    x: ComplexArray,
+    info_inv: FloatArray,
+    theta: FloatArray,
+    alpha_equation: str,
+    noise: SensorNoise,
+) -> FloatArray:
+    """cov(theta) propagated from white sensor noise alone (no model-structure residual).
+
+    The equation error of each equation is a per-bin combination ``e = sum_s c_s(w) N_s(w)``
+    of the sensor noises; with independent circular bins,
+    ``cov(theta_a, theta_b) = 1/2 M^-1 Re(sum_k conj(x_k) x_k^T E[e_a conj(e_b)]) M^-1``.
+    """
+    power = {"alpha": noise.p_alpha, "q": noise.p_q, "az": noise.p_az}
+    coeffs = _equation_noise_coefficients(
+        spectra.omega, theta, alpha_equation, G0_M_S2 / spectra.v0_m_s
+    )
+    outer = np.conj(x)[:, :, None] * x[:, None, :]  # (M, p, p)
+    cov = np.zeros((6, 6))
+    for a in range(2):
+        for b in range(2):
+            shared = set(coeffs[a]) & set(coeffs[b])
+            cross = sum(coeffs[a][s] * np.conj(coeffs[b][s]) * power[s] for s in shared)
+            middle = 0.5 * np.real(np.tensordot(cross, outer, axes=(0, 0)))
+            cov[3 * a : 3 * a + 3, 3 * b : 3 * b + 3] = info_inv @ middle @ info_inv
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
 
 

@@ -135,3 +135,19 @@ def test_errors_in_variables_correction_removes_the_omega_n_bias() -> None:
     se_mean = np.std(corrected, ddof=1) / np.sqrt(80)
     assert np.mean(plain) - wn_true < -2.0 * se_mean  # plain LS: omega_n biased low
     assert abs(np.mean(corrected) - wn_true) < 2.0 * se_mean
+
+
+def test_sensor_noise_covariance_matches_residual_covariance_on_a_pure_loes() -> None:
+    # the LOES fits the data exactly but for noise, so both covariances describe the same
+    noisy = add_noise(clean_record(), NoiseLevels(), np.random.default_rng(3))
+    residual = identify(noisy, IdentifyOptions()).loes.cov
+    sensor = identify(noisy, IdentifyOptions(covariance="sensor")).loes.cov
+    ratio = np.sqrt(np.diag(sensor) / np.diag(residual))
+    assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio
+    noise_free = identify(clean_record(), IdentifyOptions(covariance="sensor")).loes.cov
+    assert np.all(np.sqrt(np.diag(noise_free)) < 0.03 * np.sqrt(np.diag(sensor)))  # leakage only
+
+
+def test_unknown_covariance_is_refused() -> None:
+    with pytest.raises(ScenarioError, match="covariance"):
+        IdentifyOptions(covariance="bootstrap")
