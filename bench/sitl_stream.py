@@ -35,13 +35,18 @@ ALL_50HZ = {30: 50.0, 105: 50.0, 26: 50.0, 11020: 50.0, 65: 50.0, 36: 50.0, 74: 
 MSGS_PER_VEHICLE_S = sum(ALL_50HZ.values())
 
 
-def reader(port_out: Connection, stop: Any) -> None:
-    """pymavlink udpin reader: counts messages and sequence gaps until ``stop`` and idle."""
+def reader(port_out: Connection, stop: Any, tcp_port: int = 0) -> None:
+    """pymavlink reader (udpin, or a TCP client of ``tcp_port``): counts messages and sequence
+    gaps until ``stop`` and idle."""
     from pymavlink import mavutil
 
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", dialect="ardupilotmega")
-    conn.port.setsockopt(mavutil.socket.SOL_SOCKET, mavutil.socket.SO_RCVBUF, 1 << 22)
-    port_out.send(conn.port.getsockname()[1])
+    if tcp_port:
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{tcp_port}", dialect="ardupilotmega")
+        port_out.send(tcp_port)
+    else:
+        conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", dialect="ardupilotmega")
+        conn.port.setsockopt(mavutil.socket.SOL_SOCKET, mavutil.socket.SO_RCVBUF, 1 << 22)
+        port_out.send(conn.port.getsockname()[1])
     count = lost = 0
     last_seq: int | None = None
     idle_since = time.monotonic()
@@ -65,6 +70,7 @@ def reader(port_out: Connection, stop: Any) -> None:
 def sim_only(vehicle_s: float, standin: bool) -> float:
     """Real-time factor of the bare simulation."""
     sim = make_simulation(seed=1, standin=standin)
+    sim.advance(0.02)  # compile any JIT before timing
     steps = int(round(vehicle_s / 0.02))
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -73,29 +79,42 @@ def sim_only(vehicle_s: float, standin: bool) -> float:
 
 
 def streamed(vehicle_s: float, speedup: float, standin: bool,
-             rates: dict[int, float]) -> dict[str, float]:
+             rates: dict[int, float], tcp: bool = False) -> dict[str, float]:
     """Serve ``vehicle_s`` of vehicle time to a reader process; RTF, rates and loss."""
-    ctx = mp.get_context("fork")
+    ctx = mp.get_context("spawn")
     here, there = ctx.Pipe()
     stop = ctx.Event()
-    proc = ctx.Process(target=reader, args=(there, stop), daemon=True)
-    proc.start()
-    port = here.recv()
-    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=speedup,
-                                     rates_hz=rates), sim=make_simulation(seed=1, standin=standin))
+    sim = make_simulation(seed=1, standin=standin)
+    if tcp:
+        server = SitlServer(ServerConfig(udp_target=None, tcp=("127.0.0.1", 0), speedup=speedup,
+                                         rates_hz=rates), sim=sim)
+        assert server.tcp_address is not None
+        proc = ctx.Process(target=reader, args=(there, stop, server.tcp_address[1]), daemon=True)
+        proc.start()
+        here.recv()
+    else:
+        proc = ctx.Process(target=reader, args=(there, stop), daemon=True)
+        proc.start()
+        port = here.recv()
+        server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=speedup,
+                                         rates_hz=rates), sim=sim)
+    sim.advance(0.02)  # compile any JIT before timing
     thread = server.start()
-    t0 = time.perf_counter()
-    while server.vehicle_time_s < vehicle_s and thread.is_alive():
+    while tcp and not server.tcp_clients and thread.is_alive():
+        time.sleep(0.001)
+    t0, vt0 = time.perf_counter(), server.vehicle_time_s
+    while server.vehicle_time_s < vt0 + vehicle_s and thread.is_alive():
         time.sleep(0.01)
     wall = time.perf_counter() - t0
-    vt = server.vehicle_time_s
+    vt = server.vehicle_time_s - vt0
     server.stop()
     sent = server.counters()["tx_sent"]
     server.close()
     stop.set()
     received, lost = here.recv()
     proc.join(5)
-    return {"requested_speedup": speedup, "rtf": vt / wall, "vehicle_s": vt, "wall_s": wall,
+    return {"requested_speedup": speedup, "transport": "tcp" if tcp else "udp",
+            "rtf": vt / wall, "vehicle_s": vt, "wall_s": wall,
             "sent": sent, "received": received, "lost": lost,
             "sent_per_s": sent / wall, "received_per_s": received / wall,
             "loss_fraction": 1.0 - received / sent if sent else math.nan}
@@ -133,7 +152,8 @@ def main() -> None:
         "messages_per_vehicle_s": MSGS_PER_VEHICLE_S,
         "sim_only_rtf": {"simulation": sims[len(sims) // 2], "standin": sim_only(vs, True)},
         "stream_50hz": {"simulation": median_run(reps, vs, False),
-                        "standin": median_run(reps, vs, True)},
+                        "standin": median_run(reps, vs, True),
+                        "simulation_tcp": streamed(vs, math.inf, False, ALL_50HZ, tcp=True)},
     }
     rows = sweep(0.5 if args.quick else 1.0, [50.0, 100.0, 150.0, 200.0, 300.0])
     result["rate_sweep"] = rows
@@ -145,7 +165,7 @@ def main() -> None:
     for name, rtf in result["sim_only_rtf"].items():
         print(f"{'sim only (' + name + ')':34s} {rtf:8.1f}")
     for name, row in result["stream_50hz"].items():
-        print(f"{'lock-step, all at 50 Hz (' + name + ')':34s} {row['rtf']:8.1f} "
+        print(f"{'lock-step, 50 Hz (' + name + ')':34s} {row['rtf']:8.1f} "
               f"{row['sent_per_s']:9.0f} {row['received_per_s']:9.0f} "
               f"{100 * row['loss_fraction']:6.2f}%")
     for row in rows:

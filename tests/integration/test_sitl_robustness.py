@@ -19,6 +19,8 @@ from typing import Any
 os.environ["MAVLINK20"] = "1"
 
 import pytest  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from sitl_bridge.server.client import UdpClient  # noqa: E402
@@ -153,6 +155,7 @@ def test_scanner_recovers_every_good_frame_after_garbage() -> None:
     got = []
     for k in range(0, len(stream), 97):  # arbitrary TCP segmentation
         got += scanner.feed(stream[k:k + 97], datagram=False)
+    got += scanner.feed(bytes(300), datagram=False)  # completes a bogus header's claimed length
     indices = [m.param_index for m in got if m.get_type() == "PARAM_REQUEST_READ"]
     assert indices == list(range(200))
     assert scanner.errors > 0
@@ -230,3 +233,23 @@ def test_lockstep_waits_for_a_tcp_client_that_does_not_read() -> None:
         server.stop()
         server.close()
     assert server.counters()["tx_dropped"] == 0 and count > 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.binary(max_size=80), st.integers(0, 0xFFFF)), min_size=1,
+                max_size=12), st.integers(1, 300))
+def test_scanner_property_frames_survive_any_garbage(chunks: list[tuple[bytes, int]],
+                                                     segment: int) -> None:
+    from sitl_bridge.server.transport import FrameScanner
+
+    sender = mavlink.MAVLink(None, 200, 1)
+    stream = b""
+    for garbage, value in chunks:
+        stream += garbage + bytes(sender.named_value_int_encode(value, b"N", value).pack(sender))
+    stream += bytes(300)
+    scanner = FrameScanner(mavlink.MAVLink(None, 1, 1))
+    got = []
+    for k in range(0, len(stream), segment):
+        got += scanner.feed(stream[k:k + segment], datagram=False)
+    values = [m.value for m in got if m.get_type() == "NAMED_VALUE_INT" and m.name == "N"]
+    assert values == [v for _, v in chunks]
