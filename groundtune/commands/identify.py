@@ -86,6 +86,12 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="errors-in-variables correction for the noise of alpha and q (default: on)",
     )
     parser.add_argument(
+        "--covariance",
+        default="residual",
+        choices=("residual", "sensor"),
+        help="cov(theta) from the fit residuals (default) or from the sensor noise alone",
+    )
+    parser.add_argument(
         "--json",
         action="store_true",
         help="print one JSON object (tau, theta, cov, gamma, R, poles)",
@@ -105,6 +111,7 @@ def run_identify(args: argparse.Namespace) -> int:
         alpha_equation=args.alpha_equation,
         coloured=args.coloured,
         eiv_correction=args.eiv,
+        covariance=args.covariance,
     )
     result = identify(record, options)
     if args.json:

@@ -9,7 +9,10 @@
    samples (default 1: the first sample; on a 1/T grid the trim cancels anyway).
 3. **Fourier**: finite transforms with the cubic end correction (:mod:`.fourier`).
 4. **Delay**: held at ``tau_s`` if given, else estimated from stick and elevator (:mod:`.delay`).
-5. **LOES**: theta, cov(theta), A, B, poles (:mod:`.loes`).
+5. **LOES**: theta, cov(theta), A, B, poles (:mod:`.loes`); by default bias-compensated for the
+   white noise of alpha and q (estimated from their spectra above half the Nyquist frequency)
+   with the HC3 coloured-residual covariance, the settings the Monte Carlo of
+   ``bench/identification_coverage.py`` shows unbiased and calibrated.
 6. **Metrics**: gamma(theta) and R by the unscented transform (:mod:`.metrics`).
 
 Deterministic, and well defined on noise-free data (the SITL's truth oracle runs it so).

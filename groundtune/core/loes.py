@@ -51,8 +51,8 @@ is what is compared with the noise-free truth oracle, not the total model uncert
 
 Errors in variables: alpha (and q) are measured with noise and appear as regressors, so equation
 error is biased (mostly towards smaller |L_alpha|, |M_alpha|, hence a low omega_n) in proportion
-to the noise-to-signal power of alpha in the band. With ``noise_power = (P_alpha, P_q)``, the
-expected per-bin noise power ``E|N(w)|^2 = sigma^2 dt T`` of the alpha and q transforms, the fit
+to the noise-to-signal power of alpha in the band. With the white sensor noise given
+(:class:`SensorNoise`: per-bin power ``P = E|N(w)|^2 = sigma^2 dt^2 N`` of each transform), the fit
 is bias-compensated (:func:`groundtune.core.regression.bias_compensated_least_squares`) with
 ``noise_xx = M diag(P_alpha, P_q, 0)`` for both equations and ``noise_xz = M [0, P_q, 0]`` for the
 ``"az"`` alpha equation (q appears in z_alpha and among the regressors); the q equation and the
