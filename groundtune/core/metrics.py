@@ -22,7 +22,10 @@ singular or zero P is fine), weights ``Wm0 = lambda / (n + lambda)``,
 ``Wc0 = Wm0 + 1 - alpha^2 + beta``, ``Wm_i = Wc_i = 1 / (2 (n + lambda))``. Defaults alpha = 1,
 beta = 2 (optimal for a Gaussian prior), kappa = 0: then ``lambda = 0``, the points sit at
 ``+-sqrt(n)`` sigma along the principal axes, ``Wm0 = 0``, ``Wc0 = 2`` and ``W_i = 1 / (2n)``.
-The UT is exact (mean and covariance) for linear maps.
+The UT is exact (mean and covariance) for linear maps. If a sigma point falls where the metric
+is undefined (``det A <= 0``, a large uncertainty), :func:`estimate_metrics` retries with
+``alpha = 1e-3`` (points at +-sqrt(n) 1e-3 sigma: the linearised covariance) and says so in
+``MetricsEstimate.ut_alpha``.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from groundtune.errors import IdentificationError
 
 __all__ = [
     "METRIC_SETS",
+    "FALLBACK_ALPHA",
     "MetricsEstimate",
     "UnscentedResult",
     "metric_function",
@@ -47,6 +51,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+FALLBACK_ALPHA = 1e-3  # UT spread used when the requested one leaves the metrics' domain
 MetricMap = Callable[[FloatArray], FloatArray]
 
 
@@ -61,6 +66,9 @@ class MetricsEstimate:
     cov : R, covariance of gamma from the unscented transform.
     set_name : the metric set (a key of :data:`METRIC_SETS`).
     ut_mean : the unscented-transform mean of gamma (differs from ``values`` by the curvature).
+    ut_alpha : the UT spread actually used: the requested one, or ``FALLBACK_ALPHA`` when a
+        sigma point at the requested spread fell where the metrics are undefined (e.g.
+        ``det A <= 0``); then R is essentially the linearised (delta-method) covariance.
     """
 
     names: tuple[str, ...]
@@ -68,6 +76,7 @@ class MetricsEstimate:
     cov: FloatArray
     set_name: str
     ut_mean: FloatArray
+    ut_alpha: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -191,9 +200,20 @@ def estimate_metrics(
     """
     names, func = _lookup(set_name)
     values = func(np.asarray(theta, dtype=np.float64))
-    ut = unscented_transform(func, theta, cov, **ut_params)
+    params = {"alpha": 1.0, "beta": 2.0, "kappa": 0.0, **ut_params}
+    try:
+        ut = unscented_transform(func, theta, cov, **params)
+    except IdentificationError:
+        # a sigma point crossed the metrics' domain: fall back to points hugging the mean
+        params["alpha"] = FALLBACK_ALPHA
+        ut = unscented_transform(func, theta, cov, **params)
     return MetricsEstimate(
-        names=names, values=values, cov=ut.cov, set_name=set_name, ut_mean=ut.mean
+        names=names,
+        values=values,
+        cov=ut.cov,
+        set_name=set_name,
+        ut_mean=ut.mean,
+        ut_alpha=params["alpha"],
     )
 
 

@@ -8,6 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from groundtune.core.metrics import (
+    FALLBACK_ALPHA,
     METRIC_SETS,
     estimate_metrics,
     metric_function,
@@ -106,3 +107,13 @@ def test_unscented_transform_agrees_with_20000_sample_monte_carlo() -> None:
     np.testing.assert_allclose(sd_ut, sd_mc, rtol=0.05)
     np.testing.assert_allclose(est.ut_mean, mc.mean(axis=0), rtol=0.01)
     np.testing.assert_allclose(est.values, zeta_omega_n(RTPID_THETA))
+
+
+def test_sigma_points_outside_the_domain_fall_back_to_the_linearised_covariance() -> None:
+    theta = _theta_from_modal(0.5, 1.0)  # det A = 1
+    cov = np.diag([0.0, 0.0, 0.0, 0.25, 0.0, 0.0])  # sigma(M_alpha) = 0.5: +-sqrt(6) sigma crosses
+    est = estimate_metrics(theta, cov, "zeta_wn")
+    assert est.ut_alpha == FALLBACK_ALPHA
+    # delta method: d omega_n / d M_alpha = -1 / (2 omega_n) = -0.5 -> sd 0.25
+    assert np.sqrt(est.cov[1, 1]) == pytest.approx(0.25, rel=0.03)
+    assert estimate_metrics(theta, cov / 100.0).ut_alpha == 1.0
