@@ -10,7 +10,6 @@ from typing import Any
 os.environ["MAVLINK20"] = "1"
 
 import pytest  # noqa: E402
-
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
