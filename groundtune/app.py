@@ -1,0 +1,383 @@
+"""Wires a live MAVLink vehicle to the tuning session: link -> core -> protocol.
+
+:class:`LiveDriver` turns the session machine's commands into MAVLink traffic (verified
+PARAM_SET, the onboard excitation command or ground-streamed stick) and the vehicle's telemetry
+into events (windows ready, estimates ready, confirmations, link loss). Time is the vehicle's
+clock, read from the telemetry. Every event goes to the journal as it happens; identifications go
+to the Rerun sink. :func:`run_tune` sets it all up (built-in SITL or ``--connect``) and returns
+the final summary.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from groundtune.builtin_sitl import BuiltinSitl
+from groundtune.core import excitation as exc
+from groundtune.core.identify import Identification, identify
+from groundtune.core.maneuvers import Window
+from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
+from groundtune.errors import GroundtuneError, LinkError, LinkLost
+from groundtune.journal import (
+    JournalWriter,
+    config_from_header,
+    journal_header,
+    read_journal,
+    rebuild_session,
+)
+from groundtune.link.connection import Connection
+from groundtune.link.params_io import ParamIO
+from groundtune.link.profiles import load_profile
+from groundtune.link.telemetry import Telemetry, extract_window, find_windows
+from groundtune.protocol import session as ses
+from groundtune.scenario import Scenario
+from groundtune.summary import SessionSummary, summarize
+
+__all__ = ["TuneOptions", "LiveDriver", "run_tune"]
+
+Progress = Callable[[str], None]
+MAV_CMD_USER_1 = 31010
+_ACK_TRIES = 3
+_ACK_TIMEOUT_S = 1.0
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """One ``groundtune tune`` run.
+
+    Attributes
+    ----------
+    scenario, scenario_path : the validated scenario and its file (the SITL reads it too).
+    connect : pymavlink URL of the vehicle; None starts the built-in SITL.
+    out_dir : where the journal, the tlog and the .rrd go.
+    speedup, seed : built-in SITL clock and noise seed.
+    keep : keep the session's gains on abort instead of restoring the pre-session ones.
+    resume : journal of an interrupted session to continue.
+    signing_key : MAVLink 2 signing key file.
+    rrd, view, serve : Rerun recording path (None: none), spawn the viewer, serve the web viewer.
+    """
+
+    scenario: Scenario
+    scenario_path: Path
+    connect: str | None = None
+    out_dir: Path = Path("runs")
+    speedup: float = 20.0
+    seed: int = 1
+    keep: bool = False
+    resume: Path | None = None
+    signing_key: Path | None = None
+    rrd: Path | None = None
+    view: bool = False
+    serve: bool = False
+    link_timeout_s: float = 3.0
+
+
+class LiveDriver:
+    """Executes session commands over a live link and feeds back the events."""
+
+    def __init__(self, conn: Connection, params: ParamIO, tel: Telemetry, session: ses.Session,
+                 journal: JournalWriter, scenario: Scenario, *, sink: Any = None,
+                 progress: Progress = print) -> None:
+        self.conn, self.params, self.tel, self.session = conn, params, tel, session
+        self.journal, self.scenario, self.sink, self.say = journal, scenario, sink, progress
+        self._queue: list[ses.Command] = []
+        self._wait_until: float | None = None
+        self._exciting: tuple[int, float, ses.ExcitationPlan] | None = None
+        self._streaming: tuple[exc.ExcitationSignal, float] | None = None
+        self._roles: dict[int, str] = {}
+        self._acks: list[Any] = []
+        self._link_lost = False
+        self._outcome: ses.Outcome | None = None
+        conn.add_listener(self._on_message)
+
+    # -- the loop ---------------------------------------------------------------------------
+    def now(self) -> float:
+        """Vehicle time [s] of the newest telemetry (0 before any)."""
+        return float(self.tel.latest_time_s or 0.0)
+
+    def run(self, first: ses.Event) -> ses.Outcome:
+        """Feed ``first`` (Start or Resume) and run until the machine finishes."""
+        self.feed(first)
+        interrupted = False
+        while self._outcome is None:
+            try:
+                self._turn()
+            except KeyboardInterrupt:
+                if interrupted:
+                    raise
+                interrupted = True
+                self.say("interrupted: restoring the pre-session gains (Ctrl-C again to quit)")
+                self.feed(ses.OperatorAbort(self.now(), "Ctrl-C"))
+        return self._outcome
+
+    def _turn(self) -> None:
+        while self._queue and self._outcome is None:
+            self._execute(self._queue.pop(0))
+        if self._outcome is not None:
+            return
+        self.conn.pump(0.01)
+        self._stream_stick()
+        self._check_link()
+        self._poll_excitation()
+        now, deadline = self.now(), self.session.next_deadline()
+        due = [t for t in (self._wait_until, deadline) if t is not None]
+        if due and now >= min(due):
+            self._wait_until = None
+            self.feed(ses.Tick(now))
+
+    def feed(self, event: ses.Event) -> None:
+        """Hand one event to the machine, journal it, queue its commands."""
+        commands = self.session.handle(event)
+        self.journal.record(event, commands, self.session.state)
+        self._queue.extend(commands)
+
+    def _check_link(self) -> None:
+        if self._link_lost:
+            return
+        try:
+            self.conn.check_link()
+        except LinkLost as err:
+            self._link_lost = True
+            self.say(f"link lost: {err}")
+            self.feed(ses.LinkLost(self.now()))
+
+    # -- commands ---------------------------------------------------------------------------
+    def _execute(self, cmd: ses.Command) -> None:
+        handler = _HANDLERS.get(type(cmd))
+        if handler is not None:
+            handler(self, cmd)
+
+    def _write(self, cmd: ses.WriteGains | ses.RevertGains) -> None:
+        for name, value in cmd.values:
+            try:
+                echoed = self.params.write(name, value)
+            except (GroundtuneError, OSError) as err:
+                self.feed(ses.ParamFailed(self.now(), name, str(err)))
+                return
+            self.feed(ses.ParamConfirmed(self.now(), name, echoed))
+        if self.sink is not None and isinstance(cmd, ses.WriteGains):
+            names, values = zip(*cmd.values, strict=True)
+            self.sink.log_gains(cmd.maneuver + 1, names, values, t_s=self.now())
+
+    def _revert(self, cmd: ses.RevertGains) -> None:
+        self.say(f"restoring pre-session gains ({cmd.reason})")
+        self._exciting = self._streaming = None
+        self._write(cmd)
+
+    def _wait(self, cmd: ses.Wait) -> None:
+        self._wait_until = cmd.until_s
+
+    def _start_excitation(self, cmd: ses.StartExcitation) -> None:
+        self._roles[cmd.maneuver] = cmd.role
+        self.say(f"maneuver {cmd.maneuver + 1} ({cmd.role}, attempt {cmd.attempt}): {cmd.note}")
+        plan = cmd.excitation
+        if cmd.source == "onboard":
+            refusal = self._command_excitation(plan)
+            if refusal is not None:
+                self.feed(ses.ExcitationRefused(self.now(), refusal))
+                return
+        elif cmd.source == "gcs":
+            signal = exc.generate(self.scenario.excitation_spec(), 0.02)
+            self._streaming = (signal, self.now() + plan.lead_s)
+        else:
+            self.say("  pilot: fly the maneuver now (stick activity is detected)")
+        self._exciting = (cmd.maneuver, self.now(), plan)
+
+    def _command_excitation(self, plan: ses.ExcitationPlan) -> str | None:
+        """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""
+        code = exc.SHAPE_CODES[plan.shape]
+        for _ in range(_ACK_TRIES):
+            self._acks.clear()
+            self.conn.mav.command_long_send(
+                self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
+                float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
+                plan.f_max_hz, 0.0, 0.0)
+            end = time.monotonic() + _ACK_TIMEOUT_S
+            while time.monotonic() < end and not self._acks:
+                self.conn.pump(0.01)
+            if self._acks:
+                result = int(self._acks[-1].result)
+                return None if result == 0 else f"COMMAND_ACK result {result}"
+        return "no COMMAND_ACK for the excitation command"
+
+    def _identify(self, cmd: ses.Identify) -> None:
+        v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
+        res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0)
+        if res.record is None:
+            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, "; ".join(res.reasons)))
+            return
+        try:
+            idn = identify(res.record, self.scenario.identify_options(cmd.tau_s))
+        except GroundtuneError as err:
+            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
+            return
+        self._report_identification(cmd.maneuver, idn)
+        if self.sink is not None:
+            self.sink.log_maneuver(cmd.maneuver + 1, self._roles.get(cmd.maneuver, "update"),
+                                   res.record, idn)
+        self.tel.forget_before(cmd.start_s - 30.0)
+        rms = float(np.std(res.record.eta_rad))
+        self.feed(ses.EstimateReady(self.now(), cmd.maneuver,
+                                    observation_from_identification(idn, rms)))
+
+    def _report_identification(self, maneuver: int, idn: Identification) -> None:
+        m = idn.metrics
+        sig = np.sqrt(np.diag(m.cov))
+        text = ", ".join(f"{n} {v:.3f}±{2 * s:.3f}" for n, v, s in zip(m.names, m.values, sig,
+                                                                        strict=True))
+        self.say(f"  identified: tau {idn.delay.tau_s * 1e3:.1f} ms, {text} (2σ)")
+        self.journal.note("identification", maneuver=maneuver, tau_s=idn.delay.tau_s,
+                          tau_se_s=idn.delay.se_s, theta_names=list(idn.loes.names),
+                          theta=list(map(float, idn.loes.theta)),
+                          theta_cov=np.asarray(idn.loes.cov).tolist(),
+                          metric_names=list(m.names), metrics=list(map(float, m.values)),
+                          metric_cov=np.asarray(m.cov).tolist())
+
+    def _decided(self, cmd: ses.Decided) -> None:
+        d = cmd.decision
+        if isinstance(d, Stop):
+            self.say(f"stop: {d.message}")
+        elif isinstance(d, ManeuverPlan) and d.role == "update":
+            gains = ", ".join(f"{g:+.4f}" for g in d.gains)
+            self.say(f"gain update: [{gains}]")
+
+    def _rejected(self, cmd: ses.Rejected) -> None:
+        self.say(f"  estimate of maneuver {cmd.maneuver + 1} rejected: {'; '.join(cmd.reasons)}")
+
+    def _refused(self, cmd: ses.Refused) -> None:
+        self.say(f"  update refused by safety: {'; '.join(cmd.reasons)}")
+
+    def _finish(self, cmd: ses.Finish) -> None:
+        self._outcome = cmd.outcome
+
+    # -- telemetry-driven events --------------------------------------------------------------
+    def _on_message(self, msg: Any) -> None:
+        if msg.get_type() == "COMMAND_ACK" and int(msg.command) == MAV_CMD_USER_1:
+            self._acks.append(msg)
+
+    def _stream_stick(self) -> None:
+        if self._streaming is None:
+            return
+        signal, t0 = self._streaming
+        u = float(exc.sample(signal, self.now() - t0))
+        limit = math.radians(float(self.tel.params.get("STK_ELEV_MAX", 25.0)))
+        x = int(round(max(-1.0, min(1.0, u / limit)) * 1000.0))
+        self.conn.mav.manual_control_send(self.conn.target_system, x, 0, 500, 0, 0)
+
+    def _poll_excitation(self) -> None:
+        if self._exciting is None:
+            return
+        maneuver, t_start, plan = self._exciting
+        window = self._completed_window(t_start, plan)
+        if window is not None:
+            self._exciting = self._streaming = None
+            self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))
+
+    def _completed_window(self, t_start: float, plan: ses.ExcitationPlan) -> Window | None:
+        now = self.now()
+        if self._streaming is not None:
+            t0 = self._streaming[1] - plan.lead_s
+            t1 = t0 + plan.window_s
+            return Window(t0, t1, "explicit") if now >= t1 else None
+        mode = "markers" if self.scenario.excitation.get("source") == "onboard" else "stick"
+        try:
+            wins = find_windows(self.tel, mode, lead_s=plan.lead_s, tail_s=plan.tail_s)
+        except GroundtuneError:
+            return None
+        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
+        return fresh[-1] if fresh else None
+
+
+_HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {
+    ses.WriteGains: LiveDriver._write,
+    ses.RevertGains: LiveDriver._revert,
+    ses.Wait: LiveDriver._wait,
+    ses.StartExcitation: LiveDriver._start_excitation,
+    ses.Identify: LiveDriver._identify,
+    ses.Decided: LiveDriver._decided,
+    ses.Rejected: LiveDriver._rejected,
+    ses.Refused: LiveDriver._refused,
+    ses.Finish: LiveDriver._finish,
+}
+
+
+# -- setting up a run -------------------------------------------------------------------------
+def _open_sink(opts: TuneOptions, run_dir: Path) -> Any:
+    if opts.rrd is None and not (opts.view or opts.serve):
+        return None
+    from groundtune.viz.rerun_sink import RerunSink, SinkLayout
+
+    sc = opts.scenario
+    target = None
+    if len(sc.metrics) == 2:
+        target = (sc.metrics[0].target, sc.metrics[1].target, sc.metrics[0].threshold)
+    sink = RerunSink(SinkLayout(gain_names=sc.gain_names, target=target))
+    sink.open("groundtune", rrd_path=opts.rrd, spawn_viewer=opts.view, serve_web=opts.serve)
+    if target is not None:
+        sink.log_targets(*target)
+    return sink
+
+
+def _session(opts: TuneOptions, run_dir: Path) -> tuple[ses.Session, JournalWriter, Path, bool]:
+    if opts.resume is not None:
+        journal = read_journal(opts.resume)
+        config = config_from_header(journal.header, keep=opts.keep)
+        session = rebuild_session(journal.events, config)
+        return session, JournalWriter(opts.resume, append=True), opts.resume, True
+    path = run_dir / "journal.jsonl"
+    header = journal_header(opts.scenario, keep=opts.keep, mode="live", seed=opts.seed,
+                            connect=opts.connect or "builtin-sitl")
+    config = opts.scenario.session_config(keep=opts.keep, mode="live")
+    return ses.Session(config), JournalWriter(path, header), path, False
+
+
+def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> SessionSummary:
+    profile = load_profile(str(opts.scenario.vehicle.get("profile", "sitl")))
+    session, journal, jpath, resumed = _session(opts, run_dir)
+    conn = Connection(url, tlog=run_dir / "flight.tlog", signing_key=opts.signing_key,
+                      link_timeout_s=opts.link_timeout_s)
+    sink = _open_sink(opts, run_dir)
+    try:
+        vehicle = conn.wait_vehicle(timeout_s=15.0)
+        progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
+                 f"journal {jpath}")
+        params = ParamIO(conn, profile.param_encoding)
+        tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
+                        system_id=vehicle.system_id)
+        conn.add_listener(tel.feed)
+        conn.request_streams(profile.streams_hz)
+        conn.pump(0.5)
+        gains = tuple((n, params.read(n)) for n in opts.scenario.gain_names)
+        driver = LiveDriver(conn, params, tel, session, journal, opts.scenario, sink=sink,
+                            progress=progress)
+        first: ses.Event = (ses.Resume(driver.now(), gains) if resumed
+                            else ses.Start(driver.now(), gains))
+        outcome = driver.run(first)
+        return summarize(outcome, session.tuner_state, opts.scenario.tuner_config())
+    finally:
+        journal.close()
+        if sink is not None:
+            sink.close()
+        conn.close()
+
+
+def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
+    """Run one tuning session (against the built-in SITL when ``opts.connect`` is None)."""
+    run_dir = opts.out_dir if opts.resume is None else opts.resume.parent
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if opts.connect is not None:
+        return _drive(opts, opts.connect, run_dir, progress)
+    progress(f"starting the built-in SITL ({opts.scenario.name}, {opts.speedup:g}x real time)")
+    try:
+        with BuiltinSitl(opts.scenario_path, speedup=opts.speedup, seed=opts.seed,
+                         signing_key=opts.signing_key, log_path=run_dir / "sitl.log") as sitl:
+            return _drive(opts, sitl.url, run_dir, progress)
+    except OSError as err:
+        raise LinkError(f"built-in SITL: {err}") from err

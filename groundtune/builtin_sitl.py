@@ -1,0 +1,113 @@
+"""Start the built-in SITL (``python -m sitl_bridge serve``) as a background process.
+
+``groundtune tune`` with no ``--connect`` uses it: a fresh sitl_bridge process on a free
+loopback UDP port, flying the scenario's airframe and flight condition, stopped when the session
+ends. It is a separate process, as a real vehicle is, so the ground station reaches it only over
+MAVLink.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from types import TracebackType
+
+from groundtune.errors import LinkError
+
+__all__ = ["BuiltinSitl", "free_udp_port"]
+
+_READY_TIMEOUT_S = 60.0  # the first start compiles the airframe (numba) once per machine
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+class BuiltinSitl:
+    """A sitl_bridge process sending telemetry to ``127.0.0.1:port``.
+
+    Parameters
+    ----------
+    scenario_path : the scenario file whose flight condition the SITL flies.
+    speedup : vehicle seconds per wall second.
+    seed : noise seed of the SITL.
+    port : UDP port the ground station listens on (a free one when None).
+    signing_key : key file; the SITL then refuses unsigned writes.
+    log_path : where the SITL's output goes (a temporary file when None).
+    """
+
+    def __init__(self, scenario_path: Path, *, speedup: float = 20.0, seed: int = 1,
+                 port: int | None = None, signing_key: Path | None = None,
+                 log_path: Path | None = None) -> None:
+        self.port = port if port is not None else free_udp_port()
+        self.url = f"udpin:127.0.0.1:{self.port}"
+        self._log_path = log_path
+        self._cmd = [sys.executable, "-m", "sitl_bridge", "serve",
+                     "--udp", f"127.0.0.1:{self.port}", "--speedup", f"{speedup:g}",
+                     "--seed", str(seed), "--scenario", str(scenario_path), "--headless"]
+        if signing_key is not None:
+            self._cmd += ["--signing-key", str(signing_key)]
+        self._proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> BuiltinSitl:
+        """Start the process and wait until it says where it listens."""
+        log = self._log_path.open("wb") if self._log_path else subprocess.DEVNULL
+        env = dict(os.environ, MAVLINK20="1")
+        self._proc = subprocess.Popen(self._cmd, stdout=subprocess.PIPE, stderr=log, env=env)
+        self._wait_ready()
+        return self
+
+    def _wait_ready(self) -> None:
+        assert self._proc is not None and self._proc.stdout is not None
+        end = time.monotonic() + _READY_TIMEOUT_S
+        while time.monotonic() < end:
+            line = self._proc.stdout.readline().decode("utf-8", "replace")
+            if "listening" in line:
+                threading.Thread(target=self._drain, daemon=True).start()
+                return
+            if not line and self._proc.poll() is not None:
+                break
+        self.stop()
+        raise LinkError(f"the built-in SITL did not start ({' '.join(self._cmd)})")
+
+    def _drain(self) -> None:
+        """Keep reading the SITL's status lines so its stdout pipe never fills."""
+        proc = self._proc
+        if proc is None or proc.stdout is None:
+            return
+        try:
+            for _ in iter(proc.stdout.readline, b""):
+                pass
+        except (OSError, ValueError):
+            pass
+
+    def stop(self) -> None:
+        """Stop the process (SIGTERM, then SIGKILL after 5 s)."""
+        if self._proc is None:
+            return
+        if self._proc.poll() is None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait(5.0)
+        if self._proc.stdout is not None:
+            self._proc.stdout.close()
+        self._proc = None
+
+    def __enter__(self) -> BuiltinSitl:
+        return self.start()
+
+    def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()

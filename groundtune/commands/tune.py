@@ -1,0 +1,87 @@
+"""``groundtune tune``: fly the Learn-to-Fly tuning session against a vehicle.
+
+With no arguments it starts the built-in SITL on the paper scenario, tunes it, stops the SITL
+and prints the result. ``--connect URL`` flies any MAVLink vehicle instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from groundtune.app import TuneOptions, run_tune
+from groundtune.errors import ScenarioError
+from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.summary import format_summary, summary_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "tune", help="tune the gains in flight (default: built-in SITL, paper scenario)",
+        description="Fly the Learn-to-Fly procedure: identify the closed-loop LOES per "
+        "maneuver, perturb each gain, take Gauss-Newton steps until the metrics are within the "
+        "threshold. Without --connect, a built-in SITL of the Ultra Stick 120 is started.")
+    p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / "paper_baseline.toml",
+                   help="scenario TOML (default: scenarios/paper_baseline.toml)")
+    p.add_argument("--connect", metavar="URL", default=None,
+                   help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
+                   "/dev/ttyUSB0); default: start the built-in SITL")
+    p.add_argument("--speedup", type=float, default=20.0,
+                   help="built-in SITL clock, x real time (default 20)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="built-in SITL noise seed (default: the scenario's seeds.sim)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory for journal, tlog and .rrd (default runs/<UTC time>)")
+    p.add_argument("--keep", action="store_true",
+                   help="on abort keep the session's gains instead of restoring the old ones")
+    p.add_argument("--resume", type=Path, metavar="JOURNAL", default=None,
+                   help="continue an interrupted session from its journal")
+    p.add_argument("--signing-key", type=Path, default=None,
+                   help="MAVLink 2 signing key file (must not be readable by others)")
+    p.add_argument("--rrd", type=Path, default=None,
+                   help="Rerun recording (default: session.rrd in the run directory)")
+    p.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+    p.add_argument("--view", action="store_true", help="spawn the Rerun viewer")
+    p.add_argument("--serve", action="store_true",
+                   help="serve the Rerun web viewer on 127.0.0.1")
+    p.add_argument("--json", action="store_true", help="print the final report as JSON")
+    p.set_defaults(func=run)
+    return p
+
+
+def _options(args: argparse.Namespace) -> TuneOptions:
+    if not args.scenario.is_file():
+        raise ScenarioError(f"scenario file {str(args.scenario)!r} does not exist")
+    if args.speedup <= 0:
+        raise ScenarioError(f"--speedup must be positive, got {args.speedup!r}")
+    scenario = load_scenario(args.scenario)
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    out = args.out if args.out is not None else Path("runs") / stamp
+    rrd = None if args.no_rrd else (args.rrd if args.rrd is not None else out / "session.rrd")
+    if args.resume is not None and args.rrd is None and not args.no_rrd:
+        rrd = args.resume.parent / "session-resumed.rrd"
+    seed = args.seed if args.seed is not None else int(scenario.seeds.get("sim", 1))
+    return TuneOptions(scenario=scenario, scenario_path=args.scenario, connect=args.connect,
+                       out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
+                       resume=args.resume, signing_key=args.signing_key, rrd=rrd,
+                       view=args.view, serve=args.serve)
+
+
+def run(args: argparse.Namespace) -> int:
+    opts = _options(args)
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+    summary = run_tune(opts, progress)
+    if args.json:
+        print(json.dumps(summary_json(summary), indent=2))
+    else:
+        print(format_summary(summary))
+    return 0 if summary.outcome.converged else 1
