@@ -69,6 +69,11 @@ OPEN_CONFIGS = (
     Config("az, EIV-corrected, conventional", IdentifyOptions(coloured=False)),
     Config("az, EIV-corrected, sensor-noise covariance", IdentifyOptions(covariance="sensor")),
     Config("az, plain LS, conventional", IdentifyOptions(eiv_correction=False, coloured=False)),
+    Config("az, default, grid 0.02 Hz (finer than 1/T)", IdentifyOptions(df_hz=0.02)),
+    Config(
+        "az, conventional, grid 0.02 Hz (finer than 1/T)",
+        IdentifyOptions(df_hz=0.02, coloured=False),
+    ),
     Config("alpha_dot, EIV-corrected, coloured", IdentifyOptions(alpha_equation="alpha_dot")),
     Config(
         "alpha_dot, plain LS, conventional",

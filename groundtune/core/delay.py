@@ -170,6 +170,8 @@ def estimate_delay(
     *,
     eta_samples: FloatArray | None = None,
     dt_s: float | None = None,
+    coloured: bool = False,
+    bandwidth: int = 0,
 ) -> DelayEstimate:
     """Frequency-domain output-error estimate of the delay, started from ``tau_start_s``.
 
@@ -180,6 +182,7 @@ def estimate_delay(
     tau_start_s : start of the search [s], e.g. :func:`cross_correlation_lag`.
     eta_samples, dt_s : the trimmed stick samples and their interval [s], for the exact
         finite-record delayed transform (optional).
+    coloured, bandwidth : coloured-residual standard error (see :mod:`.regression`).
 
     Returns
     -------
@@ -207,7 +210,7 @@ def estimate_delay(
     tau = float(result.x)
     u = shifted(tau)
     rate = delayed_input_rate(u, freq_hz, tau, eta_samples, dt_s)
-    return _with_standard_error(delta_f, u, rate, tau, tau_start_s)
+    return _with_standard_error(delta_f, u, rate, tau, tau_start_s, coloured, bandwidth)
 
 
 def _with_standard_error(
@@ -216,11 +219,15 @@ def _with_standard_error(
     rate: ComplexArray,
     tau: float,
     tau_start_s: float,
+    coloured: bool,
+    bandwidth: int,
 ) -> DelayEstimate:
     """Gauss-Newton covariance of ``[K, tau]`` at the optimum (one linearised step)."""
     gain = float(np.real(np.vdot(u, delta_f))) / float(np.sum(np.abs(u) ** 2))
     sens = np.column_stack([u, gain * rate])
-    linear = complex_least_squares(sens, delta_f - gain * u + sens[:, 0] * gain)
+    linear = complex_least_squares(
+        sens, delta_f - gain * u + sens[:, 0] * gain, coloured=coloured, bandwidth=bandwidth
+    )
     return DelayEstimate(
         tau_s=tau + float(linear.theta[1]),
         se_s=float(np.sqrt(linear.cov[1, 1])),

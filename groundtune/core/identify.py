@@ -88,7 +88,9 @@ class IdentifyOptions:
     covariance : ``"residual"`` (default, from the fit residuals: includes what the LOES cannot
         fit) or ``"sensor"`` (propagated from the estimated white sensor noise alone: the scatter
         over repeated maneuvers; see :mod:`.loes`).
-    trim_samples : samples averaged at the start of the record as the trim value.
+    trim_samples : samples averaged at the start of the record as the trim value. On the
+        default 1/T grid the trim cancels exactly; on a ``df_hz`` grid a noisy trim biases the
+        low-frequency bins, so average over the quiet lead there (e.g. 25 samples at 50 Hz).
     max_delay_s : largest lag searched by the cross-correlation start [s].
     propagate_tau : add the effect of the delay's standard error to cov(theta).
     ut_alpha, ut_beta, ut_kappa : unscented-transform parameters (see :mod:`.metrics`).
@@ -259,19 +261,16 @@ def identify(
         Singular regression, no stick power, or metrics undefined (det A <= 0).
     """
     freq = frequency_grid(record, options)
+    bandwidth = _bandwidth(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
-    if options.tau_s is not None:
-        delay = held_delay(options.tau_s)
-    else:
-        start = cross_correlation_lag(eta_t, delta_t, record.dt_s, options.max_delay_s)
-        delay = estimate_delay(eta_f, delta_f, freq, start, eta_samples=eta_t, dt_s=record.dt_s)
+    delay = _delay(record, options, freq, (eta_f, delta_f, eta_t, delta_t), bandwidth)
     loes = fit_short_period(
         spectra,
         delay.tau_s,
         tau_se_s=delay.se_s if options.propagate_tau else 0.0,
         alpha_equation="az" if options.alpha_equation == "az" else "alpha_dot",
         coloured=options.coloured,
-        bandwidth=_bandwidth(record.duration_s, options.df_hz),
+        bandwidth=bandwidth,
         noise=_sensor_noise(record) if _needs_noise(options) else None,
         eiv=options.eiv_correction,
         covariance=options.covariance,
@@ -292,6 +291,30 @@ def identify(
         duration_s=record.duration_s,
         dt_s=record.dt_s,
         options=options,
+    )
+
+
+def _delay(
+    record: ShortPeriodRecord,
+    options: IdentifyOptions,
+    freq: FloatArray,
+    stick: ComplexPair,
+    bandwidth: int,
+) -> DelayEstimate:
+    """The held delay, or the estimate from stick and elevator."""
+    if options.tau_s is not None:
+        return held_delay(options.tau_s)
+    eta_f, delta_f, eta_t, delta_t = stick
+    start = cross_correlation_lag(eta_t, delta_t, record.dt_s, options.max_delay_s)
+    return estimate_delay(
+        eta_f,
+        delta_f,
+        freq,
+        start,
+        eta_samples=eta_t,
+        dt_s=record.dt_s,
+        coloured=options.coloured,
+        bandwidth=bandwidth,
     )
 
 
