@@ -1,0 +1,568 @@
+"""Monte Carlo campaigns of in-process tuning sessions, their summary, and the information bound.
+
+- :func:`run_campaign`: N sessions of :func:`groundtune.simdrive.run_session`, one seed each,
+  on W local processes (``concurrent.futures``) or on a dask.distributed cluster
+  (``dask_address``), with a progress line on stderr. Same seeds -> same records, whichever
+  executor ran them (each session is deterministic in its seed).
+- :func:`summarize`: the campaign metrics as a pure function of the run records:
+  success (declared converged **and** the truth oracle within every threshold), false
+  convergence (declared converged, truth outside), maneuvers and flight seconds to
+  convergence (median, 90th percentile, max), coverage of the reported +-2 sigma bands of
+  tau, theta, gamma and k against the truth (Wilson 95 % interval), the ratio of the reported
+  sigma to the observed scatter, and the bias of the final metrics.
+- :func:`information_bound`: the Cramer-Rao bound on the metrics for one maneuver of the
+  scenario at the target gains (output error on alpha, q and a_z with the SITL's white sensor
+  noise, the delay known) and the flight time it implies for a +-2 sigma band inside the
+  threshold: the physical limit strategies are compared with.
+
+Coverage conventions: a band "covers" when ``|estimate - truth| <= 2 sigma``. tau: the delay of
+maneuver 1 against the oracle's delay at the start gains; theta and gamma: the estimate at the
+final gains (gamma pooled over the maneuvers flown there, theta of the last one) against the
+oracle at the final gains; k: the final gains with sigma from cov(k) = M^-1 of the last
+Gauss-Newton step against the gains where the oracle meets the targets. ``per-maneuver`` rows
+use every accepted maneuver's estimate against the oracle at its own gains.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.errors import ScenarioError
+from groundtune.scenario import Scenario
+from groundtune.simdrive import RunRecord, apply_strategy, run_session, target_gains
+
+__all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound",
+           "run_campaign", "summarize", "information_bound", "wilson_interval",
+           "format_summary", "format_side_by_side"]
+
+FloatArray = NDArray[np.float64]
+ProgressFn = Callable[[int, int, RunRecord], None]
+
+
+# --- summary types ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rate:
+    """A binomial proportion with its Wilson 95 % interval."""
+
+    k: int
+    n: int
+    value: float
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class Spread:
+    """Median, 90th percentile and maximum of a sample (NaN when empty)."""
+
+    n: int
+    median: float
+    p90: float
+    max: float
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """Coverage of the reported +-2 sigma bands of one quantity against the truth.
+
+    Attributes
+    ----------
+    name : quantity (``tau_s``, ``theta.M_alpha``, ``gamma.zeta``, ``k.SAS_KQ``; a
+        ``per-maneuver`` prefix for the rows over every accepted maneuver).
+    rate : fraction of bands containing the truth.
+    sigma_ratio : rms of the reported sigma over the standard deviation of (estimate - truth)
+        (1 = calibrated, < 1 optimistic).
+    robust_ratio : 1 / (1.4826 MAD of (estimate - truth) / sigma): the same, insensitive to a
+        few outliers.
+    bias, rel_bias : mean of (estimate - truth), and of (estimate - truth) / |truth|.
+    bias_sigma : mean of (estimate - truth) / sigma (bias in units of the reported sigma).
+    """
+
+    name: str
+    rate: Rate
+    sigma_ratio: float
+    robust_ratio: float
+    bias: float
+    rel_bias: float
+    bias_sigma: float
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    """The campaign metrics (see the module doc).
+
+    Attributes
+    ----------
+    scenario, strategy : what was run; runs : number of run records.
+    converged, success : declared converged; converged and truth within the threshold.
+    false_convergence : converged but truth outside, over all runs.
+    false_given_converged : the same over the converged runs.
+    truth_within : truth within the threshold at the final gains (declared or not).
+    maneuvers, flight_s : excitations and maneuver seconds of the converged runs.
+    maneuvers_all, flight_s_all : the same over every run.
+    final_error : per metric, the spread of |truth - target| / target at the final gains.
+    coverage : band coverage rows.
+    ends : (reason, count) of how the sessions ended, most frequent first.
+    rejections, refusals : total rejected estimates and safety refusals.
+    wall_s : spread of the sessions' wall-clock times [s].
+    """
+
+    scenario: str
+    strategy: str
+    runs: int
+    converged: Rate
+    success: Rate
+    false_convergence: Rate
+    false_given_converged: Rate
+    truth_within: Rate
+    maneuvers: Spread
+    flight_s: Spread
+    maneuvers_all: Spread
+    flight_s_all: Spread
+    final_error: tuple[tuple[str, Spread], ...]
+    coverage: tuple[Coverage, ...]
+    ends: tuple[tuple[str, int], ...]
+    rejections: int
+    refusals: int
+    wall_s: Spread
+
+
+@dataclass(frozen=True)
+class InformationBound:
+    """Cramer-Rao bound for one maneuver at the target gains.
+
+    Attributes
+    ----------
+    gains : the target gains (the oracle meets the targets there).
+    metric_names, metrics : the oracle's metrics at those gains.
+    sigma_one : per metric, the bound on sigma from one maneuver.
+    threshold_abs : per metric, threshold x |target|.
+    maneuvers_needed : per metric, maneuvers so that 2 sigma / sqrt(N) <= threshold (>= 1).
+    window_s : seconds of one maneuver [s]; flight_s : window_s x max(maneuvers_needed) [s].
+    theta_sigma : the bound on the LOES parameters' sigma from one maneuver.
+    """
+
+    gains: tuple[float, ...]
+    metric_names: tuple[str, ...]
+    metrics: tuple[float, ...]
+    sigma_one: tuple[float, ...]
+    threshold_abs: tuple[float, ...]
+    maneuvers_needed: tuple[float, ...]
+    window_s: float
+    flight_s: float
+    theta_sigma: tuple[float, ...]
+
+
+# --- campaigns ----------------------------------------------------------------------------------
+
+
+def _task(seed: int, scenario: Scenario, strategy: str, truth_target: tuple[float, ...],
+          truth_every: bool) -> RunRecord:
+    """One session (top level so that process pools and dask can pickle it)."""
+    return run_session(scenario, seed, strategy=strategy, truth_every=truth_every,
+                       truth_target=truth_target)
+
+
+def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "paper",
+                 workers: int = 1, dask_address: str | None = None,
+                 progress: IO[str] | None = None, truth_every: bool = True,
+                 on_record: Callable[[RunRecord], None] | None = None) -> tuple[RunRecord, ...]:
+    """Run one in-process session per seed; return the records in seed order.
+
+    Parameters
+    ----------
+    scenario : the base scenario; strategy : a :func:`groundtune.simdrive.apply_strategy` spec.
+    seeds : one session per seed.
+    workers : local processes (1: in this process); ignored with ``dask_address``.
+    dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).
+    progress : stream for the progress line (None: silent).
+    truth_every : oracle at every maneuver's gains too (per-maneuver coverage).
+    on_record : called with each record as it completes (completion order).
+    """
+    if workers < 1:
+        raise ScenarioError(f"workers must be >= 1, got {workers}")
+    if len(set(seeds)) != len(seeds):
+        raise ScenarioError("seeds must be distinct")
+    apply_strategy(scenario, strategy)  # validate before starting workers
+    target = target_gains(scenario)
+    args = (scenario, strategy, target, truth_every)
+    bar = _Progress(progress, len(seeds), f"{scenario.name} [{strategy}]")
+    done: dict[int, RunRecord] = {}
+    for rec in _executor(seeds, args, workers, dask_address):
+        done[rec.seed] = rec
+        bar.update(rec)
+        if on_record is not None:
+            on_record(rec)
+    bar.close()
+    return tuple(done[s] for s in seeds)
+
+
+def _executor(seeds: Sequence[int], args: tuple[Any, ...], workers: int,
+              dask_address: str | None) -> Iterable[RunRecord]:
+    if dask_address is not None:
+        yield from _on_dask(seeds, args, dask_address)
+    elif workers == 1 or len(seeds) <= 1:
+        for s in seeds:
+            yield _task(s, *args)
+    else:
+        ctx = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(_task, s, *args) for s in seeds]
+            for fut in as_completed(futures):
+                yield fut.result()
+
+
+def _on_dask(seeds: Sequence[int], args: tuple[Any, ...], address: str) -> Iterable[RunRecord]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise ScenarioError("--dask needs dask.distributed: pip install 'groundtune[dask]'"
+                            ) from err
+    with Client(address, timeout=30) as client:  # type: ignore[no-untyped-call]
+        futures = client.map(_task, list(seeds), *[[a] * len(seeds) for a in args], pure=False)
+        for fut in dask_completed(futures):  # type: ignore[no-untyped-call]
+            yield fut.result()
+
+
+class _Progress:
+    """A one-line progress bar on a text stream."""
+
+    def __init__(self, stream: IO[str] | None, total: int, label: str) -> None:
+        self.stream, self.total, self.label = stream, total, label
+        self.n = self.converged = self.success = 0
+        self.t0 = time.perf_counter()
+
+    def update(self, rec: RunRecord) -> None:
+        self.n += 1
+        self.converged += rec.converged
+        self.success += rec.success
+        if self.stream is None:
+            return
+        el = time.perf_counter() - self.t0
+        eta = el / self.n * (self.total - self.n)
+        filled = int(30 * self.n / max(self.total, 1))
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] "
+                          f"{self.n}/{self.total} converged {self.converged} "
+                          f"success {self.success}  {el:.0f} s, ETA {eta:.0f} s ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --- summary ------------------------------------------------------------------------------------
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> Rate:
+    """k successes out of n with the Wilson score interval (95 % by default)."""
+    if n <= 0:
+        return Rate(k, n, math.nan, math.nan, math.nan)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return Rate(k, n, p, max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _spread(values: Iterable[float]) -> Spread:
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=np.float64)
+    if v.size == 0:
+        return Spread(0, math.nan, math.nan, math.nan)
+    return Spread(int(v.size), float(np.median(v)), float(np.percentile(v, 90)), float(v.max()))
+
+
+def summarize(records: Sequence[RunRecord]) -> CampaignSummary:
+    """The campaign metrics from run records alone (pure; see the module doc).
+
+    Raises
+    ------
+    ScenarioError
+        If ``records`` is empty or mixes scenarios or strategies.
+    """
+    if not records:
+        raise ScenarioError("no run records to summarize")
+    if len({(r.scenario, r.strategy) for r in records}) > 1:
+        raise ScenarioError("records mix scenarios or strategies: summarize each separately")
+    n = len(records)
+    conv = [r for r in records if r.converged]
+    false = sum(1 for r in conv if not r.truth_within)
+    r0 = records[0]
+    return CampaignSummary(
+        scenario=r0.scenario, strategy=r0.strategy, runs=n,
+        converged=wilson_interval(len(conv), n),
+        success=wilson_interval(sum(r.success for r in records), n),
+        false_convergence=wilson_interval(false, n),
+        false_given_converged=wilson_interval(false, len(conv)),
+        truth_within=wilson_interval(sum(r.truth_within for r in records), n),
+        maneuvers=_spread(r.maneuvers for r in conv), flight_s=_spread(r.flight_s for r in conv),
+        maneuvers_all=_spread(r.maneuvers for r in records),
+        flight_s_all=_spread(r.flight_s for r in records),
+        final_error=_final_error(records), coverage=_coverage_rows(records),
+        ends=tuple(Counter(_end_label(r) for r in records).most_common()),
+        rejections=sum(len(r.rejections) for r in records),
+        refusals=sum(len(r.refusals) for r in records),
+        wall_s=_spread(r.wall_s for r in records),
+    )
+
+
+def _end_label(r: RunRecord) -> str:
+    if r.stop_reason is not None:
+        return f"{r.state}/{r.stop_reason}"
+    return f"{r.state}: {r.reason.split(':')[0][:60]}"
+
+
+def _final_error(records: Sequence[RunRecord]) -> tuple[tuple[str, Spread], ...]:
+    r0 = records[0]
+    out = []
+    for i, name in enumerate(r0.metric_names):
+        errs = [abs(r.truth_metrics[i] - r.targets[i]) / abs(r.targets[i]) for r in records
+                if len(r.truth_metrics) > i]
+        out.append((name, _spread(errs)))
+    return tuple(out)
+
+
+def _coverage(name: str, triples: Sequence[tuple[float, float, float]]) -> Coverage:
+    """Coverage row from (estimate, sigma, truth) triples (non-finite ones skipped)."""
+    t = np.asarray([x for x in triples if all(math.isfinite(v) for v in x)], dtype=np.float64)
+    if t.size == 0:
+        nan = math.nan
+        return Coverage(name, wilson_interval(0, 0), nan, nan, nan, nan, nan)
+    t = t.reshape(-1, 3)
+    err = t[:, 0] - t[:, 2]
+    inside = int(np.sum(np.abs(err) <= 2.0 * t[:, 1]))
+    scatter = float(np.std(err, ddof=1)) if err.size > 1 else math.nan
+    ratio = float(np.sqrt(np.mean(t[:, 1] ** 2))) / scatter if scatter > 0 else math.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = err / t[:, 1]
+        rel = err / np.abs(t[:, 2])
+    mad = 1.4826 * float(np.median(np.abs(z - np.median(z)))) if z.size > 1 else math.nan
+    return Coverage(name, wilson_interval(inside, int(err.size)), ratio,
+                    1.0 / mad if mad > 0 else math.nan, float(np.mean(err)),
+                    float(np.mean(rel)), float(np.mean(z)))
+
+
+def _coverage_rows(records: Sequence[RunRecord]) -> tuple[Coverage, ...]:
+    r0 = records[0]
+    rows = [_coverage("tau_s", [(r.tau_s, r.tau_se_s, r.truth_tau_s) for r in records])]
+    for i, name in enumerate(r0.theta_names):
+        rows.append(_coverage(f"theta.{name}", [
+            (r.final_theta[i], r.final_theta_sigma[i], r.truth_theta[i]) for r in records
+            if len(r.final_theta) > i and len(r.truth_theta) > i]))
+    for i, name in enumerate(r0.metric_names):
+        rows.append(_coverage(f"gamma.{name}", [
+            (r.final_metrics[i], r.final_sigma[i], r.truth_metrics[i]) for r in records
+            if len(r.truth_metrics) > i]))
+    for i, name in enumerate(r0.gain_names):
+        rows.append(_coverage(f"k.{name}", [
+            (r.final_gains[i], r.gain_sigma[i], r.truth_target_gains[i]) for r in records
+            if len(r.truth_target_gains) > i]))
+    rows.extend(_per_maneuver_rows(records))
+    return tuple(rows)
+
+
+def _per_maneuver_rows(records: Sequence[RunRecord]) -> list[Coverage]:
+    r0 = records[0]
+    ests = [e for r in records for e in r.estimates if e.truth_metrics]
+    rows = []
+    for i, name in enumerate(r0.metric_names):
+        rows.append(_coverage(f"per-maneuver gamma.{name}", [
+            (e.metrics[i], e.metrics_sigma[i], e.truth_metrics[i]) for e in ests]))
+    for i, name in enumerate(r0.theta_names):
+        rows.append(_coverage(f"per-maneuver theta.{name}", [
+            (e.theta[i], e.theta_sigma[i], e.truth_theta[i]) for e in ests
+            if len(e.theta) > i and len(e.truth_theta) > i]))
+    return rows
+
+
+# --- the information bound ----------------------------------------------------------------------
+
+
+def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
+                      ) -> InformationBound:
+    """Cramer-Rao bound on the metrics for one maneuver at ``gains`` (default: the target gains).
+
+    Output error in the frequency domain on the harmonic grid of the maneuver's record inside
+    the identification band: outputs alpha, q and a_z of the LOES ``(sI - A)^-1 B e^{-s tau}``
+    driven by the noise-free stick, with the SITL's white sensor noise (per-bin power
+    ``sigma^2 dt T``); the LOES is the oracle's at ``gains``, the delay known. Fisher
+    information ``F = sum 2 Re(J^H J) / P`` over bins and outputs; cov(theta) >= F^-1; the
+    metrics' bound by the unscented transform of the identifier.
+
+    Raises
+    ------
+    ScenarioError
+        If the target gains are unknown (the oracle could not be matched to the targets).
+    """
+    from groundtune.simdrive import truth_at, truth_delay
+
+    k = tuple(gains) if gains is not None else target_gains(scenario)
+    if not k:
+        raise ScenarioError(f"{scenario.name}: no gains meet the targets on the truth oracle")
+    tau = truth_delay(scenario) if scenario.strategy["hold_tau"] else None
+    metrics, theta_t, tau_t = truth_at(scenario, k, tau)
+    theta = np.asarray(theta_t, dtype=np.float64)
+    info = _fisher(scenario, k, theta, tau_t)
+    cov: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
+    from groundtune.core.metrics import estimate_metrics
+
+    gam = estimate_metrics(theta, cov, scenario.identification["metric_set"])
+    sigma = np.sqrt(np.diag(gam.cov))
+    thr = np.asarray([m.threshold * abs(m.target) for m in scenario.metrics])
+    needed = np.maximum((2.0 * sigma / thr) ** 2, 1.0)
+    exc = scenario.excitation
+    window = exc["lead_s"] + exc["duration_s"] + exc["tail_s"]
+    return InformationBound(
+        tuple(float(x) for x in k), tuple(gam.names), tuple(float(v) for v in metrics),
+        tuple(float(s) for s in sigma), tuple(float(t) for t in thr),
+        tuple(float(x) for x in needed), window, float(window * np.max(np.ceil(needed))),
+        tuple(float(s) for s in np.sqrt(np.diag(cov))))
+
+
+def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: float
+            ) -> FloatArray:
+    from sitl_bridge.config import DEFAULT_SENSOR_SIGMA
+
+    freq, eta_f, dt, span, v0 = _stick_spectrum(scenario, gains)
+    cfg = scenario.sim_config()
+    sig = np.array([DEFAULT_SENSOR_SIGMA[c] for c in ("alpha_rad", "q_rad_s", "az_g")])
+    power = (sig * cfg.noise_scale) ** 2 * dt * span
+    if not np.all(power > 0):
+        raise ScenarioError(f"{scenario.name}: noise_scale 0 gives no information bound")
+    jac = np.stack([_d_outputs(theta, i, freq, eta_f, tau, v0) for i in range(theta.size)],
+                   axis=-1)  # (bins, outputs, params)
+    info = np.zeros((theta.size, theta.size))
+    for j in range(3):
+        block = jac[:, j, :]
+        info += 2.0 * np.real(block.conj().T @ block) / power[j]
+    return info
+
+
+def _stick_spectrum(scenario: Scenario, gains: Sequence[float]
+                    ) -> tuple[FloatArray, NDArray[np.complex128], float, float, float]:
+    from groundtune.core.fourier import finite_fourier
+    from groundtune.core.identify import frequency_grid
+    from sitl_bridge.sim import Simulation, fly_maneuver
+
+    k = dict(zip(scenario.gain_names, gains, strict=True))
+    cfg = scenario.sim_config(noise_scale=0.0, k_alpha=k.get("SAS_KALPHA", 0.0),
+                              k_q=k.get("SAS_KQ", 0.0))
+    exc = scenario.excitation
+    rec = fly_maneuver(Simulation(cfg, seed=0), scenario.excitation_spec(),
+                       lead_s=exc["lead_s"], tail_s=exc["tail_s"])
+    freq = frequency_grid(rec, scenario.identify_options())
+    eta = (rec.eta_rad - rec.eta_rad[0]).reshape(-1, 1)
+    eta_f = finite_fourier(eta, rec.dt_s, freq)[:, 0]
+    return freq, eta_f, rec.dt_s, rec.duration_s, rec.v0_m_s
+
+
+def _outputs(theta: FloatArray, freq: FloatArray, eta_f: NDArray[np.complex128], tau: float,
+             v0: float) -> NDArray[np.complex128]:
+    """(bins, 3) LOES alpha [rad], q [rad/s], a_z [g] spectra."""
+    g = 9.80665
+    la, lq, le, ma, mq, me = theta
+    s = 2j * np.pi * freq
+    u = eta_f * np.exp(-s * tau)
+    det = (s - la) * (s - mq) - lq * ma
+    alpha = ((s - mq) * le + lq * me) * u / det
+    q = (ma * le + (s - la) * me) * u / det
+    az = (v0 / g) * (la * alpha + (lq - 1.0) * q + le * u) / g
+    return np.column_stack([alpha, q, az])
+
+
+def _d_outputs(theta: FloatArray, i: int, freq: FloatArray, eta_f: NDArray[np.complex128],
+               tau: float, v0: float) -> NDArray[np.complex128]:
+    h = 1e-6 * max(1.0, abs(float(theta[i])))
+    up, dn = theta.copy(), theta.copy()
+    up[i] += h
+    dn[i] -= h
+    diff = _outputs(up, freq, eta_f, tau, v0) - _outputs(dn, freq, eta_f, tau, v0)
+    return np.asarray(diff / (2.0 * h))
+
+
+# --- tables -------------------------------------------------------------------------------------
+
+
+def _pct(r: Rate) -> str:
+    if r.n == 0:
+        return "n/a"
+    return f"{100 * r.value:5.1f} % [{100 * r.lo:.0f}-{100 * r.hi:.0f}] ({r.k}/{r.n})"
+
+
+def _sp(s: Spread, unit: str = "") -> str:
+    if s.n == 0:
+        return "n/a"
+    return f"{s.median:.4g} / {s.p90:.4g} / {s.max:.4g}{unit}"
+
+
+def _summary_lines(s: CampaignSummary) -> list[tuple[str, str]]:
+    lines = [
+        ("runs", str(s.runs)),
+        ("declared converged", _pct(s.converged)),
+        ("success (converged and truth in threshold)", _pct(s.success)),
+        ("false convergence (of all runs)", _pct(s.false_convergence)),
+        ("false convergence (of converged)", _pct(s.false_given_converged)),
+        ("truth in threshold at final gains (any end)", _pct(s.truth_within)),
+        ("maneuvers to convergence med/p90/max", _sp(s.maneuvers)),
+        ("flight s to convergence med/p90/max", _sp(s.flight_s, " s")),
+        ("maneuvers, all runs med/p90/max", _sp(s.maneuvers_all)),
+    ]
+    lines += [(f"|truth - target|/target {n} med/p90/max", _sp(sp)) for n, sp in s.final_error]
+    lines += [(f"coverage {c.name}", f"{_pct(c.rate)} sigma-ratio {c.sigma_ratio:.2f} "
+               f"(robust {c.robust_ratio:.2f}) bias {100 * c.rel_bias:+.2f} % "
+               f"= {c.bias_sigma:+.2f} sigma") for c in s.coverage]
+    lines += [("ends", ", ".join(f"{k} {v}" for k, v in s.ends)),
+              ("rejected estimates / safety refusals", f"{s.rejections} / {s.refusals}"),
+              ("session wall s med/p90/max", _sp(s.wall_s, " s"))]
+    return lines
+
+
+def format_summary(s: CampaignSummary, bound: InformationBound | None = None) -> str:
+    """A plain-text table of one campaign (and the information bound)."""
+    lines = _summary_lines(s)
+    if bound is not None:
+        lines += _bound_lines(bound)
+    width = max(len(k) for k, _ in lines)
+    head = f"{s.scenario} [{s.strategy}]"
+    return "\n".join([head, "-" * len(head)] + [f"{k:<{width}}  {v}" for k, v in lines])
+
+
+def _bound_lines(b: InformationBound) -> list[tuple[str, str]]:
+    return [
+        ("CRB target gains", ", ".join(f"{g:.4g}" for g in b.gains)),
+        ("CRB sigma one maneuver", ", ".join(
+            f"{n} {s:.4g} ({100 * s / abs(m):.2f} %)"
+            for n, s, m in zip(b.metric_names, b.sigma_one, b.metrics, strict=True))),
+        ("CRB maneuvers for 2 sigma in threshold", ", ".join(
+            f"{n} {x:.2f}" for n, x in zip(b.metric_names, b.maneuvers_needed, strict=True))),
+        ("CRB flight s for 2 sigma in threshold", f"{b.flight_s:.0f} s"),
+    ]
+
+
+def format_side_by_side(summaries: Sequence[CampaignSummary]) -> str:
+    """Several campaigns' tables as columns (same rows)."""
+    cols = [dict(_summary_lines(s)) for s in summaries]
+    keys = [k for k, _ in _summary_lines(summaries[0])]
+    width = max(len(k) for k in keys)
+    colw = [max(len(s.strategy), *(len(c.get(k, "")) for k in keys)) for s, c in
+            zip(summaries, cols, strict=True)]
+    head = f"{'':<{width}}  " + "  ".join(f"{s.strategy:<{w}}" for s, w in
+                                          zip(summaries, colw, strict=True))
+    rows = [f"{k:<{width}}  " + "  ".join(f"{c.get(k, ''):<{w}}" for c, w in
+                                          zip(cols, colw, strict=True)) for k in keys]
+    return "\n".join([head, "-" * len(head)] + rows)
