@@ -53,7 +53,8 @@ from groundtune.protocol import session as ses
 from groundtune.scenario import Scenario, scenario_from_dict
 
 __all__ = ["EstimateRecord", "RunRecord", "STRATEGY_VARIANTS", "apply_strategy",
-           "run_session", "truth_at", "target_gains", "record_from_dict"]
+           "run_session", "truth_at", "truth_delay", "target_gains", "record_from_dict",
+           "within", "jsonable"]
 
 #: Named strategy variants: overrides of ``(section, key) -> value`` of the scenario.
 STRATEGY_VARIANTS: dict[str, dict[tuple[str, str], Any]] = {
@@ -180,7 +181,7 @@ class RunRecord:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (NaN as None, tuples as lists)."""
-        out: dict[str, Any] = _jsonable(asdict(self))
+        out: dict[str, Any] = jsonable(asdict(self))
         return out
 
 
@@ -205,11 +206,12 @@ def record_from_dict(data: Mapping[str, Any]) -> RunRecord:
     return RunRecord(**d)
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """Nested dicts/lists/tuples with non-finite floats as None (strict JSON)."""
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
