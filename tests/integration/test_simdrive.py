@@ -1,0 +1,97 @@
+"""In-process tuning sessions (groundtune.simdrive) and the dask path of the Monte Carlo."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from groundtune.errors import ScenarioError
+from groundtune.montecarlo import run_campaign
+from groundtune.scenario import builtin_scenario
+from groundtune.simdrive import apply_strategy, run_session
+
+SHORT = "strategy.max_maneuvers=4"
+# the bare Ultra Stick 120 short period at 80 ft/s (the paper: zeta 0.80, omega_n 7.3 rad/s)
+OPEN_LOOP = (0.80, 7.3)
+
+
+def _comparable(rec: object) -> dict[str, object]:
+    d = rec.to_dict()  # type: ignore[attr-defined]
+    d.pop("wall_s")
+    return d
+
+
+@pytest.fixture(scope="module")
+def scenario():  # type: ignore[no-untyped-def]
+    return builtin_scenario("paper_baseline")
+
+
+@pytest.fixture(scope="module")
+def short_run(scenario):  # type: ignore[no-untyped-def]
+    return run_session(scenario, 11, strategy=SHORT)
+
+
+@pytest.mark.slow
+def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_run) -> None:  # type: ignore[no-untyped-def]
+    r = short_run
+    assert r.state in ("done", "aborted", "failed")
+    assert r.maneuvers >= r.maneuvers_used == len(r.estimates)
+    assert 1 <= r.maneuvers_used <= 4
+    assert r.flight_s == pytest.approx(13.0 * r.maneuvers)
+    assert r.vehicle_s >= r.flight_s
+    assert [e.index for e in r.estimates] == list(range(len(r.estimates)))
+    first = r.estimates[0]
+    assert first.role == "baseline" and first.gains == (0.0, 0.0)
+    # maneuver 1 flies the bare airframe: its estimate and the oracle near the paper's values
+    for est, ref in zip(first.metrics, OPEN_LOOP, strict=True):
+        assert est == pytest.approx(ref, rel=0.08)
+    for tru, ref in zip(first.truth_metrics, OPEN_LOOP, strict=True):
+        assert tru == pytest.approx(ref, rel=0.08)
+    assert r.tau_s == pytest.approx(0.049, abs=0.005)
+    assert -0.5 <= r.final_gains[0] <= 0.5 and -0.1 <= r.final_gains[1] <= 0.2
+    if not r.converged:  # the pre-session gains are back on the vehicle
+        assert r.vehicle_gains == (0.0, 0.0)
+    assert r.success == (r.converged and all(
+        abs(t - g) <= 0.02 * g for t, g in zip(r.truth_metrics, (0.7, 5.0), strict=True)))
+    ka, kq = r.truth_target_gains
+    assert ka < 0.0 < kq
+
+
+@pytest.mark.slow
+def test_same_seed_same_record_other_seed_other_noise(scenario, short_run) -> None:  # type: ignore[no-untyped-def]
+    again = run_session(scenario, 11, strategy=SHORT)
+    assert _comparable(again) == _comparable(short_run)
+    other = run_session(scenario, 12, strategy="strategy.max_maneuvers=1")
+    assert other.estimates[0].metrics != short_run.estimates[0].metrics
+
+
+def test_strategy_variants_override_the_scenario(scenario) -> None:  # type: ignore[no-untyped-def]
+    s = apply_strategy(scenario, "statistical+broyden")
+    assert s.stop_rule == "statistical" and s.strategy["sensitivity_update"] == "broyden"
+    assert scenario.stop_rule == "threshold"
+    assert apply_strategy(scenario, "strategy.floor_sigma=3").strategy["floor_sigma"] == 3.0
+    with pytest.raises(ScenarioError, match="unknown strategy variant 'fast'"):
+        apply_strategy(scenario, "fast")
+    with pytest.raises(ScenarioError, match="max_maneuvers"):
+        apply_strategy(scenario, "strategy.max_maneuvers=0")
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_dask_local_cluster_gives_the_local_results(scenario) -> None:  # type: ignore[no-untyped-def]
+    distributed = pytest.importorskip("distributed")
+    seeds = [21, 22]
+    strategy = "strategy.max_maneuvers=2"
+    local = run_campaign(scenario, seeds, strategy=strategy, truth_every=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  host="127.0.0.1", protocol="tcp",
+                                  dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        remote = run_campaign(scenario, seeds, strategy=strategy, truth_every=False,
+                              dask_address=cluster.scheduler_address)
+    assert [r.seed for r in remote] == seeds
+    assert [_comparable(r) for r in remote] == [_comparable(r) for r in local]
+    assert not math.isnan(remote[0].estimates[0].metrics[0])
+    assert replace(remote[0], wall_s=0.0) != replace(remote[1], wall_s=0.0)

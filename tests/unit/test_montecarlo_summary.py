@@ -1,0 +1,126 @@
+"""Summary metrics of a Monte Carlo campaign on hand-made run records (known answers)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import pytest
+
+from groundtune.errors import ScenarioError
+from groundtune.montecarlo import summarize, wilson_interval
+from groundtune.simdrive import EstimateRecord, RunRecord, record_from_dict
+
+TARGETS = (0.7, 5.0)
+NAN2 = (math.nan, math.nan)
+
+
+def make(seed: int, *, converged: bool, truth: tuple[float, float], maneuvers: int = 6,
+         final: tuple[float, float] = TARGETS, sigma: tuple[float, float] = (0.01, 0.05),
+         gains: tuple[float, float] = (-0.15, 0.066), gain_sigma: tuple[float, float] = NAN2,
+         tau: tuple[float, float, float] = (0.05, 0.001, 0.05),
+         strategy: str = "paper") -> RunRecord:
+    """A run record with only what the summary reads filled in meaningfully."""
+    est = EstimateRecord(0, "baseline", (0.0, 0.0), final, sigma, (sigma[0] ** 2, 0.0, 0.0,
+                         sigma[1] ** 2), tau[0], tau[1], (), (), truth, ())
+    return RunRecord(
+        scenario="hand", strategy=strategy, seed=seed, state="done", converged=converged,
+        reason="r", stop_reason="converged" if converged else "budget", maneuvers=maneuvers,
+        maneuvers_used=maneuvers, flight_s=13.0 * maneuvers, vehicle_s=14.0 * maneuvers,
+        gain_names=("KA", "KQ"), metric_names=("zeta", "omega_n_rad_s"), targets=TARGETS,
+        thresholds=(0.02, 0.02), final_gains=gains, gain_sigma=gain_sigma,
+        final_metrics=final, final_sigma=sigma, final_theta=(), final_theta_sigma=(),
+        tau_s=tau[0], tau_se_s=tau[1], truth_metrics=truth, truth_theta=(),
+        truth_tau_s=tau[2], truth_target_gains=(-0.15, 0.066), theta_names=(),
+        estimates=(est,))
+
+
+def test_wilson_interval_textbook_values() -> None:
+    r = wilson_interval(0, 10)
+    assert r.value == 0.0 and r.lo == 0.0
+    assert r.hi == pytest.approx(0.2775, abs=5e-4)
+    r = wilson_interval(5, 10)
+    assert (r.lo, r.hi) == pytest.approx((0.2366, 0.7634), abs=5e-4)
+    assert math.isnan(wilson_interval(0, 0).value)
+
+
+def test_success_and_false_convergence() -> None:
+    inside, outside = (0.71, 5.05), (0.75, 5.0)  # zeta 7 % off the target in the second
+    records = [
+        make(1, converged=True, truth=inside, maneuvers=5),    # success
+        make(2, converged=True, truth=outside, maneuvers=7),   # false convergence
+        make(3, converged=False, truth=inside, maneuvers=12),  # truth fine, not declared
+        make(4, converged=False, truth=outside, maneuvers=12),
+    ]
+    s = summarize(records)
+    assert s.runs == 4
+    assert (s.converged.k, s.success.k, s.false_convergence.k) == (2, 1, 1)
+    assert s.success.value == 0.25 and s.false_convergence.value == 0.25
+    assert (s.false_given_converged.k, s.false_given_converged.n) == (1, 2)
+    assert s.truth_within.k == 2
+    assert (s.maneuvers.median, s.maneuvers.max) == (6.0, 7.0)
+    assert s.flight_s.median == 78.0
+    assert s.maneuvers_all.max == 12.0
+    zeta_err = dict(s.final_error)["zeta"]
+    assert zeta_err.max == pytest.approx(0.05 / 0.7)
+    assert dict(s.ends) == {"done/converged": 2, "done/budget": 2}
+
+
+def test_truth_exactly_on_the_threshold_counts_as_inside() -> None:
+    edge = (0.7 * 1.02 - 1e-12, 5.0 * 0.98 + 1e-12)
+    assert summarize([make(1, converged=True, truth=edge)]).success.k == 1
+    nan_truth = make(2, converged=True, truth=NAN2)
+    assert summarize([nan_truth]).false_convergence.k == 1
+
+
+def test_coverage_sigma_ratio_and_bias() -> None:
+    # errors on zeta of -1.9, -1, +1, +3 sigma (sigma 0.01): 3 of 4 inside +-2 sigma
+    errs = (-0.019, -0.01, 0.01, 0.03)
+    records = [make(i, converged=True, truth=(0.7, 5.0), final=(0.7 + e, 5.0))
+               for i, e in enumerate(errs)]
+    s = summarize(records)
+    row = next(c for c in s.coverage if c.name == "gamma.zeta")
+    assert (row.rate.k, row.rate.n) == (3, 4)
+    mean = sum(errs) / 4
+    sd = math.sqrt(sum((e - mean) ** 2 for e in errs) / 3)
+    assert row.sigma_ratio == pytest.approx(0.01 / sd)
+    assert row.bias == pytest.approx(mean)
+    assert row.rel_bias == pytest.approx(mean / 0.7)
+    assert row.bias_sigma == pytest.approx(mean / 0.01)
+    per = next(c for c in s.coverage if c.name == "per-maneuver gamma.zeta")
+    assert (per.rate.k, per.rate.n) == (3, 4)
+
+
+def test_gain_coverage_skips_runs_without_gain_sigma() -> None:
+    records = [make(1, converged=True, truth=TARGETS, gains=(-0.16, 0.066),
+                    gain_sigma=(0.004, 0.001)),   # 2.5 sigma off in KA: outside
+               make(2, converged=True, truth=TARGETS, gains=(-0.151, 0.066),
+                    gain_sigma=(0.004, 0.001)),   # inside
+               make(3, converged=True, truth=TARGETS)]  # no Gauss-Newton step: NaN sigma
+    row = next(c for c in summarize(records).coverage if c.name == "k.KA")
+    assert (row.rate.k, row.rate.n) == (1, 2)
+
+
+def test_tau_coverage() -> None:
+    records = [make(1, converged=False, truth=TARGETS, tau=(0.050, 0.001, 0.0515)),
+               make(2, converged=False, truth=TARGETS, tau=(0.050, 0.001, 0.0525))]
+    row = next(c for c in summarize(records).coverage if c.name == "tau_s")
+    assert (row.rate.k, row.rate.n) == (1, 2)
+
+
+def test_summarize_refuses_empty_and_mixed() -> None:
+    with pytest.raises(ScenarioError, match="no run records"):
+        summarize([])
+    a = make(1, converged=True, truth=TARGETS)
+    with pytest.raises(ScenarioError, match="mix"):
+        summarize([a, replace(a, strategy="statistical")])
+
+
+def test_record_json_round_trip_keeps_nan() -> None:
+    rec = make(7, converged=True, truth=(0.71, 5.02))
+    line = json.dumps(rec.to_dict(), allow_nan=False)  # strict JSON: NaN written as null
+    back = record_from_dict(json.loads(line))
+    assert back.seed == 7 and back.estimates[0].metrics == rec.estimates[0].metrics
+    assert math.isnan(back.gain_sigma[0])
+    assert back.success == rec.success
