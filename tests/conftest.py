@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import os
 
-from hypothesis import HealthCheck, settings
+# One BLAS thread: the suite shares 2 cores, and multithreaded BLAS on small matrices only
+# contends (a multisine design took 7 s instead of 0.4 s under load).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from hypothesis import HealthCheck, settings  # noqa: E402  (after the BLAS setting)
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 os.environ.setdefault("MAVLINK20", "1")
