@@ -35,6 +35,8 @@ from scipy.stats import binomtest
 
 from groundtune.commands.montecarlo import resolve_scenario
 from groundtune.montecarlo import (
+    diagnose,
+    format_diagnosis,
     format_side_by_side,
     information_bound,
     run_campaign,
@@ -105,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--strategies", default="paper,statistical")
     ap.add_argument("--seed0", type=int, default=1)
+    ap.add_argument("--retrim", action="store_true",
+                    help="diagnostic: every maneuver from a fresh trim (no continuous flight)")
     ap.add_argument("--out-dir", type=Path, default=None,
                     help="write one JSONL file of run records per strategy here")
     args = ap.parse_args(argv)
@@ -116,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         t0 = time.perf_counter()
         campaigns[name] = list(run_campaign(scenario, seeds, strategy=name,
-                                            workers=args.workers, progress=sys.stderr))
+                                            workers=args.workers, progress=sys.stderr,
+                                            retrim=args.retrim))
         walls[name] = time.perf_counter() - t0
         if args.out_dir is not None:
             args.out_dir.mkdir(parents=True, exist_ok=True)
@@ -129,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     out = {"scenario": scenario.name, "runs": args.runs, "workers": args.workers,
            "seeds": [seeds[0], seeds[-1]], "campaign_wall_s": walls,
            "summaries": {n: asdict(s) for n, s in zip(names, summaries, strict=True)},
+           "diagnosis": {n: asdict(diagnose(campaigns[n])) for n in names},
+           "retrim": args.retrim,
            "paired": pairs, "bound": asdict(bound)}
     print(json.dumps(jsonable(out)))
     print()
@@ -136,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     for n, p in pairs.items():
         print()
         print(_paired_table(n, p))
+    for n in names:
+        print()
+        print(f"[{n}] " + format_diagnosis(diagnose(campaigns[n]), ref[0].metric_names))
     print()
     print(f"Cramer-Rao: one {bound.window_s:.0f}-s maneuver at the target gains gives sigma "
           + ", ".join(f"{m} {s:.3g}" for m, s in zip(bound.metric_names, bound.sigma_one,

@@ -44,7 +44,7 @@ from groundtune.simdrive import RunRecord, apply_strategy, run_session, target_g
 
 __all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound",
            "run_campaign", "summarize", "information_bound", "wilson_interval",
-           "format_summary", "format_side_by_side"]
+           "format_summary", "format_side_by_side", "Diagnosis", "diagnose", "format_diagnosis"]
 
 FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[int, int, RunRecord], None]
@@ -170,15 +170,16 @@ class InformationBound:
 
 
 def _task(seed: int, scenario: Scenario, strategy: str, truth_target: tuple[float, ...],
-          truth_every: bool) -> RunRecord:
+          truth_every: bool, retrim: bool) -> RunRecord:
     """One session (top level so that process pools and dask can pickle it)."""
     return run_session(scenario, seed, strategy=strategy, truth_every=truth_every,
-                       truth_target=truth_target)
+                       truth_target=truth_target, retrim=retrim)
 
 
 def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "paper",
                  workers: int = 1, dask_address: str | None = None,
                  progress: IO[str] | None = None, truth_every: bool = True,
+                 retrim: bool = False,
                  on_record: Callable[[RunRecord], None] | None = None) -> tuple[RunRecord, ...]:
     """Run one in-process session per seed; return the records in seed order.
 
@@ -190,6 +191,7 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
     dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).
     progress : stream for the progress line (None: silent).
     truth_every : oracle at every maneuver's gains too (per-maneuver coverage).
+    retrim : diagnostic: every maneuver from a fresh trim (see ``simdrive.run_session``).
     on_record : called with each record as it completes (completion order).
     """
     if workers < 1:
@@ -198,7 +200,7 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
         raise ScenarioError("seeds must be distinct")
     apply_strategy(scenario, strategy)  # validate before starting workers
     target = target_gains(scenario)
-    args = (scenario, strategy, target, truth_every)
+    args = (scenario, strategy, target, truth_every, retrim)
     bar = _Progress(progress, len(seeds), f"{scenario.name} [{strategy}]")
     done: dict[int, RunRecord] = {}
     for rec in _executor(seeds, args, workers, dask_address):
@@ -566,3 +568,190 @@ def format_side_by_side(summaries: Sequence[CampaignSummary]) -> str:
     rows = [f"{k:<{width}}  " + "  ".join(f"{c.get(k, ''):<{w}}" for c, w in
                                           zip(cols, colw, strict=True)) for k in keys]
     return "\n".join([head, "-" * len(head)] + rows)
+
+
+# --- diagnosis ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Where a campaign's sessions go wrong (every number from the run records alone).
+
+    Attributes
+    ----------
+    categories : (label, count): success, false convergence (noise or bias), not converged with
+        the truth inside at some flown baseline/update (missed stop) or never, aborted.
+    bias_by_role : (role, per metric mean of (estimate - truth) / truth, per metric mean z).
+    bias_by_index : (maneuver index, per-metric mean relative error, count): drift over the
+        flight.
+    noise_rel_sd : per metric, standard deviation of (estimate - truth) / truth over all
+        maneuvers, and the median reported sigma / truth.
+    stop_errors : at every baseline/update: (estimate inside & truth outside, estimate outside
+        & truth inside, both inside, n).
+    steps : Gauss-Newton updates scored on the truth: (n, truth error reduced, overshoot =
+        sign of the truth error flipped on some metric with a larger magnitude).
+    sensitivity_rel_error : median relative error of the measured finite-difference S columns
+        against the same finite differences of the truth (Frobenius norm, per column).
+    rejection_reasons : (first words of the reason, count).
+    """
+
+    categories: tuple[tuple[str, int], ...]
+    bias_by_role: tuple[tuple[str, tuple[float, ...], tuple[float, ...]], ...]
+    bias_by_index: tuple[tuple[int, tuple[float, ...], int], ...]
+    noise_rel_sd: tuple[tuple[str, float, float], ...]
+    stop_errors: tuple[int, int, int, int]
+    steps: tuple[int, int, int]
+    sensitivity_rel_error: float
+    rejection_reasons: tuple[tuple[str, int], ...]
+
+
+def diagnose(records: Sequence[RunRecord]) -> Diagnosis:
+    """Break a campaign's failures down (pure function of the run records)."""
+    ests = [e for r in records for e in r.estimates if e.truth_metrics]
+    return Diagnosis(
+        categories=tuple(Counter(_category(r) for r in records).most_common()),
+        bias_by_role=_bias_by_role(ests), bias_by_index=_bias_by_index(ests),
+        noise_rel_sd=_noise(records[0].metric_names, ests),
+        stop_errors=_stop_errors(records), steps=_steps(records),
+        sensitivity_rel_error=_sensitivity_error(records),
+        rejection_reasons=tuple(Counter(_short(reason) for r in records
+                                        for _, reason in r.rejections).most_common(6)),
+    )
+
+
+def _short(reason: str) -> str:
+    return " ".join(reason.replace("identification failed: ", "").split()[:5])
+
+
+def _category(r: RunRecord) -> str:
+    if r.converged:
+        return "success" if r.truth_within else "false convergence"
+    if r.state != "done":
+        return f"aborted ({_short(r.reason)})"
+    visited = any(_inside(e.truth_metrics, r) for e in r.estimates if e.role != "perturbation")
+    return ("not converged, truth was inside at a flown baseline/update" if visited
+            else "not converged, truth never inside")
+
+
+def _inside(values: Sequence[float], r: RunRecord) -> bool:
+    from groundtune.simdrive import within
+
+    return within(values, r.targets, r.thresholds)
+
+
+def _rel(e: Any) -> FloatArray:
+    t = np.asarray(e.truth_metrics, dtype=np.float64)
+    return np.asarray((np.asarray(e.metrics) - t) / np.abs(t), dtype=np.float64)
+
+
+def _z(e: Any) -> FloatArray:
+    t = np.asarray(e.truth_metrics, dtype=np.float64)
+    return np.asarray((np.asarray(e.metrics) - t) / np.asarray(e.metrics_sigma), dtype=np.float64)
+
+
+def _bias_by_role(ests: Sequence[Any]) -> tuple[tuple[str, tuple[float, ...], tuple[float, ...]],
+                                                 ...]:
+    out = []
+    for role in ("baseline", "update", "perturbation"):
+        sel = [e for e in ests if e.role == role]
+        if sel:
+            out.append((role, tuple(float(x) for x in np.mean([_rel(e) for e in sel], axis=0)),
+                        tuple(float(x) for x in np.mean([_z(e) for e in sel], axis=0))))
+    return tuple(out)
+
+
+def _bias_by_index(ests: Sequence[Any]) -> tuple[tuple[int, tuple[float, ...], int], ...]:
+    by: dict[int, list[FloatArray]] = {}
+    for e in ests:
+        by.setdefault(e.index, []).append(_rel(e))
+    return tuple((i, tuple(float(x) for x in np.mean(v, axis=0)), len(v))
+                 for i, v in sorted(by.items()))
+
+
+def _noise(names: Sequence[str], ests: Sequence[Any]) -> tuple[tuple[str, float, float], ...]:
+    if len(ests) < 2:
+        return ()
+    rel = np.array([_rel(e) for e in ests])
+    sig = np.array([np.asarray(e.metrics_sigma) / np.abs(e.truth_metrics) for e in ests])
+    return tuple((n, float(np.std(rel[:, i], ddof=1)), float(np.median(sig[:, i])))
+                 for i, n in enumerate(names))
+
+
+def _stop_errors(records: Sequence[RunRecord]) -> tuple[int, int, int, int]:
+    false_in = false_out = both = n = 0
+    for r in records:
+        for e in r.estimates:
+            if e.role == "perturbation":
+                continue
+            est_in, tru_in = _inside(e.metrics, r), _inside(e.truth_metrics, r)
+            n += 1
+            false_in += est_in and not tru_in
+            false_out += tru_in and not est_in
+            both += est_in and tru_in
+    return false_in, false_out, both, n
+
+
+def _steps(records: Sequence[RunRecord]) -> tuple[int, int, int]:
+    n = reduced = overshoot = 0
+    for r in records:
+        base = [e for e in r.estimates if e.role != "perturbation"]
+        tgt, thr = np.asarray(r.targets), np.asarray(r.thresholds) * np.abs(r.targets)
+        for a, b in zip(base, base[1:], strict=False):
+            if b.role != "update" or b.index == 1 or a.gains == b.gains:
+                continue  # maneuver 2 is the pole placement
+            ea = (np.asarray(a.truth_metrics) - tgt) / thr
+            eb = (np.asarray(b.truth_metrics) - tgt) / thr
+            n += 1
+            reduced += float(np.max(np.abs(eb))) < float(np.max(np.abs(ea)))
+            overshoot += bool(np.any((np.sign(ea) != np.sign(eb)) & (np.abs(eb) > np.abs(ea))))
+    return n, reduced, overshoot
+
+
+def _sensitivity_error(records: Sequence[RunRecord]) -> float:
+    errs: list[float] = []
+    for r in records:
+        ests = list(r.estimates)
+        for i, e in enumerate(ests):
+            if e.role != "perturbation":
+                continue
+            base = next((b for b in reversed(ests[:i]) if b.role != "perturbation"), None)
+            if base is None:
+                continue
+            d = np.asarray(e.gains) - np.asarray(base.gains)
+            j = int(np.argmax(np.abs(d)))
+            col = (np.asarray(e.metrics) - np.asarray(base.metrics)) / d[j]
+            tcol = (np.asarray(e.truth_metrics) - np.asarray(base.truth_metrics)) / d[j]
+            scale = np.asarray(r.targets)
+            if np.linalg.norm(tcol / scale) > 0:
+                errs.append(float(np.linalg.norm((col - tcol) / scale)
+                                  / np.linalg.norm(tcol / scale)))
+    return float(np.median(errs)) if errs else math.nan
+
+
+def format_diagnosis(d: Diagnosis, metric_names: Sequence[str]) -> str:
+    """A plain-text report of :func:`diagnose`."""
+    pct = "{:+.2f} %".format
+    lines = ["where it goes wrong", "-------------------"]
+    lines += [f"  {label}: {count}" for label, count in d.categories]
+    lines.append("estimate bias vs truth by role (relative; in reported sigma):")
+    lines += [f"  {role:<12} " + ", ".join(f"{n} {pct(100 * b)} ({z:+.2f} sigma)" for n, b, z in
+                                            zip(metric_names, rel, zs, strict=True))
+              for role, rel, zs in d.bias_by_role]
+    lines.append("estimate bias by maneuver index (drift over the flight):")
+    lines += [f"  #{i + 1:<3} n={c:<4} " + ", ".join(f"{n} {pct(100 * b)}" for n, b in
+                                                     zip(metric_names, rel, strict=True))
+              for i, rel, c in d.bias_by_index]
+    lines.append("noise: sd of relative error, median reported sigma (relative):")
+    lines += [f"  {n}: observed {100 * sd:.2f} %, reported {100 * rs:.2f} %"
+              for n, sd, rs in d.noise_rel_sd]
+    fi, fo, both, n = d.stop_errors
+    lines.append(f"stop test at baselines/updates (n={n}): estimate in & truth out {fi}, "
+                 f"estimate out & truth in {fo}, both in {both}")
+    ns, red, over = d.steps
+    lines.append(f"Gauss-Newton steps scored on the truth: {ns}, worst error reduced {red}, "
+                 f"overshoot {over}")
+    lines.append(f"finite-difference sensitivity columns: median relative error "
+                 f"{100 * d.sensitivity_rel_error:.0f} % against the truth's")
+    lines.append("rejections: " + (", ".join(f"{k} ({v})" for k, v in d.rejection_reasons)
+                                   or "none"))
+    return "\n".join(lines)

@@ -353,11 +353,20 @@ class _Flight:
     attempts: dict[int, int] = field(default_factory=dict)
     rejections: list[tuple[int, str]] = field(default_factory=list)
     refusals: list[str] = field(default_factory=list)
+    retrim: bool = False
+    seed: int = 0
+    flown: int = 0
+    offset_s: float = 0.0  # vehicle time before the current simulation (retrim mode)
+
+    @property
+    def now(self) -> float:
+        """Vehicle time of the session [s]."""
+        return self.offset_s + float(self.sim.time_s)
 
 
 def run_session(scenario: Scenario, seed: int, *, strategy: str = "paper",
-                truth_every: bool = True, truth_target: tuple[float, ...] | None = None
-                ) -> RunRecord:
+                truth_every: bool = True, truth_target: tuple[float, ...] | None = None,
+                retrim: bool = False) -> RunRecord:
     """Fly one complete tuning session in process and score it against the truth oracle.
 
     Parameters
@@ -368,6 +377,10 @@ def run_session(scenario: Scenario, seed: int, *, strategy: str = "paper",
     truth_every : also compute the oracle at every accepted maneuver's gains (~0.05 s each).
     truth_target : the oracle's target gains if already known (else computed, cached per
         process).
+    retrim : diagnostic, not a flight: fly every maneuver from a fresh trim at the current
+        gains (a new simulation seeded from ``seed`` and the maneuver count) instead of one
+        continuous flight; isolates what the flight condition's drift between and during
+        maneuvers does to the estimates.
 
     Returns
     -------
@@ -378,7 +391,7 @@ def run_session(scenario: Scenario, seed: int, *, strategy: str = "paper",
     wall = time.perf_counter()
     sc = apply_strategy(scenario, strategy) if strategy != "paper" else scenario
     flight = _Flight(sc, Simulation(sc.sim_config(), seed=seed),
-                     ses.Session(sc.session_config(mode="sim")))
+                     ses.Session(sc.session_config(mode="sim")), retrim=retrim, seed=seed)
     _drive(flight)
     if truth_target is None:
         truth_target = _cached_target(sc)
@@ -402,7 +415,7 @@ def _cached_target(sc: Scenario) -> tuple[float, ...]:
 def _drive(flight: _Flight) -> None:
     sim, machine = flight.sim, flight.machine
     gains = dict(zip(flight.scenario.gain_names, sim.gains, strict=True))
-    queue: deque[ses.Event] = deque([ses.Start(sim.time_s, tuple(gains.items()))])
+    queue: deque[ses.Event] = deque([ses.Start(flight.now, tuple(gains.items()))])
     for _ in range(_MAX_EVENTS):
         if not queue:
             break
@@ -417,8 +430,8 @@ def _execute(flight: _Flight, command: ses.Command) -> list[ses.Event]:
     if isinstance(command, (ses.WriteGains, ses.RevertGains)):
         return _write(flight, command.values)
     if isinstance(command, ses.Wait):
-        sim.advance(max(0.0, command.until_s - sim.time_s))
-        return [ses.Tick(sim.time_s)]
+        sim.advance(max(0.0, command.until_s - flight.now))
+        return [ses.Tick(flight.now)]
     if isinstance(command, ses.StartExcitation):
         return [_fly(flight, command)]
     if isinstance(command, ses.Identify):
@@ -435,23 +448,37 @@ def _write(flight: _Flight, values: ses.Gains) -> list[ses.Event]:
     current = dict(zip(flight.scenario.gain_names, sim.gains, strict=True))
     current.update({n: float(v) for n, v in values})
     sim.set_gains(current.get("SAS_KALPHA", 0.0), current.get("SAS_KQ", 0.0))
-    return [ses.ParamConfirmed(sim.time_s, n, float(v)) for n, v in values]
+    return [ses.ParamConfirmed(flight.now, n, float(v)) for n, v in values]
 
 
 def _fly(flight: _Flight, cmd: ses.StartExcitation) -> ses.Event:
     from sitl_bridge.sim import fly_maneuver
 
+    if flight.retrim:
+        _retrim(flight)
     sim, plan = flight.sim, cmd.excitation
     spec = ExcitationSpec(plan.shape, plan.amplitude_rad, plan.duration_s,  # type: ignore[arg-type]
                           plan.f_min_hz, plan.f_max_hz)
-    start = sim.time_s
+    start = flight.now
     flight.window = fly_maneuver(sim, spec, lead_s=plan.lead_s, tail_s=plan.tail_s)
     flight.attempts[cmd.maneuver] = cmd.attempt
-    return ses.ManeuverWindowReady(sim.time_s, cmd.maneuver, start, sim.time_s)
+    return ses.ManeuverWindowReady(flight.now, cmd.maneuver, start, flight.now)
+
+
+def _retrim(flight: _Flight) -> None:
+    from sitl_bridge.sim import Simulation
+
+    flight.flown += 1
+    old = flight.sim
+    ka, kq = old.gains
+    seed = int(np.random.SeedSequence([flight.seed, flight.flown]).generate_state(1)[0])
+    sim = Simulation(flight.scenario.sim_config(k_alpha=ka, k_q=kq), seed=seed)
+    flight.offset_s += float(old.time_s)  # the session's clock stays monotonic
+    flight.sim = sim
 
 
 def _identify(flight: _Flight, cmd: ses.Identify) -> ses.Event:
-    now = flight.sim.time_s
+    now = flight.now
     if flight.window is None:
         return ses.EstimateFailed(now, cmd.maneuver, "no maneuver window recorded")
     try:
@@ -487,7 +514,7 @@ def _build_record(flight: _Flight, strategy: str, seed: int, truth_every: bool,
         scenario=sc.name, strategy=strategy, seed=seed, state=out.state,
         converged=out.converged, reason=out.reason,
         stop_reason=None if stop is None else stop.reason, maneuvers=out.excitations,
-        maneuvers_used=out.maneuvers_used, flight_s=out.flight_s, vehicle_s=flight.sim.time_s,
+        maneuvers_used=out.maneuvers_used, flight_s=out.flight_s, vehicle_s=flight.now,
         gain_names=cfg.gain_names, metric_names=cfg.metric_names, targets=cfg.targets,
         thresholds=cfg.thresholds, final_gains=final, gain_sigma=_gain_sigma(stop, len(final)),
         final_metrics=nan if stop is None or stop.metrics is None

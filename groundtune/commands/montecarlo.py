@@ -18,6 +18,8 @@ from typing import IO, Any
 
 from groundtune.errors import ScenarioError
 from groundtune.montecarlo import (
+    diagnose,
+    format_diagnosis,
     format_summary,
     information_bound,
     run_campaign,
@@ -54,6 +56,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help="write one JSON line per run here")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON line per run and a JSON summary on stdout")
+    parser.add_argument("--retrim", action="store_true",
+                        help="diagnostic: fly every maneuver from a fresh trim instead of one "
+                        "continuous flight (isolates the flight condition's drift)")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     parser.set_defaults(func=run_montecarlo)
     return parser
@@ -79,6 +84,7 @@ def run_montecarlo(args: argparse.Namespace, out: IO[str] | None = None) -> int:
         records = run_campaign(
             scenario, seeds, strategy=args.strategy, workers=args.workers,
             dask_address=args.dask, progress=None if args.no_progress else sys.stderr,
+            retrim=args.retrim,
             on_record=None if sink is None else lambda r: _write_line(sink, r))
     finally:
         if sink is not None:
@@ -88,9 +94,11 @@ def run_montecarlo(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     if args.json:
         for rec in records:
             _write_line(stdout, rec)
-        stdout.write(json.dumps({"summary": _plain(summary), "bound": _plain(bound)}) + "\n")
+        stdout.write(json.dumps({"summary": _plain(summary), "bound": _plain(bound),
+                                 "diagnosis": _plain(diagnose(records))}) + "\n")
     else:
-        stdout.write(format_summary(summary, bound) + "\n")
+        stdout.write(format_summary(summary, bound) + "\n\n")
+        stdout.write(format_diagnosis(diagnose(records), records[0].metric_names) + "\n")
     return 0
 
 
