@@ -57,7 +57,7 @@ __all__ = ["EstimateRecord", "RunRecord", "STRATEGY_VARIANTS", "apply_strategy",
            "within", "jsonable"]
 
 #: Named strategy variants: overrides of ``(section, key) -> value`` of the scenario.
-STRATEGY_VARIANTS: dict[str, dict[tuple[str, str], Any]] = {
+STRATEGY_VARIANTS: dict[str, dict[tuple[str, ...], Any]] = {
     "paper": {},
     "threshold": {("stop", "rule"): "threshold"},
     "statistical": {("stop", "rule"): "statistical"},
@@ -232,9 +232,10 @@ def apply_strategy(scenario: Scenario, spec: str) -> Scenario:
     Parameters
     ----------
     scenario : the base scenario.
-    spec : ``+``-joined parts, each a name of :data:`STRATEGY_VARIANTS` or
-        ``section.key=value`` (value parsed as bool, int, float, else string), e.g.
-        ``"statistical+broyden"``, ``"strategy.floor_sigma=3"``.
+    spec : ``+``-joined parts, each a name of :data:`STRATEGY_VARIANTS` or a dotted
+        ``path=value`` into the scenario's tables (value parsed as bool, int, float, else
+        string), e.g. ``"statistical+broyden"``, ``"strategy.floor_sigma=6"``,
+        ``"gains.SAS_KQ.perturbation_max=0.02"``.
 
     Raises
     ------
@@ -243,23 +244,26 @@ def apply_strategy(scenario: Scenario, spec: str) -> Scenario:
     """
     raw = copy.deepcopy(dict(scenario.raw))
     for part in (p.strip() for p in spec.split("+") if p.strip()):
-        for (section, key), value in _overrides(part).items():
-            table = raw.setdefault(section, {})
-            if not isinstance(table, dict):
-                raise ScenarioError(f"strategy {spec!r}: [{section}] is not a table")
-            table[key] = value
+        for path, value in _overrides(part).items():
+            table = raw
+            for name in path[:-1]:
+                table = table.setdefault(name, {})
+                if not isinstance(table, dict):
+                    raise ScenarioError(f"strategy {spec!r}: {name!r} is not a table")
+            table[path[-1]] = value
     return scenario_from_dict(raw, source=f"{scenario.source} [{spec}]")
 
 
-def _overrides(part: str) -> dict[tuple[str, str], Any]:
+def _overrides(part: str) -> dict[tuple[str, ...], Any]:
     if part in STRATEGY_VARIANTS:
         return STRATEGY_VARIANTS[part]
     if "=" in part and "." in part.split("=", 1)[0]:
         path, text = part.split("=", 1)
-        section, key = path.split(".", 1)
-        return {(section.strip(), key.strip()): _parse_value(text.strip())}
+        keys = tuple(k.strip() for k in path.split("."))
+        if all(keys):
+            return {keys: _parse_value(text.strip())}
     raise ScenarioError(f"unknown strategy variant {part!r}; valid: "
-                        f"{', '.join(STRATEGY_VARIANTS)} or section.key=value")
+                        f"{', '.join(STRATEGY_VARIANTS)} or a dotted path=value")
 
 
 def _parse_value(text: str) -> Any:
