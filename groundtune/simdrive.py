@@ -38,7 +38,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -54,7 +54,7 @@ from groundtune.scenario import Scenario, scenario_from_dict
 
 __all__ = ["EstimateRecord", "RunRecord", "STRATEGY_VARIANTS", "apply_strategy",
            "run_session", "truth_at", "truth_delay", "target_gains", "record_from_dict",
-           "within", "jsonable"]
+           "within", "jsonable", "split_identify_overrides"]
 
 #: Named strategy variants: overrides of ``(section, key) -> value`` of the scenario.
 STRATEGY_VARIANTS: dict[str, dict[tuple[str, ...], Any]] = {
@@ -235,7 +235,8 @@ def apply_strategy(scenario: Scenario, spec: str) -> Scenario:
     spec : ``+``-joined parts, each a name of :data:`STRATEGY_VARIANTS` or a dotted
         ``path=value`` into the scenario's tables (value parsed as bool, int, float, else
         string), e.g. ``"statistical+broyden"``, ``"strategy.floor_sigma=6"``,
-        ``"gains.SAS_KQ.perturbation_max=0.02"``.
+        ``"gains.SAS_KQ.perturbation_max=0.02"``; ``identify.FIELD=VALUE`` parts are left
+        to the driver (:func:`split_identify_overrides`).
 
     Raises
     ------
@@ -243,7 +244,8 @@ def apply_strategy(scenario: Scenario, spec: str) -> Scenario:
         For an unknown variant name or an invalid override (named by the scenario loader).
     """
     raw = copy.deepcopy(dict(scenario.raw))
-    for part in (p.strip() for p in spec.split("+") if p.strip()):
+    scenario_spec, _ = split_identify_overrides(spec)
+    for part in (p.strip() for p in scenario_spec.split("+") if p.strip()):
         for path, value in _overrides(part).items():
             table = raw
             for name in path[:-1]:
@@ -252,6 +254,37 @@ def apply_strategy(scenario: Scenario, spec: str) -> Scenario:
                     raise ScenarioError(f"strategy {spec!r}: {name!r} is not a table")
             table[path[-1]] = value
     return scenario_from_dict(raw, source=f"{scenario.source} [{spec}]")
+
+
+def split_identify_overrides(spec: str) -> tuple[str, dict[str, Any]]:
+    """Separate ``identify.<field>=value`` parts (driver-level overrides of
+    :class:`groundtune.core.identify.IdentifyOptions`, e.g. ``identify.covariance=sensor``)
+    from the scenario parts of a strategy spec.
+
+    Raises
+    ------
+    ScenarioError
+        For a field that :class:`IdentifyOptions` does not have, or an invalid value.
+    """
+    from groundtune.core.identify import IdentifyOptions
+
+    valid = {f.name for f in fields(IdentifyOptions)} - {"tau_s"}
+    rest: list[str] = []
+    options: dict[str, Any] = {}
+    for part in (p.strip() for p in spec.split("+") if p.strip()):
+        if not part.startswith("identify."):
+            rest.append(part)
+            continue
+        name, _, text = part[len("identify."):].partition("=")
+        if name not in valid or not text:
+            raise ScenarioError(f"identification override {part!r}; valid fields: "
+                                f"{', '.join(sorted(valid))} (as identify.FIELD=VALUE)")
+        options[name] = _parse_value(text)
+    try:
+        IdentifyOptions(**options)
+    except (ScenarioError, TypeError) as err:
+        raise ScenarioError(f"identification overrides {options}: {err}") from err
+    return "+".join(rest), options
 
 
 def _overrides(part: str) -> dict[tuple[str, ...], Any]:
@@ -358,6 +391,7 @@ class _Flight:
     rejections: list[tuple[int, str]] = field(default_factory=list)
     refusals: list[str] = field(default_factory=list)
     retrim: bool = False
+    identify_overrides: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     flown: int = 0
     offset_s: float = 0.0  # vehicle time before the current simulation (retrim mode)
@@ -394,8 +428,10 @@ def run_session(scenario: Scenario, seed: int, *, strategy: str = "paper",
 
     wall = time.perf_counter()
     sc = apply_strategy(scenario, strategy) if strategy != "paper" else scenario
+    _, id_over = split_identify_overrides(strategy)
     flight = _Flight(sc, Simulation(sc.sim_config(), seed=seed),
-                     ses.Session(sc.session_config(mode="sim")), retrim=retrim, seed=seed)
+                     ses.Session(sc.session_config(mode="sim")), retrim=retrim,
+                     identify_overrides=id_over, seed=seed)
     _drive(flight)
     if truth_target is None:
         truth_target = _cached_target(sc)
@@ -486,7 +522,9 @@ def _identify(flight: _Flight, cmd: ses.Identify) -> ses.Event:
     if flight.window is None:
         return ses.EstimateFailed(now, cmd.maneuver, "no maneuver window recorded")
     try:
-        ident = identify(flight.window, flight.scenario.identify_options(cmd.tau_s))
+        options = replace(flight.scenario.identify_options(cmd.tau_s),
+                          **flight.identify_overrides)
+        ident = identify(flight.window, options)
     except (GroundtuneError, ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
         return ses.EstimateFailed(now, cmd.maneuver, f"{type(err).__name__}: {err}")
     flight.idents[cmd.maneuver] = ident

@@ -76,6 +76,8 @@ def test_strategy_variants_override_the_scenario(scenario) -> None:  # type: ign
         apply_strategy(scenario, "fast")
     with pytest.raises(ScenarioError, match="max_maneuvers"):
         apply_strategy(scenario, "strategy.max_maneuvers=0")
+    with pytest.raises(ScenarioError, match="valid fields"):
+        run_session(scenario, 1, strategy="identify.covariant=sensor")
     deep = apply_strategy(scenario, "gains.SAS_KQ.perturbation_max=0.02")
     assert deep.tuner_config().perturbation_max == (0.05, 0.02)
 
