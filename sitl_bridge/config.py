@@ -2,7 +2,10 @@
 
 Pure data, no file I/O. All values SI and radians. The defaults are the Grauer paper's
 reference case: Ultra Stick 120 at 80 ft/s (24.384 m/s), 1000 ft (304.8 m), SAS gains zero,
-FCS and sensors at 50 Hz, RK4 at 400 Hz, the paper's sensor noise, no turbulence.
+FCS and sensors at 50 Hz, RK4 at 400 Hz, the paper's sensor noise, no turbulence, and the two
+outer loops that hold the test condition in a long flight (:mod:`sitl_bridge.fcs.outer`): an
+autothrottle (always active) and a safety pilot (attitude/altitude hold through the stick,
+between maneuvers only), both on.
 """
 
 from __future__ import annotations
@@ -64,6 +67,22 @@ class SimConfig:
     sensor_biases : ((channel, bias), ...) added to the named channels (SI units).
     prop_advance_ratio : J at which the power-dependent tables are read (0.7 = power-off
         reference, the tables' zero increment).
+    autothrottle : PI airspeed hold on the throttle (see :mod:`sitl_bridge.fcs.outer`); off:
+        the throttle stays at trim.
+    autothrottle_kp [throttle/(m/s)], autothrottle_ki [throttle/(m/s·s)] : its gains;
+        throttle_lag_s : ESC/motor first-order lag [s]; autothrottle_energy_weight : weight of
+        the altitude error, as (g/V) Δh, in its speed error (0 = pure airspeed hold, 1 = total
+        energy). Pure airspeed hold makes the airplane sink during large maneuvers (their
+        rectified pitching moment lowers the mean α; holding V then costs lift): 0.3 by default.
+    safety_pilot : the between-maneuver attitude/altitude/speed hold through the stick; off:
+        the stick is only the held value plus the excitation.
+    safety_pilot_k_theta [rad stick/rad pitch], safety_pilot_k_h [rad pitch/m],
+        safety_pilot_k_v [rad stick/(m/s)] : its gains; safety_pilot_lag_s : its stick lag [s];
+        safety_pilot_release_s : how long after an excitation ends (or the manual stick last
+        changed) it stays frozen [s] (≥ the recorded tail of a maneuver);
+        safety_pilot_fade_s : while frozen its stick fades to zero with this time constant [s]
+        (0 = hold the last value; a held correction stays in for 12 s and destabilizes the
+        loop, measured).
     """
 
     airspeed_m_s: float = 24.384
@@ -81,6 +100,18 @@ class SimConfig:
     elevator_rate_limit_rad_s: float = 150.0 * _DEG
     sensor_biases: tuple[tuple[str, float], ...] = ()
     prop_advance_ratio: float = 0.7
+    autothrottle: bool = True
+    autothrottle_kp: float = 0.05
+    autothrottle_ki: float = 0.01
+    throttle_lag_s: float = 0.15
+    autothrottle_energy_weight: float = 0.3
+    safety_pilot: bool = True
+    safety_pilot_k_theta: float = 0.07
+    safety_pilot_k_h: float = 0.004
+    safety_pilot_lag_s: float = 0.3
+    safety_pilot_release_s: float = 2.0
+    safety_pilot_k_v: float = 0.01
+    safety_pilot_fade_s: float = 1.0
 
     def __post_init__(self) -> None:
         positive = ("airspeed_m_s", "fcs_rate_hz", "sensor_rate_hz", "integration_rate_hz",
@@ -93,7 +124,10 @@ class SimConfig:
             raise ScenarioError(
                 "SimConfig.integration_rate_hz must be >= 200 Hz, "
                 f"got {self.integration_rate_hz!r}")
-        for name in ("noise_scale", "turbulence_w20_m_s", "transport_delay_s"):
+        for name in ("noise_scale", "turbulence_w20_m_s", "transport_delay_s", "autothrottle_kp",
+                     "autothrottle_ki", "throttle_lag_s", "safety_pilot_k_theta",
+                     "safety_pilot_k_h", "safety_pilot_lag_s", "safety_pilot_release_s",
+                     "autothrottle_energy_weight", "safety_pilot_k_v", "safety_pilot_fade_s"):
             if getattr(self, name) < 0.0:
                 raise ScenarioError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         for channel, _ in self.sensor_biases:

@@ -5,7 +5,12 @@ FCS (default 50 Hz) and the sensors (default 50 Hz). RK4 steps are split at ever
 sample, sensor sample, delayed command reaching the actuator), so the actuator, integrated with
 the airframe, sees its exact piecewise-constant input and the airframe a continuous deflection.
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child stream for sensor noise,
-one for turbulence. With numba installed the default airframe runs on a compiled path
+one for turbulence. Two outer loops hold the test condition over a long flight
+(:mod:`sitl_bridge.fcs.outer`, both on by default, run at the FCS rate from the latest sensor
+sample): an autothrottle (PI airspeed hold with an energy term, always active) and a safety pilot
+(slow attitude/altitude/speed hold that adds to the stick between maneuvers; while an excitation
+plays and for ``safety_pilot_release_s`` after it, its stick stops following the sensors and fades
+to zero). With numba installed the default airframe runs on a compiled path
 (:mod:`sitl_bridge.model._jit`, same equations and step boundaries); otherwise pure Python.
 """
 
@@ -20,6 +25,7 @@ import numpy as np
 
 from sitl_bridge.config import DEFAULT_SENSOR_SIGMA, SimConfig
 from sitl_bridge.fcs.actuator import ActuatorSpec, TransportDelay, actuator_rate
+from sitl_bridge.fcs.outer import Autothrottle, AutothrottleSpec, SafetyPilot, SafetyPilotSpec
 from sitl_bridge.fcs.pilot import ScriptedPilot
 from sitl_bridge.fcs.sas import SasGains, sas_command
 from sitl_bridge.fcs.sensors import SensorModel, SensorSample
@@ -93,6 +99,7 @@ class Simulation:
         self._cmd = self._trim.delta_trim_rad
         self._gains = SasGains(config.k_alpha, config.k_q)
         self.pilot = ScriptedPilot()
+        self._autothrottle, self._hold = self._make_outer_loops()
         self._t = 0.0
         self._n_grid = self._n_fcs = self._n_sens = 0
         self._recording: list[SensorSample] | None = None
@@ -122,7 +129,13 @@ class Simulation:
         self._gains = SasGains(float(k_alpha), float(k_q))
 
     def set_pilot_stick(self, eta_rad: float) -> None:
-        """Hold the stick at ``eta_rad`` (as elevator command, positive = push)."""
+        """Hold the stick at ``eta_rad`` (as elevator command, positive = push).
+
+        A change of the held value freezes the safety pilot for ``safety_pilot_release_s``
+        (someone else is flying); the same value again does not.
+        """
+        if float(eta_rad) != self.pilot.held_rad and self._hold is not None:
+            self._hold.freeze_until(self._t + self.config.safety_pilot_release_s)
         self.pilot.held_rad = float(eta_rad)
 
     def start_excitation(self, spec: ExcitationSpec) -> None:
@@ -133,13 +146,40 @@ class Simulation:
         self.start_input(np.asarray(signal.t_s), np.asarray(signal.u_rad))
 
     def start_input(self, t_s: np.ndarray, u_rad: np.ndarray) -> None:
-        """Play an arbitrary uniformly sampled stick signal ``u_rad(t_s)`` from now."""
+        """Play an arbitrary uniformly sampled stick signal ``u_rad(t_s)`` from now.
+
+        The safety pilot stops following the sensors from now until ``safety_pilot_release_s``
+        after the end (its stick fades to zero meanwhile).
+        """
         self.pilot.start(self._t, t_s.tolist(), u_rad.tolist())
+        if self._hold is not None:
+            span = float(t_s[-1] - t_s[0])
+            self._hold.freeze_until(self._t + span + self.config.safety_pilot_release_s)
 
     @property
     def excitation_active(self) -> bool:
         """True while the scripted pilot is playing an excitation."""
         return self.pilot.active(self._t)
+
+    @property
+    def throttle(self) -> float:
+        """Throttle applied now [0–1] (the trim value without the autothrottle)."""
+        return self._u_fixed[2]
+
+    @property
+    def safety_pilot_stick_rad(self) -> float:
+        """The safety pilot's current contribution to the stick [rad] (0 when it is off)."""
+        return 0.0 if self._hold is None else self._hold.stick_rad
+
+    @property
+    def safety_pilot_frozen(self) -> bool:
+        """True while the safety pilot holds its stick (a maneuver, its tail, manual input)."""
+        return self._hold is not None and self._hold.frozen(self._t)
+
+    def stick(self, t_s: float | None = None) -> float:
+        """Total stick [rad]: held + excitation + safety pilot (what the sensors record as η)."""
+        t = self._t if t_s is None else t_s
+        return self.pilot.stick(t) + self.safety_pilot_stick_rad
 
     def sensors(self) -> SensorSample:
         """The latest (noisy) sensor sample."""
@@ -192,6 +232,33 @@ class Simulation:
             self._process_events(self._t)
         # ------------------------------------------------------------------ internals
 
+    def _make_outer_loops(self) -> tuple[Autothrottle | None, SafetyPilot | None]:
+        cfg, trim = self.config, self._trim
+        dt = 1.0 / cfg.fcs_rate_hz
+        at = (Autothrottle(AutothrottleSpec(cfg.autothrottle_kp, cfg.autothrottle_ki,
+                                            lag_tau_s=cfg.throttle_lag_s,
+                                            energy_weight=cfg.autothrottle_energy_weight),
+                           trim.airspeed_m_s, trim.altitude_m, trim.throttle, dt)
+              if cfg.autothrottle else None)
+        hold = (SafetyPilot(SafetyPilotSpec(cfg.safety_pilot_k_theta, cfg.safety_pilot_k_h,
+                                            lag_tau_s=cfg.safety_pilot_lag_s,
+                                            release_s=cfg.safety_pilot_release_s,
+                                            k_v=cfg.safety_pilot_k_v,
+                                            fade_tau_s=cfg.safety_pilot_fade_s),
+                            trim.state[7], trim.altitude_m, dt, trim.airspeed_m_s)
+                if cfg.safety_pilot else None)
+        return at, hold
+
+    def _outer_tick(self, t: float) -> None:
+        """Autothrottle and safety pilot from the latest sensor sample (one sample old)."""
+        s = self._sample
+        if self._autothrottle is not None:
+            thr = self._autothrottle.update(s.airspeed_m_s, s.altitude_m)
+            self._u_fixed = (self._u_fixed[0], self._u_fixed[1], thr)
+            self._u3[2] = thr
+        if self._hold is not None:
+            self._hold.update(t, s.pitch_rad, s.altitude_m, s.airspeed_m_s)
+
     def _make_turbulence(self, rng: np.random.Generator) -> DrydenTurbulence | None:
         cfg = self.config
         if cfg.turbulence_w20_m_s <= 0.0:
@@ -213,24 +280,27 @@ class Simulation:
     def _measure(self, t: float) -> SensorSample:
         u = (self._x[12], *self._u_fixed)
         y = self.plant.outputs(self._x, u, self._gust)
-        return self._sensor_model.measure(t, y, self.pilot.stick(t), self._x[12], u[3])
+        return self._sensor_model.measure(t, y, self.stick(t), self._x[12], u[3])
 
     def _process_events(self, t: float) -> None:
         cfg = self.config
         self._cmd = self._delay.update(t)
+        fcs_due = self._n_fcs / cfg.fcs_rate_hz <= t + _TOL_S
+        if fcs_due:
+            self._outer_tick(t)
         if self._n_sens / cfg.sensor_rate_hz <= t + _TOL_S:
             self._sample = self._measure(t) if t > 0.0 else self._sample
             self._n_sens += 1
             if self._recording is not None and t > 0.0:
                 self._recording.append(self._sample)
-        if self._n_fcs / cfg.fcs_rate_hz <= t + _TOL_S:
+        if fcs_due:
             self._fcs_tick(t)
             self._n_fcs += 1
             self._cmd = self._delay.update(t)
 
     def _fcs_tick(self, t: float) -> None:
         s = self._sample if abs(self._sample.t_s - t) <= _TOL_S else self._measure(t)
-        cmd = sas_command(self.pilot.stick(t), s.alpha_rad, s.q_rad_s, self._gains,
+        cmd = sas_command(self.stick(t), s.alpha_rad, s.q_rad_s, self._gains,
                           self._trim.alpha_rad, self._trim.delta_trim_rad)
         self._delay.push(t, cmd)
 

@@ -18,7 +18,9 @@ CHANNELS = ("alpha_rad", "q_rad_s", "az_g", "airspeed_m_s", "pitch_rad")
 
 def _samples(seed: int, noise: float = 1.0, seconds: float = 4.0,
              biases: tuple[tuple[str, float], ...] = ()) -> np.ndarray:
-    sim = Simulation(SimConfig(noise_scale=noise, sensor_biases=biases), seed=seed)
+    # outer loops off: they would feed the noise back into the airframe
+    sim = Simulation(SimConfig(noise_scale=noise, sensor_biases=biases, autothrottle=False,
+                               safety_pilot=False), seed=seed)
     sim.start_recording()
     sim.advance(seconds)
     return np.array([[getattr(s, c) for c in CHANNELS] for s in sim.stop_recording()])
