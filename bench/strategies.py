@@ -16,7 +16,9 @@ wall time. Prints one JSON object, then the tables. Never asserts anything.
 Usage::
 
     python bench/strategies.py [--scenario paper_baseline] [--runs 100] [--workers 2]
-        [--strategies paper,statistical] [--seed0 1] [--out-dir DIR]
+        [--strategies paper,statistical] [--seed0 1] [--retrim] [--out-dir DIR]
+
+A strategy may carry a display label: ``--strategies "paper,fd6:strategy.floor_sigma=6"``.
 """
 
 from __future__ import annotations
@@ -114,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     scenario = resolve_scenario(args.scenario)
     seeds = list(range(args.seed0, args.seed0 + args.runs))
-    names = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    parts = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    labels = [p.split(":", 1)[0] if ":" in p else p for p in parts]
+    names = [p.split(":", 1)[1] if ":" in p else p for p in parts]
     campaigns: dict[str, list[RunRecord]] = {}
     walls: dict[str, float] = {}
     for name in names:
@@ -130,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     summaries = [summarize(campaigns[n]) for n in names]
     bound = information_bound(scenario)
     ref = campaigns[names[0]]
-    pairs = {n: paired(ref, campaigns[n]) for n in names[1:]}
+    pairs = {lab: paired(ref, campaigns[n]) for lab, n in zip(labels[1:], names[1:], strict=True)}
     out = {"scenario": scenario.name, "runs": args.runs, "workers": args.workers,
            "seeds": [seeds[0], seeds[-1]], "campaign_wall_s": walls,
            "summaries": {n: asdict(s) for n, s in zip(names, summaries, strict=True)},
@@ -139,20 +143,24 @@ def main(argv: list[str] | None = None) -> int:
            "paired": pairs, "bound": asdict(bound)}
     print(json.dumps(jsonable(out)))
     print()
-    print(format_side_by_side(summaries))
+    print(format_side_by_side(summaries, labels))
+    for label, name in zip(labels, names, strict=True):
+        if label != name:
+            print(f"  {label} = {name}")
     for n, p in pairs.items():
         print()
         print(_paired_table(n, p))
-    for n in names:
+    for lab, n in zip(labels, names, strict=True):
         print()
-        print(f"[{n}] " + format_diagnosis(diagnose(campaigns[n]), ref[0].metric_names))
+        print(f"[{lab}] " + format_diagnosis(diagnose(campaigns[n]), ref[0].metric_names))
     print()
     print(f"Cramer-Rao: one {bound.window_s:.0f}-s maneuver at the target gains gives sigma "
           + ", ".join(f"{m} {s:.3g}" for m, s in zip(bound.metric_names, bound.sigma_one,
                                                         strict=True))
           + f"; +-2 sigma inside the threshold needs {bound.flight_s:.0f} s of flight")
-    print("campaign wall s: " + ", ".join(f"{n} {w:.1f} s ({args.runs} runs, "
-                                          f"{args.workers} workers)" for n, w in walls.items()))
+    print("campaign wall s: " + ", ".join(
+        f"{lab} {walls[n]:.1f} s" for lab, n in zip(labels, names, strict=True))
+        + f" ({args.runs} runs each, {args.workers} workers)")
     return 0
 
 

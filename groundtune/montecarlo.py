@@ -500,9 +500,11 @@ def _d_outputs(theta: FloatArray, i: int, freq: FloatArray, eta_f: NDArray[np.co
 # --- tables -------------------------------------------------------------------------------------
 
 
-def _pct(r: Rate) -> str:
+def _pct(r: Rate, compact: bool = False) -> str:
     if r.n == 0:
         return "n/a"
+    if compact:
+        return f"{100 * r.value:.1f} % [{100 * r.lo:.0f}-{100 * r.hi:.0f}]"
     return f"{100 * r.value:5.1f} % [{100 * r.lo:.0f}-{100 * r.hi:.0f}] ({r.k}/{r.n})"
 
 
@@ -512,25 +514,34 @@ def _sp(s: Spread, unit: str = "") -> str:
     return f"{s.median:.4g} / {s.p90:.4g} / {s.max:.4g}{unit}"
 
 
-def _summary_lines(s: CampaignSummary) -> list[tuple[str, str]]:
+def _cov_cell(c: Coverage, compact: bool) -> str:
+    if compact:
+        return f"{_pct(c.rate, True)} r{c.sigma_ratio:.2f} b{c.bias_sigma:+.2f}s"
+    return (f"{_pct(c.rate)} sigma-ratio {c.sigma_ratio:.2f} (robust {c.robust_ratio:.2f}) "
+            f"bias {100 * c.rel_bias:+.2f} % = {c.bias_sigma:+.2f} sigma")
+
+
+def _summary_lines(s: CampaignSummary, compact: bool = False) -> list[tuple[str, str]]:
     lines = [
         ("runs", str(s.runs)),
-        ("declared converged", _pct(s.converged)),
-        ("success (converged and truth in threshold)", _pct(s.success)),
-        ("false convergence (of all runs)", _pct(s.false_convergence)),
-        ("false convergence (of converged)", _pct(s.false_given_converged)),
-        ("truth in threshold at final gains (any end)", _pct(s.truth_within)),
+        ("declared converged", _pct(s.converged, compact)),
+        ("success (converged and truth in threshold)", _pct(s.success, compact)),
+        ("false convergence (of all runs)", _pct(s.false_convergence, compact)),
+        ("false convergence (of converged)", _pct(s.false_given_converged, compact)),
+        ("truth in threshold at final gains (any end)", _pct(s.truth_within, compact)),
         ("maneuvers to convergence med/p90/max", _sp(s.maneuvers)),
         ("flight s to convergence med/p90/max", _sp(s.flight_s, " s")),
         ("maneuvers, all runs med/p90/max", _sp(s.maneuvers_all)),
     ]
     lines += [(f"|truth - target|/target {n} med/p90/max", _sp(sp)) for n, sp in s.final_error]
-    lines += [(f"coverage {c.name}", f"{_pct(c.rate)} sigma-ratio {c.sigma_ratio:.2f} "
-               f"(robust {c.robust_ratio:.2f}) bias {100 * c.rel_bias:+.2f} % "
-               f"= {c.bias_sigma:+.2f} sigma") for c in s.coverage]
+    rows = [c for c in s.coverage if not compact or c.name.split(".")[0] in
+            ("tau_s", "gamma", "k", "per-maneuver gamma")]
+    lines += [(f"coverage {c.name}", _cov_cell(c, compact)) for c in rows]
     lines += [("ends", ", ".join(f"{k} {v}" for k, v in s.ends)),
               ("rejected estimates / safety refusals", f"{s.rejections} / {s.refusals}"),
               ("session wall s med/p90/max", _sp(s.wall_s, " s"))]
+    if compact:
+        lines = [(k, v) for k, v in lines if k != "ends"]
     return lines
 
 
@@ -556,15 +567,19 @@ def _bound_lines(b: InformationBound) -> list[tuple[str, str]]:
     ]
 
 
-def format_side_by_side(summaries: Sequence[CampaignSummary]) -> str:
-    """Several campaigns' tables as columns (same rows)."""
-    cols = [dict(_summary_lines(s)) for s in summaries]
-    keys = [k for k, _ in _summary_lines(summaries[0])]
+def format_side_by_side(summaries: Sequence[CampaignSummary],
+                        labels: Sequence[str] | None = None) -> str:
+    """Several campaigns' tables as columns (same rows, compact cells).
+
+    Coverage cells read ``rate [95 % interval] r<sigma ratio> b<bias in sigma>s``.
+    """
+    names = list(labels) if labels is not None else [s.strategy for s in summaries]
+    cols = [dict(_summary_lines(s, compact=True)) for s in summaries]
+    keys = [k for k, _ in _summary_lines(summaries[0], compact=True)]
     width = max(len(k) for k in keys)
-    colw = [max(len(s.strategy), *(len(c.get(k, "")) for k in keys)) for s, c in
-            zip(summaries, cols, strict=True)]
-    head = f"{'':<{width}}  " + "  ".join(f"{s.strategy:<{w}}" for s, w in
-                                          zip(summaries, colw, strict=True))
+    colw = [max(len(n), *(len(c.get(k, "")) for k in keys)) for n, c in
+            zip(names, cols, strict=True)]
+    head = f"{'':<{width}}  " + "  ".join(f"{n:<{w}}" for n, w in zip(names, colw, strict=True))
     rows = [f"{k:<{width}}  " + "  ".join(f"{c.get(k, ''):<{w}}" for c, w in
                                           zip(cols, colw, strict=True)) for k in keys]
     return "\n".join([head, "-" * len(head)] + rows)
