@@ -608,6 +608,9 @@ class Diagnosis:
     sensitivity_rel_error : median relative error of the measured finite-difference S columns
         against the same finite differences of the truth (Frobenius norm, per column).
     rejection_reasons : (first words of the reason, count).
+    airspeed : (rms deviation of the window-mean airspeed (start and end samples) from the
+        campaign median [m/s], per metric the
+        slope of the relative error against that deviation [1/(m/s)]) over all maneuvers.
     """
 
     categories: tuple[tuple[str, int], ...]
@@ -618,6 +621,7 @@ class Diagnosis:
     steps: tuple[int, int, int]
     sensitivity_rel_error: float
     rejection_reasons: tuple[tuple[str, int], ...]
+    airspeed: tuple[float, tuple[float, ...]] = (math.nan, ())
 
 
 def diagnose(records: Sequence[RunRecord]) -> Diagnosis:
@@ -631,7 +635,19 @@ def diagnose(records: Sequence[RunRecord]) -> Diagnosis:
         sensitivity_rel_error=_sensitivity_error(records),
         rejection_reasons=tuple(Counter(_short(reason) for r in records
                                         for _, reason in r.rejections).most_common(6)),
+        airspeed=_airspeed(ests),
     )
+
+
+def _airspeed(ests: Sequence[Any]) -> tuple[float, tuple[float, ...]]:
+    sel = [e for e in ests if len(e.airspeed_m_s) == 2]
+    if len(sel) < 3:
+        return math.nan, ()
+    v = np.array([0.5 * (e.airspeed_m_s[0] + e.airspeed_m_s[1]) for e in sel])
+    dv = v - np.median(v)
+    rel = np.array([_rel(e) for e in sel])
+    slope = tuple(float(np.polyfit(dv, rel[:, i], 1)[0]) for i in range(rel.shape[1]))
+    return float(np.sqrt(np.mean(dv ** 2))), slope
 
 
 def _short(reason: str) -> str:
@@ -767,6 +783,11 @@ def format_diagnosis(d: Diagnosis, metric_names: Sequence[str]) -> str:
                  f"overshoot {over}")
     lines.append(f"finite-difference sensitivity columns: median relative error "
                  f"{100 * d.sensitivity_rel_error:.0f} % against the truth's")
+    rms, slope = d.airspeed
+    if slope:
+        lines.append(f"airspeed during the windows: rms deviation {rms:.2f} m/s; relative error "
+                     "per m/s: " + ", ".join(f"{n} {100 * b:+.2f} %" for n, b in
+                                              zip(metric_names, slope, strict=True)))
     lines.append("rejections: " + (", ".join(f"{k} ({v})" for k, v in d.rejection_reasons)
                                    or "none"))
     return "\n".join(lines)

@@ -89,6 +89,8 @@ class EstimateRecord:
     theta, theta_sigma : LOES parameters and their standard deviations.
     truth_metrics, truth_theta : the oracle at ``gains`` (empty when not computed or failed).
     attempts : excitations flown for this maneuver (1 + rejections).
+    airspeed_m_s : measured airspeed at the start and the end of the window [m/s] (the flight
+        condition the estimate was made at; the truth is at the trim airspeed).
     """
 
     index: int
@@ -104,6 +106,7 @@ class EstimateRecord:
     truth_metrics: tuple[float, ...] = ()
     truth_theta: tuple[float, ...] = ()
     attempts: int = 1
+    airspeed_m_s: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -388,6 +391,7 @@ class _Flight:
     window: ShortPeriodRecord | None = None
     idents: dict[int, Identification] = field(default_factory=dict)
     attempts: dict[int, int] = field(default_factory=dict)
+    airspeed: dict[int, tuple[float, float]] = field(default_factory=dict)
     rejections: list[tuple[int, str]] = field(default_factory=list)
     refusals: list[str] = field(default_factory=list)
     retrim: bool = False
@@ -499,9 +503,10 @@ def _fly(flight: _Flight, cmd: ses.StartExcitation) -> ses.Event:
     sim, plan = flight.sim, cmd.excitation
     spec = ExcitationSpec(plan.shape, plan.amplitude_rad, plan.duration_s,  # type: ignore[arg-type]
                           plan.f_min_hz, plan.f_max_hz)
-    start = flight.now
+    start, v_start = flight.now, float(sim.sensors().airspeed_m_s)
     flight.window = fly_maneuver(sim, spec, lead_s=plan.lead_s, tail_s=plan.tail_s)
     flight.attempts[cmd.maneuver] = cmd.attempt
+    flight.airspeed[cmd.maneuver] = (v_start, float(sim.sensors().airspeed_m_s))
     return ses.ManeuverWindowReady(flight.now, cmd.maneuver, start, flight.now)
 
 
@@ -624,4 +629,5 @@ def _estimate(flight: _Flight, rec: ManeuverRecord, tau_hold: float | None | boo
         tau_se_s=math.nan if obs.tau_se_s is None else float(obs.tau_se_s),
         theta=theta, theta_sigma=theta_sd, truth_metrics=t_metrics, truth_theta=t_theta,
         attempts=flight.attempts.get(rec.plan.index, 1),
+        airspeed_m_s=flight.airspeed.get(rec.plan.index, ()),
     )
