@@ -37,9 +37,11 @@ from scipy.stats import binomtest
 
 from groundtune.commands.montecarlo import resolve_scenario
 from groundtune.montecarlo import (
+    counterfactual_steps,
     diagnose,
     format_diagnosis,
     format_side_by_side,
+    format_steps,
     information_bound,
     run_campaign,
     summarize,
@@ -111,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed0", type=int, default=1)
     ap.add_argument("--retrim", action="store_true",
                     help="diagnostic: every maneuver from a fresh trim (no continuous flight)")
+    ap.add_argument("--counterfactual", type=int, default=0, metavar="RUNS",
+                    help="replay the Gauss-Newton steps of the first RUNS runs of each strategy "
+                    "on the truth with S and gamma made exact (about 1 s per run)")
     ap.add_argument("--out-dir", type=Path, default=None,
                     help="write one JSONL file of run records per strategy here")
     args = ap.parse_args(argv)
@@ -153,6 +158,11 @@ def main(argv: list[str] | None = None) -> int:
     for lab, n in zip(labels, names, strict=True):
         print()
         print(f"[{lab}] " + format_diagnosis(diagnose(campaigns[n]), ref[0].metric_names))
+    for lab, n in zip(labels, names, strict=True):
+        if args.counterfactual > 0 and "central" not in n:
+            print()
+            print(f"[{lab}] " + format_steps(counterfactual_steps(
+                scenario, campaigns[n], max_runs=args.counterfactual)))
     print()
     print(f"Cramer-Rao: one {bound.window_s:.0f}-s maneuver at the target gains gives sigma "
           + ", ".join(f"{m} {s:.3g}" for m, s in zip(bound.metric_names, bound.sigma_one,

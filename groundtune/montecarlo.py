@@ -44,7 +44,8 @@ from groundtune.simdrive import RunRecord, apply_strategy, run_session, target_g
 
 __all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound",
            "run_campaign", "summarize", "information_bound", "wilson_interval",
-           "format_summary", "format_side_by_side", "Diagnosis", "diagnose", "format_diagnosis"]
+           "format_summary", "format_side_by_side", "Diagnosis", "diagnose", "format_diagnosis",
+           "StepScore", "counterfactual_steps", "format_steps", "replayed_gains", "gn_quads"]
 
 FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[int, int, RunRecord], None]
@@ -790,4 +791,111 @@ def format_diagnosis(d: Diagnosis, metric_names: Sequence[str]) -> str:
                                               zip(metric_names, slope, strict=True)))
     lines.append("rejections: " + (", ".join(f"{k} ({v})" for k, v in d.rejection_reasons)
                                    or "none"))
+    return "\n".join(lines)
+
+
+# --- counterfactual Gauss-Newton steps ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StepScore:
+    """Gauss-Newton updates of a campaign replayed with parts of their input made exact.
+
+    Each row: (case, n, median worst |truth - target| / threshold before the step, the same
+    after (median, 90th percentile), steps whose truth lands inside every threshold). Cases:
+    ``actual`` (the step flown), ``measured`` (recomputed here from the recorded S and gamma:
+    the same gains as ``actual`` when the replay is faithful), ``true_S`` (the oracle's finite
+    differences over the same perturbations, the measured gamma), ``true_gamma`` (the
+    measured S, the oracle's gamma),
+    ``true_S_true_gamma`` (both: what the finite-difference step itself does), ``newton`` (the
+    oracle's local Jacobian and gamma: the exact Newton step).
+    """
+
+    rows: tuple[tuple[str, int, float, float, float, int], ...]
+
+
+def counterfactual_steps(scenario: Scenario, records: Sequence[RunRecord], *,
+                         max_runs: int = 30, h: float = 1e-3) -> StepScore:
+    """Score every Gauss-Newton update (after two perturbations) of the first ``max_runs``
+    records on the truth oracle, with the measured S and gamma replaced by the oracle's.
+
+    Needs the oracle (about 5 evaluations of 0.05 s per step); the records must come from
+    ``scenario`` (their strategy spec is applied) with backward differences on two gains.
+    """
+    from groundtune.simdrive import truth_at, truth_delay
+
+    sc = scenario if records[0].strategy == "paper" else apply_strategy(
+        scenario, records[0].strategy)
+    cfg = sc.tuner_config()
+    tau = truth_delay(sc) if sc.strategy["hold_tau"] else None
+    tgt, thr = np.asarray(cfg.targets), np.asarray(cfg.thresholds) * np.abs(cfg.targets)
+
+    def oracle(k: FloatArray) -> FloatArray:
+        return np.asarray(truth_at(sc, k, tau)[0], dtype=np.float64)
+
+    cases = ("actual", "measured", "true_S", "true_gamma", "true_S_true_gamma", "newton")
+    out: dict[str, list[tuple[float, float, bool]]] = {c: [] for c in cases}
+    for r in records[:max_runs]:
+        for quad in gn_quads(r):
+            before = float(np.max(np.abs(np.asarray(quad[0].truth_metrics) - tgt) / thr))
+            for c, k in replayed_gains(cfg, oracle, quad, h).items():
+                err = np.abs(oracle(k) - tgt) / thr
+                out[c].append((before, float(np.max(err)), bool(np.all(err <= 1.0))))
+    rows = []
+    for c in cases:
+        v = np.asarray(out[c], dtype=np.float64).reshape(-1, 3)
+        if v.shape[0]:
+            rows.append((c, int(v.shape[0]), float(np.median(v[:, 0])),
+                         float(np.median(v[:, 1])), float(np.percentile(v[:, 1], 90)),
+                         int(v[:, 2].sum())))
+    return StepScore(tuple(rows))
+
+
+def replayed_gains(cfg: Any, oracle: Callable[[FloatArray], FloatArray],
+                    quad: tuple[Any, Any, Any, Any], h: float) -> dict[str, FloatArray]:
+    """Gains of one update recomputed with the measured S / gamma swapped for the oracle's."""
+    from groundtune.core.tuner import MetricEstimate, Sensitivity, gauss_newton
+
+    base, p1, p2, upd = quad
+    kb = np.asarray(base.gains, dtype=np.float64)
+    dk = np.array([p1.gains[0] - kb[0], p2.gains[1] - kb[1]])
+    gm, gt = np.asarray(base.metrics), np.asarray(base.truth_metrics)
+    s_est = np.column_stack([(np.asarray(p.metrics) - gm) / dk[j] for j, p in enumerate((p1, p2))])
+    s_tru = np.column_stack([(np.asarray(p.truth_metrics) - gt) / dk[j]
+                             for j, p in enumerate((p1, p2))])
+    g0 = oracle(kb)
+    s_loc = np.column_stack([(oracle(kb + h * e) - g0) / h for e in np.eye(kb.size)])
+    cov = np.asarray(base.metrics_cov).reshape(gm.size, gm.size)
+
+    def step(sens: FloatArray, gamma: FloatArray) -> FloatArray:
+        est = MetricEstimate(cfg.metric_names, gamma, cov)
+        s_obj = Sensitivity(sens, tuple(kb), tuple(dk), "counterfactual")
+        return np.asarray(gauss_newton(cfg, tuple(kb), est, s_obj).gains_to)
+
+    return {"actual": np.asarray(upd.gains), "measured": step(s_est, gm),
+            "true_S": step(s_tru, gm),
+            "true_gamma": step(s_est, gt), "true_S_true_gamma": step(s_tru, gt),
+            "newton": step(s_loc, g0)}
+
+
+def gn_quads(r: RunRecord) -> list[tuple[Any, Any, Any, Any]]:
+    """(base, perturbation of gain 0, perturbation of gain 1, update) of each measured step."""
+    e = list(r.estimates)
+    quads = []
+    for i in range(3, len(e)):
+        base, p1, p2, upd = e[i - 3], e[i - 2], e[i - 1], e[i]
+        if (upd.role == "update" and base.role != "perturbation" and p1.role == "perturbation"
+                and p2.role == "perturbation" and len(base.gains) == 2
+                and p1.gains[1] == base.gains[1] and p2.gains[0] == base.gains[0]
+                and base.truth_metrics and p1.truth_metrics and p2.truth_metrics):
+            quads.append((base, p1, p2, upd))
+    return quads
+
+
+def format_steps(s: StepScore) -> str:
+    """A plain-text table of :func:`counterfactual_steps`."""
+    lines = ["Gauss-Newton steps replayed on the truth (worst |truth - target| / threshold)",
+             f"  {'case':<18} {'n':>4} {'before':>7} {'after med':>9} {'after p90':>9}  inside"]
+    lines += [f"  {c:<18} {n:>4} {b:>7.2f} {a:>9.2f} {p:>9.2f}  {k}/{n}"
+              for c, n, b, a, p, k in s.rows]
     return "\n".join(lines)

@@ -99,3 +99,21 @@ def test_dask_local_cluster_gives_the_local_results(scenario) -> None:  # type: 
     assert [_comparable(r) for r in remote] == [_comparable(r) for r in local]
     assert not math.isnan(remote[0].estimates[0].metrics[0])
     assert replace(remote[0], wall_s=0.0) != replace(remote[1], wall_s=0.0)
+
+
+@pytest.mark.slow
+def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
+    from groundtune.montecarlo import gn_quads, replayed_gains
+    from groundtune.simdrive import truth_at, truth_delay
+
+    rec = run_session(scenario, 5, strategy="strategy.max_maneuvers=6")
+    quads = gn_quads(rec)
+    assert quads, [e.role for e in rec.estimates]
+    tau = truth_delay(scenario)
+    gains = replayed_gains(scenario.tuner_config(),
+                           lambda k: np.asarray(truth_at(scenario, k, tau)[0]),
+                           quads[0], 1e-3)
+    assert tuple(gains["measured"]) == pytest.approx(tuple(gains["actual"]), abs=1e-9)
+    assert tuple(gains["newton"]) != pytest.approx(tuple(gains["actual"]), abs=1e-6)
