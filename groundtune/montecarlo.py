@@ -14,6 +14,11 @@
   scenario at the target gains (output error on alpha, q and a_z with the SITL's white sensor
   noise, the delay known) and the flight time it implies for a +-2 sigma band inside the
   threshold: the physical limit strategies are compared with.
+- :func:`diagnose`: where the sessions go wrong (end categories, bias by role and by maneuver
+  index, noise against the reported sigma, stop-test errors, Gauss-Newton steps and
+  finite-difference sensitivities scored on the truth, rejections, airspeed drift), also a
+  pure function of the run records; :func:`counterfactual_steps` replays the Gauss-Newton
+  updates on the truth oracle with the measured S and gamma made exact (needs the oracle).
 
 Coverage conventions: a band "covers" when ``|estimate - truth| <= 2 sigma``. tau: the delay of
 maneuver 1 against the oracle's delay at the start gains; theta and gamma: the estimate at the
