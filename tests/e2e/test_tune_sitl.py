@@ -1,0 +1,97 @@
+"""End to end: ``groundtune tune`` flies the paper scenario against the SITL over real MAVLink.
+
+The built-in SITL runs as its own process on a loopback UDP port; the ground station tunes it
+through PARAM_SET and the onboard excitation command. The result is judged by the SITL's truth
+oracle (the identifier's noise-free limit at the final gains), never by the tool's own estimate.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from groundtune.app import TuneOptions, run_tune
+from groundtune.journal import read_journal
+from groundtune.link.tlog import TlogReader
+from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.summary import SessionSummary
+from sitl_bridge.truth import truth
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
+
+PAPER = SCENARIO_DIR / "paper_baseline.toml"
+E2E_SEED = 3  # fixed seed of the default test; the README gives the rate over many seeds
+
+
+def _truth_errors(summary: SessionSummary, scenario_path: Path) -> tuple[float, float]:
+    sc = load_scenario(scenario_path)
+    gains = dict(zip(summary.gain_names, summary.gains, strict=True))
+    plan = sc.excitation_plan()
+    tr = truth(gains["SAS_KALPHA"], gains["SAS_KQ"], config=sc.sim_config(),
+               excitation=sc.excitation_spec(), options=sc.identify_options(summary.tau_s),
+               lead_s=plan.lead_s, tail_s=plan.tail_s)
+    targets = dict(zip(summary.metric_names, summary.targets, strict=True))
+    return tr.zeta / targets["zeta"] - 1.0, tr.omega_n / targets["omega_n_rad_s"] - 1.0
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SessionSummary, Path]:
+    out = tmp_path_factory.mktemp("tune")
+    lines: list[str] = []
+    opts = TuneOptions(scenario=load_scenario(PAPER), scenario_path=PAPER, out_dir=out,
+                       speedup=20.0, seed=E2E_SEED, rrd=out / "session.rrd")
+    summary = run_tune(opts, progress=lines.append)
+    (out / "progress.txt").write_text("\n".join(lines))
+    return summary, out
+
+
+def test_paper_session_ends_done_and_never_falsely_converged(
+        paper_run: tuple[SessionSummary, Path]) -> None:
+    """The paper strategy declares convergence only when the truth agrees; otherwise it says so.
+
+    Over a real link the run is not bit-reproducible (command timing shifts the noise that falls
+    in each window), and the paper's procedure converges in about 6 of 10 seeds within its
+    12-maneuver budget (README); what must hold in every run is checked here.
+    """
+    summary, _ = paper_run
+    assert summary.outcome.state == "done", summary.outcome.reason
+    if summary.outcome.converged:
+        err_zeta, err_wn = _truth_errors(summary, PAPER)
+        assert abs(err_zeta) <= 0.02 and abs(err_wn) <= 0.02, (err_zeta, err_wn)
+    else:
+        assert "budget" in summary.outcome.reason
+        assert summary.outcome.restored
+
+
+def test_paper_figures_delay_and_models(paper_run: tuple[SessionSummary, Path]) -> None:
+    summary, _ = paper_run
+    assert summary.tau_s is not None and abs(summary.tau_s - 0.049) <= 0.005
+    assert 5 <= summary.outcome.maneuvers_used <= 12
+    assert summary.closed_loop is not None and summary.open_loop is not None
+    open_poles = np.linalg.eigvals(summary.open_loop.a_matrix)
+    assert np.all(open_poles.real < 0)
+
+
+def test_tuned_gains_are_on_the_vehicle_and_in_the_journal(
+        paper_run: tuple[SessionSummary, Path]) -> None:
+    summary, out = paper_run
+    on_vehicle = dict(summary.outcome.vehicle_gains)
+    expected = (dict(zip(summary.gain_names, summary.gains, strict=True))
+                if summary.outcome.converged else {n: 0.0 for n in summary.gain_names})
+    assert on_vehicle == pytest.approx(expected, rel=1e-5, abs=1e-9)
+    journal = read_journal(out / "journal.jsonl")
+    assert journal.entries[-1].state == "done"
+    lines = [json.loads(x) for x in (out / "journal.jsonl").read_text().splitlines()]
+    identified = [x for x in lines if x.get("kind") == "note" and x["what"] == "identification"]
+    assert len(identified) == summary.outcome.excitations
+
+
+def test_the_flight_was_recorded_to_tlog_and_rerun(paper_run: tuple[SessionSummary, Path]) -> None:
+    _, out = paper_run
+    reader = TlogReader(out / "flight.tlog")
+    kinds = {entry.msg.get_type() for entry in reader}
+    assert {"PARAM_SET", "PARAM_VALUE", "COMMAND_LONG", "AOA_SSA", "ATTITUDE"} <= kinds
+    assert (out / "session.rrd").stat().st_size > 10_000
