@@ -124,3 +124,40 @@ def test_record_json_round_trip_keeps_nan() -> None:
     assert back.seed == 7 and back.estimates[0].metrics == rec.estimates[0].metrics
     assert math.isnan(back.gain_sigma[0])
     assert back.success == rec.success
+
+
+def _est(index: int, role: str, gains: tuple[float, float], metrics: tuple[float, float],
+         truth: tuple[float, float]) -> EstimateRecord:
+    return EstimateRecord(index, role, gains, metrics, (0.01, 0.05), (1e-4, 0.0, 0.0, 25e-4),
+                          0.05, 0.0, (), (), truth, ())
+
+
+def test_diagnosis_categories_stop_errors_and_steps() -> None:
+    from groundtune.montecarlo import diagnose
+
+    far, near, inside = (0.80, 5.4), (0.74, 5.2), (0.705, 5.02)
+    path = (
+        _est(0, "baseline", (0.0, 0.0), (0.8, 7.3), (0.8, 7.3)),
+        _est(1, "update", (-0.06, 0.05), far, far),
+        _est(2, "perturbation", (-0.04, 0.05), (0.85, 5.3), (0.85, 5.3)),
+        _est(3, "perturbation", (-0.06, 0.045), (0.82, 5.8), (0.82, 5.8)),
+        _est(4, "update", (-0.13, 0.06), near, near),        # closer: error reduced
+        _est(5, "perturbation", (-0.1, 0.06), (0.78, 5.0), (0.78, 5.0)),
+        _est(6, "perturbation", (-0.13, 0.054), (0.75, 5.6), (0.75, 5.6)),
+        _est(7, "update", (-0.16, 0.066), (0.70, 5.0), inside),  # estimate and truth inside
+    )
+    good = replace(make(1, converged=True, truth=inside), estimates=path)
+    # declared converged on an estimate inside while the truth is 5 % off: false convergence
+    bad_path = path[:7] + (_est(7, "update", (-0.16, 0.066), (0.70, 5.0), (0.735, 5.0)),)
+    bad = replace(make(2, converged=True, truth=(0.735, 5.0)), estimates=bad_path)
+    missed = replace(make(3, converged=False, truth=far), estimates=path[:5] + (
+        _est(5, "update", (-0.15, 0.065), (0.75, 5.0), inside),))
+    d = diagnose([good, bad, missed])
+    cats = dict(d.categories)
+    assert cats == {"success": 1, "false convergence": 1,
+                    "not converged, truth was inside at a flown baseline/update": 1}
+    est_in_truth_out, est_out_truth_in, both_in, n = d.stop_errors
+    assert (est_in_truth_out, est_out_truth_in, both_in) == (1, 1, 1)
+    assert n == 4 + 4 + 4  # the baselines and updates of the three runs
+    steps, reduced, _ = d.steps
+    assert steps == 6 and reduced >= 5  # updates after perturbations (placement excluded)
