@@ -24,7 +24,7 @@ from groundtune.core import excitation as exc
 from groundtune.core.identify import Identification, identify
 from groundtune.core.maneuvers import Window
 from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
-from groundtune.errors import GroundtuneError, LinkError, LinkLost
+from groundtune.errors import GroundtuneError, LinkError, LinkLost, ParamTimeout
 from groundtune.journal import (
     JournalWriter,
     config_from_header,
@@ -155,9 +155,12 @@ class LiveDriver:
             handler(self, cmd)
 
     def _write(self, cmd: ses.WriteGains | ses.RevertGains) -> None:
+        # A revert keeps trying (the link may come back) for the session's revert time.
+        budget = self.session.config.revert_timeout_s if isinstance(cmd, ses.RevertGains) else 0.0
+        deadline = time.monotonic() + budget
         for name, value in cmd.values:
             try:
-                echoed = self.params.write(name, value)
+                echoed = self._write_one(name, value, deadline)
             except (GroundtuneError, OSError) as err:
                 self.feed(ses.ParamFailed(self.now(), name, str(err)))
                 return
@@ -165,6 +168,16 @@ class LiveDriver:
         if self.sink is not None and isinstance(cmd, ses.WriteGains):
             names, values = zip(*cmd.values, strict=True)
             self.sink.log_gains(cmd.maneuver + 1, names, values, t_s=self.now())
+
+    def _write_one(self, name: str, value: float, deadline: float) -> float:
+        while True:
+            try:
+                return self.params.write(name, value)
+            except (ParamTimeout, LinkError) as err:
+                if time.monotonic() >= deadline:
+                    raise
+                self.say(f"  {name}: not confirmed yet ({err}); retrying")
+                self.conn.pump(0.5)
 
     def _revert(self, cmd: ses.RevertGains) -> None:
         self.say(f"restoring pre-session gains ({cmd.reason})")
