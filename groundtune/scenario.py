@@ -93,13 +93,23 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "coloured": _Key(bool, False),
     },
     "strategy": {
-        "name": _c("paper", "paper"),
+        "name": _c("paper", "paper", "model_based",
+                   doc="paper (core.tuner) or model_based (core.joint)"),
         "differences": _c("backward", "backward", "central"),
         "sensitivity_update": _c("perturb", "perturb", "broyden", "reuse"),
         "first_update": _c("pole_placement", "pole_placement", "none"),
         "hold_tau": _Key(bool, True),
         "floor_sigma": _f(4.0, 0.0, 100.0),
         "max_maneuvers": _Key(int, 12, 1, 200),
+        # model_based only (groundtune.core.joint)
+        "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True, doc="stop band half-width [sigma]"),
+        "probe_scale": _f(1.0, 0.0, 10.0, open_lo=True,
+                          doc="simultaneous perturbation, fraction of perturbation_max"),
+        "lm_damping": _f(1e-2, 0.0, 1e6, open_lo=True, doc="initial Levenberg-Marquardt damping"),
+        "scale_prior_dof": _f(6.0, 0.0, 1e9,
+                              doc="weight of the reported covariances' scale in the joint fit"),
+        "locality": _f(1.0, 0.0, 1e9, open_lo=True,
+                       doc="affine model's range, in max_step units (joint fit weighting)"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
@@ -214,6 +224,10 @@ class Scenario:
             sensitivity_update=st["sensitivity_update"], stop=self.stop_rule,  # type: ignore[arg-type]
             first_update=st["first_update"], hold_tau=st["hold_tau"],
             max_maneuvers=st["max_maneuvers"], feedback=feedback,
+            strategy=st["name"], metric_set=self.identification["metric_set"],
+            band_sigma=st["band_sigma"], probe_scale=st["probe_scale"],
+            lm_damping=st["lm_damping"], scale_prior_dof=st["scale_prior_dof"],
+            locality=st["locality"],
         )
 
     def safety_limits(self) -> SafetyLimits:

@@ -75,11 +75,16 @@ __all__ = [
     "pooled_estimate",
     "finite_difference_sensitivity",
     "broyden_update",
+    "placement_plan",
+    "STRATEGIES",
 ]
 
 FloatArray = NDArray[np.float64]
 Role = Literal["baseline", "perturbation", "update"]
 StopReason = Literal["converged", "statistical", "budget", "placement_failed"]
+
+#: Strategy names: ``paper`` (this module) and ``model_based`` (:mod:`groundtune.core.joint`).
+STRATEGIES = ("paper", "model_based")
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,8 @@ class Observation:
     tau_s, tau_se_s : equivalent delay and its standard error [s] (None if held/unknown).
     model : identified closed-loop model at the gains flown (for placement and safety).
     input_rms_rad : rms of the measured stick over the window [rad] (excitation check).
+    theta, theta_cov : identified LOES parameters (6,) and their covariance (6, 6), in the
+        order of ``groundtune.core.loes.THETA_NAMES`` (the ``model_based`` strategy's data).
     """
 
     metrics: MetricEstimate
@@ -138,6 +145,8 @@ class Observation:
     tau_se_s: float | None = None
     model: LinearModel | None = None
     input_rms_rad: float | None = None
+    theta: FloatArray | None = None
+    theta_cov: FloatArray | None = None
 
 
 def observation_from_identification(ident: Any, input_rms_rad: float | None = None) -> Observation:
@@ -157,6 +166,8 @@ def observation_from_identification(ident: Any, input_rms_rad: float | None = No
         tau_se_s=None if delay is None else float(delay.se_s),
         model=model,
         input_rms_rad=input_rms_rad,
+        theta=None if loes is None else np.asarray(loes.theta, dtype=np.float64),
+        theta_cov=None if loes is None else np.asarray(loes.cov, dtype=np.float64),
     )
 
 
@@ -186,6 +197,17 @@ class TunerConfig:
     hold_tau : estimate tau on maneuver 1 only and hold it afterwards (paper).
     max_maneuvers : budget, including maneuver 1.
     feedback : how each gain enters the loop (data from the scenario), or None.
+    strategy : ``"paper"`` (this module) or ``"model_based"`` (:mod:`groundtune.core.joint`);
+        the fields below are the model_based strategy's only.
+    metric_set : the identifier's metric set (``groundtune.core.metrics.METRIC_SETS``), the
+        map theta -> gamma the joint model evaluates.
+    band_sigma : half-width of the stop band in standard deviations (2).
+    probe_scale : simultaneous perturbation size as a fraction of ``perturbation_max`` (1).
+    lm_damping : initial Levenberg-Marquardt damping (Marquardt scaling) (0.01).
+    scale_prior_dof : weight nu_0 (in degrees of freedom) of the reported covariances' scale
+        in the joint fit's variance factor (``inf``: use the reported covariances as they are).
+    locality : distance (in max_step units) at which the affine model's error is taken equal
+        to a maneuver's noise (``inf``: a global affine model).
     """
 
     gain_names: tuple[str, ...]
@@ -206,6 +228,17 @@ class TunerConfig:
     hold_tau: bool = True
     max_maneuvers: int = 12
     feedback: tuple[FeedbackTerm, ...] | None = None
+    strategy: Literal["paper", "model_based"] = "paper"
+    metric_set: str = "zeta_wn"
+    band_sigma: float = 2.0
+    probe_scale: float = 1.0
+    lm_damping: float = 1e-2
+    scale_prior_dof: float = 6.0
+    locality: float = 1.0
+
+    def tau_hold(self, state: TunerState) -> float | None:
+        """The delay to hold in the next identification (None: estimate it)."""
+        return state.tau_hold_s if self.hold_tau else None
 
     def __post_init__(self) -> None:
         n, m = len(self.gain_names), len(self.metric_names)
@@ -234,6 +267,19 @@ class TunerConfig:
             raise ScenarioError(f"stop rule {self.stop!r}; valid: threshold, statistical")
         if self.first_update not in ("pole_placement", "none"):
             raise ScenarioError(f"first_update {self.first_update!r}; valid: pole_placement, none")
+        self._check_model_based()
+
+    def _check_model_based(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ScenarioError(f"strategy {self.strategy!r}; valid: {', '.join(STRATEGIES)}")
+        positive = {"band_sigma": self.band_sigma, "probe_scale": self.probe_scale,
+                    "lm_damping": self.lm_damping, "locality": self.locality}
+        for name, value in positive.items():
+            if not (value > 0.0 and (math.isfinite(value) or name == "locality")):
+                raise ScenarioError(f"TunerConfig.{name} must be finite and > 0, got {value!r}")
+        if not self.scale_prior_dof >= 0.0:
+            raise ScenarioError(f"TunerConfig.scale_prior_dof must be >= 0 (inf allowed), got "
+                                f"{self.scale_prior_dof!r}")
 
 
 @dataclass(frozen=True)
@@ -350,6 +396,8 @@ class Stop:
     metrics : the (pooled) estimate at those gains.
     gain_cov : cov(k) = M^-1 of the last Gauss-Newton step (None if none was taken).
     message : human-readable explanation.
+    probability_inside : P(true metrics within the thresholds) under the final estimate
+        (``model_based`` only; None otherwise).
     """
 
     reason: StopReason
@@ -358,6 +406,7 @@ class Stop:
     metrics: MetricEstimate | None
     gain_cov: FloatArray | None
     message: str
+    probability_inside: float | None = None
 
 
 Decision = ManeuverPlan | Stop
@@ -372,6 +421,10 @@ def record(state: TunerState, plan: ManeuverPlan, observation: Observation) -> T
 
 def decide(config: TunerConfig, state: TunerState) -> Decision:
     """The next maneuver or the stop, from the history alone (see module doc)."""
+    if config.strategy == "model_based":
+        from groundtune.core.joint import decide_model_based
+
+        return decide_model_based(config, state)
     if not state.history:
         k0 = tuple(float(k) for k in state.start_gains)
         return ManeuverPlan(0, "baseline", k0, k0, None, note="maneuver 1 at the start gains")
@@ -536,7 +589,7 @@ def _after_baseline(config: TunerConfig, state: TunerState) -> Decision:
         return ManeuverPlan(n_flown, "baseline", last.gains, last.gains, _tau(config, state),
                             note="repeat at the same gains to pool the estimate")
     if n_flown == 1 and config.first_update == "pole_placement":
-        return _placement_plan(config, state)
+        return placement_plan(config, state)
     if config.sensitivity_update != "perturb":
         plan = _broyden_plan(config, state, est)
         if plan is not None:
@@ -573,7 +626,12 @@ def _broyden_plan(config: TunerConfig, state: TunerState, est: MetricEstimate
                         proposal=new)
 
 
-def _placement_plan(config: TunerConfig, state: TunerState) -> Decision:
+def placement_plan(config: TunerConfig, state: TunerState) -> Decision:
+    """The first update by pole placement on the maneuver-1 model (limited by max_step).
+
+    Falls back to the first perturbation when there is no model or feedback structure; a
+    ``placement_failed`` stop when the placement has no solution.
+    """
     rec = state.history[0]
     model = rec.observation.model
     names = config.metric_names
