@@ -18,9 +18,11 @@ Each maneuver's P_i is first inflated by ``1 + (d_i / rho)^4`` (:func:`locality_
 the distance of k_i from the latest gains in units of max_step, rho = ``locality``): the
 closed-loop LOES of the SITL is far from affine over the whole tuning range (the kq-kalpha
 interaction moves M_alpha by ~30 % over the paper's range), so far maneuvers pin the slopes
-but not the local value. The variance factor s^2 rescales the reported covariances to the scatter the fit sees:
+but not the local value. The variance factor s^2 rescales the reported covariances to the
+scatter the fit sees:
 ``s^2 = (nu_0 + chi^2) / (nu_0 + dof)`` with chi^2 the weighted residual sum of squares,
-dof = 6 N - 6 (n + 1) and nu_0 the prior weight of the reported scale (``scale_prior_dof``;
+dof = 6 N - 6 (n + 1) (maneuvers down-weighted by the locality inflation f_i count 6 / f_i
+observations) and nu_0 the prior weight of the reported scale (``scale_prior_dof``;
 infinity: trust the reported covariances as they are). It also absorbs what the affine model
 cannot fit. The model is identifiable once the gains flown span an affine space of dimension
 n (at least n + 1 gain sets not on one hyperplane).
@@ -178,6 +180,7 @@ def fit_joint(
     covs: Sequence[FloatArray],
     gain_ref: Sequence[float],
     scale_prior_dof: float = math.inf,
+    inflation: Sequence[float] | FloatArray | None = None,
 ) -> JointModel:
     """Generalised least-squares fit of theta(k) = theta_0 + Theta (k - k_ref) (module doc).
 
@@ -188,6 +191,10 @@ def fit_joint(
     covs : N covariances (p, p) of ``thetas``.
     gain_ref : (n,) expansion point.
     scale_prior_dof : nu_0 of the variance factor (``inf``: s^2 = 1).
+    inflation : (N,) factors f_i >= 1 multiplying ``covs`` (:func:`locality_factors`); a
+        maneuver counts p / f_i observations in the degrees of freedom of s^2, so that
+        down-weighted maneuvers, whose residuals are small by construction, do not make the
+        variance factor optimistic.
 
     Raises
     ------
@@ -205,6 +212,8 @@ def fit_joint(
         raise IdentificationError(
             f"joint model not identifiable: {k.shape[0]} gain sets span "
             f"{gain_design_rank(k)} of {n} dimensions")
+    f = np.ones(k.shape[0]) if inflation is None else np.asarray(inflation, dtype=np.float64)
+    covs = [fi * np.asarray(c, dtype=np.float64) for fi, c in zip(f, covs, strict=True)]
     info, rhs, weights = _normal_equations(k, ref, thetas, covs, p)
     cov0: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
     beta = cov0 @ rhs
@@ -213,7 +222,8 @@ def fit_joint(
         r = np.asarray(th, dtype=np.float64) - _regressor(p, ki - ref) @ beta
         chi2 += float(r @ w @ r)
     dof = p * k.shape[0] - beta.size
-    scale = _variance_factor(chi2, dof, scale_prior_dof)
+    dof_eff = float(np.sum(p / f)) - beta.size
+    scale = _variance_factor(chi2, dof_eff, scale_prior_dof)
     return JointModel(ref, beta[:p].copy(), beta[p:].reshape(p, n), scale * cov0, chi2, dof,
                       scale, k.shape[0])
 
@@ -236,7 +246,7 @@ def _normal_equations(k: FloatArray, ref: FloatArray, thetas: Sequence[FloatArra
     return info, rhs, weights
 
 
-def _variance_factor(chi2: float, dof: int, prior_dof: float) -> float:
+def _variance_factor(chi2: float, dof: float, prior_dof: float) -> float:
     if math.isinf(prior_dof) or dof + prior_dof <= 0:
         return 1.0
     return (prior_dof + chi2) / (prior_dof + max(dof, 0))
@@ -418,8 +428,7 @@ def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
         covs.append(np.asarray(obs.theta_cov, dtype=np.float64))
     latest = state.history[-1].plan.gains
     factors = locality_factors(gains, latest, config.max_step, config.locality)
-    return fit_joint(gains, thetas, [f * c for f, c in zip(factors, covs, strict=True)],
-                     latest, config.scale_prior_dof)
+    return fit_joint(gains, thetas, covs, latest, config.scale_prior_dof, factors)
 
 
 def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
@@ -494,7 +503,8 @@ def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,
     best = levenberg_marquardt(model, config, latest, config.lm_damping)
     raw = best - latest
     ratios = np.abs(raw) / np.asarray(config.max_step)
-    scale = 1.0 / float(np.max(ratios)) if np.max(ratios) > 1.0 else 1.0
+    reach = max(float(np.max(ratios)), float(np.linalg.norm(ratios)) / config.locality)
+    scale = 1.0 / reach if reach > 1.0 else 1.0
     target = latest + scale * raw
     new = np.clip(target, config.lower, config.upper)
     nu = np.asarray(config.targets) - pred.metrics.values

@@ -233,8 +233,8 @@ class TunerConfig:
     band_sigma: float = 2.0
     probe_scale: float = 1.0
     lm_damping: float = 1e-2
-    scale_prior_dof: float = 6.0
-    locality: float = 1.0
+    scale_prior_dof: float = 2.0
+    locality: float = 0.7
 
     def tau_hold(self, state: TunerState) -> float | None:
         """The delay to hold in the next identification (None: estimate it)."""
