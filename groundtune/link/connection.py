@@ -15,6 +15,7 @@ as MAVProxy and the SITL read it) that must not be readable by group or others.
 from __future__ import annotations
 
 import hashlib
+import socket
 import stat
 import time
 from collections.abc import Callable, Mapping
@@ -83,6 +84,21 @@ def default_tlog_path(directory: str | Path = ".") -> Path:
     return Path(directory) / time.strftime("groundtune-%Y%m%d-%H%M%S.tlog")
 
 
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024  # ~8 s of all streams at 50 Hz: rides out a busy moment
+
+
+def _enlarge_receive_buffer(master: Any) -> None:
+    """Ask for a large UDP receive buffer so that telemetry survives a busy ground station
+    (the kernel caps it at net.core.rmem_max); other link kinds are left alone."""
+    sock = getattr(master, "port", None)
+    if not isinstance(sock, socket.socket) or sock.type != socket.SOCK_DGRAM:
+        return
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    except OSError:
+        pass
+
+
 class Connection:
     """One MAVLink link to a vehicle (see the module doc).
 
@@ -118,6 +134,7 @@ class Connection:
         except (OSError, ValueError) as err:
             raise LinkError(f"cannot open MAVLink connection {url!r}: {err}") from err
         self.master.mav.robust_parsing = True
+        _enlarge_receive_buffer(self.master)
         self.mav: Any = self.master.mav  # encoder: conn.mav.<message>_send(...)
         self.tlog = TlogWriter(tlog) if tlog is not None else None
         self.master.mav.set_send_callback(self._on_send)
