@@ -40,7 +40,7 @@ from groundtune.protocol import session as ses
 from groundtune.scenario import Scenario
 from groundtune.summary import SessionSummary, summarize
 
-__all__ = ["TuneOptions", "LiveDriver", "run_tune"]
+__all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal"]
 
 Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
@@ -158,6 +158,11 @@ class LiveDriver:
         # A revert keeps trying (the link may come back) for the session's revert time.
         budget = self.session.config.revert_timeout_s if isinstance(cmd, ses.RevertGains) else 0.0
         deadline = time.monotonic() + budget
+        refusal = write_refusal(cmd, self.scenario, self.session.backup)
+        if refusal is not None:
+            self.say(f"  write refused by the ground station: {refusal[1]}")
+            self.feed(ses.ParamFailed(self.now(), *refusal))
+            return
         for name, value in cmd.values:
             try:
                 echoed = self._write_one(name, value, deadline)
@@ -306,6 +311,33 @@ class LiveDriver:
             return None
         fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
         return fresh[-1] if fresh else None
+
+
+def write_refusal(cmd: ses.WriteGains | ses.RevertGains, scenario: Scenario,
+                  backup: ses.Gains) -> tuple[str, str] | None:
+    """The last guard before any PARAM_SET: (name, reason) of the first value refused, or None.
+
+    Whatever the optimiser or the session asks, only the scenario's gains are written: a
+    :class:`~groundtune.protocol.session.WriteGains` value must be finite and within the
+    scenario's ``[min, max]`` of that gain; a :class:`~groundtune.protocol.session.RevertGains`
+    value must be exactly the pre-session value in ``backup`` (the session's backup).
+    """
+    limits = scenario.safety_limits()
+    bounds = dict(zip(limits.gain_names, zip(limits.lower, limits.upper, strict=True),
+                      strict=True))
+    saved = dict(backup)
+    for name, value in cmd.values:
+        if name not in bounds:
+            return name, (f"parameter {name!r} is not a gain of scenario {scenario.name!r} "
+                          f"(valid: {', '.join(bounds)})")
+        lo, hi = bounds[name]
+        if isinstance(cmd, ses.RevertGains):
+            if name not in saved or not value == saved[name]:
+                return name, (f"restore of {name} = {value!r} is not the pre-session value "
+                              f"{saved.get(name)!r}")
+        elif not (math.isfinite(value) and lo <= value <= hi):
+            return name, f"{name} = {value!r} outside the scenario bounds [{lo:g}, {hi:g}]"
+    return None
 
 
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {

@@ -148,7 +148,12 @@ class JournalWriter:
             if header is None:
                 raise DataError("a new journal needs a header (scenario and options)")
             self._seq = 0
-            self._fh = self.path.open("x", encoding="utf-8")
+            try:
+                self._fh = self.path.open("x", encoding="utf-8")
+            except FileExistsError:
+                raise DataError(f"journal {str(self.path)!r} already exists: start a new session "
+                                f"in another --out directory, or continue it with --resume "
+                                f"{self.path}") from None
             self._line({"kind": "header", "data": {"format": FORMAT, **header}})
 
     def record(self, event: ses.Event, commands: Sequence[ses.Command], state: ses.State) -> None:

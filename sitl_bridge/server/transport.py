@@ -54,6 +54,7 @@ class Signing:
     key: bytes | None = None
     rejected: int = 0
     rejected_by_id: dict[int, int] = field(default_factory=dict)
+    verified: dict[tuple[int, int, int], int] = field(default_factory=dict)
 
     def allow_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
         """pymavlink callback: accept unsigned/badly signed frames except the protected ones."""
@@ -61,6 +62,25 @@ class Signing:
             self.rejected += 1
             self.rejected_by_id[msg_id] = self.rejected_by_id.get(msg_id, 0) + 1
             return False
+        return True
+
+    def fresh(self, msg: mavlink.MAVLink_message) -> bool:
+        """False for a signed message not newer than the last one verified on its stream.
+
+        Each peer has its own parser, whose replay check only knows that peer's traffic: a
+        signed frame captured from the ground station and sent again from another address
+        would pass it. This check shares the verified timestamps of every stream (link id,
+        system, component) across peers; a stale one is refused and counted.
+        """
+        if self.key is None or not msg.get_signed():
+            return True
+        stamp = int.from_bytes(bytes(msg.get_msgbuf()[-12:-6]), "little")
+        stream = (msg.get_link_id() or 0, msg.get_srcSystem(), msg.get_srcComponent())
+        if stamp <= self.verified.get(stream, -1):
+            self.rejected += 1
+            self.rejected_by_id[msg.get_msgId()] = self.rejected_by_id.get(msg.get_msgId(), 0) + 1
+            return False
+        self.verified[stream] = stamp
         return True
 
     def configure_parser(self, mav: mavlink.MAVLink) -> None:
@@ -179,6 +199,7 @@ class Peer:
     def __init__(self, signing: Signing, label: str) -> None:
         parser = _new_mav()
         signing.configure_parser(parser)
+        self._signing = signing
         self.scanner = FrameScanner(parser)
         self.label = label
         self.last_seen = time.monotonic()
@@ -191,7 +212,7 @@ class Peer:
     def feed(self, data: bytes, *, datagram: bool) -> list[mavlink.MAVLink_message]:
         """Decode bytes; bad frames are counted and dropped, never raised."""
         self.last_seen = time.monotonic()
-        return self.scanner.feed(data, datagram=datagram)
+        return [m for m in self.scanner.feed(data, datagram=datagram) if self._signing.fresh(m)]
 
 
 class _WireType:
