@@ -5,7 +5,9 @@ warning), extracts the profile's signals on vehicle time, takes the maneuver win
 ``--window T0 T1`` or detects them (onboard excitation marker, else stick activity), and runs
 :func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
 τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``.
-Replay never opens a link and never writes anything to a vehicle.
+Replay never opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the
+identified maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the
+roles and targets come from the session journal beside the tlog when there is one.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.link.tlog import TlogReader, TlogStats
 
 __all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
-           "format_table", "to_json"]
+           "format_table", "to_json", "log_to_rerun"]
 
 
 @dataclass(frozen=True)
@@ -146,6 +148,67 @@ def to_json(result: ReplayResult) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
+# Rerun recording (--rrd)
+
+_Span = tuple[int, str, float, float]  # maneuver number, role, t0 [s], t1 [s]
+
+
+def _journal_context(journal: Path | None) -> tuple[list[_Span], tuple[float, float, float] | None]:
+    """Windows with their maneuver number and role, and (zeta, omega_n, threshold), from a
+    session journal; nothing when there is no usable journal."""
+    if journal is None or not journal.is_file():
+        return [], None
+    from groundtune.journal import read_journal
+    from groundtune.viz.report import report_data, target_of
+
+    try:
+        data = report_data(read_journal(journal), str(journal))
+    except (GroundtuneError, KeyError, TypeError, ValueError) as err:
+        print(f"groundtune: warning: {journal}: not used for roles ({err})", file=sys.stderr)
+        return [], None
+    spans = [(w.number, w.role, w.t0_s, w.t1_s) for w in data.windows]
+    tgt = target_of(data)
+    return spans, None if tgt is None else (tgt[0], tgt[1], tgt[2])
+
+
+def _match(window: Window, spans: list[_Span], position: int) -> tuple[int, str]:
+    """The journal's (number, role) of the window overlapping most (> half), else (position,
+    "baseline")."""
+    best, best_overlap = (position, "baseline"), 0.5 * (window.t1_s - window.t0_s)
+    for number, role, t0, t1 in spans:
+        overlap = min(t1, window.t1_s) - max(t0, window.t0_s)
+        if overlap > best_overlap:
+            best, best_overlap = (number, role), overlap
+    return best
+
+
+def log_to_rerun(result: ReplayResult, rrd_path: str | Path, journal: Path | None = None) -> int:
+    """Log every identified maneuver of a replay to a Rerun recording; returns how many.
+
+    Roles and maneuver numbers come from ``journal`` (matched by window overlap) when given and
+    readable; otherwise the maneuvers are numbered in file order with role "baseline".
+    """
+    from groundtune.viz.rerun_sink import RerunSink, SinkLayout
+
+    spans, target = _journal_context(journal)
+    sink = RerunSink(SinkLayout(target=target))
+    sink.open("groundtune-replay", rrd_path=rrd_path)
+    logged = 0
+    try:
+        if target is not None:
+            sink.log_targets(*target)
+        for position, m in enumerate(result.maneuvers, start=1):
+            if m.identification is None or m.extraction.record is None:
+                continue
+            number, role = _match(m.window, spans, position)
+            sink.log_maneuver(number, role, m.extraction.record, m.identification)
+            logged += 1
+    finally:
+        sink.close()
+    return logged
+
+
+# ---------------------------------------------------------------------------------------------
 # Command line
 
 
@@ -171,6 +234,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--v0", type=float, default=None, metavar="M_S",
                    help="trim airspeed [m/s] (default: mean airspeed in each window)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--rrd", type=Path, default=None, metavar="OUT.rrd",
+                   help="also log the identified maneuvers to this Rerun recording (roles and "
+                   "targets from journal.jsonl beside the tlog, if any)")
     p.set_defaults(func=run_replay)
     return p
 
@@ -187,6 +253,9 @@ def run_replay(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if not result.maneuvers:
         print(f"groundtune: warning: {path}: no maneuver found", file=sys.stderr)
+    if getattr(args, "rrd", None) is not None:
+        n = log_to_rerun(result, args.rrd, path.parent / "journal.jsonl")
+        print(f"groundtune: {n} maneuver(s) logged to {args.rrd}", file=sys.stderr)
     if args.json:
         print(json.dumps(to_json(result), indent=2))
     else:

@@ -55,6 +55,7 @@ __all__ = [
     "Series",
     "FIGURE_FILES",
     "report_data",
+    "target_of",
     "figure_time_histories",
     "figure_splane",
     "figure_theta",
@@ -516,7 +517,8 @@ def figure_splane(data: ReportData) -> Figure:
     return fig
 
 
-def _target(data: ReportData) -> tuple[float, float, float, float] | None:
+def target_of(data: ReportData) -> tuple[float, float, float, float] | None:
+    """(ζ target, ωn target [rad/s], ζ threshold, ωn threshold) when γ holds ζ and ωn."""
     idx = _zeta_wn_index(data.metric_names)
     if idx is None:
         return None
@@ -525,7 +527,7 @@ def _target(data: ReportData) -> tuple[float, float, float, float] | None:
 
 
 def _draw_target(ax: Axes, data: ReportData) -> None:
-    tgt = _target(data)
+    tgt = target_of(data)
     if tgt is None:
         return
     zeta, omega, thr_z, thr_w = tgt
@@ -569,7 +571,7 @@ def _zoom_limits(ax: Axes, data: ReportData) -> None:
     if idx is not None:
         pts += [z for p in data.maneuvers if np.all(np.isfinite(p.metric_cov))
                 for z in _sigma_contour(p, idx)]
-    tgt = _target(data)
+    tgt = target_of(data)
     if tgt is not None:
         pts += list(_region(*tgt))
     if not pts:

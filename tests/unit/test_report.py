@@ -166,3 +166,45 @@ def test_journal_without_estimates_is_refused(tmp_path: Path,
     path.write_text(JOURNAL.read_text(encoding="utf-8").splitlines()[0] + "\n", encoding="utf-8")
     assert main(["report", str(path)]) == 2
     assert "no accepted maneuver estimate" in capsys.readouterr().err
+
+
+def _positions(path: Path) -> dict[str, list[np.ndarray]]:
+    """Every Points2D row logged in an .rrd, read back with rerun's own reader, per entity."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, list[np.ndarray]] = {}
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n.endswith(":positions")]
+        for name in names:
+            rows.setdefault(chunk.entity_path, []).extend(
+                np.asarray(r, dtype=float) for r in batch.column(name).to_pylist()
+                if r is not None)
+    return rows
+
+
+@pytest.mark.slow
+def test_replay_rrd_logs_maneuvers_with_the_journal_roles(tmp_path: Path) -> None:
+    """Replaying maneuvers 1 and 3 of the example: roles from the journal beside the tlog, and
+    maneuver 1 identified exactly as in flight (same window, band and airspeed)."""
+    truth = _truth()
+    spans = [(r["event"]["maneuver"], r["event"]["start_s"], r["event"]["end_s"])
+             for r in _raw_lines()[1:]
+             if r["kind"] == "event" and r["event"]["__type__"] == "ManeuverWindowReady"]
+    windows = [s for s in spans if s[0] in (0, 2)]
+    args = ["replay", str(EXAMPLE / "flight.tlog"), "--band", "0.2", "2.0", "--v0", "24.384",
+            "--json", "--rrd", str(tmp_path / "replay.rrd")]
+    for _, t0, t1 in windows:
+        args += ["--window", repr(t0), repr(t1)]
+    assert main(args) == 0
+    rows = _positions(tmp_path / "replay.rrd")
+    role1, role3 = truth["roles"][0], truth["roles"][2]
+    assert (role1, role3) == ("baseline", "perturbation")
+    (m1,) = rows[f"/splane/{role1}/m01/poles"]
+    (m3,) = rows[f"/splane/{role3}/m03/poles"]
+    assert m3.shape == (2, 2)
+    poles = np.linalg.eigvals(truth["accepted"][0])
+    want = np.column_stack([poles.real, -poles.imag])
+    np.testing.assert_allclose(m1[np.argsort(m1[:, 1])], want[np.argsort(want[:, 1])], atol=1e-4)
+    assert len(rows["/splane/target/poles"][0]) == 2
+    assert not any(path.startswith("/splane/update/") for path in rows)
