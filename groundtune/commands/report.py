@@ -82,14 +82,23 @@ def make_report(journal_path: Path, out_dir: Path | None = None,
                 tlog: Path | None = None) -> Any:
     """Read the journal (and the tlog beside it) and write the report; returns ReportFiles.
 
-    ``tlog`` defaults to ``flight.tlog`` in the journal's directory; when it is absent or
+    ``tlog`` defaults to ``flight.tlog`` in the journal's directory; when that is absent or
     unusable, Fig. 4 is skipped and the reason is written in the page's notes.
+
+    Raises
+    ------
+    DataError
+        If the journal is unusable (see :func:`load_journal`), has no accepted estimate, or an
+        explicitly given ``tlog`` does not exist.
     """
     from groundtune.viz.report import report_data, write_report
 
     journal = load_journal(journal_path)
     data = report_data(journal, str(journal_path))
     out = out_dir if out_dir is not None else journal_path.parent / "report"
+    if tlog is not None and not tlog.is_file():
+        raise DataError(f"tlog {str(tlog)!r} does not exist (leave out --tlog to use "
+                        f"flight.tlog beside the journal, or skip Fig. 4)")
     tlog = tlog if tlog is not None else journal_path.parent / "flight.tlog"
     notes: list[str] = []
     series = None

@@ -386,8 +386,9 @@ def _role_legend(ax: Axes, roles: Sequence[str], also: Sequence[Any] = (),
     """Legend: one entry per role present, ``extra`` label -> colour dashed lines, ``also``."""
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=_color(r), marker="o", ls="", label=r)
-               for r in ("baseline", "perturbation", "update") if r in roles]
+    known = ("baseline", "perturbation", "update")
+    order = [r for r in known if r in roles] + sorted(set(roles) - set(known))
+    handles = [Line2D([], [], color=_color(r), marker="o", ls="", label=r) for r in order]
     handles += [Line2D([], [], color=c, ls="--", label=lab) for lab, c in extra.items()]
     ax.legend(handles=[*handles, *also], fontsize=8, loc="best")
 
@@ -513,7 +514,10 @@ def figure_splane(data: ReportData) -> Figure:
     zoom.set_title("near the target (upper half)")
     labelled, _ = whole.get_legend_handles_labels()
     _role_legend(whole, [p.role for p in data.maneuvers], labelled, **{"nominal path": "k"})
-    fig.suptitle(f"{data.title}: pole migration (target ζ, ωn within ± threshold)")
+    tgt = target_of(data)
+    region = "" if tgt is None else (f" (target region: ζ within ±{100 * tgt[2]:g} %, "
+                                     f"ωn within ±{100 * tgt[3]:g} %)")
+    fig.suptitle(f"{data.title}: pole migration{region}")
     return fig
 
 

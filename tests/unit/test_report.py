@@ -208,3 +208,11 @@ def test_replay_rrd_logs_maneuvers_with_the_journal_roles(tmp_path: Path) -> Non
     np.testing.assert_allclose(m1[np.argsort(m1[:, 1])], want[np.argsort(want[:, 1])], atol=1e-4)
     assert len(rows["/splane/target/poles"][0]) == 2
     assert not any(path.startswith("/splane/update/") for path in rows)
+
+
+def test_explicit_missing_tlog_is_an_error(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "none.tlog"
+    assert main(["report", str(JOURNAL), "--tlog", str(missing), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(missing) in err[0]
