@@ -265,13 +265,23 @@ def _scan(journal: Journal) -> _Scan:
     return scan
 
 
-def _point(index: int, plan: ManeuverPlan, obs: Observation) -> ManeuverPoint:
+def _theta_of(obs: Observation, note: Mapping[str, Any] | None) -> tuple[FloatArray, FloatArray]:
+    """θ and cov(θ) from the observation, else from the driver's identification note."""
+    theta, cov = obs.theta, obs.theta_cov
+    if theta is None and note is not None:
+        theta, cov = note.get("theta"), note.get("theta_cov")
+    t = np.asarray(theta if theta is not None else [], dtype=np.float64).ravel()
+    c = np.asarray(cov, dtype=np.float64) if cov is not None else np.full((t.size,) * 2, np.nan)
+    if c.shape != (t.size, t.size):
+        c = np.full((t.size, t.size), np.nan)
+    return t, c
+
+
+def _point(index: int, plan: ManeuverPlan, obs: Observation,
+           note: Mapping[str, Any] | None) -> ManeuverPoint:
     n = len(plan.gains)
     cov = plan.proposal.gain_cov if plan.proposal is not None else None
-    nth = 0 if obs.theta is None else np.asarray(obs.theta).size
-    theta = np.asarray(obs.theta if obs.theta is not None else [], dtype=np.float64)
-    theta_cov = (np.asarray(obs.theta_cov, dtype=np.float64) if obs.theta_cov is not None
-                 else np.full((nth, nth), np.nan))
+    theta, theta_cov = _theta_of(obs, note)
     poles = (np.linalg.eigvals(obs.model.a_matrix).astype(np.complex128)
              if obs.model is not None else np.zeros(0, dtype=np.complex128))
     return ManeuverPoint(
@@ -281,6 +291,17 @@ def _point(index: int, plan: ManeuverPlan, obs: Observation) -> ManeuverPoint:
         metric_cov=np.asarray(obs.metrics.cov, dtype=np.float64), theta=theta,
         theta_cov=theta_cov, tau_s=float("nan") if obs.tau_s is None else float(obs.tau_s),
         tau_se_s=float("nan") if obs.tau_se_s is None else float(obs.tau_se_s), poles=poles)
+
+
+def _identification_notes(journal: Journal) -> dict[int, Mapping[str, Any]]:
+    """The driver's ``identification`` notes by maneuver index (the last one of each)."""
+    out: dict[int, Mapping[str, Any]] = {}
+    for note in journal.notes:
+        data = note.get("data")
+        if note.get("what") == "identification" and isinstance(data, dict):
+            if isinstance(data.get("maneuver"), int):
+                out[data["maneuver"]] = data
+    return out
 
 
 def _theta_names(journal: Journal, n: int) -> tuple[str, ...]:
@@ -340,7 +361,8 @@ def report_data(journal: Journal, source: str = "") -> ReportData:
     """
     config = config_from_header(journal.header)
     scan = _scan(journal)
-    points = tuple(_point(i, scan.plans[i], scan.observations[i])
+    notes = _identification_notes(journal)
+    points = tuple(_point(i, scan.plans[i], scan.observations[i], notes.get(i))
                    for i in sorted(scan.observations) if i in scan.plans)
     if not points:
         raise DataError(f"{source or 'journal'}: no accepted maneuver estimate to report "
@@ -359,7 +381,7 @@ def report_data(journal: Journal, source: str = "") -> ReportData:
     return ReportData(
         title=str(name or journal.header.get("scenario", {}).get("source", "session")),
         source=source, gain_names=tuple(tc.gain_names), metric_names=tuple(tc.metric_names),
-        theta_names=_theta_names(journal, points[0].theta.size),
+        theta_names=_theta_names(journal, max(p.theta.size for p in points)),
         targets=tuple(map(float, tc.targets)), thresholds=tuple(map(float, tc.thresholds)),
         maneuvers=points, windows=windows, open_loop_poles=opened,
         final_gains=None if stop is None else tuple(map(float, stop.gains)),
@@ -589,6 +611,11 @@ def _zoom_limits(ax: Axes, data: ReportData) -> None:
 
 
 # --- Figs. 6-8 ---------------------------------------------------------------------------------
+def _fit(x: FloatArray, n: int) -> FloatArray:
+    """``x`` as length ``n``: itself, or NaN when it has another length (θ not journaled)."""
+    return x if x.size == n else np.full(n, np.nan)
+
+
 def figure_theta(data: ReportData) -> Figure:
     """Fig. 6: each LOES parameter and the delay τ, ±2σ, per maneuver."""
     names = data.theta_names
@@ -597,8 +624,8 @@ def figure_theta(data: ReportData) -> Figure:
     rows = -(-n // cols)
     fig = _new_figure(3.2 * cols, 2.6 * rows)
     axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True)).ravel()
-    thetas = np.array([p.theta for p in data.maneuvers])
-    sigmas = np.array([p.theta_sigmas for p in data.maneuvers])
+    thetas = np.array([_fit(p.theta, len(names)) for p in data.maneuvers])
+    sigmas = np.array([_fit(p.theta_sigmas, len(names)) for p in data.maneuvers])
     for k, name in enumerate(names):
         _errorbars(axes[k], data, thetas[:, k], sigmas[:, k])
         axes[k].set_ylabel(_THETA_LABELS.get(name, name))

@@ -216,3 +216,22 @@ def test_explicit_missing_tlog_is_an_error(tmp_path: Path,
     assert main(["report", str(JOURNAL), "--tlog", str(missing), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(missing) in err[0]
+
+
+def test_theta_falls_back_to_the_identification_notes(tmp_path: Path) -> None:
+    """A journal whose observations carry no θ: the driver's notes supply it."""
+    out, noted = [], {}
+    for r in _raw_lines():
+        if r["kind"] == "event" and r["event"]["__type__"] == "EstimateReady":
+            r["event"]["observation"]["theta"] = None
+            r["event"]["observation"]["theta_cov"] = None
+        if r["kind"] == "note" and r["what"] == "identification":
+            noted[r["data"]["maneuver"]] = r["data"]["theta"]
+        out.append(json.dumps(r))
+    path = tmp_path / "journal.jsonl"
+    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    data = report_data(read_journal(path), str(path))
+    assert data.theta_names[0] == "L_alpha"
+    for p in data.maneuvers:
+        np.testing.assert_array_equal(p.theta, noted[p.number - 1])
+        assert np.all(np.isfinite(p.theta_sigmas))
