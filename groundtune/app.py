@@ -227,7 +227,11 @@ class LiveDriver:
 
     def _identify(self, cmd: ses.Identify) -> None:
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
-        res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0)
+        try:
+            res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0)
+        except GroundtuneError as err:  # e.g. a signal the profile lacks: no estimate, no raise
+            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
+            return
         if res.record is None:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, "; ".join(res.reasons)))
             return

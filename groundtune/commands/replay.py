@@ -248,6 +248,10 @@ def run_replay(args: argparse.Namespace) -> int:
     options = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
     result = replay_tlog(path, profile=args.profile, spans=args.window, detect=args.detect,
                          options=options, dt_s=args.dt, v0_m_s=args.v0)
+    if result.stats.messages == 0:
+        size = path.stat().st_size
+        raise DataError(f"tlog {str(path)!r} holds no MAVLink message: " + (
+            "the file is empty" if size == 0 else f"{size} bytes, {result.stats.summary()}"))
     if result.stats.damaged:
         print(f"groundtune: warning: {path}: damaged recording: {result.stats.summary()}",
               file=sys.stderr)
