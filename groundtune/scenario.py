@@ -103,8 +103,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "max_maneuvers": _Key(int, 12, 1, 200),
         # model_based only (groundtune.core.joint)
         "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True, doc="stop band half-width [sigma]"),
-        "probe_scale": _f(1.0, 0.0, 10.0, open_lo=True,
-                          doc="simultaneous perturbation, fraction of perturbation_max"),
+        "probe_scale": _f(0.5, 0.0, 10.0, open_lo=True,
+                          doc="simultaneous perturbation length, max_step units"),
         "lm_damping": _f(1e-2, 0.0, 1e6, open_lo=True, doc="initial Levenberg-Marquardt damping"),
         "scale_prior_dof": _f(2.0, 0.0, 1e9,
                               doc="weight of the reported covariances' scale in the joint fit"),

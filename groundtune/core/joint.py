@@ -18,13 +18,19 @@ Each maneuver's P_i is first inflated by ``1 + (d_i / rho)^4`` (:func:`locality_
 the distance of k_i from the latest gains in units of max_step, rho = ``locality``): the
 closed-loop LOES of the SITL is far from affine over the whole tuning range (the kq-kalpha
 interaction moves M_alpha by ~30 % over the paper's range), so far maneuvers pin the slopes
-but not the local value. The variance factor s^2 rescales the reported covariances to the
-scatter the fit sees:
-``s^2 = (nu_0 + chi^2) / (nu_0 + dof)`` with chi^2 the weighted residual sum of squares,
-dof = 6 N - 6 (n + 1) (maneuvers down-weighted by the locality inflation f_i count 6 / f_i
-observations) and nu_0 the prior weight of the reported scale (``scale_prior_dof``;
-infinity: trust the reported covariances as they are). It also absorbs what the affine model
-cannot fit. The model is identifiable once the gains flown span an affine space of dimension
+but not the local value.
+
+The variance factor s^2 rescales the reported covariances to the scatter the fit sees. With
+correct covariances maneuver i's residual r_i = theta_i - X_i beta has
+E[r_i' W_i r_i] = p - tr(W_i X_i F^-1 X_i') (p minus its leverage), W_i = (f_i P_i)^-1, so
+
+    s^2 = (nu_0 + sum_i chi2_i / f_i) / (nu_0 + sum_i (p - lev_i) / f_i),
+
+each maneuver's estimate of the scale weighted by 1 / f_i: far maneuvers, whose residuals
+carry the affine model's error rather than noise, count little. nu_0 is the prior weight of
+the reported scale (``scale_prior_dof``; infinity: trust the reported covariances as they are).
+It also absorbs what the affine model cannot fit near the latest gains. The model is
+identifiable once the gains flown span an affine space of dimension
 n (at least n + 1 gain sets not on one hyperplane).
 
 **Metrics from the model.** gamma(k) = g(theta(k)) with g the metric map of the identifier
@@ -36,13 +42,12 @@ g for other metric sets) -- no finite differences of noisy estimates.
 **Experiment design.** Maneuver 1 at the start gains; the first update by pole placement on
 the maneuver-1 model (as the paper) when the scenario declares the feedback structure. Until
 the joint model is identifiable, the next maneuver perturbs all gains at once from the
-latest gains -- moved on toward the unlimited target of the last proposal (the placement's,
-when its step was limited) -- along the direction (in gains scaled by their perturbation
-limits) orthogonal to the gain differences already flown, i.e. the direction the joint
-information matrix lacks. For an affine model the information along it grows with the square
-of the step, so the step is the largest the scenario allows for a perturbation
-(``probe_scale`` times ``perturbation_max``), inside the bounds and ``max_step`` from the
-latest gains.
+latest gains along the direction (in gains scaled by max_step) orthogonal to the gain
+differences already flown: the direction the joint information matrix lacks. For an affine
+model the information along it grows with the square of the step, so the step is as large
+as the scenario allows for a perturbation: ``probe_scale`` max_step (scaled length), each
+gain at most its ``perturbation_max``, inside the bounds; of the two signs, the one toward
+the unlimited target of the last proposal (the placement's), else the one inside the bounds.
 
 **Step.** Levenberg-Marquardt on the joint model, J(k) = 1/2 nu' W nu, nu = gamma_d - gamma(k),
 W = diag(1 / (threshold * gamma_d)^2) (errors in units of the tolerance), iterated on the
@@ -112,8 +117,8 @@ class JointModel:
     slopes : (p, n) Theta = d theta / d k [theta units per gain unit].
     cov : (p (n + 1), p (n + 1)) covariance of beta = [theta0, vec(slopes) row-major],
         already multiplied by ``scale``.
-    chi2 : weighted residual sum of squares of the fit (with the reported covariances).
-    dof : degrees of freedom of chi2 (observations minus parameters).
+    chi2 : residual sum of squares of the fit, each maneuver's weighted by 1 / f_i (module doc).
+    dof : observations minus parameters of the fit.
     scale : variance factor s^2 applied to the reported covariances.
     n_maneuvers : maneuvers in the fit.
     """
@@ -191,10 +196,8 @@ def fit_joint(
     covs : N covariances (p, p) of ``thetas``.
     gain_ref : (n,) expansion point.
     scale_prior_dof : nu_0 of the variance factor (``inf``: s^2 = 1).
-    inflation : (N,) factors f_i >= 1 multiplying ``covs`` (:func:`locality_factors`); a
-        maneuver counts p / f_i observations in the degrees of freedom of s^2, so that
-        down-weighted maneuvers, whose residuals are small by construction, do not make the
-        variance factor optimistic.
+    inflation : (N,) factors f_i >= 1 multiplying ``covs`` (:func:`locality_factors`); they
+        also weight each maneuver's share in s^2 by 1 / f_i (module doc).
 
     Raises
     ------
@@ -217,13 +220,15 @@ def fit_joint(
     info, rhs, weights = _normal_equations(k, ref, thetas, covs, p)
     cov0: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
     beta = cov0 @ rhs
-    chi2 = 0.0
-    for ki, th, w in zip(k, thetas, weights, strict=True):
-        r = np.asarray(th, dtype=np.float64) - _regressor(p, ki - ref) @ beta
-        chi2 += float(r @ w @ r)
+    chi2, expected = 0.0, 0.0
+    for ki, th, w, fi in zip(k, thetas, weights, f, strict=True):
+        x = _regressor(p, ki - ref)
+        r = np.asarray(th, dtype=np.float64) - x @ beta
+        leverage = float(np.trace(w @ x @ cov0 @ x.T))
+        chi2 += float(r @ w @ r) / fi
+        expected += (p - leverage) / fi
     dof = p * k.shape[0] - beta.size
-    dof_eff = float(np.sum(p / f)) - beta.size
-    scale = _variance_factor(chi2, dof_eff, scale_prior_dof)
+    scale = _variance_factor(chi2, expected, scale_prior_dof)
     return JointModel(ref, beta[:p].copy(), beta[p:].reshape(p, n), scale * cov0, chi2, dof,
                       scale, k.shape[0])
 
@@ -246,10 +251,10 @@ def _normal_equations(k: FloatArray, ref: FloatArray, thetas: Sequence[FloatArra
     return info, rhs, weights
 
 
-def _variance_factor(chi2: float, dof: float, prior_dof: float) -> float:
-    if math.isinf(prior_dof) or dof + prior_dof <= 0:
+def _variance_factor(chi2: float, expected: float, prior_dof: float) -> float:
+    if math.isinf(prior_dof) or max(expected, 0.0) + prior_dof <= 1e-9:
         return 1.0
-    return (prior_dof + chi2) / (prior_dof + max(dof, 0))
+    return (prior_dof + chi2) / (prior_dof + max(expected, 0.0))
 
 
 def metric_jacobian(theta: FloatArray, set_name: str) -> FloatArray:
@@ -453,14 +458,13 @@ def _band_inside(config: TunerConfig, est: MetricEstimate) -> bool:
 
 
 def _probe_direction(config: TunerConfig, flown: Sequence[Sequence[float]]) -> FloatArray:
-    """Unit direction (in scaled gains) orthogonal to the gain differences flown."""
-    scale = np.asarray(config.perturbation_max, dtype=np.float64)
-    k = np.asarray(flown, dtype=np.float64) / scale
+    """Unit direction (in gains scaled by max_step) orthogonal to the gain differences flown."""
+    k = np.asarray(flown, dtype=np.float64) / np.asarray(config.max_step, dtype=np.float64)
     n = k.shape[1]
-    diffs = k[1:] - k[-1] if k.shape[0] > 1 else np.zeros((0, n))
+    diffs = k[:-1] - k[-1] if k.shape[0] > 1 else np.zeros((1, n))
     _, sv, vt = np.linalg.svd(np.vstack([diffs, np.zeros((1, n))]))
-    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]) if sv.size else 1.0)))
-    free = vt[rank:] if rank < n else vt[-1:]
+    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
+    free = vt[min(rank, n - 1):]
     d = free[0] if free.shape[0] == 1 else np.sum(free, axis=0)
     return np.asarray(d / np.linalg.norm(d), dtype=np.float64)
 
@@ -468,15 +472,19 @@ def _probe_direction(config: TunerConfig, flown: Sequence[Sequence[float]]) -> F
 def _probe_plan(config: TunerConfig, state: TunerState) -> ManeuverPlan:
     flown = [r.plan.gains for r in state.history]
     last = np.asarray(flown[-1], dtype=np.float64)
-    scale = np.asarray(config.perturbation_max, dtype=np.float64)
-    centre = _remaining_target(config, state)
-    step = _probe_direction(config, flown) * scale * config.probe_scale
-    if not np.all((centre + step >= config.lower) & (centre + step <= config.upper)):
+    unit = np.asarray(config.max_step, dtype=np.float64)
+    u = _probe_direction(config, flown)
+    step = u * unit * config.probe_scale
+    step *= min(1.0, float(np.min(np.asarray(config.perturbation_max)
+                                  / np.maximum(np.abs(step), 1e-300))))
+    toward = _remaining_target(config, state) - last
+    if float(step @ (toward / unit**2)) < 0.0:
         step = -step
-    limit = np.asarray(config.max_step, dtype=np.float64)
-    new = np.clip(np.clip(centre + step, last - limit, last + limit), config.lower, config.upper)
+    if not np.all((last + step >= config.lower) & (last + step <= config.upper)):
+        step = -step
+    new = np.clip(last + step, config.lower, config.upper)
     delta = new - last
-    i = int(np.argmax(np.abs(delta) / scale))
+    i = int(np.argmax(np.abs(delta) / unit))
     return ManeuverPlan(
         len(state.history), "perturbation", tuple(float(x) for x in new), tuple(flown[-1]),
         config.tau_hold(state), perturbed=i, delta=float(delta[i]),
@@ -485,16 +493,14 @@ def _probe_plan(config: TunerConfig, state: TunerState) -> ManeuverPlan:
 
 
 def _remaining_target(config: TunerConfig, state: TunerState) -> FloatArray:
-    """The latest gains, moved on toward the last proposal's unlimited target (max_step)."""
+    """The unlimited target of the last proposal (the latest gains if none)."""
     plan = state.history[-1].plan
     last = np.asarray(plan.gains, dtype=np.float64)
     prop = plan.proposal
     if prop is None or not np.all(np.isfinite(prop.raw_step)):
         return last
     goal = np.asarray(prop.gains_from) + np.asarray(prop.raw_step)
-    limit = np.asarray(config.max_step, dtype=np.float64)
-    return np.asarray(np.clip(np.clip(goal, last - limit, last + limit), config.lower,
-                              config.upper), dtype=np.float64)
+    return np.asarray(np.clip(goal, config.lower, config.upper), dtype=np.float64)
 
 
 def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,

@@ -202,7 +202,8 @@ class TunerConfig:
     metric_set : the identifier's metric set (``groundtune.core.metrics.METRIC_SETS``), the
         map theta -> gamma the joint model evaluates.
     band_sigma : half-width of the stop band in standard deviations (2).
-    probe_scale : simultaneous perturbation size as a fraction of ``perturbation_max`` (1).
+    probe_scale : simultaneous perturbation length in max_step units (each gain at most its
+        ``perturbation_max``) (0.5).
     lm_damping : initial Levenberg-Marquardt damping (Marquardt scaling) (0.01).
     scale_prior_dof : weight nu_0 (in degrees of freedom) of the reported covariances' scale
         in the joint fit's variance factor (``inf``: use the reported covariances as they are).
@@ -231,7 +232,7 @@ class TunerConfig:
     strategy: Literal["paper", "model_based"] = "paper"
     metric_set: str = "zeta_wn"
     band_sigma: float = 2.0
-    probe_scale: float = 1.0
+    probe_scale: float = 0.5
     lm_damping: float = 1e-2
     scale_prior_dof: float = 2.0
     locality: float = 0.7
