@@ -196,6 +196,7 @@ class LiveDriver:
         self._roles[cmd.maneuver] = cmd.role
         self.say(f"maneuver {cmd.maneuver + 1} ({cmd.role}, attempt {cmd.attempt}): {cmd.note}")
         plan = cmd.excitation
+        t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
             refusal = self._command_excitation(plan)
             if refusal is not None:
@@ -206,13 +207,13 @@ class LiveDriver:
             self._streaming = (signal, self.now() + plan.lead_s)
         else:
             self.say("  pilot: fly the maneuver now (stick activity is detected)")
-        self._exciting = (cmd.maneuver, self.now(), plan)
+        self._exciting = (cmd.maneuver, t_sent, plan)
 
     def _command_excitation(self, plan: ses.ExcitationPlan) -> str | None:
         """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""
         code = exc.SHAPE_CODES[plan.shape]
+        self._acks.clear()  # a late ack of an earlier try counts too
         for _ in range(_ACK_TRIES):
-            self._acks.clear()
             self.conn.mav.command_long_send(
                 self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
@@ -220,9 +221,9 @@ class LiveDriver:
             end = time.monotonic() + _ACK_TIMEOUT_S
             while time.monotonic() < end and not self._acks:
                 self.conn.pump(0.01)
-            if self._acks:
-                result = int(self._acks[-1].result)
-                return None if result == 0 else f"COMMAND_ACK result {result}"
+            if self._acks:  # a duplicated command is denied as "running": one accept is enough
+                results = [int(a.result) for a in self._acks]
+                return None if 0 in results else f"COMMAND_ACK result {results[-1]}"
         return "no COMMAND_ACK for the excitation command"
 
     def _identify(self, cmd: ses.Identify) -> None:
