@@ -208,3 +208,22 @@ def test_bad_model_based_knobs_are_refused() -> None:
         config(strategy="newton")
     with pytest.raises(ScenarioError, match="band_sigma"):
         config(strategy="model_based", band_sigma=0.0)
+
+
+def test_observation_from_identification_carries_theta_and_its_covariance() -> None:
+    from types import SimpleNamespace
+
+    from groundtune.core.tuner import observation_from_identification
+
+    th = theta_true((-0.1, 0.05))
+    a = np.array([[th[0], th[1]], [th[3], th[4]]])
+    ident = SimpleNamespace(
+        metrics=SimpleNamespace(names=("zeta", "omega_n_rad_s"), values=true_metrics((-0.1, 0.05)),
+                                cov=np.eye(2) * 1e-4),
+        delay=SimpleNamespace(tau_s=TAU_S, se_s=0.001),
+        loes=SimpleNamespace(theta=th, cov=P_THETA, a_matrix=a,
+                             b_matrix=np.array([[th[2]], [th[5]]])))
+    obs = observation_from_identification(ident, 0.02)
+    assert obs.theta is not None and obs.theta_cov is not None
+    np.testing.assert_array_equal(obs.theta, th)
+    np.testing.assert_array_equal(obs.theta_cov, P_THETA)

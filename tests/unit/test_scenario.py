@@ -47,7 +47,7 @@ def test_paper_baseline_is_the_papers_case() -> None:
 
 
 @pytest.mark.parametrize("name", ["paper_baseline", "nonzero_start", "turbulence",
-                                  "target_06_6"])
+                                  "target_06_6", "paper_model_based"])
 def test_every_shipped_scenario_loads_and_builds_its_configs(name: str) -> None:
     s = builtin_scenario(name)
     assert s.name == name
@@ -83,12 +83,27 @@ def test_the_variants_differ_where_they_should() -> None:
         (("identification", "band_hz"), [2.0, 0.1], "band_hz = [2.0, 0.1]"),
         (("identification", "metric_set"), "xyz", "metric_set = 'xyz'; valid"),
         (("seeds", "sim"), -3, "[seeds] sim = -3 out of range"),
+        (("strategy", "name"), "newton", "name = 'newton'; valid: paper, model_based"),
+        (("strategy", "band_sigma"), 0.0, "[strategy] band_sigma = 0.0 out of range"),
+        (("strategy", "locality"), -1.0, "[strategy] locality = -1.0 out of range"),
     ],
 )
 def test_bad_values_name_the_key(path: tuple[str, ...], value: Any, fragment: str) -> None:
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(_with(path, value), source="x.toml")
     assert fragment in str(info.value) and "x.toml" in str(info.value)
+
+
+def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> None:
+    mb, paper = builtin_scenario("paper_model_based"), builtin_scenario("paper_baseline")
+    cfg, ref = mb.tuner_config(), paper.tuner_config()
+    assert cfg.strategy == "model_based" and ref.strategy == "paper"
+    assert cfg.metric_set == "zeta_wn" and cfg.band_sigma == 2.0
+    assert (cfg.locality, cfg.probe_scale, cfg.scale_prior_dof) == (0.7, 0.5, 0.5)
+    same = ("gain_names", "targets", "thresholds", "lower", "upper", "max_step", "feedback")
+    assert all(getattr(cfg, f) == getattr(ref, f) for f in same)
+    assert mb.excitation_plan() == paper.excitation_plan()
+    assert mb.sim_config() == paper.sim_config()
 
 
 def test_missing_required_keys_and_files(tmp_path: Path) -> None:
