@@ -10,6 +10,7 @@ the final summary.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -46,6 +47,8 @@ Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
 _ACK_TRIES = 3
 _ACK_TIMEOUT_S = 1.0
+_LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver
+_LIVE_MIN_S = 4.0  # vehicle seconds of a maneuver before the first live estimate
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,7 @@ class LiveDriver:
         self._roles: dict[int, str] = {}
         self._acks: list[Any] = []
         self._link_lost = False
+        self._last_live = -math.inf
         self._outcome: ses.Outcome | None = None
         conn.add_listener(self._on_message)
 
@@ -298,10 +302,31 @@ class LiveDriver:
         if self._exciting is None:
             return
         maneuver, t_start, plan = self._exciting
+        self._live_estimate(t_start)
         window = self._completed_window(t_start, plan)
         if window is not None:
             self._exciting = self._streaming = None
             self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))
+
+    def _live_estimate(self, t_start: float) -> None:
+        """About once a wall second, the estimate from the maneuver's samples so far."""
+        if self.sink is None or time.monotonic() - self._last_live < _LIVE_PERIOD_S:
+            return
+        self._last_live = time.monotonic()
+        now = self.now()
+        span = now - t_start
+        if span < _LIVE_MIN_S:
+            return
+        state = self.session.tuner_state
+        opts = self.scenario.identify_options(state.tau_hold_s if state is not None else None)
+        f_lo, f_hi = opts.band_hz
+        opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
+        try:
+            res = extract_window(self.tel, Window(t_start, now))
+            if res.record is not None:
+                self.sink.log_live_estimate(now, identify(res.record, opts))
+        except GroundtuneError:
+            pass  # too little data yet: the final estimate decides
 
     def _completed_window(self, t_start: float, plan: ses.ExcitationPlan) -> Window | None:
         now = self.now()

@@ -8,7 +8,9 @@ oracle (the identifier's noise-free limit at the final gains), never by the tool
 from __future__ import annotations
 
 import json
+from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ import pytest
 from groundtune.app import TuneOptions, run_tune
 from groundtune.journal import read_journal
 from groundtune.link.tlog import TlogReader
+from groundtune.protocol import session as ses
 from groundtune.scenario import SCENARIO_DIR, load_scenario
 from groundtune.summary import SessionSummary
 from sitl_bridge.truth import truth
@@ -89,9 +92,40 @@ def test_tuned_gains_are_on_the_vehicle_and_in_the_journal(
     assert len(identified) == summary.outcome.excitations
 
 
-def test_the_flight_was_recorded_to_tlog_and_rerun(paper_run: tuple[SessionSummary, Path]) -> None:
+def test_the_flight_was_recorded_to_tlog(paper_run: tuple[SessionSummary, Path]) -> None:
     _, out = paper_run
     reader = TlogReader(out / "flight.tlog")
     kinds = {entry.msg.get_type() for entry in reader}
     assert {"PARAM_SET", "PARAM_VALUE", "COMMAND_LONG", "AOA_SSA", "ATTITUDE"} <= kinds
-    assert (out / "session.rrd").stat().st_size > 10_000
+
+
+def _rrd_chunks(path: Path) -> dict[str, list[Any]]:
+    from rerun.chunk import RrdReader
+
+    chunks: dict[str, list[Any]] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        chunks[chunk.entity_path].append(chunk.to_record_batch())
+    return chunks
+
+
+def test_the_rerun_recording_holds_the_poles_of_every_maneuver_by_role(
+        paper_run: tuple[SessionSummary, Path]) -> None:
+    """The session's .rrd, read back with rerun's own reader: one pole pair per identified
+    maneuver under its role, as the journal says, plus targets and live estimates."""
+    _, out = paper_run
+    chunks = _rrd_chunks(out / "session.rrd")
+    journal = read_journal(out / "journal.jsonl")
+    roles = {c.maneuver: c.role for e in journal.entries for c in e.commands
+             if isinstance(c, ses.StartExcitation)}
+    identified = {e.event.maneuver for e in journal.entries
+                  if isinstance(e.event, ses.EstimateReady)}
+    expected = {f"/splane/{roles[m]}/m{m + 1:02d}/poles" for m in identified}
+    logged = {p for p in chunks if p.startswith("/splane/") and p.endswith("/poles")
+              and not p.startswith("/splane/target")}
+    assert logged == expected
+    for path in expected:
+        (batch,) = chunks[path]
+        positions = batch.column("Points2D:positions").to_pylist()[0]
+        assert len(positions) == 2  # the short-period pole pair
+    assert "/splane/target/threshold" in chunks
+    assert "/splane/live" in chunks
