@@ -16,6 +16,9 @@ Modules in data-flow order:
 - ``metrics``    gamma = [zeta, omega_n] (and other sets), unscented transform -> R
 - ``identify``   the pipeline: record -> delay -> LOES -> metrics
 - ``excitation`` multisine, sweep, 3-2-1-1, doublet
-- ``tuner``      strategies, sensitivities, Gauss-Newton steps
-- ``safety``     bounds, maximum step, predicted stability
+- ``loes_sim``   exact simulation of a short-period model (tests, examples, benchmarks)
+- ``tuner``      strategies, sensitivities, Gauss-Newton steps, stop rules
+- ``joint``      the model-based strategy's joint gain-parameterised LOES fit
+- ``placement``  pole placement and loop prediction from declared feedback terms
+- ``safety``     bounds, maximum step, predicted stability, estimate plausibility
 """
