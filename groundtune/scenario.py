@@ -110,6 +110,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                               doc="weight of the reported covariances' scale in the joint fit"),
         "locality": _f(0.7, 0.0, 1e9, open_lo=True,
                        doc="affine model's range, in max_step units (joint fit weighting)"),
+        "trust_radius": _f(0.7, 0.0, 100.0, open_lo=True,
+                           doc="largest Levenberg-Marquardt step, in max_step units"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
@@ -227,7 +229,7 @@ class Scenario:
             strategy=st["name"], metric_set=self.identification["metric_set"],
             band_sigma=st["band_sigma"], probe_scale=st["probe_scale"],
             lm_damping=st["lm_damping"], scale_prior_dof=st["scale_prior_dof"],
-            locality=st["locality"],
+            locality=st["locality"], trust_radius=st["trust_radius"],
         )
 
     def safety_limits(self) -> SafetyLimits:

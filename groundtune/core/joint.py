@@ -509,7 +509,7 @@ def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,
     best = levenberg_marquardt(model, config, latest, config.lm_damping)
     raw = best - latest
     ratios = np.abs(raw) / np.asarray(config.max_step)
-    reach = max(float(np.max(ratios)), float(np.linalg.norm(ratios)) / config.locality)
+    reach = max(float(np.max(ratios)), float(np.linalg.norm(ratios)) / config.trust_radius)
     scale = 1.0 / reach if reach > 1.0 else 1.0
     target = latest + scale * raw
     new = np.clip(target, config.lower, config.upper)

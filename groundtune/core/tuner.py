@@ -209,6 +209,7 @@ class TunerConfig:
         in the joint fit's variance factor (``inf``: use the reported covariances as they are).
     locality : distance (in max_step units) at which the affine model's error is taken equal
         to a maneuver's noise (``inf``: a global affine model).
+    trust_radius : largest Levenberg-Marquardt step length, in max_step units (0.7).
     """
 
     gain_names: tuple[str, ...]
@@ -236,6 +237,7 @@ class TunerConfig:
     lm_damping: float = 1e-2
     scale_prior_dof: float = 2.0
     locality: float = 0.7
+    trust_radius: float = 0.7
 
     def tau_hold(self, state: TunerState) -> float | None:
         """The delay to hold in the next identification (None: estimate it)."""
@@ -274,7 +276,8 @@ class TunerConfig:
         if self.strategy not in STRATEGIES:
             raise ScenarioError(f"strategy {self.strategy!r}; valid: {', '.join(STRATEGIES)}")
         positive = {"band_sigma": self.band_sigma, "probe_scale": self.probe_scale,
-                    "lm_damping": self.lm_damping, "locality": self.locality}
+                    "lm_damping": self.lm_damping, "locality": self.locality,
+                    "trust_radius": self.trust_radius}
         for name, value in positive.items():
             if not (value > 0.0 and (math.isfinite(value) or name == "locality")):
                 raise ScenarioError(f"TunerConfig.{name} must be finite and > 0, got {value!r}")
