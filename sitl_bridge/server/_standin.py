@@ -17,31 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from sitl_bridge.fcs.sensors import SensorSample as StandinSample  # the same fields
+
 G0 = 9.80665
 _SHAPES = ("multisine", "sweep", "3211", "doublet")
-
-
-@dataclass(frozen=True)
-class StandinSample:
-    """The SensorSample fields of docs/contracts.md (SI units, radians)."""
-
-    t_s: float
-    alpha_rad: float
-    beta_rad: float
-    p_rad_s: float
-    q_rad_s: float
-    r_rad_s: float
-    ax_g: float
-    ay_g: float
-    az_g: float
-    airspeed_m_s: float
-    altitude_m: float
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
-    eta_rad: float
-    delta_rad: float
-    throttle: float
 
 
 @dataclass(frozen=True)
