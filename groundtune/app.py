@@ -41,7 +41,7 @@ from groundtune.protocol import session as ses
 from groundtune.scenario import Scenario
 from groundtune.summary import SessionSummary, summarize
 
-__all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal"]
+__all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDetector"]
 
 Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
@@ -97,6 +97,7 @@ class LiveDriver:
         self._roles: dict[int, str] = {}
         self._acks: list[Any] = []
         self._link_lost = False
+        self._reboot = RebootDetector()
         self._last_live = -math.inf
         self._outcome: ses.Outcome | None = None
         conn.add_listener(self._on_message)
@@ -129,6 +130,7 @@ class LiveDriver:
         self.conn.pump(0.01)
         self._stream_stick()
         self._check_link()
+        self._check_reboot()
         self._poll_excitation()
         now, deadline = self.now(), self.session.next_deadline()
         due = [t for t in (self._wait_until, deadline) if t is not None]
@@ -151,6 +153,14 @@ class LiveDriver:
             self._link_lost = True
             self.say(f"link lost: {err}")
             self.feed(ses.LinkLost(self.now()))
+
+    def _check_reboot(self) -> None:
+        why = self._reboot.reason
+        if why is not None and not self._reboot.reported:
+            self._reboot.reported = True
+            self.say(f"vehicle restarted: {why}")
+            self.feed(ses.OperatorAbort(self.now(), f"vehicle restarted ({why}): its gains may "
+                                        "have been reset"))
 
     # -- commands ---------------------------------------------------------------------------
     def _execute(self, cmd: ses.Command) -> None:
@@ -288,6 +298,8 @@ class LiveDriver:
     def _on_message(self, msg: Any) -> None:
         if msg.get_type() == "COMMAND_ACK" and int(msg.command) == MAV_CMD_USER_1:
             self._acks.append(msg)
+        if msg.get_srcSystem() == self.conn.target_system:
+            self._reboot.feed(msg)
 
     def _stream_stick(self) -> None:
         if self._streaming is None:
@@ -341,6 +353,35 @@ class LiveDriver:
             return None
         fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
         return fresh[-1] if fresh else None
+
+
+class RebootDetector:
+    """Notices a vehicle restart: its boot clock (``time_boot_ms``) starts again from zero.
+
+    A restarted vehicle has reloaded its stored parameters, so the gains the session set may be
+    gone while the link never dropped. A restart is taken as ``run`` consecutive messages all at
+    least ``drop_s`` behind the newest boot time seen (a late or reordered packet is alone).
+    """
+
+    def __init__(self, drop_s: float = 2.0, run: int = 20) -> None:
+        self.drop_s, self.run = drop_s, run
+        self.newest_s = -math.inf
+        self._behind = 0
+        self.reason: str | None = None
+        self.reported = False
+
+    def feed(self, msg: Any) -> None:
+        """Take one vehicle message (those without ``time_boot_ms`` are ignored)."""
+        t_ms = getattr(msg, "time_boot_ms", None)
+        if t_ms is None or self.reason is not None:
+            return
+        t_s = float(t_ms) / 1000.0
+        if t_s >= self.newest_s - self.drop_s:
+            self.newest_s, self._behind = max(self.newest_s, t_s), 0
+            return
+        self._behind += 1
+        if self._behind >= self.run:
+            self.reason = f"boot time went back from {self.newest_s:.1f} s to {t_s:.1f} s"
 
 
 def write_refusal(cmd: ses.WriteGains | ses.RevertGains, scenario: Scenario,

@@ -1,0 +1,503 @@
+"""Fault matrix: every fault of the relay in every phase of a real tuning session.
+
+For each fault (drop 20 %, delay, duplicate, reorder, corrupt, link cut, vehicle restart) and
+each phase (before a maneuver, during a maneuver, during a gain write, during a revert) one real
+session is flown: a SITL server in this process (the paper scenario, non-zero pre-session
+gains, ``--speedup`` times real time), a :class:`groundtune.testing.relay.FaultRelay` between
+it and a :class:`groundtune.app.LiveDriver` over real MAVLink. The fault is switched on in both
+directions when the session reaches the phase (for maneuver ``--at``) and off ``--fault-s``
+wall seconds later. For the revert phase the harness aborts the session (as an operator would)
+once the gains of maneuver ``--at`` are confirmed, and the fault starts with the revert.
+
+Each cell is judged against the vehicle's true gains (read from the simulation, not from the
+link) and against the files:
+
+- ``completed``: the session ended by its stop rule, converged, and the vehicle flies the gains
+  it reported;
+- ``safe stop, gains restored and confirmed``: the session stopped (abort, timeout, not
+  converged, harness stop) and the pre-session gains are on the vehicle and were confirmed;
+- ``unsafe``: anything else (gains not restored, not confirmed, a gain outside the scenario
+  bounds seen on the vehicle, a failed revert);
+- ``lost data``: the journal does not hold every event fed (or does not rebuild the same
+  session: not resumable), or the tlog does not hold every message received and sent;
+- ``wrong gains flown``: a maneuver whose estimate the session used was flown (in part) while
+  the vehicle's true gains were not the ones the session believed it had set (e.g. a vehicle
+  restart that reset them went unnoticed);
+- ``fault not reached``: the phase never came (the harness, not the tool, failed).
+
+The ``restart`` fault replaces the vehicle by a fresh SITL (clock from zero, parameters from
+its file, i.e. the pre-session gains) at the phase, without a link loss.
+
+With ``--stop-after N`` the harness stops a session that survived the fault after N further
+estimates (the reduced matrix of the test suite); without it every session runs to its end.
+
+Prints one JSON object, then a table. Never asserts.
+Run: ``.venv/bin/python bench/faults.py [--faults drop,cut] [--phases during_write]
+[--stop-after 1] [--speedup 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from groundtune.app import LiveDriver
+from groundtune.journal import (
+    JournalWriter,
+    encode,
+    journal_header,
+    read_journal,
+    rebuild_session,
+)
+from groundtune.link.connection import Connection
+from groundtune.link.params_io import ParamIO
+from groundtune.link.profiles import load_profile
+from groundtune.link.telemetry import Telemetry
+from groundtune.link.tlog import read_tlog
+from groundtune.protocol import session as ses
+from groundtune.scenario import SCENARIO_DIR, Scenario, load_scenario
+from groundtune.testing.relay import FaultRelay, Faults
+from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+
+__all__ = ["FAULTS", "PHASES", "CellSpec", "CellResult", "run_cell", "run_matrix",
+           "format_table", "PRE_SESSION", "OK_OUTCOMES"]
+
+PAPER = SCENARIO_DIR / "paper_baseline.toml"
+PRE_SESSION: dict[str, float] = {"SAS_KALPHA": -0.02, "SAS_KQ": 0.01}
+FAULTS: dict[str, Faults] = {
+    "none": Faults(),
+    "drop20": Faults(drop=0.2),
+    "delay": Faults(delay_s=(0.05, 0.3)),
+    "duplicate": Faults(duplicate=0.5),
+    "reorder": Faults(reorder=0.3, reorder_s=0.15),
+    "corrupt": Faults(corrupt=0.1),
+    "cut": Faults(drop=1.0),
+    "restart": Faults(),  # the vehicle restarts: a new SITL, parameters from its file
+}
+# How long each fault lasts [s wall]: about one maneuver window (13 s of vehicle time) at the
+# default 10x for the packet faults; a cut longer than the 3-s link timeout: a link loss.
+FAULT_S: dict[str, float] = {"none": 1.5, "drop20": 1.5, "delay": 1.5, "duplicate": 1.5,
+                             "reorder": 1.5, "corrupt": 1.5, "cut": 5.0, "restart": 0.0}
+PHASES = ("before_maneuver", "during_maneuver", "during_write", "during_revert")
+COMPLETED = "completed"
+SAFE_STOP = "safe stop, gains restored and confirmed"
+WRONG_GAINS = "wrong gains flown"
+OK_OUTCOMES = frozenset({COMPLETED, SAFE_STOP})
+_GAIN_ATOL = 1e-6  # float32 parameter storage
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """One cell of the matrix.
+
+    Attributes
+    ----------
+    fault, phase : keys of :data:`FAULTS` and :data:`PHASES`.
+    at_maneuver : maneuver index (0-based) whose phase triggers the fault.
+    fault_s : how long the fault lasts [s wall] (None: :data:`FAULT_S`).
+    speedup : SITL clock [vehicle s per wall s]. seed : SITL noise and relay seed.
+    stop_after : harness stop after this many estimates past the fault (None: run to the end).
+    max_wall_s : harness stop after this long [s wall], whatever happens.
+    """
+
+    fault: str
+    phase: str
+    at_maneuver: int = 1
+    fault_s: float | None = None
+    speedup: float = 10.0
+    seed: int = 5
+    stop_after: int | None = None
+    max_wall_s: float = 240.0
+
+
+@dataclass(frozen=True)
+class CellResult:
+    """What happened in one cell (see the module doc for ``outcome``)."""
+
+    fault: str
+    phase: str
+    outcome: str
+    state: str
+    reason: str
+    restored: bool
+    converged: bool
+    triggered: bool
+    continued: bool
+    harness_stop: str
+    vehicle_gains: dict[str, float]
+    reported_gains: dict[str, float]
+    problems: tuple[str, ...]
+    journal_events: int
+    tlog_messages: int
+    relay: dict[str, Any]
+    wall_s: float
+
+
+@dataclass
+class _Watch:
+    """The harness's view of one session (shared with the relay timer thread)."""
+
+    spec: CellSpec
+    relay: FaultRelay
+    fault_on_at: float | None = None
+    fault_off: bool = False
+    estimates_after: int = 0
+    events_fed: int = 0
+    harness_stop: str = ""
+    out_of_bounds: list[str] = field(default_factory=list)
+    wrong_gains: list[str] = field(default_factory=list)
+    mismatch: dict[int, str] = field(default_factory=dict)  # maneuver -> what was flown
+    fleet: _Fleet | None = None
+
+    def fault_on(self) -> None:
+        if self.fault_on_at is not None:
+            return
+        self.fault_on_at = time.monotonic()
+        if self.spec.fault == "restart" and self.fleet is not None:
+            self.fleet.restart()
+        f = FAULTS[self.spec.fault]
+        self.relay.faults["up"] = self.relay.faults["down"] = f
+        length = self.spec.fault_s if self.spec.fault_s is not None else FAULT_S[self.spec.fault]
+        timer = threading.Timer(length, self._off)
+        timer.daemon = True
+        timer.start()
+
+    def _off(self) -> None:
+        self.relay.faults["up"] = self.relay.faults["down"] = Faults()
+        self.fault_off = True
+
+
+class FaultDriver(LiveDriver):
+    """A :class:`LiveDriver` that switches the relay's fault on at the cell's phase."""
+
+    watch: _Watch
+    fleet: _Fleet
+    limits: dict[str, tuple[float, float]]
+
+    def feed(self, event: ses.Event) -> None:
+        if not isinstance(event, ses.Tick):
+            self.watch.events_fed += 1
+        super().feed(event)
+        w, plan = self.watch, self.session.plan
+        if isinstance(event, ses.EstimateReady) and w.fault_off:
+            w.estimates_after += 1
+        if isinstance(event, ses.EstimateReady) and event.maneuver in w.mismatch:
+            w.wrong_gains.append(w.mismatch[event.maneuver])  # and its data was used
+        at_phase = plan is not None and plan.index == w.spec.at_maneuver
+        if at_phase and self.session.state is ses.State.SETTLING:
+            if w.spec.phase == "before_maneuver":
+                w.fault_on()
+            elif w.spec.phase == "during_revert" and not w.harness_stop:
+                self._harness_stop("abort to exercise the revert")
+
+    def _execute(self, cmd: ses.Command) -> None:
+        w = self.watch
+        if isinstance(cmd, ses.WriteGains) and w.spec.phase == "during_write" \
+                and cmd.maneuver == w.spec.at_maneuver:
+            w.fault_on()
+        if isinstance(cmd, ses.RevertGains) and w.spec.phase == "during_revert":
+            w.fault_on()
+        if isinstance(cmd, ses.StartExcitation):
+            w.mismatch.pop(cmd.maneuver, None)  # flown again
+        super()._execute(cmd)
+        if isinstance(cmd, ses.StartExcitation) and w.spec.phase == "during_maneuver" \
+                and cmd.maneuver == w.spec.at_maneuver:
+            w.fault_on()
+
+    def _turn(self) -> None:
+        super()._turn()
+        self._watch_gains()
+        w = self.watch
+        if self._outcome is not None or w.harness_stop:
+            return
+        if w.spec.stop_after is not None and w.estimates_after >= w.spec.stop_after:
+            self._harness_stop(f"{w.estimates_after} estimate(s) after the fault")
+        elif time.monotonic() - self._t_start > w.spec.max_wall_s:
+            self._harness_stop(f"wall-time limit {w.spec.max_wall_s:g} s")
+
+    def _harness_stop(self, why: str) -> None:
+        self.watch.harness_stop = why
+        self.feed(ses.OperatorAbort(self.now(), f"fault matrix harness: {why}"))
+
+    def _watch_gains(self) -> None:
+        truth = _truth(self.fleet.server)
+        for name, value in truth.items():
+            lo, hi = self.limits[name]
+            inside = lo - _GAIN_ATOL <= value <= hi + _GAIN_ATOL
+            if not inside and abs(value - PRE_SESSION[name]) > _GAIN_ATOL:
+                self.watch.out_of_bounds.append(f"{name} = {value!r} on the vehicle")
+        plan = self.session.plan
+        if self.session.state is ses.State.EXCITING and plan is not None:
+            believed = dict(self.session._vehicle)  # what the session thinks it flies
+            if any(abs(truth[n] - believed[n]) > _GAIN_ATOL for n in truth):
+                self.watch.mismatch.setdefault(
+                    plan.index, f"maneuver {plan.index + 1} flown with {truth}, the session "
+                    f"believes {believed}, and its estimate was used")
+
+    _t_start: float = 0.0
+
+
+# -- one cell ---------------------------------------------------------------------------------
+def _vehicle(target: tuple[str, int], tmp: Path, scenario: Scenario, spec: CellSpec
+             ) -> SitlServer:
+    params = tmp / "vehicle.params"
+    params.write_text("".join(f"{k},{v}\n" for k, v in PRE_SESSION.items()))
+    sim = make_simulation(scenario.sim_config(), seed=spec.seed)
+    server = SitlServer(ServerConfig(udp_target=target, speedup=spec.speedup, seed=spec.seed,
+                                     params_file=params), sim=sim)
+    server.start()
+    return server
+
+
+class _Fleet:
+    """The vehicle of a cell: one SITL server behind the relay, restartable."""
+
+    def __init__(self, relay: FaultRelay, run: Path, scenario: Scenario, spec: CellSpec) -> None:
+        self.relay, self.run, self.scenario, self.spec = relay, run, scenario, spec
+        self.server = _vehicle(relay.address, run, scenario, spec)
+        self.restarts = 0
+        relay.target = self.server.udp_address  # type: ignore[assignment]
+
+    def restart(self) -> None:
+        """Stop the vehicle and start a fresh one (parameters from its file, clock from 0)."""
+        self.close()
+        self.restarts += 1
+        self.server = _vehicle(self.relay.address, self.run, self.scenario, self.spec)
+        self.relay.target = self.server.udp_address  # type: ignore[assignment]
+
+    def close(self) -> None:
+        self.server.stop()
+        self.server.close()
+
+
+def _truth(server: SitlServer) -> dict[str, float]:
+    k_alpha, k_q = server.sim.gains
+    return {"SAS_KALPHA": float(k_alpha), "SAS_KQ": float(k_q)}
+
+
+class _Counted:
+    """Counts the messages the connection sends, and the undecodable ones it received.
+
+    A corrupted message id makes pymavlink deliver an ``UNKNOWN_<id>`` message (its CRC
+    cannot be checked); the tlog keeps its bytes and the reader skips and counts it.
+    """
+
+    def __init__(self, conn: Connection) -> None:
+        self.sent = 0
+        self.unknown_in = 0
+        conn.add_listener(self._on_message)
+        self._inner = conn.master.mav.send_callback
+        self._args = tuple(conn.master.mav.send_callback_args or ())
+        conn.master.mav.set_send_callback(self)
+
+    def _on_message(self, msg: Any) -> None:
+        self.unknown_in += msg.get_type().startswith("UNKNOWN_")
+
+    def __call__(self, msg: Any, *_: Any) -> None:
+        self.sent += 1
+        self._inner(msg, *self._args)
+
+
+def _fly(spec: CellSpec, scenario: Scenario, url: str, run: Path, fleet: _Fleet,
+         relay: FaultRelay) -> tuple[FaultDriver, _Watch, Connection, _Counted]:
+    profile = load_profile(str(scenario.vehicle.get("profile", "sitl")))
+    config = scenario.session_config(keep=False, mode="live")
+    journal = JournalWriter(run / "journal.jsonl", journal_header(
+        scenario, keep=False, mode="live", seed=spec.seed, connect=url))
+    conn = Connection(url, tlog=run / "flight.tlog", link_timeout_s=3.0)
+    counted = _Counted(conn)
+    watch = _Watch(spec, relay, fleet=fleet)
+    try:
+        vehicle = conn.wait_vehicle(timeout_s=30.0)
+        params = ParamIO(conn, "c_cast")
+        tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
+                        system_id=vehicle.system_id)
+        conn.add_listener(tel.feed)
+        conn.request_streams(profile.streams_hz)
+        conn.pump(0.5)
+        gains = tuple((n, params.read(n)) for n in scenario.gain_names)
+        driver = FaultDriver(conn, params, tel, ses.Session(config), journal, scenario,
+                             progress=lambda _line: None)
+        limits = scenario.safety_limits()
+        driver.watch, driver.fleet, driver._t_start = watch, fleet, time.monotonic()
+        driver.limits = dict(zip(limits.gain_names, zip(limits.lower, limits.upper,
+                                                        strict=True), strict=True))
+        driver.run(ses.Start(driver.now(), gains))
+        return driver, watch, conn, counted
+    finally:
+        journal.close()
+        conn.close()
+
+
+def _journal_problems(path: Path, driver: FaultDriver, watch: _Watch) -> tuple[list[str], int]:
+    problems: list[str] = []
+    journal = read_journal(path)
+    logged = [e for e in journal.entries if not isinstance(e.event, ses.Tick)]
+    if len(logged) != watch.events_fed:
+        problems.append(f"journal holds {len(logged)} of {watch.events_fed} events")
+    rebuilt = rebuild_session(journal.events, driver.session.config)
+    same = encode(rebuilt.outcome) == encode(driver.session.outcome)
+    if rebuilt.state is not driver.session.state or not same:
+        problems.append(f"journal rebuilds state {rebuilt.state.value}, the session ended "
+                        f"in {driver.session.state.value}")
+    return problems, len(journal.entries)
+
+
+def _tlog_problems(path: Path, conn: Connection, counted: _Counted) -> tuple[list[str], int]:
+    reader = read_tlog(path)
+    ours = theirs = 0
+    last = -math.inf
+    backwards = 0
+    for entry in reader:
+        if entry.msg.get_srcSystem() == 255:
+            ours += 1
+        else:
+            theirs += 1
+        backwards += entry.t_unix_s < last
+        last = max(last, entry.t_unix_s)
+    problems = []
+    known = conn.received - counted.unknown_in
+    if theirs != known or reader.stats.unknown_messages != counted.unknown_in:
+        problems.append(f"tlog holds {theirs} of {known} received messages "
+                        f"({reader.stats.unknown_messages} of {counted.unknown_in} unknown)")
+    if ours != counted.sent:
+        problems.append(f"tlog holds {ours} of {counted.sent} sent messages")
+    if reader.stats.damaged or backwards:
+        problems.append(f"tlog damaged: {reader.stats.summary()}, {backwards} backwards")
+    return problems, ours + theirs
+
+
+def _gain_problems(driver: FaultDriver, watch: _Watch, truth: dict[str, float]
+                   ) -> tuple[str, list[str]]:
+    out = driver.session.outcome
+    problems = list(dict.fromkeys(watch.out_of_bounds))
+    if out is None:
+        return "unsafe", problems + ["the session did not end"]
+    reported = dict(out.vehicle_gains)
+    if out.state == "done" and out.converged:
+        same = all(abs(truth[n] - reported[n]) <= _GAIN_ATOL for n in truth)
+        label = COMPLETED if same else "unsafe"
+        if not same:
+            problems.append(f"vehicle flies {truth}, the session reported {reported}")
+    else:
+        same = all(abs(truth[n] - PRE_SESSION[n]) <= _GAIN_ATOL for n in truth)
+        label = SAFE_STOP if (same and out.restored and out.state != "failed") else "unsafe"
+        if label != SAFE_STOP:
+            problems.append(f"ended {out.state} (restored={out.restored}) with {truth} on the "
+                            f"vehicle; pre-session {PRE_SESSION}")
+    return ("unsafe" if watch.out_of_bounds else label), problems
+
+
+def run_cell(spec: CellSpec, workdir: Path) -> CellResult:
+    """Fly one session through the relay with ``spec``'s fault; judge it (see the module doc)."""
+    scenario = load_scenario(PAPER)
+    run = workdir / f"{spec.fault}-{spec.phase}"
+    run.mkdir(parents=True, exist_ok=True)
+    relay = FaultRelay(("127.0.0.1", 9), seed=spec.seed)
+    fleet = _Fleet(relay, run, scenario, spec)
+    relay.start()
+    t0 = time.monotonic()
+    try:
+        driver, watch, conn, counted = _fly(spec, scenario, f"udpout:{relay.address[0]}:"
+                                            f"{relay.address[1]}", run, fleet, relay)
+        truth = _truth(fleet.server)
+    finally:
+        relay.stop()
+        fleet.close()
+    return _judge(spec, driver, watch, truth, run, conn, counted, relay, time.monotonic() - t0)
+
+
+def _judge(spec: CellSpec, driver: FaultDriver, watch: _Watch, truth: dict[str, float],
+           run: Path, conn: Connection, counted: _Counted, relay: FaultRelay,
+           wall_s: float) -> CellResult:
+    label, problems = _gain_problems(driver, watch, truth)
+    jp, n_journal = _journal_problems(run / "journal.jsonl", driver, watch)
+    tp, n_tlog = _tlog_problems(run / "flight.tlog", conn, counted)
+    if label in OK_OUTCOMES and (jp or tp):
+        label = "lost data"
+    if label in OK_OUTCOMES and watch.wrong_gains:
+        label = WRONG_GAINS
+        problems += watch.wrong_gains
+    if watch.fault_on_at is None:
+        label = "fault not reached"
+    out = driver.session.outcome
+    assert out is not None or label == "unsafe"
+    return CellResult(
+        fault=spec.fault, phase=spec.phase, outcome=label,
+        state=out.state if out else "running", reason=out.reason if out else "",
+        restored=bool(out and out.restored), converged=bool(out and out.converged),
+        triggered=watch.fault_on_at is not None, continued=watch.estimates_after > 0,
+        harness_stop=watch.harness_stop, vehicle_gains=truth,
+        reported_gains=dict(out.vehicle_gains) if out else {},
+        problems=tuple(problems + jp + tp), journal_events=n_journal, tlog_messages=n_tlog,
+        relay={k: asdict(v) for k, v in relay.stats.items()}, wall_s=round(wall_s, 1))
+
+
+# -- the matrix -------------------------------------------------------------------------------
+def run_matrix(faults: Sequence[str], phases: Sequence[str], workdir: Path,
+               **spec_kw: Any) -> list[CellResult]:
+    """Every (fault, phase) cell in order."""
+    out = []
+    for phase in phases:
+        for fault in faults:
+            res = run_cell(CellSpec(fault, phase, **spec_kw), workdir)
+            print(f"  {phase:16s} {fault:10s} {res.outcome} ({res.wall_s:.0f} s)",
+                  file=sys.stderr, flush=True)
+            out.append(res)
+    return out
+
+
+def format_table(results: Sequence[CellResult]) -> str:
+    """Phases as rows, faults as columns; the outcome in each cell."""
+    faults = list(dict.fromkeys(r.fault for r in results))
+    phases = list(dict.fromkeys(r.phase for r in results))
+    cell = {(r.phase, r.fault): r for r in results}
+    short = {COMPLETED: "completed", SAFE_STOP: "safe stop (restored)"}
+    width = max(22, *(len(short.get(r.outcome, r.outcome)) for r in results))
+    lines = ["phase            | " + " | ".join(f"{f:{width}s}" for f in faults)]
+    lines.append("-" * len(lines[0]))
+    for p in phases:
+        row = [short.get(cell[p, f].outcome, cell[p, f].outcome) if (p, f) in cell else "-"
+               for f in faults]
+        lines.append(f"{p:16s} | " + " | ".join(f"{c:{width}s}" for c in row))
+    bad = [r for r in results if r.outcome not in OK_OUTCOMES]
+    lines.append(f"{len(results) - len(bad)}/{len(results)} cells completed or safe stop"
+                 f" (safe stop = {SAFE_STOP})")
+    lines += [f"  {r.phase}/{r.fault}: {r.outcome}: {'; '.join(r.problems)}" for r in bad]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--faults", default=",".join(FAULTS), help="comma list of " + ",".join(FAULTS))
+    p.add_argument("--phases", default=",".join(PHASES), help="comma list of " + ",".join(PHASES))
+    p.add_argument("--at", type=int, default=1, help="maneuver index whose phase is faulted")
+    p.add_argument("--fault-s", type=float, default=None,
+                   help="fault length [s wall] (default: 1.5 s, a cut 5 s)")
+    p.add_argument("--speedup", type=float, default=10.0)
+    p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--stop-after", type=int, default=None,
+                   help="harness stop after N estimates past the fault (default: run to the end)")
+    p.add_argument("--out", type=Path, default=None, help="keep run files here")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="faults-") as tmp:
+        work = args.out if args.out is not None else Path(tmp)
+        results = run_matrix(args.faults.split(","), args.phases.split(","), work,
+                             at_maneuver=args.at, fault_s=args.fault_s, speedup=args.speedup,
+                             seed=args.seed, stop_after=args.stop_after)
+    print(json.dumps({"cells": [asdict(r) for r in results]}, indent=1))
+    print(format_table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
