@@ -1,0 +1,1 @@
+"""Benchmarks and experiment scripts (``python -m bench`` runs the speed benchmarks)."""
