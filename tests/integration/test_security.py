@@ -319,5 +319,5 @@ def test_the_driver_writes_nothing_the_guard_refuses() -> None:
     assert revert and dict(revert[0].values) == {"SAS_KALPHA": -0.02, "SAS_KQ": 0.01}
     driver._write(revert[0])
     assert params.writes == [("SAS_KALPHA", -0.02), ("SAS_KQ", 0.01)]
-    assert session.state is ses.State.ABORTED and session.outcome is not None
+    assert session.outcome is not None and session.outcome.state == "aborted"
     assert session.outcome.restored

@@ -128,7 +128,8 @@ def test_out_of_order_timestamps_are_skipped_and_counted(flight: SynthFlight, tm
 @pytest.fixture(scope="module")
 def csv_lines(flight: SynthFlight, tmp_path_factory: pytest.TempPathFactory) -> list[str]:
     k = (flight.t_s >= MANEUVER.t0_s) & (flight.t_s <= MANEUVER.t1_s)
-    rec = ShortPeriodRecord(flight.t_s[k], *(flight.truth[n][k] for n in FIELDS), v0_m_s=24.384)
+    alpha, q, az, eta, delta = (flight.truth[n][k] for n in FIELDS)
+    rec = ShortPeriodRecord(flight.t_s[k], alpha, q, az, eta, delta, v0_m_s=24.384)
     path = tmp_path_factory.mktemp("csv") / "good.csv"
     write_record(path, rec)
     return path.read_text().splitlines()
@@ -209,7 +210,7 @@ def _in_maneuver(msg: Any, kind: str) -> bool:
     if msg.get_type() != kind:
         return False
     t = msg.time_usec * 1e-6 if hasattr(msg, "time_usec") else msg.time_boot_ms * 1e-3
-    return 5.0 <= t <= 6.0
+    return bool(5.0 <= t <= 6.0)
 
 
 def test_good_telemetry_gives_a_record(flight: SynthFlight) -> None:
@@ -236,6 +237,23 @@ def test_saturated_elevator_is_refused_naming_the_signal(flight: SynthFlight) ->
     res = extract_window(_telemetry(flight, saturate), MANEUVER, v0_m_s=24.384)
     assert not res.ok
     assert any(r.startswith("delta_rad: at its limit") for r in res.reasons), res.reasons
+
+
+class _Boot:
+    def __init__(self, t_ms: int) -> None:
+        self.time_boot_ms = t_ms
+
+
+def test_a_vehicle_restart_is_told_from_late_packets() -> None:
+    det = app.RebootDetector(drop_s=2.0, run=20)
+    for k in range(501):  # 10 s at 50 Hz, with a packet 5 s late every 25
+        det.feed(_Boot(k * 20 - (5000 if k % 25 == 24 else 0)))
+    assert det.reason is None
+    for k in range(19):  # the boot clock starts again from zero
+        det.feed(_Boot(k * 20))
+    assert det.reason is None  # not yet: 19 in a row
+    det.feed(_Boot(400))
+    assert det.reason is not None and "from 10.0 s to 0.4 s" in det.reason, det.reason
 
 
 # -- never a written gain -----------------------------------------------------------------------
@@ -278,7 +296,7 @@ def test_the_driver_turns_an_extraction_error_into_a_failed_estimate(
     driver.session, driver.scenario, driver._queue = session, load_scenario(
         SCENARIO_DIR / "paper_baseline.toml"), []
     driver.tel = type("T", (), {"latest_time_s": 21.0})()
-    driver.feed = fed.append  # type: ignore[method-assign]
+    driver.feed = fed.append  # type: ignore[method-assign,assignment]
     driver._identify(ses.Identify(0, None, 7.0, 20.0))  # must not raise
     assert len(fed) == 1 and isinstance(fed[0], ses.EstimateFailed)
     assert "alpha_rad" in fed[0].reason
