@@ -19,7 +19,8 @@ doing the unavoidable part of the same work, and as a ratio:
 Prints one JSON object, then a table. Never asserts timing.
 
 Usage (from the repository root): ``.venv/bin/python -m bench [--quick]`` or
-``.venv/bin/python bench/speed.py [--quick] [--seeds 1 2] [--repeats N] [--sitl-seconds S]``.
+``.venv/bin/python bench/speed.py [--quick] [--seeds 1 2] [--repeats N]
+[--sitl-seconds S] [--sitl-repeats N]``.
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class Sizes:
     repeats: int
     seeds: tuple[int, ...]
     sitl_seconds: float
+    sitl_repeats: int
 
     def __post_init__(self) -> None:
         if self.repeats < 1:
@@ -78,11 +80,13 @@ class Sizes:
         if not self.sitl_seconds >= MIN_SITL_S:
             raise ValueError(f"SITL seconds must be >= {MIN_SITL_S} (one multisine harmonic "
                              f"in the excitation's band), got {self.sitl_seconds}")
+        if self.sitl_repeats < 1:
+            raise ValueError(f"SITL repeats must be >= 1, got {self.sitl_repeats}")
 
 
-#: Default (~20 s on 2 cores) and ``--quick`` (~5 s) sizes.
-DEFAULT_SIZES = Sizes(repeats=60, seeds=(1, 2, 3, 4), sitl_seconds=30.0)
-QUICK_SIZES = Sizes(repeats=15, seeds=(1,), sitl_seconds=5.0)
+#: Default (~15 s on 2 cores) and ``--quick`` (~6 s) sizes.
+DEFAULT_SIZES = Sizes(repeats=200, seeds=(1, 2, 3, 4, 5, 6), sitl_seconds=10.0, sitl_repeats=7)
+QUICK_SIZES = Sizes(repeats=30, seeds=(1,), sitl_seconds=10.0, sitl_repeats=2)
 
 
 @dataclass(frozen=True)
@@ -169,18 +173,21 @@ class SitlTiming:
 
     Attributes
     ----------
-    simulated_s : simulated seconds per case [s].
+    simulated_s : simulated seconds per run [s]; repeats : runs per case.
     sensor_rate_hz, fcs_rate_hz, integration_rate_hz : the SITL's rates [Hz].
-    real_time_factor : case name -> real-time factor.
+    real_time_factor : case name -> median real-time factor of its runs.
+    samples : case name -> real-time factor of each run.
     sitl_over_numpy_rk4 : ``sitl_6dof`` over ``numpy_rk4_2state``.
     compiled_path : numba is available (the compiled model path).
     """
 
     simulated_s: float
+    repeats: int
     sensor_rate_hz: float
     fcs_rate_hz: float
     integration_rate_hz: float
     real_time_factor: dict[str, float]
+    samples: dict[str, list[float]]
     sitl_over_numpy_rk4: float
     compiled_path: bool
 
@@ -292,19 +299,34 @@ def time_sessions(scenario: Scenario, seeds: Sequence[int],
         drive_over_fly=_ratio(sums["drive_wall_s"], sums["fly_wall_s"]))
 
 
-def time_sitl(seconds: float) -> SitlTiming:
-    """SITL real-time factors (sensors at 50 Hz) beside the NumPy RK4 reference."""
+_SITL_CASES: dict[str, Callable[[float], float]] = {
+    "sitl_6dof": lambda s: sitl_rtf(s, 0.0),
+    "sitl_6dof_turbulence": lambda s: sitl_rtf(s, 2.0),
+    "sitl_6dof_pure_python": lambda s: sitl_rtf(s, 0.0, fast=False),
+    "numpy_rk4_2state": numpy_rk4_rtf,
+}
+
+
+def time_sitl(seconds: float, repeats: int = 1) -> SitlTiming:
+    """SITL real-time factors (sensors at 50 Hz) beside the NumPy RK4 reference.
+
+    Each case is ``repeats`` runs of ``seconds`` simulated seconds (``bench/sim_speed.py``'s
+    functions; the multisine's design is outside their timing), interleaved; the median counts.
+    """
     if not seconds >= MIN_SITL_S:
         raise ValueError(f"SITL seconds must be >= {MIN_SITL_S} (one multisine harmonic in "
                          f"the excitation's band), got {seconds}")
-    rtf = {"sitl_6dof": sitl_rtf(seconds, 0.0),
-           "sitl_6dof_turbulence": sitl_rtf(seconds, 2.0),
-           "sitl_6dof_pure_python": sitl_rtf(seconds, 0.0, fast=False),
-           "numpy_rk4_2state": numpy_rk4_rtf(seconds)}
+    if repeats < 1:
+        raise ValueError(f"SITL repeats must be >= 1, got {repeats}")
+    samples: dict[str, list[float]] = {name: [] for name in _SITL_CASES}
+    for _ in range(repeats):
+        for name, case in _SITL_CASES.items():
+            samples[name].append(case(seconds))
+    rtf = {name: statistics.median(v) for name, v in samples.items()}
     cfg = SimConfig()
-    return SitlTiming(simulated_s=seconds, sensor_rate_hz=cfg.sensor_rate_hz,
+    return SitlTiming(simulated_s=seconds, repeats=repeats, sensor_rate_hz=cfg.sensor_rate_hz,
                       fcs_rate_hz=cfg.fcs_rate_hz, integration_rate_hz=cfg.integration_rate_hz,
-                      real_time_factor=rtf,
+                      real_time_factor=rtf, samples=samples,
                       sitl_over_numpy_rk4=_ratio(rtf["sitl_6dof"], rtf["numpy_rk4_2state"]),
                       compiled_path=HAVE_NUMBA)
 
@@ -366,12 +388,15 @@ def _environment(quick: bool, warmup_s: float) -> dict[str, Any]:
 def _parser() -> argparse.ArgumentParser:
     doc = __doc__ or ""
     p = argparse.ArgumentParser(prog="python -m bench", description=doc.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="small sizes (~10 s)")
+    p.add_argument("--quick", action="store_true", help="small sizes (~6 s)")
     p.add_argument("--scenario", default="paper_baseline", help="built-in scenario name")
     p.add_argument("--strategy", default="paper", help="strategy variant of the sessions")
-    p.add_argument("--seeds", type=int, nargs="+", help="session seeds (default 1 2 3 4)")
-    p.add_argument("--repeats", type=int, help="identify calls timed (default 60)")
-    p.add_argument("--sitl-seconds", type=float, help="simulated s per SITL case (default 30)")
+    p.add_argument("--seeds", type=int, nargs="+", help="session seeds (default 1 to 6)")
+    p.add_argument("--repeats", type=int, help="identify calls timed (default 200)")
+    p.add_argument("--sitl-seconds", type=float,
+                   help="simulated s per SITL run (default 10; the multisine's design, untimed, "
+                        "grows fast with its length: 20 s ~0.7 s, 60 s ~25 s)")
+    p.add_argument("--sitl-repeats", type=int, help="SITL runs per case (default 7)")
     return p
 
 
@@ -382,19 +407,28 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         repeats=int(args.repeats if args.repeats is not None else sizes.repeats),
         seeds=tuple(args.seeds if args.seeds else sizes.seeds),
         sitl_seconds=float(args.sitl_seconds if args.sitl_seconds is not None
-                           else sizes.sitl_seconds))
+                           else sizes.sitl_seconds),
+        sitl_repeats=int(args.sitl_repeats if args.sitl_repeats is not None
+                         else sizes.sitl_repeats))
     scenario = builtin_scenario(args.scenario)
     if args.strategy != "paper":
         apply_strategy(scenario, args.strategy)  # a bad variant fails before any timing
     t0 = time.perf_counter()
     warmup = warm_up()
-    report: dict[str, Any] = {
-        "identification": asdict(time_identification(scenario, sizes.repeats)),
-        "session": asdict(time_sessions(scenario, sizes.seeds, args.strategy)),
-        "sitl": asdict(time_sitl(sizes.sitl_seconds)),
+    stages: dict[str, Callable[[], Any]] = {
+        "identification": lambda: time_identification(scenario, sizes.repeats),
+        "session": lambda: time_sessions(scenario, sizes.seeds, args.strategy),
+        "sitl": lambda: time_sitl(sizes.sitl_seconds, sizes.sitl_repeats),
     }
+    report: dict[str, Any] = {}
+    stage_wall: dict[str, float] = {}
+    for name, stage in stages.items():
+        t_stage = time.perf_counter()
+        report[name] = asdict(stage())
+        stage_wall[name] = time.perf_counter() - t_stage
     report["session"]["maneuvers"] = sum(r["maneuvers"] for r in report["session"]["runs"])
     report["environment"] = _environment(bool(args.quick), warmup)
+    report["stage_wall_s"] = stage_wall  # each stage with its untimed set-up
     report["bench_wall_s"] = time.perf_counter() - t0
     return report
 

@@ -14,6 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ["--quick", "--seeds", "1", "2", "--repeats", "2", "--sitl-seconds", "1.0",
+        "--sitl-repeats", "2",
         "--strategy", "strategy.max_maneuvers=2"]
 # The paper scenario's window: 1.5 s lead + 10 s multisine + 1.5 s tail, sensors at 50 Hz,
 # harmonics k / 13 Hz inside the 0.2-2.0 Hz band.
@@ -36,7 +37,7 @@ def _run(command: list[str]) -> tuple[dict[str, Any], str]:
 @pytest.mark.parametrize("command", [["-m", "bench"], ["bench/speed.py"]])
 def test_prints_json_then_table(command: list[str]) -> None:
     report, rest = _run(command)
-    assert set(report) >= {"identification", "session", "sitl", "environment"}
+    assert set(report) >= {"identification", "session", "sitl", "environment", "stage_wall_s"}
     ide, ses, sit = report["identification"], report["session"], report["sitl"]
     assert (ide["window_s"], ide["samples"], ide["frequencies"]) == (WINDOW_S, SAMPLES,
                                                                      HARMONICS)
@@ -54,6 +55,7 @@ def test_prints_json_then_table(command: list[str]) -> None:
     assert set(sit["real_time_factor"]) == {"sitl_6dof", "sitl_6dof_turbulence",
                                             "sitl_6dof_pure_python", "numpy_rk4_2state"}
     assert sit["sensor_rate_hz"] == 50.0 and sit["simulated_s"] == 1.0
+    assert all(len(v) == 2 for v in sit["samples"].values())
     assert all(math.isfinite(v) and v > 0 for v in sit["real_time_factor"].values())
     lines = [ln for ln in rest.splitlines() if ln.strip()]
     assert lines[0].split()[0] == "benchmark"
