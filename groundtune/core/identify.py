@@ -48,7 +48,7 @@ from groundtune.core.loes import (
 )
 from groundtune.core.metrics import METRIC_SETS, MetricsEstimate, estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
-from groundtune.errors import DataError, ScenarioError
+from groundtune.errors import DataError, IdentificationError, ScenarioError
 
 __all__ = [
     "IdentifyOptions",
@@ -263,6 +263,10 @@ def identify(
     freq = frequency_grid(record, options)
     bandwidth = _bandwidth(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
+    if not np.any(np.abs(eta_f) > 0.0):
+        raise IdentificationError(
+            f"the stick (eta) has no power in the band {options.band_hz[0]:g}-"
+            f"{options.band_hz[1]:g} Hz: the record has no excitation")
     delay = _delay(record, options, freq, (eta_f, delta_f, eta_t, delta_t), bandwidth)
     loes = fit_short_period(
         spectra,

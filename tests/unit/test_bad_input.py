@@ -158,7 +158,7 @@ CSV_CASES: dict[str, tuple[Any, tuple[str, ...]]] = {
     "text": (lambda L: _set(L, 50, 3, "abc"), ("column az", "'abc' is not a number")),
     "no_rows": (lambda L: L.__delitem__(slice(2, None)), ("at least 8 samples",)),
     "no_header": (lambda L: L.__delitem__(1), ("header",)),
-    "no_excitation": (_no_excitation, ("no power in the band",)),
+    "no_excitation": (_no_excitation, ("no power in the band", "no excitation")),
 }
 
 
@@ -190,7 +190,7 @@ def test_no_excitation_with_a_held_delay_is_one_clear_error(
     path = tmp_path / "flat.csv"
     path.write_text("\n".join(lines) + "\n")
     status, err = _cli(capsys, "identify", str(path), "--tau", "0.05")
-    assert status == 2 and _one_error(err)
+    assert status == 2 and "no excitation" in _one_error(err)
 
 
 # -- telemetry (the live path) ------------------------------------------------------------------
