@@ -110,7 +110,7 @@ class LiveDriver:
     def run(self, first: ses.Event) -> ses.Outcome:
         """Feed ``first`` (Start or Resume) and run until the machine finishes."""
         self.feed(first)
-        interrupted = False
+        interrupted = failed = False
         while self._outcome is None:
             try:
                 self._turn()
@@ -120,6 +120,13 @@ class LiveDriver:
                 interrupted = True
                 self.say("interrupted: restoring the pre-session gains (Ctrl-C again to quit)")
                 self.feed(ses.OperatorAbort(self.now(), "Ctrl-C"))
+            except (GroundtuneError, OSError) as err:  # restore first, raise only if that fails
+                if failed:
+                    raise
+                failed = True
+                self.say(f"error: {err}; restoring the pre-session gains")
+                self.feed(ses.OperatorAbort(self.now(), f"ground station error: "
+                                            f"{type(err).__name__}: {err}"))
         return self._outcome
 
     def _turn(self) -> None:

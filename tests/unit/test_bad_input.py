@@ -349,3 +349,51 @@ def test_fuzz_the_tlog_reader_never_raises_and_keeps_untouched_packets(
     lost = [i for i in range(len(small_records))
             if i not in touched and small_records[i][8:] not in kept]
     assert not lost, f"untouched packets lost: {lost[:5]}"
+
+
+class _Params:
+    def __init__(self) -> None:
+        self.writes: list[tuple[str, float]] = []
+
+    def write(self, name: str, value: float) -> float:
+        self.writes.append((name, value))
+        return value
+
+
+class _BrokenLink:
+    """Its first receive after the writes fails (a socket error)."""
+
+    target_system = 1
+
+    def __init__(self) -> None:
+        self.failed = False
+
+    def add_listener(self, fn: Any) -> None:
+        pass
+
+    def check_link(self) -> None:
+        pass
+
+    def pump(self, seconds: float) -> int:
+        if not self.failed:
+            self.failed = True
+            raise OSError("[Errno 101] Network is unreachable")
+        return 0
+
+
+class _Journal:
+    def record(self, *args: Any) -> None:
+        pass
+
+
+def test_an_error_in_the_driver_loop_restores_the_gains_first() -> None:
+    sc = load_scenario(SCENARIO_DIR / "paper_baseline.toml")
+    session = ses.Session(sc.session_config())
+    params = _Params()
+    tel = type("T", (), {"latest_time_s": 1.0, "params": {}})()
+    driver = app.LiveDriver(_BrokenLink(), params, tel, session, _Journal(),  # type: ignore[arg-type]
+                            sc, progress=lambda _s: None)
+    outcome = driver.run(ses.Start(0.0, BACKUP))  # must not raise: the restore came first
+    assert outcome.state == "aborted" and outcome.restored
+    assert "OSError" in outcome.reason and "unreachable" in outcome.reason
+    assert params.writes[-2:] == list(BACKUP)  # the last writes are the pre-session gains
