@@ -103,6 +103,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _LM_ITERATIONS = 30
+_EXTRAPOLATION = 4.0  # largest growth of the predicted metric sigma over one step
 _GAUSS_NODES = 48  # Gauss-Legendre nodes per dimension of probability_inside
 
 
@@ -510,7 +511,8 @@ def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,
     raw = best - latest
     ratios = np.abs(raw) / np.asarray(config.max_step)
     reach = max(float(np.max(ratios)), float(np.linalg.norm(ratios)) / config.trust_radius)
-    scale = 1.0 / reach if reach > 1.0 else 1.0
+    scale = _supported_scale(config, model, pred, latest, raw,
+                             1.0 / reach if reach > 1.0 else 1.0)
     target = latest + scale * raw
     new = np.clip(target, config.lower, config.upper)
     nu = np.asarray(config.targets) - pred.metrics.values
@@ -526,6 +528,25 @@ def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,
     return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
                         config.tau_hold(state), note="Levenberg-Marquardt step on the joint model",
                         proposal=prop)
+
+
+def _supported_scale(config: TunerConfig, model: JointModel, pred: JointPrediction,
+                     latest: FloatArray, raw: FloatArray, scale: float) -> float:
+    """Halve the step (at most 4 times) while the model extrapolates: the predicted sigma
+    of a metric at the new gains above ``_EXTRAPOLATION`` times that at the latest gains
+    (in threshold units, floored at half the threshold), or the metrics undefined there."""
+    tol = np.asarray(config.thresholds) * np.abs(config.targets)
+    allowed = _EXTRAPOLATION * np.maximum(pred.metrics.sigma / tol, 0.5)
+    for _ in range(4):
+        new = np.clip(latest + scale * raw, config.lower, config.upper)
+        try:
+            sigma = predict(model, new, config).metrics.sigma / tol
+        except IdentificationError:
+            sigma = np.full(tol.shape, np.inf)
+        if np.all(sigma <= allowed):
+            break
+        scale *= 0.5
+    return scale
 
 
 def _gain_cov(pred: JointPrediction) -> FloatArray:
