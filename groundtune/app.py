@@ -220,6 +220,10 @@ class LiveDriver:
         t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
             refusal = self._command_excitation(plan)
+            if refusal is not None and self._marker_started(t_sent):
+                self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
+                         "maneuver running (an earlier try got through): continuing")
+                refusal = None
             if refusal is not None:
                 self.feed(ses.ExcitationRefused(self.now(), refusal))
                 return
@@ -229,6 +233,19 @@ class LiveDriver:
         else:
             self.say("  pilot: fly the maneuver now (stick activity is detected)")
         self._exciting = (cmd.maneuver, t_sent, plan)
+
+    def _marker_started(self, t_sent: float, wait_s: float = 0.3) -> bool:
+        """The excitation marker shows a new maneuver (a higher id) since ``t_sent``.
+
+        A try whose ack was lost is denied on the next try as "running": the marker tells.
+        """
+        if "excitation_id" not in self.tel.profile.sources:
+            return False
+        self.conn.pump(wait_s)
+        marker = self.tel.series("excitation_id")
+        before = marker.values[marker.t_s < t_sent]
+        since = marker.values[marker.t_s >= t_sent]
+        return bool(since.size) and float(since.max()) > float(before.max(initial=0.0))
 
     def _command_excitation(self, plan: ses.ExcitationPlan) -> str | None:
         """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""

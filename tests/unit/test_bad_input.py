@@ -397,3 +397,22 @@ def test_an_error_in_the_driver_loop_restores_the_gains_first() -> None:
     assert outcome.state == "aborted" and outcome.restored
     assert "OSError" in outcome.reason and "unreachable" in outcome.reason
     assert params.writes[-2:] == list(BACKUP)  # the last writes are the pre-session gains
+
+
+def test_a_denied_retry_is_accepted_only_if_the_marker_shows_a_new_maneuver() -> None:
+    from groundtune.core.signals import SignalSeries
+
+    def driver_with(t: list[float], ids: list[float]) -> app.LiveDriver:
+        driver = app.LiveDriver.__new__(app.LiveDriver)
+        driver.conn = _BrokenLink()
+        driver.conn.failed = True  # pumps fine
+        series = SignalSeries(np.array(t), np.array(ids))
+        driver.tel = type("T", (), {"profile": type("P", (), {"sources": {"excitation_id": 0}}),
+                                    "series": staticmethod(lambda _name: series)})()
+        return driver
+
+    # maneuver 3 started at 10.4 s, after the command went at 10.0 s: an earlier try got through
+    assert driver_with([9.0, 9.5, 10.2, 10.4, 10.6], [0, 0, 0, 3, 3])._marker_started(10.0, 0.0)
+    # maneuver 2 was still marked before the command: nothing new runs
+    assert not driver_with([9.0, 9.5, 10.2, 10.4], [2, 2, 2, 2])._marker_started(10.0, 0.0)
+    assert not driver_with([9.0, 10.2], [0, 0])._marker_started(10.0, 0.0)
