@@ -404,8 +404,9 @@ def test_a_denied_retry_is_accepted_only_if_the_marker_shows_a_new_maneuver() ->
 
     def driver_with(t: list[float], ids: list[float]) -> app.LiveDriver:
         driver = app.LiveDriver.__new__(app.LiveDriver)
-        driver.conn = _BrokenLink()
-        driver.conn.failed = True  # pumps fine
+        link = _BrokenLink()
+        link.failed = True  # pumps fine
+        driver.conn = link  # type: ignore[assignment]
         series = SignalSeries(np.array(t), np.array(ids))
         driver.tel = type("T", (), {"profile": type("P", (), {"sources": {"excitation_id": 0}}),
                                     "series": staticmethod(lambda _name: series)})()
