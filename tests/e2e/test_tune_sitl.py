@@ -26,6 +26,7 @@ from sitl_bridge.truth import truth
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
 PAPER = SCENARIO_DIR / "paper_baseline.toml"
+MODEL_BASED = SCENARIO_DIR / "paper_model_based.toml"
 E2E_SEED = 3  # fixed seed of the default test; the README gives the rate over many seeds
 
 
@@ -40,15 +41,29 @@ def _truth_errors(summary: SessionSummary, scenario_path: Path) -> tuple[float, 
     return tr.zeta / targets["zeta"] - 1.0, tr.omega_n / targets["omega_n_rad_s"] - 1.0
 
 
-@pytest.fixture(scope="module")
-def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SessionSummary, Path]:
-    out = tmp_path_factory.mktemp("tune")
+def _run(scenario: Path, out: Path) -> tuple[SessionSummary, Path]:
     lines: list[str] = []
-    opts = TuneOptions(scenario=load_scenario(PAPER), scenario_path=PAPER, out_dir=out,
+    opts = TuneOptions(scenario=load_scenario(scenario), scenario_path=scenario, out_dir=out,
                        speedup=20.0, seed=E2E_SEED, rrd=out / "session.rrd")
     summary = run_tune(opts, progress=lines.append)
     (out / "progress.txt").write_text("\n".join(lines))
     return summary, out
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SessionSummary, Path]:
+    return _run(PAPER, tmp_path_factory.mktemp("tune"))
+
+
+def test_the_paper_case_with_the_model_based_strategy_converges_on_the_truth(
+        tmp_path: Path) -> None:
+    """The paper's airframe, condition, targets and maneuvers, tuned by the model-based strategy
+    (100/100 in-process seeds): it must converge, and the truth oracle must agree within 2 %."""
+    summary, _ = _run(MODEL_BASED, tmp_path)
+    assert summary.outcome.converged and summary.outcome.state == "done", summary.outcome.reason
+    err_zeta, err_wn = _truth_errors(summary, MODEL_BASED)
+    assert abs(err_zeta) <= 0.02 and abs(err_wn) <= 0.02, (err_zeta, err_wn)
+    assert summary.tau_s is not None and abs(summary.tau_s - 0.049) <= 0.005
 
 
 def test_paper_session_ends_done_and_never_falsely_converged(
