@@ -219,7 +219,7 @@ class LiveDriver:
         plan = cmd.excitation
         t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
-            refusal = self._command_excitation(plan)
+            refusal = self._command_excitation(plan, t_sent)
             if refusal is not None and self._marker_started(t_sent):
                 self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
                          "maneuver running (an earlier try got through): continuing")
@@ -247,11 +247,13 @@ class LiveDriver:
         since = marker.values[marker.t_s >= t_sent]
         return bool(since.size) and float(since.max()) > float(before.max(initial=0.0))
 
-    def _command_excitation(self, plan: ses.ExcitationPlan) -> str | None:
+    def _command_excitation(self, plan: ses.ExcitationPlan, t_sent: float) -> str | None:
         """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""
         code = exc.SHAPE_CODES[plan.shape]
         self._acks.clear()  # a late ack of an earlier try counts too
-        for _ in range(_ACK_TRIES):
+        for attempt in range(_ACK_TRIES):
+            if attempt and self._marker_started(t_sent, 0.0):
+                return None  # the ack was lost, the maneuver runs: do not start a second one
             self.conn.mav.command_long_send(
                 self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,

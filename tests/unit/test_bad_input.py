@@ -417,3 +417,29 @@ def test_a_denied_retry_is_accepted_only_if_the_marker_shows_a_new_maneuver() ->
     # maneuver 2 was still marked before the command: nothing new runs
     assert not driver_with([9.0, 9.5, 10.2, 10.4], [2, 2, 2, 2])._marker_started(10.0, 0.0)
     assert not driver_with([9.0, 10.2], [0, 0])._marker_started(10.0, 0.0)
+
+
+def test_a_lost_excitation_ack_does_not_start_a_second_maneuver() -> None:
+    from groundtune.core.signals import SignalSeries
+
+    sent: list[tuple[Any, ...]] = []
+
+    class _Link:
+        target_system = target_component = 1
+        mav = type("M", (), {"command_long_send": staticmethod(lambda *a: sent.append(a))})()
+
+        def pump(self, seconds: float) -> int:
+            return 0
+
+    def marker(_name: str) -> SignalSeries:  # maneuver 2 runs once the first try was sent
+        ids = [1.0, 0.0, 2.0 if sent else 0.0]
+        return SignalSeries(np.array([4.0, 9.0, 10.5]), np.array(ids))
+
+    driver = app.LiveDriver.__new__(app.LiveDriver)
+    driver.conn = _Link()  # type: ignore[assignment]
+    driver.tel = type("T", (), {"profile": type("P", (), {"sources": {"excitation_id": 0}}),
+                                "series": staticmethod(marker)})()
+    driver._acks = []  # no ack ever comes back
+    plan = load_scenario(SCENARIO_DIR / "paper_baseline.toml").session_config().excitation
+    assert driver._command_excitation(plan, 10.0) is None
+    assert len(sent) == 1  # not sent again: the vehicle's marker shows it running
