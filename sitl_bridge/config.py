@@ -83,6 +83,10 @@ class SimConfig:
         safety_pilot_fade_s : while frozen its stick fades to zero with this time constant [s]
         (0 = hold the last value; a held correction stays in for 12 s and destabilizes the
         loop, measured).
+    stop_on_departure : stop with :class:`sitl_bridge.sim.VehicleDeparted` when the airframe
+        leaves its flight envelope (air from behind, |α| > 90°; airspeed below 0.2 x trim;
+        non-finite state); off: fly on with the tables read at their edge (only for tests that
+        drive the airframe to extremes on purpose; a tumble then ends in overflow and NaN).
     """
 
     airspeed_m_s: float = 24.384
@@ -112,6 +116,7 @@ class SimConfig:
     safety_pilot_release_s: float = 2.0
     safety_pilot_k_v: float = 0.01
     safety_pilot_fade_s: float = 1.0
+    stop_on_departure: bool = True
 
     def __post_init__(self) -> None:
         positive = ("airspeed_m_s", "fcs_rate_hz", "sensor_rate_hz", "integration_rate_hz",

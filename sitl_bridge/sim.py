@@ -10,8 +10,11 @@ one for turbulence. Two outer loops hold the test condition over a long flight
 sample): an autothrottle (PI airspeed hold with an energy term, always active) and a safety pilot
 (slow attitude/altitude/speed hold that adds to the stick between maneuvers; while an excitation
 plays and for ``safety_pilot_release_s`` after it, its stick stops following the sensors and fades
-to zero). With numba installed the default airframe runs on a compiled path
-(:mod:`sitl_bridge.model._jit`, same equations and step boundaries); otherwise pure Python.
+to zero). The model holds only inside its flight envelope: when the air-relative state leaves it
+(see :class:`VehicleDeparted`) :meth:`Simulation.advance` stops with that error instead of
+integrating a tumbling airframe on clamped tables into overflow. With numba installed the
+default airframe runs on a compiled path (:mod:`sitl_bridge.model._jit`, same equations and
+step boundaries); otherwise pure Python.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from groundtune.errors import GroundtuneError
 from sitl_bridge.config import DEFAULT_SENSOR_SIGMA, SimConfig
 from sitl_bridge.fcs.actuator import ActuatorSpec, TransportDelay, actuator_rate
 from sitl_bridge.fcs.outer import Autothrottle, AutothrottleSpec, SafetyPilot, SafetyPilotSpec
@@ -39,9 +43,62 @@ if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
     from groundtune.core.record import ShortPeriodRecord
 
-__all__ = ["Simulation", "SensorSample", "fly_maneuver", "default_plant", "default_trim"]
+__all__ = ["Simulation", "SensorSample", "VehicleDeparted", "fly_maneuver", "default_plant",
+           "default_trim", "ALPHA_ENVELOPE_RAD", "MIN_AIRSPEED_FRACTION"]
 
 _TOL_S = 1e-9
+ALPHA_ENVELOPE_RAD = (math.radians(-90.0), math.radians(90.0))
+"""Air-relative α [rad] outside which the airframe has departed: air from behind (a tumble or
+tail slide). The tables span −15°…40° and are read at their edge beyond; in reversed flow the
+stability-axis transform turns roll damping into roll propulsion and the state overflows."""
+MIN_AIRSPEED_FRACTION = 0.2
+"""Air-relative speed below this fraction of the trim airspeed is a departure (tail slide)."""
+
+
+class VehicleDeparted(GroundtuneError):
+    """The simulated airframe left its flight envelope (tumble, deep stall, non-finite state).
+
+    Physics, not a software fault: usually gains that destabilise the aircraft at large
+    amplitude. The simulation refuses to advance further.
+
+    Attributes
+    ----------
+    time_s : vehicle time of the detection [s].
+    state : the 13 states (12 airframe states, then the elevator [rad]) at that time.
+    gains : SAS gains in effect (k_alpha [rad/rad], k_q [s]).
+    reason : which limit was crossed, with the value.
+    """
+
+    def __init__(self, time_s: float, state: tuple[float, ...], gains: tuple[float, float],
+                 reason: str) -> None:
+        self.time_s, self.state, self.gains, self.reason = time_s, state, gains, reason
+        super().__init__(f"vehicle departed at t = {time_s:.3f} s: {reason} (gains k_alpha = "
+                         f"{gains[0]:.4g}, k_q = {gains[1]:.4g}; state u, v, w, p, q, r = "
+                         f"{', '.join(f'{v:.3g}' for v in state[:6])})")
+
+
+def departure_reason(x: Sequence[float], gust: Sequence[float], v_trim_m_s: float) -> str | None:
+    """Why the state ``x`` is outside the flight envelope, or None when it is inside.
+
+    Parameters
+    ----------
+    x : plant state (u, v, w [m/s] first; see :data:`sitl_bridge.model.plant.STATE_NAMES`).
+    gust : wind in body axes (u, v, w [m/s], then rates) the airframe flies through.
+    v_trim_m_s : the trim airspeed [m/s] (the speed limit is a fraction of it).
+    """
+    if not all(math.isfinite(v) for v in x):
+        return "non-finite state"
+    ua, va, wa = x[0] - gust[0], x[1] - gust[1], x[2] - gust[2]
+    speed = math.sqrt(ua * ua + va * va + wa * wa)
+    if speed < MIN_AIRSPEED_FRACTION * v_trim_m_s:
+        return (f"airspeed {speed:.2f} m/s below {MIN_AIRSPEED_FRACTION:g} x trim "
+                f"({MIN_AIRSPEED_FRACTION * v_trim_m_s:.2f} m/s)")
+    alpha = math.atan2(wa, ua)
+    lo, hi = ALPHA_ENVELOPE_RAD
+    if not lo <= alpha <= hi:
+        return (f"angle of attack {math.degrees(alpha):.1f} deg outside "
+                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg")
+    return None
 
 
 @lru_cache(maxsize=8)
@@ -103,6 +160,7 @@ class Simulation:
         self._t = 0.0
         self._n_grid = self._n_fcs = self._n_sens = 0
         self._recording: list[SensorSample] | None = None
+        self._departed: VehicleDeparted | None = None
         self._sample = self._measure(0.0)
         self._process_events(0.0)
 
@@ -200,9 +258,19 @@ class Simulation:
         return out
 
     def advance(self, dt_s: float) -> None:
-        """Integrate ``dt_s`` [s] of vehicle time, running FCS and sensors at their rates."""
+        """Integrate ``dt_s`` [s] of vehicle time, running FCS and sensors at their rates.
+
+        Raises
+        ------
+        VehicleDeparted
+            When the airframe leaves the flight envelope (checked after every integration
+            step, before any sensor sample of the departed state); again on every later call.
+            Not with ``config.stop_on_departure`` off (tests that fly through the envelope).
+        """
         if not dt_s >= 0.0:
             raise ValueError(f"advance needs dt_s >= 0, got {dt_s!r}")
+        if self._departed is not None:
+            raise self._departed
         t_end = self._t + dt_s
         cfg = self.config
         fast = self._fast
@@ -226,11 +294,24 @@ class Simulation:
                 self._t = t_next
                 if (self._n_grid + 1) / cfg.integration_rate_hz <= t_next + _TOL_S:
                     self._n_grid += 1
+            if cfg.stop_on_departure:
+                self._check_envelope()
             if gusty and self._n_grid != n_grid:
                 assert self._turbulence is not None
                 self._gust = self._turbulence.step()
             self._process_events(self._t)
-        # ------------------------------------------------------------------ internals
+
+    @property
+    def departed(self) -> VehicleDeparted | None:
+        """The departure that stopped the simulation, or None while it flies."""
+        return self._departed
+
+    # ------------------------------------------------------------------ internals
+    def _check_envelope(self) -> None:
+        reason = departure_reason(self._x, self._gust, self._trim.airspeed_m_s)
+        if reason is not None:
+            self._departed = VehicleDeparted(self._t, tuple(self._x), self.gains, reason)
+            raise self._departed
 
     def _make_outer_loops(self) -> tuple[Autothrottle | None, SafetyPilot | None]:
         cfg, trim = self.config, self._trim

@@ -46,7 +46,7 @@ _G0 = 9.80665
 # prm layout
 (P_NA, P_NB, P_ND, P_NPOS, P_DCMA, P_AREF, P_CMQ, P_S, P_B, P_C, P_M, P_C1, P_C2, P_C3, P_C4,
  P_C5, P_C6, P_C7, P_C8, P_C9, P_TMAX, P_TAU, P_RATE, P_LIM, P_NPR, P_NRR) = range(26)
-_A0, _AST, _B0, _BST, _D0, _DST = -5.0, 0.25, -30.0, 5.0, -30.0, 5.0
+_A0, _AST, _B0, _BST, _D0, _DST = -15.0, 0.25, -30.0, 5.0, -30.0, 5.0  # = aerodynamics grids
 
 
 @njit(cache=True)
@@ -88,12 +88,12 @@ def _coefficients(alpha: float, beta: float, phat: float, qhat: float, rhat: flo
                   rtab: FloatArray, prm: FloatArray, c: FloatArray) -> None:  # pragma: no cover
     na, nb, nd, npos = int(prm[P_NA]), int(prm[P_NB]), int(prm[P_ND]), int(prm[P_NPOS])
     fa = (alpha / _DEG - _A0) / _AST
-    fa = 0.0 if fa < 0.0 else (na - 1.000001 if fa > na - 1.000001 else fa)
-    ia = int(fa)
+    fa = 0.0 if not fa >= 0.0 else (na - 1.0 if fa > na - 1.0 else fa)  # edge beyond; NaN: 0
+    ia = min(int(fa), na - 2)  # the last cell holds the last node (t = 1)
     ta = fa - ia
     fb = (beta / _DEG - _B0) / _BST
-    fb = 0.0 if fb < 0.0 else (nb - 1.000001 if fb > nb - 1.000001 else fb)
-    ib = int(fb)
+    fb = 0.0 if not fb >= 0.0 else (nb - 1.0 if fb > nb - 1.0 else fb)  # edge beyond; NaN: 0
+    ib = min(int(fb), nb - 2)  # the last cell holds the last node (t = 1)
     tb = fb - ib
     i00 = (ia * nb + ib) * 6
     i10 = i00 + nb * 6
@@ -110,7 +110,7 @@ def _coefficients(alpha: float, beta: float, phat: float, qhat: float, rhat: flo
     c[0] += v00 * ele[e00] + v01 * ele[e00 + 3] + v10 * ele[e10] + v11 * ele[e10 + 3]
     c[2] += v00 * ele[e00 + 1] + v01 * ele[e00 + 4] + v10 * ele[e10 + 1] + v11 * ele[e10 + 4]
     c[4] += (v00 * ele[e00 + 2] + v01 * ele[e00 + 5] + v10 * ele[e10 + 2] + v11 * ele[e10 + 5]
-             + prm[P_DCMA] * (alpha - prm[P_AREF]) + prm[P_CMQ] * qhat)
+             + prm[P_DCMA] * ((_A0 + (ia + ta) * _AST) * _DEG - prm[P_AREF]) + prm[P_CMQ] * qhat)
     fbm = (nb - 1) - (ib + tb)
     ibm = min(int(fbm), nb - 2)
     tbm = fbm - ibm
@@ -226,6 +226,9 @@ class FastPlant:
 
     def __init__(self, plant: UltraStick120, act: ActuatorSpec) -> None:
         aero = plant.aero
+        if aero.alpha_grid_deg[0] != _A0 or aero.alpha_grid_deg[1] - aero.alpha_grid_deg[0] != _AST:
+            raise ValueError(f"compiled path expects the α grid from {_A0} deg by {_AST} deg, "
+                             f"got {aero.alpha_grid_deg[:2]}")
         packed = aero.packed()
         self.base, self.ele, self.ail, self.rud = (packed["base"], packed["ele"], packed["ail"],
                                                    packed["rud"])

@@ -28,7 +28,11 @@ from numpy.typing import NDArray
 __all__ = ["AeroCalibration", "AeroModel", "load_tables", "DEFAULT_CALIBRATION"]
 
 _DEG = math.pi / 180.0
-_ALPHA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG = -5.0, 40.0, 0.25
+_ALPHA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG = -15.0, 40.0, 0.25
+_ALPHA_DATA_MIN_DEG = -5.0
+"""The source tables start at α = −5°; the fine grid continues their first cell's slope down to
+_ALPHA_MIN_DEG (held constant, the tables would leave only the calibration's destabilizing
+ΔCmα below −5°: the airframe diverged nose-down as soon as a gust took α there)."""
 _BETA_MIN_DEG, _BETA_MAX_DEG, _BETA_STEP_DEG = -30.0, 30.0, 5.0
 _DEFL_MIN_DEG, _DEFL_MAX_DEG, _DEFL_STEP_DEG = -30.0, 30.0, 5.0
 DATA_FILE = "ultrastick120_aero.npz"
@@ -81,6 +85,13 @@ def _interp_axis(x: NDArray[np.float64], xp: NDArray[np.float64], fp: NDArray[np
     return np.moveaxis(out, 0, axis)
 
 
+def _extend_low(fine: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """Prepend ``n`` rows along axis 0 that continue the slope of the first two rows."""
+    step = fine[0] - fine[1]
+    k = np.arange(n, 0, -1, dtype=np.float64).reshape((-1,) + (1,) * (fine.ndim - 1))
+    return np.concatenate([fine[0] + k * step, fine], axis=0)
+
+
 def _at_j(data: NDArray[np.float64], j_grid: NDArray[np.float64], axis: int,
           j: float) -> NDArray[np.float64]:
     """Slice a table at advance ratio ``j`` (linear in J, clamped)."""
@@ -106,6 +117,7 @@ class AeroModel:
         self.calibration = calibration
         self.advance_ratio = advance_ratio
         self.alpha_grid_deg = _grid(_ALPHA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG)
+        self._data_alpha_deg = _grid(_ALPHA_DATA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG)
         self.beta_grid_deg = _grid(_BETA_MIN_DEG, _BETA_MAX_DEG, _BETA_STEP_DEG)
         self.defl_grid_deg = _grid(_DEFL_MIN_DEG, _DEFL_MAX_DEG, _DEFL_STEP_DEG)
         self._na, self._nb, self._nd = (self.alpha_grid_deg.size, self.beta_grid_deg.size,
@@ -118,9 +130,15 @@ class AeroModel:
         self.cmq = calibration.cmq_eff
 
     # ------------------------------------------------------------------ table building
+    def _on_alpha(self, data: NDArray[np.float64], alpha: NDArray[np.float64]
+                  ) -> NDArray[np.float64]:
+        """Resample axis 0 (α, degrees) on the fine grid: clamped within the data, linear below."""
+        fine = _interp_axis(self._data_alpha_deg, alpha, data, 0, False)
+        return _extend_low(fine, self.alpha_grid_deg.size - self._data_alpha_deg.size)
+
     def _on_ab(self, data: NDArray[np.float64], alpha: NDArray[np.float64],
                beta: NDArray[np.float64]) -> NDArray[np.float64]:
-        data = _interp_axis(self.alpha_grid_deg, alpha, data, 0, False)
+        data = self._on_alpha(data, alpha)
         return _interp_axis(self.beta_grid_deg, beta, data, 1, False)
 
     def _build_base(self, t: dict[str, NDArray[np.float64]], j: float) -> None:
@@ -133,7 +151,7 @@ class AeroModel:
 
     def _build_controls(self, t: dict[str, NDArray[np.float64]], j: float) -> None:
         ele = _at_j(t["dC3_ele__data"], t["dC3_ele__J"], 2, j)  # (a, de, 3)
-        ele = _interp_axis(self.alpha_grid_deg, t["dC3_ele__alpha"], ele, 0, False)
+        ele = self._on_alpha(ele, t["dC3_ele__alpha"])
         ele = _interp_axis(self.defl_grid_deg, t["dC3_ele__ele"], ele, 1, True)
         self.elevator_table = ele  # (na, nd, [CD, CL, Cm])
         self._ele = [float(v) for v in ele.reshape(-1)]
@@ -150,8 +168,7 @@ class AeroModel:
     def _build_rotary(self, t: dict[str, NDArray[np.float64]]) -> None:
         self._rot: list[tuple[list[float], list[float]]] = []
         for name, axis in (("dC3_p", "phat"), ("dC3_r", "rhat")):
-            data = _interp_axis(self.alpha_grid_deg, t[f"{name}__alpha"], t[f"{name}__data"],
-                                0, False)  # (na, nrate, [CY, Cl, Cn])
+            data = self._on_alpha(t[f"{name}__data"], t[f"{name}__alpha"])  # (na, nrate, 3)
             rates = [float(v) for v in t[f"{name}__{axis}"]]
             self._rot.append((rates, [float(v) for v in data.reshape(-1)]))
 
@@ -168,20 +185,29 @@ class AeroModel:
     def coefficients(self, alpha: float, beta: float, phat: float, qhat: float, rhat: float,
                      de: float, da: float, dr: float) -> tuple[float, float, float, float,
                                                                   float, float]:
-        """Stability-axis [CD, CY, CL, Cl, Cm, Cn] at α, β [rad], rates, deflections [rad]."""
+        """Stability-axis [CD, CY, CL, Cl, Cm, Cn] at α, β [rad], rates, deflections [rad].
+
+        α and β beyond the tables' range read the edge of the tables (clamped); a non-finite α
+        or β is a ValueError naming both (there is no table value for it).
+        """
+        if not (math.isfinite(alpha) and math.isfinite(beta)):
+            raise ValueError(f"aerodynamic lookup needs finite alpha and beta, got "
+                             f"alpha={alpha!r} rad, beta={beta!r} rad (a departed or "
+                             f"non-finite airframe state)")
         fa = (alpha / _DEG - _ALPHA_MIN_DEG) / _ALPHA_STEP_DEG
-        fa = 0.0 if fa < 0.0 else (self._na - 1.000001 if fa > self._na - 1.000001 else fa)
-        ia = int(fa)
+        fa = 0.0 if fa < 0.0 else (self._na - 1.0 if fa > self._na - 1.0 else fa)  # edge beyond
+        ia = min(int(fa), self._na - 2)  # the last cell holds the last node (t = 1)
         ta = fa - ia
         fb = (beta / _DEG - _BETA_MIN_DEG) / _BETA_STEP_DEG
-        fb = 0.0 if fb < 0.0 else (self._nb - 1.000001 if fb > self._nb - 1.000001 else fb)
-        ib = int(fb)
+        fb = 0.0 if fb < 0.0 else (self._nb - 1.0 if fb > self._nb - 1.0 else fb)  # edge beyond
+        ib = min(int(fb), self._nb - 2)  # the last cell holds the last node (t = 1)
         tb = fb - ib
         cd, cy, cl, cll, cm, cn = self._base_lookup(ia, ta, ib, tb)
         dcd, dcl, dcm = self._elevator_lookup(ia, ta, de)
         cd += dcd
         cl += dcl
-        cm += dcm + self.dcm_alpha * (alpha - self.alpha_ref) + self.cmq * qhat
+        alpha_c = (_ALPHA_MIN_DEG + (ia + ta) * _ALPHA_STEP_DEG) * _DEG  # α held at the grid edge
+        cm += dcm + self.dcm_alpha * (alpha_c - self.alpha_ref) + self.cmq * qhat
         if da != 0.0:
             cll += self._aileron_lookup(ia, ta, ib, tb, da)
         if dr != 0.0:

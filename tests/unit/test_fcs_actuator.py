@@ -12,7 +12,8 @@ from scipy.optimize import least_squares
 from sitl_bridge.config import SimConfig
 from sitl_bridge.sim import Simulation
 
-CFG = SimConfig(noise_scale=0.0, sensor_rate_hz=400.0)
+CFG = SimConfig(noise_scale=0.0, sensor_rate_hz=400.0,
+                stop_on_departure=False)  # the 40° step tumbles the airframe (α < -30°)
 
 
 def _step_response(amplitude_rad: float, t_start: float = 0.2, span: float = 0.4

@@ -108,3 +108,35 @@ def test_calibration_terms() -> None:
     args = (a, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0)
     d = m1.coefficients(*args)[4] - m0.coefficients(*args)[4]
     assert d == pytest.approx(0.25 * (a - 0.04) - 4.83 * 0.01, abs=1e-12)
+
+
+@pytest.mark.parametrize("alpha, beta", [(math.nan, 0.0), (0.05, math.nan), (math.inf, 0.0)])
+def test_non_finite_air_data_is_a_clear_error(alpha: float, beta: float) -> None:
+    # was: int(nan) deep in the α index ("cannot convert float NaN to integer")
+    with pytest.raises(ValueError, match="finite alpha and beta"):
+        AeroModel().coefficients(alpha, beta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def test_alpha_beyond_tables_reads_the_edge() -> None:
+    model = AeroModel()
+    edge = model.coefficients(math.radians(40.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    far = model.coefficients(math.radians(80.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # CL and CD equal at the clamp (Cm differs only by the linear calibration term in α)
+    assert far[0] == pytest.approx(edge[0]) and far[2] == pytest.approx(edge[2])
+    assert all(math.isfinite(c) for c in far)
+
+
+def test_pitch_stiffness_continues_below_the_tables() -> None:
+    # the source tables start at α = -5°; held constant below, only the calibration's
+    # destabilizing ΔCmα (+0.25/rad) remained and every gust past -5° tumbled the airframe
+    model = AeroModel()
+
+    def c(alpha_deg: float) -> tuple[float, ...]:
+        return model.coefficients(alpha_deg * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    slope_in = (c(0.0)[4] - c(-5.0)[4]) / (5.0 * DEG)  # first table cell, calibrated
+    assert slope_in < 0.0
+    for lo, hi in ((-10.0, -5.0), (-15.0, -10.0)):
+        assert (c(hi)[4] - c(lo)[4]) / (5.0 * DEG) == pytest.approx(slope_in, rel=1e-6)
+        assert c(hi)[2] > c(lo)[2] + 0.2  # the lift curve goes on too
+    assert c(-40.0) == pytest.approx(c(-15.0))  # beyond the extension: the edge, calibration too

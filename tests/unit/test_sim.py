@@ -87,7 +87,8 @@ def test_fly_maneuver_record() -> None:
 
 def test_stall_is_reached_at_table_alpha() -> None:
     """A slow pull-up: the lift coefficient seen by the sensors peaks at native 12.5 deg."""
-    cfg = SimConfig(noise_scale=0.0, sensor_rate_hz=100.0, autothrottle=False)  # trim thrust
+    cfg = SimConfig(noise_scale=0.0, sensor_rate_hz=100.0, autothrottle=False,  # trim thrust
+                    stop_on_departure=False)  # zooms into a tail slide (V < 0.2 x trim)
     sim = Simulation(cfg)
     t = np.linspace(0.0, 6.0, 601)
     sim.start_input(t, -math.radians(22.0) * t / 6.0)
@@ -236,3 +237,53 @@ def test_outer_loops_leave_the_truth_and_a_late_maneuver_matches_it() -> None:
     _, records, _ = _continuous_flight(1.0, noise_scale=0.0)
     late = identify(records[-1], opts).metrics.values
     assert late == pytest.approx(on, rel=0.03)
+
+
+# ---------------------------------------------------------------------- departure
+def test_departure_reason_limits() -> None:
+    from sitl_bridge.sim import MIN_AIRSPEED_FRACTION, departure_reason
+
+    gust = (0.0,) * 6
+    x = [24.0, 0.0, 1.0] + [0.0] * 9
+    assert departure_reason(x, gust, 24.0) is None
+    assert "non-finite" in str(departure_reason([math.nan, *x[1:]], gust, 24.0))
+    assert "angle of attack" in str(departure_reason([-20.0, 0.0, 2.0, *x[3:]], gust, 24.0))
+    assert "angle of attack" in str(departure_reason([-2.0, 0.0, -15.0, *x[3:]], gust, 24.0))
+    slow = 0.9 * MIN_AIRSPEED_FRACTION * 24.0
+    assert "airspeed" in str(departure_reason([slow, 0.0, 0.0, *x[3:]], gust, 24.0))
+    # α and airspeed are air-relative: a 40 m/s head gust on a still airframe is flying
+    assert departure_reason([0.0] * 12, (-24.0, 0.0, -1.0, 0.0, 0.0, 0.0), 24.0) is None
+
+
+@pytest.mark.parametrize("fast", [None, False])
+def test_tumbling_airframe_is_one_clear_error(fast: bool | None) -> None:
+    from sitl_bridge.sim import VehicleDeparted
+
+    sim = Simulation(SimConfig(noise_scale=0.0), fast=fast)
+    sim.set_gains(0.0, 0.3)  # k_q > 0 feeds q back positively: the short period diverges
+    sim.set_pilot_stick(math.radians(2.0))
+    with pytest.raises(VehicleDeparted, match="angle of attack") as info:
+        sim.advance(5.0)
+    err = info.value
+    assert 0.0 < err.time_s < 5.0 and sim.time_s == pytest.approx(err.time_s)
+    assert err.gains == (0.0, 0.3) and all(math.isfinite(v) for v in err.state)
+    assert sim.departed is err
+    with pytest.raises(VehicleDeparted):  # no flying on from a departed state
+        sim.advance(0.1)
+
+
+def test_turbulence_seed_that_crashed_departs_cleanly() -> None:
+    # scenarios/turbulence.toml, paper strategy, seed 1: the gains of maneuver 6 plus a large
+    # phugoid tumble the airframe at ~86 s; it used to integrate on into NaN and stop the
+    # campaign with "cannot convert float NaN to integer" in the α table lookup (~92 s).
+    from pathlib import Path
+
+    from groundtune.scenario import load_scenario
+    from groundtune.simdrive import run_session
+    from sitl_bridge.sim import VehicleDeparted
+
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "turbulence.toml"
+    try:
+        run_session(load_scenario(path), 1)  # a driver may also turn it into a failed run
+    except VehicleDeparted as err:
+        assert 60.0 < err.time_s < 92.0 and all(math.isfinite(v) for v in err.state)
