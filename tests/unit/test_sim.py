@@ -273,9 +273,10 @@ def test_tumbling_airframe_is_one_clear_error(fast: bool | None) -> None:
 
 
 def test_turbulence_seed_that_crashed_departs_cleanly() -> None:
-    # scenarios/turbulence.toml, paper strategy, seed 1: the gains of maneuver 6 plus a large
-    # phugoid tumble the airframe at ~86 s; it used to integrate on into NaN and stop the
-    # campaign with "cannot convert float NaN to integer" in the α table lookup (~92 s).
+    # scenarios/turbulence.toml, paper strategy, seed 25: with k_q = 0.1 (positive feedback of
+    # q) the short period diverges in a dive at ~35 m/s and the airframe tumbles at ~78 s; it
+    # used to integrate on into NaN and stop the campaign with "cannot convert float NaN to
+    # integer" in the α table lookup. Now one VehicleDeparted (or a run a driver marks failed).
     from pathlib import Path
 
     from groundtune.scenario import load_scenario
@@ -284,6 +285,7 @@ def test_turbulence_seed_that_crashed_departs_cleanly() -> None:
 
     path = Path(__file__).resolve().parents[2] / "scenarios" / "turbulence.toml"
     try:
-        run_session(load_scenario(path), 1)  # a driver may also turn it into a failed run
+        run_session(load_scenario(path), 25)
     except VehicleDeparted as err:
-        assert 60.0 < err.time_s < 92.0 and all(math.isfinite(v) for v in err.state)
+        assert 60.0 < err.time_s < 100.0 and all(math.isfinite(v) for v in err.state)
+        assert "angle of attack" in err.reason and err.gains[1] > 0.0
