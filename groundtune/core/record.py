@@ -65,7 +65,7 @@ class ShortPeriodRecord:
         if np.any(steps <= 0.0):
             bad = int(np.argmax(steps <= 0.0))
             raise DataError(
-                f"time is not strictly increasing at sample {bad + 1} (t={t[bad + 1]!r})")
+                f"time is not strictly increasing at sample {bad + 1} (t={float(t[bad + 1])!r})")
         dt = float(np.mean(steps))
         if np.max(np.abs(steps - dt)) > _UNIFORM_RTOL * dt:
             raise DataError(
