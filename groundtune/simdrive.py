@@ -399,6 +399,7 @@ class _Flight:
     seed: int = 0
     flown: int = 0
     offset_s: float = 0.0  # vehicle time before the current simulation (retrim mode)
+    departed: str | None = None  # why the airframe left its envelope (the flight is over)
 
     @property
     def now(self) -> float:
@@ -463,10 +464,22 @@ def _drive(flight: _Flight) -> None:
     for _ in range(_MAX_EVENTS):
         if not queue:
             break
-        for command in machine.handle(queue.popleft()):
-            queue.extend(_execute(flight, command))
+        event = queue.popleft()
+        try:
+            for command in machine.handle(event):
+                queue.extend(_execute(flight, command))
+        except GroundtuneError as err:
+            if not _is_departure(err) or flight.departed is not None:
+                raise
+            flight.departed = str(err)  # a crashed airframe: the session is aborted, not lost
+            queue.clear()
+            queue.append(ses.OperatorAbort(flight.now, f"vehicle departed: {err}"))
     if machine.state not in ses.TERMINAL_STATES:
         raise GroundtuneError(f"in-process session stalled in state {machine.state.value}")
+
+
+def _is_departure(err: BaseException) -> bool:
+    return type(err).__name__ == "VehicleDeparted"  # sitl_bridge.sim.VehicleDeparted
 
 
 def _execute(flight: _Flight, command: ses.Command) -> list[ses.Event]:
@@ -474,6 +487,8 @@ def _execute(flight: _Flight, command: ses.Command) -> list[ses.Event]:
     if isinstance(command, (ses.WriteGains, ses.RevertGains)):
         return _write(flight, command.values)
     if isinstance(command, ses.Wait):
+        if flight.departed is not None:  # the simulation no longer advances
+            return [ses.Tick(command.until_s)]
         sim.advance(max(0.0, command.until_s - flight.now))
         return [ses.Tick(flight.now)]
     if isinstance(command, ses.StartExcitation):
