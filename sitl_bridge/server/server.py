@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer
 from sitl_bridge.server.telemetry import (
     Frame,
@@ -51,6 +52,7 @@ LOCKSTEP_CHUNK_US = 20_000
 MAX_LAG_S = 0.25  # wall seconds the paced clock may lag before it re-anchors
 INPUT_BUDGET_S = 0.005  # wall time spent reading input per loop turn, at most
 UDP_BATCH = 64
+_MAV_SEVERITY_CRITICAL = 2
 
 
 @dataclass(frozen=True)
@@ -155,6 +157,7 @@ class SitlServer:
         self.wall_elapsed_s = 0.0
         self._link_seq = 1
         self.handler_errors = 0
+        self.departed: str | None = None
 
     def _initial_params(self) -> ParamServer:
         params = ParamServer()
@@ -286,9 +289,21 @@ class SitlServer:
 
     def _step_sim_to(self, t_us: int) -> None:
         if t_us > self._vt_us:
-            self.sim.advance((t_us - self._vt_us) / 1e6)
+            if self.departed is None:
+                try:
+                    self.sim.advance((t_us - self._vt_us) / 1e6)
+                except GroundtuneError as err:  # sitl_bridge.sim.VehicleDeparted: physics over
+                    self._on_departure(err)
             self._vt_us = t_us
             self.vehicle.poll_excitation_end(self._broadcast)
+
+    def _on_departure(self, err: GroundtuneError) -> None:
+        """The airframe left its envelope: say so once and hold it (the clock, heartbeats and
+        the parameter protocol go on, so a ground station can see it and restore its gains)."""
+        self.departed = str(err)
+        print(f"sitl_bridge: {err}", file=sys.stderr, flush=True)
+        self._broadcast(self.vehicle.statustext(_MAV_SEVERITY_CRITICAL,
+                                                "VEHICLE DEPARTED: simulation held"))
 
     def _frame(self) -> Frame:
         return Frame(now_s=self._vt_us / 1e6, params=self.params, exc_id=self.vehicle.exc_running,
