@@ -120,6 +120,13 @@ def complex_least_squares(
         )
     info_inv = _information_inverse(xm)
     theta = _stacked_solve(xm, zv)
+    return _result(xm, zv, theta, info_inv, coloured, bandwidth)
+
+
+def _result(xm: ComplexArray, zv: ComplexArray, theta: FloatArray, info_inv: FloatArray,
+            coloured: bool, bandwidth: int) -> RegressionResult:
+    """Residuals, σ² on 2M − p degrees of freedom, covariances and R² of a fitted θ."""
+    m, p = xm.shape
     resid = zv - xm @ theta
     dof = 2 * m - p
     s2 = float(np.sum(np.abs(resid) ** 2) / dof)
@@ -166,23 +173,7 @@ def bias_compensated_least_squares(
     info = np.real(xm.conj().T @ xm) - np.asarray(noise_xx, dtype=np.float64)
     info_inv = _inverse_checked(info)
     theta = info_inv @ (np.real(xm.conj().T @ zv) - np.asarray(noise_xz, dtype=np.float64))
-    resid = zv - xm @ theta
-    dof = 2 * m - p
-    s2 = float(np.sum(np.abs(resid) ** 2) / dof)
-    cov_conv = s2 * info_inv
-    cov = _sandwich(xm, resid, info_inv, bandwidth, m, p) if coloured else cov_conv
-    z_power = float(np.sum(np.abs(zv) ** 2))
-    return RegressionResult(
-        theta=np.asarray(theta, dtype=np.float64),
-        cov=_symmetric(cov),
-        cov_conventional=_symmetric(cov_conv),
-        s2=s2,
-        residuals=np.asarray(resid, dtype=np.complex128),
-        info_inverse=_symmetric(info_inv),
-        dof=dof,
-        coloured=coloured,
-        r_squared=1.0 - float(np.sum(np.abs(resid) ** 2)) / z_power if z_power > 0.0 else 0.0,
-    )
+    return _result(xm, zv, theta, info_inv, coloured, bandwidth)
 
 
 def cross_covariance(first: RegressionResult, second: RegressionResult) -> FloatArray:
