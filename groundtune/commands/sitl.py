@@ -5,16 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from sitl_bridge.server.cli import add_arguments, serve_command
+from sitl_bridge.server import cli as serve_cli
 
 __all__ = ["register"]
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``sitl`` subcommand (options of :func:`sitl_bridge.server.cli.add_arguments`)."""
-    parser: argparse.ArgumentParser = subparsers.add_parser(
-        "sitl", help="run the built-in SITL (Ultra Stick 120) as a MAVLink vehicle",
-        description="Run the built-in SITL as a MAVLink 2 vehicle (system 1, component 1).")
-    add_arguments(parser)
-    parser.set_defaults(func=serve_command)
-    return parser
+    """Add the ``sitl`` subcommand: the SITL's own ``serve`` command under another name."""
+    return serve_cli.register(
+        subparsers, name="sitl",
+        help_text="run the built-in SITL (Ultra Stick 120) as a MAVLink vehicle")

@@ -103,10 +103,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="no periodic status line (for scripts and CI)")
 
 
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``serve`` subcommand to an argparse subparsers object."""
+def register(subparsers: Any, name: str = "serve",
+             help_text: str = "run the SITL as a MAVLink vehicle") -> argparse.ArgumentParser:
+    """Add the serve subcommand (as ``name``) to an argparse subparsers object."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
-        "serve", help="run the SITL as a MAVLink vehicle",
+        name, help=help_text,
         description="Run the SITL as a MAVLink 2 vehicle (system 1, component 1).")
     add_arguments(parser)
     parser.set_defaults(func=serve_command)
