@@ -91,6 +91,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "df_hz": _f(None, 0.0, 10.0, open_lo=True),
         "metric_set": _Key(str, "zeta_wn"),
         "coloured": _Key(bool, False),
+        "covariance": _c("residual", "residual", "sensor"),
     },
     "strategy": {
         "name": _c("paper", "paper", "model_based",
@@ -264,7 +265,7 @@ class Scenario:
         i = self.identification
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
-                               coloured=i["coloured"])
+                               coloured=i["coloured"], covariance=i["covariance"])
 
     def sim_config(self, **overrides: Any) -> SimConfig:
         """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""

@@ -41,7 +41,11 @@ g for other metric sets) -- no finite differences of noisy estimates.
 
 **Experiment design.** Maneuver 1 at the start gains; the first update by pole placement on
 the maneuver-1 model (as the paper) when the scenario declares the feedback structure. Until
-the joint model is identifiable, the next maneuver perturbs all gains at once from the
+the joint model is identifiable, the next maneuver is pole placement on the *latest*
+maneuver's model (limited by max_step) when its step leaves the affine span of the gains
+flown by at least as much as the probe below would (it then both approaches the target and
+supplies the missing direction: on the paper case it lands maneuver 3 near the target);
+otherwise it perturbs all gains at once from the
 latest gains along the direction (in gains scaled by max_step) orthogonal to the gain
 differences already flown: the direction the joint information matrix lacks. For an affine
 model the information along it grows with the square of the step, so the step is as large
@@ -73,6 +77,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.metrics import METRIC_SETS, estimate_metrics, metric_function
+from groundtune.core.placement import place_gains
 from groundtune.core.tuner import (
     Decision,
     GainProposal,
@@ -82,6 +87,7 @@ from groundtune.core.tuner import (
     Stop,
     TunerConfig,
     TunerState,
+    limited_proposal,
     placement_plan,
 )
 from groundtune.errors import DataError, IdentificationError
@@ -400,7 +406,8 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
     if gain_design_rank(flown) < len(config.gain_names):
         if len(hist) >= config.max_maneuvers:
             return _stop(config, state, None, "budget", "joint model never identifiable")
-        return _probe_plan(config, state)
+        probe = _probe_plan(config, state)
+        return _approach_plan(config, state, probe) or probe
     model = joint_model_of(config, state)
     latest = hist[-1].plan.gains
     pred = predict(model, latest, config)
@@ -491,6 +498,52 @@ def _probe_plan(config: TunerConfig, state: TunerState) -> ManeuverPlan:
         config.tau_hold(state), perturbed=i, delta=float(delta[i]),
         note="simultaneous perturbation of all gains, orthogonal to the gains flown "
              f"({', '.join(f'{x:+.4g}' for x in delta)})")
+
+
+def _orthogonal_length(config: TunerConfig, flown: Sequence[Sequence[float]],
+                       new: Sequence[float]) -> float:
+    """Length (gains scaled by max_step) of the part of ``new - flown[-1]`` outside the
+    affine span of the gain sets flown: what ``new`` adds to the joint model's design."""
+    unit = np.asarray(config.max_step, dtype=np.float64)
+    k = np.asarray(flown, dtype=np.float64) / unit
+    step = np.asarray(new, dtype=np.float64) / unit - k[-1]
+    diffs = k[:-1] - k[-1]
+    if diffs.shape[0] == 0:
+        return float(np.linalg.norm(step))
+    _, sv, vt = np.linalg.svd(diffs)
+    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
+    inside = vt[:rank].T @ (vt[:rank] @ step)
+    return float(np.linalg.norm(step - inside))
+
+
+def _approach_plan(config: TunerConfig, state: TunerState,
+                   probe: ManeuverPlan) -> ManeuverPlan | None:
+    """Pole placement on the latest maneuver's model (limited by max_step), when it adds at
+    least as much to the joint model's design as the orthogonal ``probe`` would: it then both
+    approaches the target and makes the joint model identifiable. None otherwise (no feedback
+    structure or model, placement without a solution, or a step along the gains flown)."""
+    rec = state.history[-1]
+    goal = dict(zip(config.metric_names, config.targets, strict=True))
+    omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
+    model = rec.observation.model
+    if model is None or config.feedback is None or "zeta" not in goal or omega is None:
+        return None
+    try:
+        placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
+    except IdentificationError:
+        return None
+    k = np.asarray(rec.plan.gains, dtype=np.float64)
+    nu = np.asarray(config.targets) - rec.observation.metrics.select(config.metric_names).values
+    prop = limited_proposal(config, rec.plan.gains, placed - k, "pole_placement", math.nan, nu,
+                            np.full((k.size, k.size), np.nan), None)
+    flown = [r.plan.gains for r in state.history]
+    if _orthogonal_length(config, flown, prop.gains_to) < _orthogonal_length(
+            config, flown, probe.gains):
+        return None
+    return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
+                        config.tau_hold(state), proposal=prop,
+                        note="pole placement on the latest model: toward the target and "
+                             "across the gains flown")
 
 
 def _remaining_target(config: TunerConfig, state: TunerState) -> FloatArray:

@@ -76,6 +76,7 @@ __all__ = [
     "finite_difference_sensitivity",
     "broyden_update",
     "placement_plan",
+    "limited_proposal",
     "STRATEGIES",
 ]
 
@@ -509,16 +510,17 @@ def gauss_newton(
     gain_cov: FloatArray = np.asarray(np.linalg.pinv(info), dtype=np.float64)
     raw = gain_cov @ grad
     cost = 0.5 * float(nu @ r_inv @ nu) + 0.5 * float(logdet)
-    return _limited(config, gains, raw, "gauss_newton", cost, nu, gain_cov, sens)
+    return limited_proposal(config, gains, raw, "gauss_newton", cost, nu, gain_cov, sens)
 
 
 # --- private helpers ------------------------------------------------------------------------
 
 
-def _limited(
+def limited_proposal(
     config: TunerConfig, gains: Sequence[float], raw: FloatArray, method: str, cost: float,
     nu: FloatArray, gain_cov: FloatArray, sens: Sensitivity | None,
 ) -> GainProposal:
+    """The proposal ``gains + raw``, scaled down to max_step and clipped into the bounds."""
     k = np.asarray(gains, dtype=np.float64)
     ratios = np.abs(raw) / np.asarray(config.max_step)
     scale = 1.0 / float(np.max(ratios)) if np.max(ratios) > 1.0 else 1.0
@@ -650,7 +652,7 @@ def placement_plan(config: TunerConfig, state: TunerState) -> Decision:
     k0 = np.asarray(rec.plan.gains)
     nu = np.asarray(config.targets) - _metrics(config, rec).values
     nan_cov: FloatArray = np.full((k0.size, k0.size), np.nan)
-    prop = _limited(config, rec.plan.gains, placed - k0, "pole_placement", math.nan, nu,
+    prop = limited_proposal(config, rec.plan.gains, placed - k0, "pole_placement", math.nan, nu,
                     nan_cov, None)
     return ManeuverPlan(1, "update", prop.gains_to, rec.plan.gains, _tau(config, state),
                         note="first update by pole placement on the identified model",

@@ -117,3 +117,21 @@ def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  #
                            quads[0], 1e-3)
     assert tuple(gains["measured"]) == pytest.approx(tuple(gains["actual"]), abs=1e-9)
     assert tuple(gains["newton"]) != pytest.approx(tuple(gains["actual"]), abs=1e-6)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("seed", [1, 2])
+def test_model_based_spends_maneuver_3_on_approach_not_a_probe(seed: int) -> None:
+    """On the SITL the maneuver-2 model's pole placement leaves the gains flown spanning both
+    dimensions, so maneuver 3 is that placement (toward the target), not an orthogonal probe
+    away from it; the session then stops on the joint model's band with the truth inside."""
+    rec = run_session(builtin_scenario("paper_model_based"), seed)
+    roles = [e.role for e in rec.estimates]
+    assert roles[:3] == ["baseline", "update", "update"], roles
+    third = rec.estimates[2].truth_metrics
+    second = rec.estimates[1].truth_metrics
+    target = (0.7, 5.0)
+    assert max(abs(t / g - 1.0) for t, g in zip(third, target, strict=True)) < max(
+        abs(t / g - 1.0) for t, g in zip(second, target, strict=True))
+    assert rec.converged and rec.stop_reason == "statistical" and rec.maneuvers <= 6
+    assert all(abs(t / g - 1.0) <= 0.02 for t, g in zip(rec.truth_metrics, target, strict=True))

@@ -99,7 +99,9 @@ def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> Non
     cfg, ref = mb.tuner_config(), paper.tuner_config()
     assert cfg.strategy == "model_based" and ref.strategy == "paper"
     assert cfg.metric_set == "zeta_wn" and cfg.band_sigma == 2.0
-    assert (cfg.locality, cfg.probe_scale, cfg.scale_prior_dof) == (0.7, 0.5, 0.5)
+    assert (cfg.locality, cfg.probe_scale, cfg.scale_prior_dof) == (0.7, 0.5, 4.0)
+    assert mb.identify_options().covariance == "sensor"
+    assert paper.identify_options().covariance == "residual"
     same = ("gain_names", "targets", "thresholds", "lower", "upper", "max_step", "feedback")
     assert all(getattr(cfg, f) == getattr(ref, f) for f in same)
     assert mb.excitation_plan() == paper.excitation_plan()
