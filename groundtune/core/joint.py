@@ -42,10 +42,12 @@ g for other metric sets) -- no finite differences of noisy estimates.
 **Experiment design.** Maneuver 1 at the start gains; the first update by pole placement on
 the maneuver-1 model (as the paper) when the scenario declares the feedback structure. Until
 the joint model is identifiable, the next maneuver is pole placement on the *latest*
-maneuver's model (limited by max_step) when its step leaves the affine span of the gains
-flown by at least as much as the probe below would (it then both approaches the target and
-supplies the missing direction: on the paper case it lands maneuver 3 near the target);
-otherwise it perturbs all gains at once from the
+maneuver's model (limited by max_step), made to leave the affine span of the gains flown by
+at least as much as the probe below would: a step too nearly along the gains flown has its
+part across them lengthened to the probe's and its part along them shortened to stay within
+max_step. It both approaches the target and supplies the missing direction (on the paper case
+it lands maneuver 3 near the target). Without a feedback structure or a model it perturbs all
+gains at once from the
 latest gains along the direction (in gains scaled by max_step) orthogonal to the gain
 differences already flown: the direction the joint information matrix lacks. For an affine
 model the information along it grows with the square of the step, so the step is as large
@@ -71,7 +73,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -500,28 +502,44 @@ def _probe_plan(config: TunerConfig, state: TunerState) -> ManeuverPlan:
              f"({', '.join(f'{x:+.4g}' for x in delta)})")
 
 
-def _orthogonal_length(config: TunerConfig, flown: Sequence[Sequence[float]],
-                       new: Sequence[float]) -> float:
-    """Length (gains scaled by max_step) of the part of ``new - flown[-1]`` outside the
-    affine span of the gain sets flown: what ``new`` adds to the joint model's design."""
+def _split(config: TunerConfig, flown: Sequence[Sequence[float]],
+           new: Sequence[float] | FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``new - flown[-1]`` in gains scaled by max_step, split into its parts inside and
+    outside the affine span of the gain sets flown (the outside part is what ``new`` adds to
+    the joint model's design)."""
     unit = np.asarray(config.max_step, dtype=np.float64)
     k = np.asarray(flown, dtype=np.float64) / unit
     step = np.asarray(new, dtype=np.float64) / unit - k[-1]
     diffs = k[:-1] - k[-1]
     if diffs.shape[0] == 0:
-        return float(np.linalg.norm(step))
+        return np.zeros_like(step), step
     _, sv, vt = np.linalg.svd(diffs)
     rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
     inside = vt[:rank].T @ (vt[:rank] @ step)
-    return float(np.linalg.norm(step - inside))
+    return inside, step - inside
+
+
+def _tilted(along: FloatArray, across: FloatArray, length: float) -> FloatArray:
+    """A scaled step with ``across`` lengthened to ``length`` and ``along`` shortened until
+    no gain moves more than one max_step (``across`` alone is kept if it must be)."""
+    u = across / np.linalg.norm(across)
+    across_full = length * u
+    for c in np.linspace(1.0, 0.0, 21):
+        step = c * along + across_full
+        if float(np.max(np.abs(step))) <= 1.0 + 1e-12:
+            return np.asarray(step, dtype=np.float64)
+    return np.asarray(across_full / max(1.0, float(np.max(np.abs(across_full)))),
+                      dtype=np.float64)
 
 
 def _approach_plan(config: TunerConfig, state: TunerState,
                    probe: ManeuverPlan) -> ManeuverPlan | None:
-    """Pole placement on the latest maneuver's model (limited by max_step), when it adds at
-    least as much to the joint model's design as the orthogonal ``probe`` would: it then both
-    approaches the target and makes the joint model identifiable. None otherwise (no feedback
-    structure or model, placement without a solution, or a step along the gains flown)."""
+    """Pole placement on the latest maneuver's model (limited by max_step), made to add at
+    least as much to the joint model's design as the orthogonal ``probe`` would: when its step
+    along the gains flown is too nearly collinear, its part across them is lengthened to the
+    probe's (toward the placement's side) and its part along them shortened to stay within
+    max_step. It then both approaches the target and makes the joint model identifiable.
+    None when there is no feedback structure or model or the placement has no solution."""
     rec = state.history[-1]
     goal = dict(zip(config.metric_names, config.targets, strict=True))
     omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
@@ -537,13 +555,22 @@ def _approach_plan(config: TunerConfig, state: TunerState,
     prop = limited_proposal(config, rec.plan.gains, placed - k, "pole_placement", math.nan, nu,
                             np.full((k.size, k.size), np.nan), None)
     flown = [r.plan.gains for r in state.history]
-    if _orthogonal_length(config, flown, prop.gains_to) < _orthogonal_length(
-            config, flown, probe.gains):
-        return None
+    need = float(np.linalg.norm(_split(config, flown, probe.gains)[1]))
+    along, across = _split(config, flown, prop.gains_to)
+    note = "pole placement on the latest model: toward the target and across the gains flown"
+    if float(np.linalg.norm(across)) < need:
+        if float(np.linalg.norm(across)) < 1e-9:
+            across = _split(config, flown, probe.gains)[1]
+        unit = np.asarray(config.max_step, dtype=np.float64)
+        tilted = np.clip(k + unit * _tilted(along, across, need), config.lower, config.upper)
+        if float(np.linalg.norm(_split(config, flown, tilted)[1])) < 0.5 * need:
+            return None
+        prop = replace(prop, gains_to=tuple(float(x) for x in tilted),
+                       clipped=bool(np.any(tilted != k + unit * _tilted(along, across, need))))
+        note = ("pole placement on the latest model, tilted across the gains flown by the "
+                "probe's length")
     return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
-                        config.tau_hold(state), proposal=prop,
-                        note="pole placement on the latest model: toward the target and "
-                             "across the gains flown")
+                        config.tau_hold(state), proposal=prop, note=note)
 
 
 def _remaining_target(config: TunerConfig, state: TunerState) -> FloatArray:

@@ -173,7 +173,27 @@ def test_model_based_converges_and_the_truth_is_inside(seed: int) -> None:
     assert stop.gains == state.history[-1].plan.gains  # the last maneuver confirms them
     assert stop.probability_inside is not None and stop.probability_inside > 0.95
     roles = [r.plan.role for r in state.history]
-    assert roles[:2] == ["baseline", "update"] and "perturbation" in roles
+    assert roles[:3] == ["baseline", "update", "update"]  # placement, then placement again
+    assert gain_design_rank([r.plan.gains for r in state.history[:3]]) == 2
+
+
+def test_a_collinear_second_placement_is_tilted_across_the_gains_flown() -> None:
+    """On the affine plant the placement from maneuver 2 continues along the line from
+    maneuver 1 (both limited by max_step toward the same gains), which would leave the joint
+    model unidentifiable: maneuver 3 keeps approaching but is tilted across that line by the
+    probe's length, still toward the target from the start gains."""
+    state, _ = _fly(7)
+    third = state.history[2].plan
+    assert third.role == "update" and "tilted" in third.note
+    unit = np.asarray(config().max_step)
+    k = np.array([r.plan.gains for r in state.history[:3]]) / unit
+    line = (k[1] - k[0]) / np.linalg.norm(k[1] - k[0])
+    step = k[2] - k[1]
+    across = step - (step @ line) * line
+    assert np.linalg.norm(across) > 0.1 and np.all(np.abs(step) <= 1.0 + 1e-9)
+    err = [float(np.max(np.abs(true_metrics(r.plan.gains) / TARGET - 1.0)))
+           for r in state.history[:3]]
+    assert err[2] < err[0]  # still toward the target from the start gains
 
 
 def test_decisions_replay_from_the_history_and_journal() -> None:
@@ -189,13 +209,15 @@ def test_decisions_replay_from_the_history_and_journal() -> None:
     assert final.probability_inside == stop.probability_inside
 
 
-def test_probes_move_every_gain_orthogonally_to_the_gains_flown() -> None:
-    state, _ = _fly(5)
-    probe = next(r for r in state.history if r.plan.role == "perturbation")
-    assert probe.plan.index == 2
-    flown = np.array([r.plan.gains for r in state.history[:3]])
-    assert gain_design_rank(flown) == 2
-    assert np.all(np.abs(np.asarray(probe.plan.gains) - flown[1]) > 0.0)
+def test_without_a_feedback_structure_probes_move_orthogonally_to_the_gains_flown() -> None:
+    state, stop = _fly(5, feedback=None)
+    probes = [r.plan for r in state.history if r.plan.role == "perturbation"]
+    assert [p.index for p in probes[:2]] == [1, 2]
+    unit = np.asarray(config().max_step)
+    k = np.array([r.plan.gains for r in state.history[:3]]) / unit
+    assert gain_design_rank(k) == 2
+    assert abs(float((k[1] - k[0]) @ (k[2] - k[1]))) < 1e-9  # orthogonal in max_step units
+    assert stop.converged
 
 
 def test_the_budget_ends_it_unconverged() -> None:
