@@ -61,9 +61,9 @@ def vehicle(tmp_path: Path) -> Iterator[tuple[Vehicle, str]]:
         v.close()
 
 
-def _tune(url: str, out: Path, *extra: str) -> subprocess.Popen[bytes]:
-    cmd = [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario", str(PAPER),
-           "--out", str(out), "--no-rrd", *extra]
+def _tune(url: str, out: Path, *extra: str, scenario: Path = PAPER) -> subprocess.Popen[bytes]:
+    cmd = [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario",
+           str(scenario), "--out", str(out), "--no-rrd", *extra]
     env = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
 
@@ -153,3 +153,29 @@ def test_resume_after_a_killed_ground_station_does_not_refly_completed_maneuvers
     for m in done_before:
         assert flown.count(m) == 1, (m, flown)
     assert any(isinstance(e.event, ses.Resume) for e in after.entries)
+
+
+def test_an_unsafe_proposed_update_is_refused_and_the_pre_session_gains_restored(
+        vehicle: tuple[Vehicle, str], tmp_path: Path) -> None:
+    """Safety demands more damping (min_zeta 0.75) than the target (0.7): the first update,
+    predicted on the maneuver-1 model, is refused and never written; the session ends with the
+    pre-session gains confirmed on the vehicle and a journal that names the reason."""
+    v, url = vehicle
+    strict = tmp_path / "strict.toml"
+    text = PAPER.read_text()
+    assert "min_zeta = 0.15" in text
+    strict.write_text(text.replace("min_zeta = 0.15", "min_zeta = 0.75"))
+    out = tmp_path / "run"
+    proc = _tune(url, out, scenario=strict)
+    stdout = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 1, stdout
+    journal = read_journal(out / "journal.jsonl")
+    refused = [c for e in journal.entries for c in e.commands if isinstance(c, ses.Refused)]
+    assert len(refused) == 1 and "zeta" in refused[0].reasons[0], stdout
+    finish = [c for e in journal.entries for c in e.commands if isinstance(c, ses.Finish)]
+    assert journal.entries[-1].state == "aborted" and "unsafe" in finish[-1].outcome.reason
+    assert finish[-1].outcome.restored
+    writes = [c for e in journal.entries for c in e.commands if isinstance(c, ses.WriteGains)]
+    assert all(w.values != refused[0].gains for w in writes)  # the unsafe gains never went out
+    assert v.gains() == pytest.approx(PRE_SESSION, abs=1e-6)
+    assert "restored and confirmed: yes" in stdout
