@@ -58,9 +58,11 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SessionSummary,
 def test_the_paper_case_with_the_model_based_strategy_converges_on_the_truth(
         tmp_path: Path) -> None:
     """The paper's airframe, condition, targets and maneuvers, tuned by the model-based strategy
-    (100/100 in-process seeds): it must converge, and the truth oracle must agree within 2 %."""
+    (100/100 in-process seeds, 15/15 live, 3-6 maneuvers): it must converge within the paper's
+    budget of maneuvers and the truth oracle must agree within 2 %."""
     summary, _ = _run(MODEL_BASED, tmp_path)
     assert summary.outcome.converged and summary.outcome.state == "done", summary.outcome.reason
+    assert summary.outcome.maneuvers_used <= 7, summary.outcome.maneuvers_used
     err_zeta, err_wn = _truth_errors(summary, MODEL_BASED)
     assert abs(err_zeta) <= 0.02 and abs(err_wn) <= 0.02, (err_zeta, err_wn)
     assert summary.tau_s is not None and abs(summary.tau_s - 0.049) <= 0.005
