@@ -79,7 +79,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.metrics import METRIC_SETS, estimate_metrics, metric_function
-from groundtune.core.placement import place_gains
 from groundtune.core.tuner import (
     Decision,
     GainProposal,
@@ -89,8 +88,8 @@ from groundtune.core.tuner import (
     Stop,
     TunerConfig,
     TunerState,
-    limited_proposal,
     placement_plan,
+    placement_proposal,
 )
 from groundtune.errors import DataError, IdentificationError
 
@@ -541,19 +540,13 @@ def _approach_plan(config: TunerConfig, state: TunerState,
     max_step. It then both approaches the target and makes the joint model identifiable.
     None when there is no feedback structure or model or the placement has no solution."""
     rec = state.history[-1]
-    goal = dict(zip(config.metric_names, config.targets, strict=True))
-    omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
-    model = rec.observation.model
-    if model is None or config.feedback is None or "zeta" not in goal or omega is None:
-        return None
     try:
-        placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
+        prop = placement_proposal(config, rec)
     except IdentificationError:
         return None
+    if prop is None:
+        return None
     k = np.asarray(rec.plan.gains, dtype=np.float64)
-    nu = np.asarray(config.targets) - rec.observation.metrics.select(config.metric_names).values
-    prop = limited_proposal(config, rec.plan.gains, placed - k, "pole_placement", math.nan, nu,
-                            np.full((k.size, k.size), np.nan), None)
     flown = [r.plan.gains for r in state.history]
     need = float(np.linalg.norm(_split(config, flown, probe.gains)[1]))
     along, across = _split(config, flown, prop.gains_to)

@@ -639,24 +639,38 @@ def placement_plan(config: TunerConfig, state: TunerState) -> Decision:
     ``placement_failed`` stop when the placement has no solution.
     """
     rec = state.history[0]
-    model = rec.observation.model
-    names = config.metric_names
-    goal = dict(zip(names, config.targets, strict=True))
-    omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
-    if model is None or config.feedback is None or "zeta" not in goal or omega is None:
-        return _perturbation_plan(config, state, 0, 0, -1.0)
     try:
-        placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
+        prop = placement_proposal(config, rec)
     except IdentificationError as err:
         return _stop(config, state, "placement_failed", False, _metrics(config, rec), str(err))
-    k0 = np.asarray(rec.plan.gains)
-    nu = np.asarray(config.targets) - _metrics(config, rec).values
-    nan_cov: FloatArray = np.full((k0.size, k0.size), np.nan)
-    prop = limited_proposal(config, rec.plan.gains, placed - k0, "pole_placement", math.nan, nu,
-                    nan_cov, None)
+    if prop is None:
+        return _perturbation_plan(config, state, 0, 0, -1.0)
     return ManeuverPlan(1, "update", prop.gains_to, rec.plan.gains, _tau(config, state),
                         note="first update by pole placement on the identified model",
                         proposal=prop)
+
+
+def placement_proposal(config: TunerConfig, rec: ManeuverRecord) -> GainProposal | None:
+    """Pole placement on the model identified in ``rec``, limited by max_step and the bounds.
+
+    None when there is no model, no feedback structure, or no zeta / omega_n target.
+
+    Raises
+    ------
+    IdentificationError
+        If the placement has no solution.
+    """
+    model = rec.observation.model
+    goal = dict(zip(config.metric_names, config.targets, strict=True))
+    omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
+    if model is None or config.feedback is None or "zeta" not in goal or omega is None:
+        return None
+    placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
+    k0 = np.asarray(rec.plan.gains)
+    nu = np.asarray(config.targets) - _metrics(config, rec).values
+    nan_cov: FloatArray = np.full((k0.size, k0.size), np.nan)
+    return limited_proposal(config, rec.plan.gains, placed - k0, "pole_placement", math.nan, nu,
+                            nan_cov, None)
 
 
 def _perturbation_plan(config: TunerConfig, state: TunerState, base: int, gain: int,
