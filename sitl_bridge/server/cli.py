@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import math
 import signal
 import sys
@@ -22,36 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from groundtune.errors import ScenarioError
+from groundtune.link.connection import load_signing_key  # one loader: refuses a non-private file
 from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
 
 __all__ = ["register", "add_arguments", "run_server", "config_from_args", "load_signing_key",
            "main"]
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """The 32-byte signing key in ``path`` (raw, hex, or SHA-256 of a passphrase).
-
-    Raises
-    ------
-    ScenarioError
-        If the file cannot be read or is empty.
-    """
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as err:
-        raise ScenarioError(f"cannot read signing key file {str(path)!r}: {err}") from err
-    if len(raw) == 32:
-        return raw
-    text = raw.decode("utf-8", errors="replace").strip()
-    if not text:
-        raise ScenarioError(f"signing key file {str(path)!r} is empty; expected 32 raw bytes, "
-                            "64 hex characters or a passphrase")
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text)
-    except ValueError:
-        pass
-    return hashlib.sha256(text.encode("utf-8")).digest()
 
 
 def _host_port(text: str) -> tuple[str, int]:

@@ -14,6 +14,7 @@ os.environ["MAVLINK20"] = "1"
 import pytest  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from groundtune.errors import ScenarioError  # noqa: E402
 from sitl_bridge.server.cli import load_signing_key  # noqa: E402
 from sitl_bridge.server.client import UdpClient, serving  # noqa: E402
 from sitl_bridge.server.transport import signing_timestamp_now  # noqa: E402
@@ -55,7 +56,17 @@ def test_key_file_formats(tmp_path: Path) -> None:
     raw.write_bytes(KEY)
     hexfile.write_text(KEY.hex() + "\n")
     phrase.write_text("groundtune test key\n")
+    for f in (raw, hexfile, phrase):
+        f.chmod(0o600)
     assert load_signing_key(raw) == load_signing_key(hexfile) == load_signing_key(phrase) == KEY
+
+
+def test_the_sitl_refuses_a_key_file_others_can_read(tmp_path: Path) -> None:
+    path = tmp_path / "k.bin"
+    path.write_bytes(KEY)
+    path.chmod(0o644)
+    with pytest.raises(ScenarioError, match="chmod 600"):
+        load_signing_key(path)
 
 
 def test_unsigned_refused_signed_accepted() -> None:
