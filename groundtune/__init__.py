@@ -24,6 +24,8 @@ Map of the package, in data-flow order::
 - ``builtin_sitl``  the built-in SITL as a background process
 - ``simdrive``      the same session driven in process against the SITL (no sockets)
 - ``montecarlo``    campaigns of in-process sessions scored by the truth oracle
+- ``information_bound`` the Cramer-Rao flight time a strategy is compared with
+- ``diagnosis``     where campaign sessions go wrong; counterfactual Gauss-Newton steps
 - ``summary``       the final report of a session (text and JSON)
 - ``viz/``          Rerun live view (the only rerun import) and the static report figures
 - ``testing/``      fault-injecting UDP relay and synthetic flights for tests
