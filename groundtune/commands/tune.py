@@ -41,7 +41,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--keep", action="store_true",
                    help="on abort keep the session's gains instead of restoring the old ones")
     p.add_argument("--resume", type=Path, metavar="JOURNAL", default=None,
-                   help="continue an interrupted session from its journal")
+                   help="continue a killed or aborted session (link lost, Ctrl-C, timeout) "
+                        "from its journal: the maneuver in progress is flown again, completed "
+                        "ones are not")
     p.add_argument("--signing-key", type=Path, default=None,
                    help="MAVLink 2 signing key file (must not be readable by others)")
     p.add_argument("--rrd", type=Path, default=None,

@@ -23,6 +23,9 @@ Theory of operation
         unsafe update: REVERTING (unless keep) --all confirmed--> ABORTED
     REVERTING --ParamFailed | deadline--> FAILED (pre-session gains NOT confirmed)
     Resume (after a restart, in any live state): re-fly the maneuver in progress
+    Resume of an ABORTED session (link lost, Ctrl-C, timeout, ... after the pre-session gains
+        were restored): the same, the maneuver in progress checked by safety again (an update
+        refused as unsafe is refused again); DONE and FAILED sessions stay ended
 
 Each state has a deadline; a :class:`Tick` past it is a timeout. Events that a state does not
 expect (a duplicate PARAM_VALUE echo, a late window) are ignored. :class:`ParamConfirmed` means
@@ -443,6 +446,8 @@ class Session:
     def handle(self, event: Event) -> list[Command]:
         """Process one event; return the commands to execute, in order."""
         if self._state in TERMINAL_STATES:
+            if isinstance(event, Resume) and self._resumable():
+                return self._on_resume_aborted(event)
             return []
         if isinstance(event, (LinkLost, OperatorAbort, Timeout)):
             return self._on_abort_event(event)
@@ -474,6 +479,17 @@ class Session:
             return self._revert(ev.t_s, "resumed while restoring the pre-session gains")
         assert self._plan is not None
         return self._begin(self._plan, ev.t_s, check=False)
+
+    def _resumable(self) -> bool:
+        return (self._state is State.ABORTED and self._plan is not None
+                and self._tuner is not None and self.config.mode != "replay")
+
+    def _on_resume_aborted(self, ev: Resume) -> list[Command]:
+        assert self._plan is not None
+        self._outcome, self._end = None, None
+        self._vehicle.update({n: float(v) for n, v in ev.vehicle_gains})
+        self._rejects = 0
+        return self._begin(self._plan, ev.t_s, check=True)
 
     def _on_confirmed(self, ev: ParamConfirmed) -> list[Command]:
         if ev.name not in self._pending:

@@ -113,7 +113,8 @@ def test_ctrl_c_during_a_perturbation_restores_the_pre_session_gains(
     assert "restored and confirmed: yes" in text
 
 
-def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains(tmp_path: Path) -> None:
+def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains_and_resumes(
+        tmp_path: Path) -> None:
     port = free_udp_port()
     both = Faults(cuts=((6.0, 6.0),))
     relay = FaultRelay(("127.0.0.1", port), to_target=both, from_target=both, seed=2)
@@ -128,6 +129,23 @@ def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains(tmp_path: Path) -
         assert journal.entries[-1].state == "aborted", text
         assert v.gains() == pytest.approx(PRE_SESSION, abs=1e-6)
         assert proc.returncode == 1
+        # THEN --resume of the aborted journal finishes the session, flying the maneuver that
+        # was cut again but none that had been completed
+        done = {e.event.maneuver for e in journal.entries
+                if isinstance(e.event, ses.EstimateReady)}
+        resumed = _tune(f"udpout:{relay.address[0]}:{relay.address[1]}", tmp_path / "run",
+                        "--resume", str(tmp_path / "run" / "journal.jsonl"))
+        text = resumed.communicate(timeout=300)[0].decode()
+        after = read_journal(tmp_path / "run" / "journal.jsonl")
+        assert after.entries[-1].state == "done", text
+        flown = [c["maneuver"] for c in _started(tmp_path / "run" / "journal.jsonl")]
+        for m in done:
+            assert flown.count(m) == 1, (m, flown)
+        finish = [c for e in after.entries for c in e.commands if isinstance(c, ses.Finish)]
+        if finish[-1].outcome.converged:
+            assert v.gains() == pytest.approx(dict(finish[-1].outcome.vehicle_gains), abs=1e-6)
+        else:
+            assert v.gains() == pytest.approx(PRE_SESSION, abs=1e-6)
     finally:
         relay.stop()
         v.close()

@@ -174,3 +174,48 @@ def test_the_header_rebuilds_the_session_configuration(tmp_path: Path) -> None:
     assert not config_from_header(header, keep=False).keep
     with pytest.raises(DataError, match="no scenario"):
         config_from_header({"format": "groundtune-journal/1"})
+
+
+def test_an_aborted_session_resumes_from_its_journal_without_repeating_maneuvers(
+        tmp_path: Path) -> None:
+    """Ctrl-C during maneuver 4 restores the pre-session gains and ends ABORTED; ``--resume``
+    of that journal flies maneuver 4 again and the rest, never the completed three."""
+    path = tmp_path / "j.jsonl"
+    _, ref = _journaled_run(tmp_path / "ref.jsonl")
+    v = _vehicle()
+    s = ses.Session(session_config())
+    v.on_excite = lambda c: ses.OperatorAbort(v.t_s, "Ctrl-C") if c.maneuver == 3 else None
+    with JournalWriter(path, HEADER) as j:
+        v.journal = j
+        first = v.run(s)
+    assert first.state == "aborted" and first.restored and v.params == PRE
+    again = rebuild_session(read_journal(path).events, session_config())
+    assert again.state is ses.State.ABORTED
+    v2 = FakeVehicle(v.plant, dict(v.params), t_s=1000.0)
+    with JournalWriter(path, append=True) as j:
+        v2.journal = j
+        out = v2.run(again, first=ses.Resume(1000.0, v2.gains()))
+    assert out.state == "done" and out.converged
+    started = [c.maneuver for c in v2.commands if isinstance(c, ses.StartExcitation)]
+    assert started[0] == 3 and all(m >= 3 for m in started)
+    assert out.maneuvers_used == ref.outcome.maneuvers_used  # type: ignore[union-attr]
+    assert replay_journal(read_journal(path), session_config()).identical
+
+
+def test_resuming_an_unsafe_abort_refuses_the_update_again_and_writes_nothing() -> None:
+    cfg = session_config(safety={"min_zeta": 0.75})
+    v = _vehicle()
+    s = ses.Session(cfg)
+    assert v.run(s).state == "aborted"
+    writes_before = len(v.writes)
+    cmds = s.handle(ses.Resume(2000.0, v.gains()))
+    refused = [c for c in cmds if isinstance(c, ses.Refused)]
+    assert len(refused) == 1 and s.state is ses.State.ABORTED
+    assert not any(isinstance(c, (ses.WriteGains, ses.RevertGains)) for c in cmds)
+    assert len(v.writes) == writes_before and v.params == PRE
+
+
+def test_done_sessions_stay_done_on_resume(tmp_path: Path) -> None:
+    _, ref = _journaled_run(tmp_path / "ref.jsonl")
+    assert ref.state is ses.State.DONE
+    assert ref.handle(ses.Resume(5000.0, ())) == []
