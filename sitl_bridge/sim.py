@@ -5,7 +5,10 @@ FCS (default 50 Hz) and the sensors (default 50 Hz). RK4 steps are split at ever
 sample, sensor sample, delayed command reaching the actuator), so the actuator, integrated with
 the airframe, sees its exact piecewise-constant input and the airframe a continuous deflection.
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child stream for sensor noise,
-one for turbulence. Two outer loops hold the test condition over a long flight
+one for turbulence; each excitation (:meth:`Simulation.start_excitation`) restarts both streams
+from ``SeedSequence([seed, n])`` (n = 1, 2, ... the excitation's number), so a maneuver's noise
+from its start on is the same whatever the timing of the commands that led to it (in process or
+over MAVLink). Two outer loops hold the test condition over a long flight
 (:mod:`sitl_bridge.fcs.outer`, both on by default, run at the FCS rate from the latest sensor
 sample): an autothrottle (PI airspeed hold with an energy term, always active) and a safety pilot
 (slow attitude/altitude/speed hold that adds to the stick between maneuvers; while an excitation
@@ -142,6 +145,7 @@ class Simulation:
         self._sensor_model = SensorModel(sigma, dict(config.sensor_biases),
                                          np.random.default_rng(sens_ss))
         self._turbulence = self._make_turbulence(np.random.default_rng(turb_ss))
+        self._excitations = 0
         self._gust = NO_GUST
         self._act = ActuatorSpec(config.actuator_tau_s, config.transport_delay_s,
                                  config.elevator_limit_rad, config.elevator_rate_limit_rad_s)
@@ -201,7 +205,15 @@ class Simulation:
         from groundtune.core.excitation import generate
 
         signal = generate(spec, 1.0 / self.config.integration_rate_hz)
+        self._excitations += 1
+        self._reseed(self._excitations)
         self.start_input(np.asarray(signal.t_s), np.asarray(signal.u_rad))
+
+    def _reseed(self, n: int) -> None:
+        sens_ss, turb_ss = np.random.SeedSequence([self.seed, n]).spawn(2)
+        self._sensor_model.reseed(np.random.default_rng(sens_ss))
+        if self._turbulence is not None:
+            self._turbulence.reseed(np.random.default_rng(turb_ss))
 
     def start_input(self, t_s: np.ndarray, u_rad: np.ndarray) -> None:
         """Play an arbitrary uniformly sampled stick signal ``u_rad(t_s)`` from now.

@@ -66,6 +66,10 @@ class SensorModel:
         self._noisy = any(s != 0.0 for s in self._sigma)
         self._rng = rng
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Draw all further noise from ``rng``."""
+        self._rng = rng
+
     def measure(self, t_s: float, y: AirframeOutputs, eta_rad: float, delta_rad: float,
                 throttle: float) -> SensorSample:
         """A noisy sample of the true outputs ``y`` at ``t_s``."""

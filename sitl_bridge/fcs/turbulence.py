@@ -86,6 +86,10 @@ class DrydenTurbulence:
         for ch in (self._u, self._v, self._w, self._p):
             ch.start(rng)
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Draw all further noise from ``rng``."""
+        self._rng = rng
+
     @staticmethod
     def _vertical_like(tl: float, tr: float, sign: float, r3: float, sigma: float, v: float,
                        dt_s: float) -> _Channel:

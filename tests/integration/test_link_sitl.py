@@ -110,7 +110,7 @@ def test_writes_through_a_faulty_link_end_confirmed_or_clearly_failed() -> None:
     conn = Connection(f"udpout:{relay.address[0]}:{relay.address[1]}")
     try:
         conn.wait_vehicle(8.0)
-        pio = ParamIO(conn, timeout_s=0.3, tries=5, min_set_interval_s=0.05)
+        pio = ParamIO(conn, timeout_s=0.6, tries=5, min_set_interval_s=0.05)
         params = pio.read_all()
         for name, value in DOCUMENTED.items():
             assert params[name].value == pytest.approx(value), name

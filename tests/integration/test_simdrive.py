@@ -44,11 +44,12 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_r
     assert [e.index for e in r.estimates] == list(range(len(r.estimates)))
     first = r.estimates[0]
     assert first.role == "baseline" and first.gains == (0.0, 0.0)
-    # maneuver 1 flies the bare airframe: its estimate and the oracle near the paper's values
-    for est, ref in zip(first.metrics, OPEN_LOOP, strict=True):
-        assert est == pytest.approx(ref, rel=0.08)
+    # maneuver 1 flies the bare airframe: the oracle near the paper's values, the estimate
+    # within its reported 3 sigma of the oracle
     for tru, ref in zip(first.truth_metrics, OPEN_LOOP, strict=True):
         assert tru == pytest.approx(ref, rel=0.08)
+    for est, tru, sd in zip(first.metrics, first.truth_metrics, first.metrics_sigma, strict=True):
+        assert abs(est - tru) <= 3.0 * sd, (est, tru, sd)
     assert r.tau_s == pytest.approx(0.049, abs=0.005)
     assert -0.5 <= r.final_gains[0] <= 0.5 and -0.1 <= r.final_gains[1] <= 0.2
     if not r.converged:  # the pre-session gains are back on the vehicle

@@ -289,3 +289,27 @@ def test_turbulence_seed_that_crashed_departs_cleanly() -> None:
     except VehicleDeparted as err:
         assert 60.0 < err.time_s < 100.0 and all(math.isfinite(v) for v in err.state)
         assert "angle of attack" in err.reason and err.gains[1] > 0.0
+
+
+def _noise_after_start(seed: int, pre_s: float) -> np.ndarray:
+    """alpha noise (noisy minus noise-free) of a maneuver flown after ``pre_s`` of flight."""
+    spec = ExcitationSpec("multisine", math.radians(1.0), 4.0, 0.25, 2.0)
+    out = []
+    for scale in (1.0, 0.0):
+        sim = Simulation(SimConfig(noise_scale=scale), seed=seed)
+        sim.advance(pre_s)
+        rec = fly_maneuver(sim, spec, lead_s=0.0, tail_s=0.5)
+        out.append(rec.alpha_rad)
+    return np.asarray(out[0] - out[1])
+
+
+def test_a_maneuvers_noise_depends_on_the_seed_and_its_number_not_on_the_timing_before() -> None:
+    """The noise from an excitation's start on is drawn from SeedSequence([seed, n]): the same
+    after 2.0 s or 2.6 s of flight before it (so a session over MAVLink, whose commands land at
+    other instants, meets the noise of the in-process session of its seed)."""
+    a, b = _noise_after_start(5, 2.0), _noise_after_start(5, 2.6)
+    other = _noise_after_start(6, 2.0)
+    n = min(a.size, b.size, other.size)
+    assert np.corrcoef(a[:n], b[:n])[0, 1] > 0.99
+    assert abs(np.corrcoef(a[:n], other[:n])[0, 1]) < 0.3
+    assert 0.5 < float(np.std(a)) / math.radians(0.15) < 1.5  # it is the sensor noise
