@@ -48,8 +48,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--strategy", default="paper", metavar="S",
                         help="strategy variant: paper, statistical, broyden, reuse, central, "
                         "noplacement, joined by '+', or section.key=value (paper)")
-    parser.add_argument("--seed0", type=int, default=None, metavar="SEED",
-                        help="first seed (default: the scenario's seeds.sim)")
+    parser.add_argument("--seed0", type=int, default=1, metavar="SEED",
+                        help="first seed; the runs use seed0, seed0 + 1, ... (1)")
     parser.add_argument("--dask", default=None, metavar="ADDRESS",
                         help="run on this dask.distributed scheduler instead of local processes")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE.jsonl",
@@ -77,8 +77,7 @@ def run_montecarlo(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     if args.runs < 1:
         raise ScenarioError(f"--runs must be >= 1, got {args.runs}")
     scenario = resolve_scenario(args.scenario)
-    seed0 = scenario.seeds["sim"] if args.seed0 is None else args.seed0
-    seeds = list(range(seed0, seed0 + args.runs))
+    seeds = list(range(args.seed0, args.seed0 + args.runs))
     sink = None if args.out is None else args.out.open("w", encoding="utf-8")
     try:
         records = run_campaign(
