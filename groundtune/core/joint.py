@@ -538,7 +538,10 @@ def _approach_plan(config: TunerConfig, state: TunerState,
     along the gains flown is too nearly collinear, its part across them is lengthened to the
     probe's (toward the placement's side) and its part along them shortened to stay within
     max_step. It then both approaches the target and makes the joint model identifiable.
-    None when there is no feedback structure or model or the placement has no solution."""
+    None when the scenario's first update is not pole placement, there is no feedback
+    structure or model, or the placement has no solution."""
+    if config.first_update != "pole_placement":
+        return None
     rec = state.history[-1]
     try:
         prop = placement_proposal(config, rec)
@@ -554,12 +557,12 @@ def _approach_plan(config: TunerConfig, state: TunerState,
     if float(np.linalg.norm(across)) < need:
         if float(np.linalg.norm(across)) < 1e-9:
             across = _split(config, flown, probe.gains)[1]
-        unit = np.asarray(config.max_step, dtype=np.float64)
-        tilted = np.clip(k + unit * _tilted(along, across, need), config.lower, config.upper)
+        wanted = k + np.asarray(config.max_step, dtype=np.float64) * _tilted(along, across, need)
+        tilted = np.clip(wanted, config.lower, config.upper)
         if float(np.linalg.norm(_split(config, flown, tilted)[1])) < 0.5 * need:
             return None
         prop = replace(prop, gains_to=tuple(float(x) for x in tilted),
-                       clipped=bool(np.any(tilted != k + unit * _tilted(along, across, need))))
+                       clipped=bool(np.any(tilted != wanted)))
         note = ("pole placement on the latest model, tilted across the gains flown by the "
                 "probe's length")
     return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,

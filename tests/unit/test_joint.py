@@ -249,3 +249,10 @@ def test_observation_from_identification_carries_theta_and_its_covariance() -> N
     assert obs.theta is not None and obs.theta_cov is not None
     np.testing.assert_array_equal(obs.theta, th)
     np.testing.assert_array_equal(obs.theta_cov, P_THETA)
+
+
+def test_first_update_none_never_places_poles_before_the_joint_model_exists() -> None:
+    state, _ = _fly(5, first_update="none")
+    plans = [r.plan for r in state.history[:3]]
+    assert [p.role for p in plans] == ["baseline", "perturbation", "perturbation"]
+    assert all(p.proposal is None for p in plans)
