@@ -7,7 +7,9 @@ warning), extracts the profile's signals on vehicle time, takes the maneuver win
 τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``.
 Replay never opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the
 identified maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the
-roles and targets come from the session journal beside the tlog when there is one.
+roles and targets come from the session journal beside the tlog when there is one. ``--view``
+also streams them to a native Rerun viewer; ``--serve`` serves the recording with the web viewer
+on 127.0.0.1 until Ctrl-C (both write ``FILE.rrd`` beside the tlog unless ``--rrd`` says where).
 """
 
 from __future__ import annotations
@@ -182,7 +184,8 @@ def _match(window: Window, spans: list[_Span], position: int) -> tuple[int, str]
     return best
 
 
-def log_to_rerun(result: ReplayResult, rrd_path: str | Path, journal: Path | None = None) -> int:
+def log_to_rerun(result: ReplayResult, rrd_path: str | Path, journal: Path | None = None,
+                 spawn_viewer: bool = False) -> int:
     """Log every identified maneuver of a replay to a Rerun recording; returns how many.
 
     Roles and maneuver numbers come from ``journal`` (matched by window overlap) when given and
@@ -192,7 +195,7 @@ def log_to_rerun(result: ReplayResult, rrd_path: str | Path, journal: Path | Non
 
     spans, target = _journal_context(journal)
     sink = RerunSink(SinkLayout(target=target))
-    sink.open("groundtune-replay", rrd_path=rrd_path)
+    sink.open("groundtune-replay", rrd_path=rrd_path, spawn_viewer=spawn_viewer)
     logged = 0
     try:
         if target is not None:
@@ -237,6 +240,12 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--rrd", type=Path, default=None, metavar="OUT.rrd",
                    help="also log the identified maneuvers to this Rerun recording (roles and "
                    "targets from journal.jsonl beside the tlog, if any)")
+    p.add_argument("--view", action="store_true",
+                   help="also show the recording in a native Rerun viewer (opens a window)")
+    p.add_argument("--serve", action="store_true",
+                   help="serve the recording with the Rerun web viewer on 127.0.0.1 until Ctrl-C")
+    p.add_argument("--web-port", type=int, default=9090, metavar="PORT",
+                   help="web viewer port for --serve (9090; its gRPC port is PORT + 1)")
     p.set_defaults(func=run_replay)
     return p
 
@@ -257,11 +266,41 @@ def run_replay(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if not result.maneuvers:
         print(f"groundtune: warning: {path}: no maneuver found", file=sys.stderr)
-    if getattr(args, "rrd", None) is not None:
-        n = log_to_rerun(result, args.rrd, path.parent / "journal.jsonl")
-        print(f"groundtune: {n} maneuver(s) logged to {args.rrd}", file=sys.stderr)
+    view, serve = getattr(args, "view", False), getattr(args, "serve", False)
+    rrd = getattr(args, "rrd", None)
+    if rrd is None and (view or serve):
+        rrd = path.with_suffix(".rrd")
+    if rrd is not None:
+        n = log_to_rerun(result, rrd, path.parent / "journal.jsonl", spawn_viewer=view)
+        print(f"groundtune: {n} maneuver(s) logged to {rrd}", file=sys.stderr)
     if args.json:
         print(json.dumps(to_json(result), indent=2))
     else:
         print(format_table(result))
+    if serve:
+        _serve_until_interrupted(rrd, args.web_port)
     return 0 if any(m.ok for m in result.maneuvers) else 1
+
+
+def _serve_until_interrupted(rrd: Path, web_port: int) -> None:
+    """Serve ``rrd`` with the Rerun web viewer on 127.0.0.1 until Ctrl-C (or SIGTERM)."""
+    import signal
+    import time
+    from urllib.parse import quote
+
+    from groundtune.viz.rerun_sink import start_web_server, stop_web_server
+
+    proc = start_web_server(web_port + 1, web_port, rrd_path=rrd)
+    proxy = quote(f"rerun+http://127.0.0.1:{web_port + 1}/proxy", safe="")
+    print(f"groundtune: serving {rrd} at http://127.0.0.1:{web_port}/?url={proxy} "
+          "(Ctrl-C to stop)", file=sys.stderr, flush=True)
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        while proc.poll() is None:
+            time.sleep(0.2)
+        print(f"groundtune: the web viewer server exited ({proc.returncode})", file=sys.stderr)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        stop_web_server(proc)
