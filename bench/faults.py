@@ -4,7 +4,8 @@ For each fault (drop 20 %, delay, duplicate, reorder, corrupt, link cut, vehicle
 each phase (before a maneuver, during a maneuver, during a gain write, during a revert) one real
 session is flown: a SITL server in this process (the paper scenario, non-zero pre-session
 gains, ``--speedup`` times real time), a :class:`groundtune.testing.relay.FaultRelay` between
-it and a :class:`groundtune.app.LiveDriver` over real MAVLink. The fault is switched on in both
+it and a :class:`groundtune.session.app.LiveDriver` over real MAVLink. The fault is switched on in
+both
 directions when the session reaches the phase (for maneuver ``--at``) and off ``--fault-s``
 wall seconds later. For the revert phase the harness aborts the session (as an operator would)
 once the gains of maneuver ``--at`` are confirmed, and the fault starts with the revert.
@@ -50,21 +51,21 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from groundtune.app import LiveDriver
-from groundtune.journal import (
-    JournalWriter,
-    encode,
-    journal_header,
-    read_journal,
-    rebuild_session,
-)
 from groundtune.link.connection import Connection
 from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry
 from groundtune.link.tlog import read_tlog
 from groundtune.protocol import session as ses
-from groundtune.scenario import SCENARIO_DIR, Scenario, load_scenario
+from groundtune.session.app import LiveDriver
+from groundtune.session.journal import (
+    JournalWriter,
+    encode,
+    journal_header,
+    read_journal,
+    rebuild_session,
+)
+from groundtune.session.scenario import SCENARIO_DIR, Scenario, load_scenario
 from groundtune.testing.relay import FaultRelay, Faults
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 

@@ -17,8 +17,8 @@ import math
 from dataclasses import replace
 from typing import Any
 
-from groundtune.scenario import builtin_scenario, load_scenario
-from groundtune.simdrive import truth_delay
+from groundtune.evaluation.simdrive import truth_delay
+from groundtune.session.scenario import builtin_scenario, load_scenario
 from sitl_bridge.truth import truth
 
 PAPER_TARGET_GAINS = (-0.157, 0.0679)  # truth oracle: zeta 0.700, omega_n 5.00 rad/s

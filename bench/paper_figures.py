@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from groundtune.app import TuneOptions, run_tune
 from groundtune.core.placement import LinearModel, predicted_sensitivity
-from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.app import TuneOptions, run_tune
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.truth import truth
 
 PAPER = {"tau_s": 0.049, "open_loop": (0.80, 7.3), "maneuvers": 5, "flight_s": 65.0,

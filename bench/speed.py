@@ -7,7 +7,8 @@ doing the unavoidable part of the same work, and as a ratio:
    window of the scenario (median of repeats) beside one ``scipy.signal.czt`` of the same five
    signals (α, q, a_z, η, δ) on the same frequency grid (median of repeats): the bare transform
    the identifier cannot avoid;
-2. ``session``: complete in-process tuning sessions (:func:`groundtune.simdrive.run_session`,
+2. ``session``: complete in-process tuning sessions
+(:func:`groundtune.evaluation.simdrive.run_session`,
    the session machine and tuner driving the SITL, truth oracle included) on a few seeds, beside
    the vehicle and flight seconds they simulate (real-time factors of the whole session) and
    beside the same number of bare :func:`sitl_bridge.sim.fly_maneuver` calls of the same
@@ -49,8 +50,8 @@ from bench.sim_speed import numpy_rk4_rtf, sitl_rtf  # noqa: E402
 from groundtune.core.identify import frequency_grid, identify  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
-from groundtune.scenario import Scenario, builtin_scenario  # noqa: E402
-from groundtune.simdrive import apply_strategy, run_session, target_gains  # noqa: E402
+from groundtune.evaluation.simdrive import apply_strategy, run_session, target_gains  # noqa: E402
+from groundtune.session.scenario import Scenario, builtin_scenario  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
 from sitl_bridge.model._jit import HAVE_NUMBA  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402

@@ -1,8 +1,10 @@
 """Strategies side by side on the same seeds, with a paired comparison.
 
-Each strategy variant (:func:`groundtune.simdrive.apply_strategy`: ``paper``, ``statistical``,
+Each strategy variant (:func:`groundtune.evaluation.simdrive.apply_strategy`: ``paper``,
+``statistical``,
 ``broyden``, ``reuse``, ``central``, ``noplacement``, ``+``-combinations, ``section.key=value``)
-flies the same seeds of the same scenario in process (:func:`groundtune.montecarlo.run_campaign`).
+flies the same seeds of the same scenario in process
+(:func:`groundtune.evaluation.montecarlo.run_campaign`).
 The first strategy is the reference; for each other one, per seed:
 
 - flight seconds ratio (other / reference) over the seeds where both succeeded, and over all;
@@ -36,7 +38,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from groundtune.commands.montecarlo import resolve_scenario
-from groundtune.montecarlo import (
+from groundtune.evaluation.montecarlo import (
     counterfactual_steps,
     diagnose,
     format_diagnosis,
@@ -46,7 +48,7 @@ from groundtune.montecarlo import (
     run_campaign,
     summarize,
 )
-from groundtune.simdrive import RunRecord, jsonable
+from groundtune.evaluation.simdrive import RunRecord, jsonable
 
 
 def paired(ref: list[RunRecord], other: list[RunRecord]) -> dict[str, Any]:

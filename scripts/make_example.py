@@ -31,7 +31,7 @@ from groundtune.core.loes import THETA_NAMES
 from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
 from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.record import ShortPeriodRecord
-from groundtune.csvio import write_record
+from groundtune.session.csvio import write_record
 
 ROOT = Path(__file__).resolve().parents[1]
 THETA = np.array([-4.0, 0.98, -0.3, -23.03, -7.68, -60.0])

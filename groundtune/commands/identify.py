@@ -1,6 +1,6 @@
 """``groundtune identify FILE``: identify delay, short-period LOES and metrics from a CSV file.
 
-The file format is that of :mod:`groundtune.csvio`. Bad files (missing column, non-monotonic
+The file format is that of :mod:`groundtune.session.csvio`. Bad files (missing column, non-monotonic
 time, NaN, too short for the band) raise :class:`~groundtune.errors.DataError`, which the CLI
 prints as one line with exit status 2.
 """
@@ -16,7 +16,7 @@ import numpy as np
 
 from groundtune.core.identify import Identification, IdentifyOptions, identify
 from groundtune.core.metrics import METRIC_SETS
-from groundtune.csvio import read_record
+from groundtune.session.csvio import read_record
 
 __all__ = ["register", "run_identify", "format_report"]
 

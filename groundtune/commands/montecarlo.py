@@ -1,10 +1,11 @@
 """``groundtune montecarlo SCENARIO``: a campaign of in-process tuning sessions over seeds.
 
 Each run is one complete session (the session machine and tuner driving the SITL in process,
-:mod:`groundtune.simdrive`) with its own seed ``seed0 + i``; the runs go to ``--workers`` local
+:mod:`groundtune.evaluation.simdrive`) with its own seed ``seed0 + i``; the runs go to
+``--workers`` local
 processes or to a dask.distributed scheduler (``--dask ADDRESS``). Progress goes to stderr;
 one JSON line per run goes to ``--out`` (and to stdout with ``--json``); the summary table
-(:func:`groundtune.montecarlo.summarize`, with the Cramer-Rao bound) ends the output.
+(:func:`groundtune.evaluation.montecarlo.summarize`, with the Cramer-Rao bound) ends the output.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from groundtune.errors import ScenarioError
-from groundtune.montecarlo import (
+from groundtune.evaluation.montecarlo import (
     diagnose,
     format_diagnosis,
     format_summary,
@@ -25,8 +26,8 @@ from groundtune.montecarlo import (
     run_campaign,
     summarize,
 )
-from groundtune.scenario import Scenario, builtin_scenario, load_scenario
-from groundtune.simdrive import RunRecord, jsonable
+from groundtune.evaluation.simdrive import RunRecord, jsonable
+from groundtune.session.scenario import Scenario, builtin_scenario, load_scenario
 
 __all__ = ["register", "run_montecarlo", "resolve_scenario"]
 

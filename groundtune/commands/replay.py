@@ -160,7 +160,7 @@ def _journal_context(journal: Path | None) -> tuple[list[_Span], tuple[float, fl
     session journal; nothing when there is no usable journal."""
     if journal is None or not journal.is_file():
         return [], None
-    from groundtune.journal import read_journal
+    from groundtune.session.journal import read_journal
     from groundtune.viz.report import report_data, target_of
 
     try:

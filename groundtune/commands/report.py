@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from groundtune.errors import DataError, GroundtuneError
-from groundtune.journal import Journal, read_journal
+from groundtune.session.journal import Journal, read_journal
 
 __all__ = ["register", "run_report", "load_journal", "load_series", "make_report"]
 

@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from groundtune.app import TuneOptions, run_tune
 from groundtune.errors import ScenarioError
-from groundtune.scenario import SCENARIO_DIR, load_scenario
-from groundtune.summary import format_summary, summary_json
+from groundtune.session.app import TuneOptions, run_tune
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.summary import format_summary, summary_json
 
 __all__ = ["register", "run"]
 

@@ -1,12 +1,13 @@
 """The Learn-to-Fly tuning session as a sans-I/O state machine: events in, commands out.
 
 Rule 1: everything that decides what the session does next lives here or in the pure tuner
-and safety modules it calls; the driver (``groundtune.app`` live, a tlog replay, the in-process
+and safety modules it calls; the driver (``groundtune.session.app`` live, a tlog replay, the
+in-process
 simulator, a journal replay) only turns commands into I/O and I/O into events. Time is passed
 in with every event (``t_s``, any monotonic clock the driver chooses; vehicle time is best).
 
 Rule 2: the machine is deterministic: the same events give the same commands. That is what
-lets a journal of the events resume or replay a session (``groundtune.journal``).
+lets a journal of the events resume or replay a session (``groundtune.session.journal``).
 
 Theory of operation
 -------------------
@@ -346,7 +347,7 @@ COMMAND_TYPES: tuple[type, ...] = (WriteGains, RevertGains, ExpectGains, Wait, S
 
 @dataclass(frozen=True)
 class SessionConfig:
-    """Everything the machine needs (built by ``groundtune.scenario``).
+    """Everything the machine needs (built by ``groundtune.session.scenario``).
 
     Attributes
     ----------

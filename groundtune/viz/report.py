@@ -1,6 +1,7 @@
 """Static report of a tuning session: the paper's Figures 4-8 as PNG and one HTML page.
 
-The data come from a session journal (:func:`groundtune.journal.read_journal`): the plans the
+The data come from a session journal (:func:`groundtune.session.journal.read_journal`): the plans
+the
 strategy decided, the estimates fed back (``EstimateReady`` observations: θ with covariance, γ with
 covariance R, the identified closed-loop model), the stop decision and the outcome.
 :func:`report_data` collects them into a frozen :class:`ReportData`; the ``figure_*`` functions
@@ -37,10 +38,10 @@ from numpy.typing import NDArray
 from groundtune.core.placement import open_loop_model
 from groundtune.core.tuner import ManeuverPlan, Observation, Stop
 from groundtune.errors import DataError, GroundtuneError
-from groundtune.journal import Journal, config_from_header, rebuild_session
 from groundtune.protocol import session as ses
 from groundtune.protocol.session import SessionConfig
-from groundtune.summary import format_summary, summarize, summary_json
+from groundtune.session.journal import Journal, config_from_header, rebuild_session
+from groundtune.session.summary import format_summary, summarize, summary_json
 from groundtune.viz.rerun_sink import ROLE_COLORS
 
 if TYPE_CHECKING:

@@ -105,13 +105,13 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
 
 
 def _scenario(path: Path | None) -> Any:
-    """The scenario of ``path`` (groundtune.scenario.load_scenario), or None."""
+    """The scenario of ``path`` (groundtune.session.scenario.load_scenario), or None."""
     if path is None:
         return None
     if not path.exists():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:
-        from groundtune.scenario import load_scenario
+        from groundtune.session.scenario import load_scenario
     except ImportError:  # pragma: no cover - the loader is part of the package now
         print("sitl_bridge: scenario loader not available; using SimConfig defaults",
               file=sys.stderr)

@@ -1,7 +1,8 @@
 """The fault matrix, reduced: every fault and every phase at least once, each a real session.
 
 Each cell is one session of the paper scenario through the fault relay (``bench/faults.py``:
-SITL server in this process with non-zero pre-session gains, :class:`groundtune.app.LiveDriver`
+SITL server in this process with non-zero pre-session gains,
+:class:`groundtune.session.app.LiveDriver`
 over real MAVLink at 10x). The harness stops a session that survived its fault after one more
 estimate, so each cell ends in a restore, which is then checked against the simulation's true
 gains. The verdict of a cell is computed from the truth, the journal and the tlog (see
@@ -17,8 +18,8 @@ from types import ModuleType
 
 import pytest
 
-from groundtune.journal import read_journal
 from groundtune.protocol import session as ses
+from groundtune.session.journal import read_journal
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 

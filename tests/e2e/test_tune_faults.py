@@ -18,10 +18,10 @@ from pathlib import Path
 
 import pytest
 
-from groundtune.builtin_sitl import free_udp_port
-from groundtune.journal import read_journal
 from groundtune.protocol import session as ses
-from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.builtin_sitl import free_udp_port
+from groundtune.session.journal import read_journal
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.testing.relay import FaultRelay, Faults
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 

@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from groundtune.app import TuneOptions, run_tune
-from groundtune.journal import read_journal
 from groundtune.link.tlog import TlogReader
 from groundtune.protocol import session as ses
-from groundtune.scenario import SCENARIO_DIR, load_scenario
-from groundtune.summary import SessionSummary
+from groundtune.session.app import TuneOptions, run_tune
+from groundtune.session.journal import read_journal
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.summary import SessionSummary
 from sitl_bridge.truth import truth
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from groundtune.builtin_sitl import free_udp_port
+from groundtune.session.builtin_sitl import free_udp_port
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper_session"
 

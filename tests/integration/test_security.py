@@ -17,8 +17,6 @@ from typing import Any
 
 import pytest
 
-from groundtune.app import LiveDriver, TuneOptions, _session, write_refusal
-from groundtune.builtin_sitl import free_udp_port
 from groundtune.cli import main
 from groundtune.errors import ReplayWriteRefused, ScenarioError
 from groundtune.link._mav import mavlink
@@ -26,7 +24,9 @@ from groundtune.link.connection import Connection, load_signing_key
 from groundtune.link.params_io import ParamIO
 from groundtune.link.tlog import read_tlog
 from groundtune.protocol import session as ses
-from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.app import LiveDriver, TuneOptions, _session, write_refusal
+from groundtune.session.builtin_sitl import free_udp_port
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 
 pytestmark = pytest.mark.integration

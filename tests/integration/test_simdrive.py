@@ -1,4 +1,5 @@
-"""In-process tuning sessions (groundtune.simdrive) and the dask path of the Monte Carlo."""
+"""In-process tuning sessions (groundtune.evaluation.simdrive) and the dask path of the Monte
+Carlo."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ from dataclasses import replace
 import pytest
 
 from groundtune.errors import ScenarioError
-from groundtune.montecarlo import run_campaign
-from groundtune.scenario import builtin_scenario
-from groundtune.simdrive import apply_strategy, run_session
+from groundtune.evaluation.montecarlo import run_campaign
+from groundtune.evaluation.simdrive import apply_strategy, run_session
+from groundtune.session.scenario import builtin_scenario
 
 SHORT = "strategy.max_maneuvers=4"
 # the bare Ultra Stick 120 short period at 80 ft/s (the paper: zeta 0.80, omega_n 7.3 rad/s)
@@ -106,8 +107,8 @@ def test_dask_local_cluster_gives_the_local_results(scenario) -> None:  # type: 
 def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  # type: ignore[no-untyped-def]
     import numpy as np
 
-    from groundtune.montecarlo import gn_quads, replayed_gains
-    from groundtune.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.montecarlo import gn_quads, replayed_gains
+    from groundtune.evaluation.simdrive import truth_at, truth_delay
 
     rec = run_session(scenario, 5, strategy="strategy.max_maneuvers=6")
     quads = gn_quads(rec)

@@ -187,7 +187,7 @@ def test_scenario_start_gains_become_the_sas_parameters() -> None:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert proc.stdout is not None
-        from groundtune.scenario import load_scenario
+        from groundtune.session.scenario import load_scenario
 
         loaded = load_scenario(scenario)
         line = proc.stdout.readline()

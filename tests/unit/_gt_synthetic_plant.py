@@ -134,7 +134,7 @@ class FakeVehicle:
         self.on_write = lambda cmd: True
         self.on_excite = lambda cmd: None
         self.on_identify = lambda cmd: None
-        self.journal: Any = None  # a groundtune.journal.JournalWriter, or None
+        self.journal: Any = None  # a groundtune.session.journal.JournalWriter, or None
 
     def gains(self) -> tuple[tuple[str, float], ...]:
         return tuple((n, self.params[n]) for n in GAINS)

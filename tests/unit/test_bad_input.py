@@ -19,18 +19,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from groundtune import app
 from groundtune.cli import main
 from groundtune.core.maneuvers import Window
 from groundtune.core.record import ShortPeriodRecord
-from groundtune.csvio import write_record
 from groundtune.errors import DataError
 from groundtune.link._mav import new_codec
 from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry, extract_window
 from groundtune.link.tlog import TlogReader
 from groundtune.protocol import session as ses
-from groundtune.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session import app
+from groundtune.session.csvio import write_record
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.testing.synth import SynthConfig, SynthFlight, synth_flight
 
 FIELDS = ("alpha_rad", "q_rad_s", "az_g", "eta_rad", "delta_rad")

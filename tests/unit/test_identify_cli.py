@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from groundtune.cli import main
-from groundtune.csvio import read_record
+from groundtune.session.csvio import read_record
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "shortperiod_example.csv"

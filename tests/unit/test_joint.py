@@ -37,7 +37,7 @@ from groundtune.core.tuner import (
     record,
 )
 from groundtune.errors import IdentificationError, ScenarioError
-from groundtune.journal import decode, encode
+from groundtune.session.journal import decode, encode
 
 TARGET = np.array([0.7, 5.0])
 A_OL = np.array([[-2.0, 1.0], [-33.93, -9.68]])

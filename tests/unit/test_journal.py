@@ -11,7 +11,8 @@ import pytest
 from _gt_synthetic_plant import FakeVehicle, NoisyPlant, session_config
 
 from groundtune.errors import DataError
-from groundtune.journal import (
+from groundtune.protocol import session as ses
+from groundtune.session.journal import (
     JournalWriter,
     decode,
     encode,
@@ -19,7 +20,6 @@ from groundtune.journal import (
     rebuild_session,
     replay_journal,
 )
-from groundtune.protocol import session as ses
 
 PRE = {"SAS_KALPHA": 0.0, "SAS_KQ": 0.0}
 HEADER = {"scenario": {"scenario": {"name": "synthetic"}}, "options": {"keep": False}}
@@ -161,8 +161,8 @@ def test_appending_needs_an_existing_journal_and_a_new_one_needs_a_header(tmp_pa
 
 
 def test_the_header_rebuilds_the_session_configuration(tmp_path: Path) -> None:
-    from groundtune.journal import config_from_header, journal_header
-    from groundtune.scenario import builtin_scenario
+    from groundtune.session.journal import config_from_header, journal_header
+    from groundtune.session.scenario import builtin_scenario
 
     sc = builtin_scenario("nonzero_start")
     path = tmp_path / "j.jsonl"

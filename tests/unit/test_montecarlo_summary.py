@@ -9,8 +9,8 @@ from dataclasses import replace
 import pytest
 
 from groundtune.errors import ScenarioError
-from groundtune.montecarlo import summarize, wilson_interval
-from groundtune.simdrive import EstimateRecord, RunRecord, record_from_dict
+from groundtune.evaluation.montecarlo import summarize, wilson_interval
+from groundtune.evaluation.simdrive import EstimateRecord, RunRecord, record_from_dict
 
 TARGETS = (0.7, 5.0)
 NAN2 = (math.nan, math.nan)
@@ -133,7 +133,7 @@ def _est(index: int, role: str, gains: tuple[float, float], metrics: tuple[float
 
 
 def test_diagnosis_categories_stop_errors_and_steps() -> None:
-    from groundtune.montecarlo import diagnose
+    from groundtune.evaluation.montecarlo import diagnose
 
     far, near, inside = (0.80, 5.4), (0.74, 5.2), (0.705, 5.02)
     path = (

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from groundtune.cli import main
-from groundtune.journal import read_journal
+from groundtune.session.journal import read_journal
 from groundtune.viz.report import FIGURE_FILES, report_data
 from groundtune.viz.rerun_sink import ROLE_COLORS
 

@@ -13,7 +13,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from groundtune.errors import ScenarioError
-from groundtune.scenario import SCENARIO_DIR, builtin_scenario, load_scenario, scenario_from_dict
+from groundtune.session.scenario import (
+    SCENARIO_DIR,
+    builtin_scenario,
+    load_scenario,
+    scenario_from_dict,
+)
 
 PAPER = tomllib.loads((SCENARIO_DIR / "paper_baseline.toml").read_text())
 

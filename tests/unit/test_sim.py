@@ -177,7 +177,7 @@ def _continuous_flight(amplitude_deg: float, n: int = 15, seed: int = 1,
     """paper_baseline maneuvers back to back in one Simulation: (V, h) at each start, records."""
     import dataclasses
 
-    from groundtune.scenario import builtin_scenario
+    from groundtune.session.scenario import builtin_scenario
 
     sc = builtin_scenario("paper_baseline")
     e = sc.excitation
@@ -216,7 +216,7 @@ def test_outer_loops_leave_the_truth_and_a_late_maneuver_matches_it() -> None:
     import dataclasses
 
     from groundtune.core.identify import identify
-    from groundtune.scenario import builtin_scenario
+    from groundtune.session.scenario import builtin_scenario
     from sitl_bridge.truth import truth
 
     sc = builtin_scenario("paper_baseline")
@@ -279,8 +279,8 @@ def test_turbulence_seed_that_crashed_departs_cleanly() -> None:
     # integer" in the α table lookup. Now one VehicleDeparted (or a run a driver marks failed).
     from pathlib import Path
 
-    from groundtune.scenario import load_scenario
-    from groundtune.simdrive import run_session
+    from groundtune.evaluation.simdrive import run_session
+    from groundtune.session.scenario import load_scenario
     from sitl_bridge.sim import VehicleDeparted
 
     path = Path(__file__).resolve().parents[2] / "scenarios" / "turbulence.toml"

@@ -50,7 +50,7 @@ from groundtune.core.record import ShortPeriodRecord
 from groundtune.core.tuner import ManeuverRecord, Stop, observation_from_identification
 from groundtune.errors import GroundtuneError, ScenarioError
 from groundtune.protocol import session as ses
-from groundtune.scenario import Scenario, scenario_from_dict
+from groundtune.session.scenario import Scenario, scenario_from_dict
 
 __all__ = ["EstimateRecord", "RunRecord", "STRATEGY_VARIANTS", "apply_strategy",
            "run_session", "truth_at", "truth_delay", "target_gains", "record_from_dict",

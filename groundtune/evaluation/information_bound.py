@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.errors import ScenarioError
-from groundtune.scenario import Scenario
-from groundtune.simdrive import target_gains
+from groundtune.evaluation.simdrive import target_gains
+from groundtune.session.scenario import Scenario
 
 __all__ = ["InformationBound", "information_bound"]
 
@@ -65,7 +65,7 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
     ScenarioError
         If the target gains are unknown (the oracle could not be matched to the targets).
     """
-    from groundtune.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.simdrive import truth_at, truth_delay
 
     k = tuple(gains) if gains is not None else target_gains(scenario)
     if not k:

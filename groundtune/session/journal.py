@@ -36,7 +36,7 @@ import numpy as np
 from groundtune.core import placement, tuner
 from groundtune.errors import DataError
 from groundtune.protocol import session as ses
-from groundtune.scenario import Scenario, scenario_from_dict
+from groundtune.session.scenario import Scenario, scenario_from_dict
 
 __all__ = [
     "FORMAT",

@@ -20,26 +20,26 @@ from typing import Any
 
 import numpy as np
 
-from groundtune.builtin_sitl import BuiltinSitl
 from groundtune.core import excitation as exc
 from groundtune.core.identify import Identification, identify
 from groundtune.core.maneuvers import Window
 from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
 from groundtune.errors import GroundtuneError, LinkError, LinkLost, ParamTimeout
-from groundtune.journal import (
+from groundtune.link.connection import Connection
+from groundtune.link.params_io import ParamIO
+from groundtune.link.profiles import load_profile
+from groundtune.link.telemetry import Telemetry, extract_window, find_windows
+from groundtune.protocol import session as ses
+from groundtune.session.builtin_sitl import BuiltinSitl
+from groundtune.session.journal import (
     JournalWriter,
     config_from_header,
     journal_header,
     read_journal,
     rebuild_session,
 )
-from groundtune.link.connection import Connection
-from groundtune.link.params_io import ParamIO
-from groundtune.link.profiles import load_profile
-from groundtune.link.telemetry import Telemetry, extract_window, find_windows
-from groundtune.protocol import session as ses
-from groundtune.scenario import Scenario
-from groundtune.summary import SessionSummary, summarize
+from groundtune.session.scenario import Scenario
+from groundtune.session.summary import SessionSummary, summarize
 
 __all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDetector"]
 

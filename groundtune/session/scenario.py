@@ -37,7 +37,7 @@ __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_
            "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario"]
 
 _DEG = math.pi / 180.0
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}

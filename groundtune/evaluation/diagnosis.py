@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from groundtune.scenario import Scenario
-from groundtune.simdrive import RunRecord, apply_strategy
+from groundtune.evaluation.simdrive import RunRecord, apply_strategy
+from groundtune.session.scenario import Scenario
 
 __all__ = ["Diagnosis", "diagnose", "format_diagnosis", "StepScore", "counterfactual_steps",
            "format_steps", "replayed_gains", "gn_quads"]
@@ -104,7 +104,7 @@ def _category(r: RunRecord) -> str:
 
 
 def _inside(values: Sequence[float], r: RunRecord) -> bool:
-    from groundtune.simdrive import within
+    from groundtune.evaluation.simdrive import within
 
     return within(values, r.targets, r.thresholds)
 
@@ -260,7 +260,7 @@ def counterfactual_steps(scenario: Scenario, records: Sequence[RunRecord], *,
     Needs the oracle (about 5 evaluations of 0.05 s per step); the records must come from
     ``scenario`` (their strategy spec is applied) with backward differences on two gains.
     """
-    from groundtune.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.simdrive import truth_at, truth_delay
 
     sc = scenario if records[0].strategy == "paper" else apply_strategy(
         scenario, records[0].strategy)

@@ -1,6 +1,7 @@
 """Monte Carlo campaigns of in-process tuning sessions, their summary, and the information bound.
 
-- :func:`run_campaign`: N sessions of :func:`groundtune.simdrive.run_session`, one seed each,
+- :func:`run_campaign`: N sessions of :func:`groundtune.evaluation.simdrive.run_session`, one seed
+each,
   on W local processes (``concurrent.futures``) or on a dask.distributed cluster
   (``dask_address``), with a progress line on stderr. Same seeds -> same records, whichever
   executor ran them (each session is deterministic in its seed).
@@ -10,8 +11,8 @@
   convergence (median, 90th percentile, max), coverage of the reported +-2 sigma bands of
   tau, theta, gamma and k against the truth (Wilson 95 % interval), the ratio of the reported
   sigma to the observed scatter, and the bias of the final metrics.
-- :func:`information_bound` (:mod:`groundtune.information_bound`) and :func:`diagnose`,
-  :func:`counterfactual_steps` (:mod:`groundtune.diagnosis`) are re-exported here: the
+- :func:`information_bound` (:mod:`groundtune.evaluation.information_bound`) and :func:`diagnose`,
+  :func:`counterfactual_steps` (:mod:`groundtune.evaluation.diagnosis`) are re-exported here: the
   Cramer-Rao bound the strategies are compared with, and where the sessions go wrong.
 
 Coverage conventions: a band "covers" when ``|estimate - truth| <= 2 sigma``. tau: the delay of
@@ -37,7 +38,8 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from groundtune.diagnosis import (
+from groundtune.errors import ScenarioError
+from groundtune.evaluation.diagnosis import (
     Diagnosis,
     StepScore,
     counterfactual_steps,
@@ -47,10 +49,9 @@ from groundtune.diagnosis import (
     gn_quads,
     replayed_gains,
 )
-from groundtune.errors import ScenarioError
-from groundtune.information_bound import InformationBound, information_bound
-from groundtune.scenario import Scenario
-from groundtune.simdrive import RunRecord, apply_strategy, run_session, target_gains
+from groundtune.evaluation.information_bound import InformationBound, information_bound
+from groundtune.evaluation.simdrive import RunRecord, apply_strategy, run_session, target_gains
+from groundtune.session.scenario import Scenario
 
 __all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound",
            "run_campaign", "summarize", "information_bound", "wilson_interval",
@@ -170,7 +171,8 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
 
     Parameters
     ----------
-    scenario : the base scenario; strategy : a :func:`groundtune.simdrive.apply_strategy` spec.
+    scenario : the base scenario; strategy : a
+    :func:`groundtune.evaluation.simdrive.apply_strategy` spec.
     seeds : one session per seed.
     workers : local processes (1: in this process); ignored with ``dask_address``.
     dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).

@@ -1,0 +1,12 @@
+"""The evaluation harness: sessions flown in process against the SITL and scored by its truth.
+
+This is the only part of groundtune that may import ``sitl_bridge``; the live path
+(``session``, ``link``, ``protocol``, ``core``) never does.
+
+Modules in data-flow order:
+
+- ``simdrive``          one session driven in process against the SITL (no sockets)
+- ``montecarlo``        campaigns of in-process sessions scored by the truth oracle
+- ``information_bound`` the Cramer-Rao flight time a strategy is compared with
+- ``diagnosis``         where campaign sessions go wrong; counterfactual Gauss-Newton steps
+"""
