@@ -4,7 +4,8 @@ Subcommands:
 
 - ``trim [--airspeed M_S] [--altitude M] [--json]``: the straight-and-level trim (α, δe,
   throttle) and the open-loop modes (short period, phugoid, Dutch roll, roll, spiral);
-- ``truth --gains KA KQ [excitation/identification options] [--json]``: the truth oracle;
+- ``truth [--scenario F] [--gains KA KQ | --gain NAME=V ...] [--band F0 F1] [--method linear|
+  nonlinear|both] [--json]``: the truth (equivalent-system match of q/η and a_z/η);
 - ``serve ...``: the MAVLink vehicle (``sitl_bridge.server.cli``); also what runs when no
   subcommand is given.
 """
@@ -49,30 +50,78 @@ def trim_report(airspeed_m_s: float, altitude_m: float) -> dict[str, Any]:
     }
 
 
-def truth_report(args: argparse.Namespace) -> dict[str, Any]:
-    """The truth oracle for the parsed ``truth`` options, JSON-ready."""
-    from groundtune.core.excitation import ExcitationSpec
-    from groundtune.core.identify import IdentifyOptions
-    from sitl_bridge.truth import truth
+def _truth_inputs(args: argparse.Namespace) -> tuple[SimConfig, dict[str, float],
+                                                      tuple[float, float], float, str]:
+    """(config, named gains, band [Hz], amplitude [rad], source) from the truth options."""
+    from sitl_bridge.truth import DEFAULT_BAND_HZ
+    from sitl_bridge.truth.scenario_settings import truth_settings
 
-    cfg = SimConfig(airspeed_m_s=args.airspeed, altitude_m=args.altitude)
-    exc = ExcitationSpec(args.shape, math.radians(args.amplitude_deg), args.duration,
-                         args.band[0], args.band[1])
-    opts = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
-    res = truth(args.gains[0], args.gains[1], config=cfg, excitation=exc, options=opts,
-                lead_s=args.lead, tail_s=args.tail)
-    fr = res.fr_match
-    return {
-        "k_alpha": res.k_alpha, "k_q": res.k_q,
-        "zeta": res.metrics[0], "omega_n_rad_s": res.metrics[1], "tau_s": res.tau_s,
-        "theta": dict(zip(res.theta_names, res.theta, strict=True)),
-        "poles": [[p.real, p.imag] for p in res.poles], "error": res.error,
-        "fr_match": {"zeta": fr.zeta, "omega_n_rad_s": fr.omega_n, "tau_s": fr.tau_s,
-                     "cost": fr.cost},
-        "open_loop": _modes_dict(res.open_loop),
-        "excitation": {"shape": exc.shape, "amplitude_rad": exc.amplitude_rad,
-                       "duration_s": exc.duration_s, "band_hz": list(args.band)},
-    }
+    gains: dict[str, float] = {}
+    if args.scenario is not None:
+        st = truth_settings(args.scenario)
+        cfg, band, amp, source = st.config, st.band_hz, st.amplitude_rad, st.source
+        gains.update(st.start_gains)
+    else:
+        cfg = SimConfig(airspeed_m_s=args.airspeed, altitude_m=args.altitude)
+        band, amp, source = DEFAULT_BAND_HZ, math.radians(1.0), "defaults"
+    if args.gains is not None:
+        gains.update({"SAS_KALPHA": args.gains[0], "SAS_KQ": args.gains[1]})
+    for item in args.gain or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise SystemExit(f"--gain needs NAME=VALUE, got {item!r}")
+        gains[name] = float(value)
+    if args.band is not None:
+        band = (args.band[0], args.band[1])
+    if args.amplitude_deg is not None:
+        amp = math.radians(args.amplitude_deg)
+    return cfg, gains, band, amp, source
+
+
+def _match_dict(m: Any) -> dict[str, Any]:
+    return {"zeta": m.zeta, "omega_n_rad_s": m.omega_n, "tau_s": m.tau_s, "cost": m.cost,
+            "cost_by_response": dict(m.cost_by_response), "method": m.method,
+            "responses": list(m.responses), "band_hz": list(m.band_hz),
+            "grid_points": len(m.omega_rad_s),
+            "theta": dict(zip(m.parameter_names[:-1], m.theta, strict=True))}
+
+
+def truth_report(args: argparse.Namespace) -> dict[str, Any]:
+    """The truth for the parsed ``truth`` options, JSON-ready.
+
+    The linearized loop (``--method linear``, the default) knows the SAS gains only; other named
+    gains need ``--method nonlinear``. ``both`` adds the nonlinear confirmation and the relative
+    differences.
+    """
+    from sitl_bridge.truth import linear_truth, nonlinear_truth, open_loop_model
+
+    cfg, gains, band, amp, source = _truth_inputs(args)
+    responses = tuple(args.responses)
+    other = sorted(set(gains) - {"SAS_KALPHA", "SAS_KQ"})
+    if other and args.method != "nonlinear":
+        raise SystemExit(f"the linearized loop knows only SAS_KALPHA and SAS_KQ, got {other}; "
+                         "use --method nonlinear for other loops' gains")
+    ka, kq = gains.get("SAS_KALPHA", cfg.k_alpha), gains.get("SAS_KQ", cfg.k_q)
+    report: dict[str, Any] = {"source": source, "gains": gains, "band_hz": list(band),
+                              "responses": list(responses), "delay": "free (matched)"}
+    main_match = None
+    if args.method in ("linear", "both"):
+        main_match = linear_truth(cfg, band, k_alpha=ka, k_q=kq, responses=responses,
+                                  n_points=args.points)
+        report["truth"] = _match_dict(main_match)
+    if args.method in ("nonlinear", "both"):
+        nl = nonlinear_truth(cfg, gains, band, amplitude_rad=amp, responses=responses,
+                             n_points=args.points).match
+        key = "truth" if main_match is None else "confirmation"
+        report[key] = _match_dict(nl) | {"amplitude_deg": math.degrees(amp)}
+        if main_match is not None:
+            report["relative_difference"] = {
+                "zeta": nl.zeta / main_match.zeta - 1.0,
+                "omega_n_rad_s": nl.omega_n / main_match.omega_n - 1.0}
+    report["open_loop"] = _modes_dict(airframe_modes(open_loop_model(cfg)))
+    report["estimator_limit"] = ("a diagnostic of groundtune's identifier, not the truth: "
+                                 "python -m groundtune.evaluation.estimator_limit")
+    return report
 
 
 def _print(report: dict[str, Any], as_json: bool) -> None:
@@ -101,19 +150,23 @@ def build_parser() -> argparse.ArgumentParser:
     p_trim = sub.add_parser("trim", help="trim and open-loop modes")
     _add_condition(p_trim)
     p_trim.set_defaults(func=lambda a: _print(trim_report(a.airspeed, a.altitude), a.json))
-    p_truth = sub.add_parser("truth", help="truth oracle (closed-loop LOES) at given gains")
+    p_truth = sub.add_parser("truth", help="the truth: equivalent-system match of the loop")
     _add_condition(p_truth)
-    p_truth.add_argument("--gains", type=float, nargs=2, required=True, metavar=("KA", "KQ"),
-                         help="k_alpha [rad/rad] and k_q [s]")
-    p_truth.add_argument("--shape", default="multisine",
-                         choices=("multisine", "sweep", "3211", "doublet"))
-    p_truth.add_argument("--amplitude-deg", type=float, default=1.0)
-    p_truth.add_argument("--duration", type=float, default=10.0, help="excitation length [s]")
-    p_truth.add_argument("--band", type=float, nargs=2, default=(0.1, 2.0),
-                         metavar=("FMIN", "FMAX"), help="band [Hz] of excitation and fit")
-    p_truth.add_argument("--tau", type=float, default=None, help="hold the delay [s]")
-    p_truth.add_argument("--lead", type=float, default=1.0)
-    p_truth.add_argument("--tail", type=float, default=1.0)
+    p_truth.add_argument("--scenario", default=None,
+                         help="scenario TOML: band, condition, [sitl], amplitude, start gains")
+    p_truth.add_argument("--gains", type=float, nargs=2, default=None, metavar=("KA", "KQ"),
+                         help="SAS_KALPHA [rad/rad] and SAS_KQ [s]")
+    p_truth.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                         help="a named vehicle parameter (repeatable; nonlinear method)")
+    p_truth.add_argument("--band", type=float, nargs=2, default=None, metavar=("FMIN", "FMAX"),
+                         help="band [Hz] (default: the scenario's, else 0.2 2.0)")
+    p_truth.add_argument("--responses", nargs="+", default=["q", "az"],
+                         choices=("alpha", "q", "az"), help="matched jointly (default q az)")
+    p_truth.add_argument("--method", default="linear", choices=("linear", "nonlinear", "both"),
+                         help="linearized loop, noise-free nonlinear loop, or both")
+    p_truth.add_argument("--amplitude-deg", type=float, default=None,
+                         help="nonlinear: peak stick [deg] (default: the scenario's, else 1)")
+    p_truth.add_argument("--points", type=int, default=40, help="log-grid points")
     p_truth.set_defaults(func=lambda a: _print(truth_report(a), a.json))
     try:
         from sitl_bridge.server import cli as server_cli
