@@ -263,6 +263,10 @@ def _check_inputs(omega: FloatArray, data: Mapping[str, ComplexArray], model: Eq
         raise ScenarioError("no frequency response to match")
     if not starts:
         raise ScenarioError("need at least one start for the match")
+    for x0 in starts:
+        if len(x0) != len(model.parameter_names):
+            raise ScenarioError(f"a start needs {len(model.parameter_names)} values "
+                                f"({', '.join(model.parameter_names)}), got {len(x0)}")
     known = model.responses(np.asarray(starts[0], dtype=np.float64), s[:1])
     for name, g in data.items():
         if name not in known:
@@ -270,7 +274,3 @@ def _check_inputs(omega: FloatArray, data: Mapping[str, ComplexArray], model: Eq
                                 + ", ".join(known))
         if g.shape != omega.shape or not np.all(np.isfinite(g)) or np.any(g == 0):
             raise ScenarioError(f"response {name!r} must be {omega.size} finite nonzero values")
-    for x0 in starts:
-        if len(x0) != len(model.parameter_names):
-            raise ScenarioError(f"a start needs {len(model.parameter_names)} values "
-                                f"({', '.join(model.parameter_names)}), got {len(x0)}")
