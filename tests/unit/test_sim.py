@@ -144,8 +144,9 @@ def test_cli_truth_json(capsys: pytest.CaptureFixture[str]) -> None:
 
     assert main(["truth", "--gains", "0", "0", "--band", "0.3", "2.0", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["tau_s"] == pytest.approx(0.049, abs=2e-3)
-    assert 0.7 < out["zeta"] < 0.9 and 6.5 < out["omega_n_rad_s"] < 8.5
+    tr = out["truth"]  # the equivalent-system match; its delay is the LOES's, near 0.049 s
+    assert tr["tau_s"] == pytest.approx(0.049, abs=5e-3) and out["band_hz"] == [0.3, 2.0]
+    assert 0.7 < tr["zeta"] < 0.9 and 6.5 < tr["omega_n_rad_s"] < 8.5
 
 
 def test_pure_fallback_without_numba() -> None:
@@ -216,8 +217,8 @@ def test_outer_loops_leave_the_truth_and_a_late_maneuver_matches_it() -> None:
     import dataclasses
 
     from groundtune.core.identify import identify
+    from groundtune.evaluation.estimator_limit import estimator_limit as truth
     from groundtune.session.scenario import builtin_scenario
-    from sitl_bridge.truth import truth
 
     sc = builtin_scenario("paper_baseline")
     opts, e = sc.identify_options(), sc.excitation
