@@ -1,6 +1,7 @@
 """How much the tuned quantity itself moves with the maneuver: the noise-free LOES metrics.
 
-The truth oracle (the identifier's noise-free limit) at fixed gains, for the scenario's maneuver
+The estimator limit (the identifier's noise-free limit, ``groundtune.evaluation.estimator_limit``;
+not the truth, which does not depend on the maneuver) at fixed gains, for the scenario's maneuver
 and for variants of its amplitude, duration and lead/tail. The closed-loop Ultra Stick 120 is not
 a 2-state system, so its equivalent (ζ, ωn) depends on how it is excited; this is why the
 strategies keep one maneuver design for the whole session (issue 9, item 4).
@@ -17,9 +18,8 @@ import math
 from dataclasses import replace
 from typing import Any
 
-from groundtune.evaluation.simdrive import truth_delay
+from groundtune.evaluation.estimator_limit import estimator_limit as truth
 from groundtune.session.scenario import builtin_scenario, load_scenario
-from sitl_bridge.truth import truth
 
 PAPER_TARGET_GAINS = (-0.157, 0.0679)  # truth oracle: zeta 0.700, omega_n 5.00 rad/s
 
@@ -45,7 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sc = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
           else builtin_scenario(args.scenario))
-    tau = truth_delay(sc)
+    e, start = sc.excitation, sc.start_gains or (0.0, 0.0)
+    tau = truth(start[0], start[1], config=sc.sim_config(), excitation=sc.excitation_spec(),
+                options=sc.identify_options(None), lead_s=e["lead_s"], tail_s=e["tail_s"]).tau_s
     rows = []
     for label, spec, lead, tail in variants(sc):
         t = truth(args.gains[0], args.gains[1], config=sc.sim_config(), excitation=spec,

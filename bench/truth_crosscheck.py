@@ -2,7 +2,8 @@
 
 For each gain point — open loop, the paper scenario's final gains (SAS_KALPHA -0.1564, SAS_KQ
 +0.068, from issue 14), the gains where the former truth (the estimator limit) meets
-target_06_6's targets, and the gains where the new truth meets each scenario's targets — it
+target_06_6's targets, and the gains where the new truth meets each scenario's targets (the
+target gains of paper_baseline, nonzero_start and target_06_6 by both definitions are listed) — it
 prints the truth (q/eta + a_z/eta equivalent-system match) from the linearized loop and from the
 noise-free nonlinear loop (periodic multisine 20 s x 7, 3 dropped, at 0.5 deg), their relative
 differences and mismatch costs, the alpha/q match of the linearized loop and the estimator limit
@@ -67,7 +68,8 @@ def estimator_limit_metric(sc: Scenario) -> Metric:
     e = sc.excitation
     kw = dict(config=sc.sim_config(), excitation=sc.excitation_spec(), lead_s=e["lead_s"],
               tail_s=e["tail_s"])
-    tau = estimator_limit(0.0, 0.0, options=sc.identify_options(None), **kw).tau_s
+    start = sc.start_gains or (0.0, 0.0)  # the former harness held maneuver 1's delay
+    tau = estimator_limit(start[0], start[1], options=sc.identify_options(None), **kw).tau_s
     opts = sc.identify_options(tau if sc.strategy["hold_tau"] else None)
     return lambda k: np.array(estimator_limit(k[0], k[1], options=opts, **kw).metrics[:2])
 
@@ -111,13 +113,28 @@ def amplitude_case(sc: Scenario, k: tuple[float, float]) -> list[dict[str, Any]]
     return rows
 
 
+def gap_explanation(sc: Scenario, k: tuple[float, float]) -> list[dict[str, Any]]:
+    """The linearized loop's match at the paper's final gains by responses and hold model."""
+    band = tuple(sc.identification["band_hz"])
+    rows = []
+    for responses, aliases in ((("q", "az"), 0), (("q", "az"), 20), (("alpha", "q"), 0),
+                               (("alpha", "q", "az"), 0)):
+        m = linear_truth(sc.sim_config(), band, k_alpha=k[0], k_q=k[1], responses=responses,
+                         fcs_aliases=aliases)
+        rows.append({"responses": list(responses), "fcs_aliases": aliases, "zeta": m.zeta,
+                     "omega_n": m.omega_n, "tau_s": m.tau_s, "cost": m.cost})
+    return rows
+
+
 def run() -> dict[str, Any]:
     """Every figure of the cross-check."""
     t0 = time.perf_counter()
     paper = load_scenario(ROOT / "scenarios" / "paper_baseline.toml")
     t66 = load_scenario(ROOT / "scenarios" / "target_06_6.toml")
+    nonzero = load_scenario(ROOT / "scenarios" / "nonzero_start.toml")
     targets: dict[str, Any] = {}
     for name, sc, start in (("paper_baseline", paper, PAPER_FINAL),
+                            ("nonzero_start", nonzero, PAPER_FINAL),
                             ("target_06_6", t66, (-0.35, 0.03))):
         targets[name] = {
             "targets": list(_targets(sc)),
@@ -135,6 +152,7 @@ def run() -> dict[str, Any]:
     return {"band_hz": list(paper.identification["band_hz"]), "grid_points": 40,
             "responses": ["q", "az"], "target_gains": targets, "points": rows,
             "amplitude": amplitude_case(paper, PAPER_FINAL),
+            "linear_by_responses": gap_explanation(paper, PAPER_FINAL),
             "wall_s": time.perf_counter() - t0}
 
 
@@ -152,8 +170,10 @@ def table(res: dict[str, Any]) -> str:
                    f"{aq['zeta']:.3f} {aq['omega_n']:.3f} | {el['zeta']:.3f} {el['omega_n']:.3f}")
     out.append("")
     out.append("target gains (kα, kq)    new truth            estimator limit (former truth)")
+    def fmt(k: list[float] | None) -> str:
+        return "none" if k is None else f"({k[0]:+.4f}, {k[1]:+.4f})"
+
     for name, t in res["target_gains"].items():
-        fmt = (lambda k: "none" if k is None else f"({k[0]:+.4f}, {k[1]:+.4f})")
         out.append(f"{name:24s} {fmt(t['new_truth']):20s} {fmt(t['estimator_limit'])}")
     out.append("")
     out.append("paper final gains, nonlinear q/a_z match vs amplitude")
@@ -164,6 +184,12 @@ def table(res: dict[str, Any]) -> str:
             out.append(f"  {a['amplitude_deg']:.1f} deg: ζ {a['zeta']:.4f} ωn {a['omega_n']:.3f} "
                        f"τ {a['tau_s']:.4f} cost {a['cost']:.3f} period spread "
                        f"{a['period_spread']:.4f}")
+    out.append("")
+    out.append("paper final gains, linearized loop by matched responses / sampled-hold aliases")
+    for g in res["linear_by_responses"]:
+        out.append(f"  {'+'.join(g['responses']):12s} aliases {g['fcs_aliases']:2d}: "
+                   f"ζ {g['zeta']:.4f} ωn {g['omega_n']:.3f} τ {g['tau_s']:.4f} "
+                   f"cost {g['cost']:.3f}")
     return "\n".join(out)
 
 

@@ -324,7 +324,9 @@ def truth_at(scenario: Scenario, gains: ArrayLike, tau_s: float | None
     -------
     (metrics, theta, tau_s) ; NaN metrics and empty theta if the oracle failed.
     """
-    from sitl_bridge.truth import truth
+    # Still the estimator limit (issue 14: the harness is rewired to sitl_bridge.truth.truth,
+    # same call, after the frequency-response identifier lands).
+    from groundtune.evaluation.estimator_limit import estimator_limit as truth
 
     values = np.asarray(gains, dtype=np.float64).reshape(-1)
     k = dict(zip(scenario.gain_names, (float(g) for g in values), strict=True))

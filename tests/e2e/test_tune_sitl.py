@@ -15,13 +15,15 @@ from typing import Any
 import numpy as np
 import pytest
 
+# issue 14: until the frequency-response identifier lands, sessions are judged by the former
+# oracle (the estimator limit); sitl_bridge.truth.truth takes the same call
+from groundtune.evaluation.estimator_limit import estimator_limit as truth
 from groundtune.link.tlog import TlogReader
 from groundtune.protocol import session as ses
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.session.summary import SessionSummary
-from sitl_bridge.truth import truth
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
