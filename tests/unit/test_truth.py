@@ -241,3 +241,16 @@ def test_cli_refuses_other_loops_gains_on_the_linear_loop(capsys: pytest.Capture
         main(["truth", "--gain", "PTCH_RATE_P=0.2"])
     with pytest.raises(SystemExit, match="NAME=VALUE"):
         main(["truth", "--gain", "SAS_KQ", "--method", "nonlinear"])
+
+
+def test_scenario_settings_reject_unknown_sitl_keys(tmp_path: Path) -> None:
+    from sitl_bridge.truth.scenario_settings import truth_settings
+
+    text = (ROOT / "scenarios" / "target_06_6.toml").read_text()
+    st = truth_settings(ROOT / "scenarios" / "target_06_6.toml")
+    assert st.band_hz == (0.2, 2.0) and dict(st.targets) == {"zeta": 0.6, "omega_n_rad_s": 6.0}
+    assert st.amplitude_rad == pytest.approx(math.radians(1.0))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[sitl]", "[sitl]\nfcs_rate = 50.0", 1))
+    with pytest.raises(ScenarioError, match="unknown \\[sitl\\] key.*fcs_rate"):
+        truth_settings(bad)
