@@ -19,10 +19,11 @@ FORBIDDEN = tuple(f"groundtune.core.{m}" for m in
                   ("identify", "loes", "regression", "delay", "fourier", "metrics")) + (
     "groundtune.session", "groundtune.link")
 KNOWN_EXCEPTIONS: dict[str, set[str]] = {
-    # the MAVLink server shares the ground station's one signing-key loader
-    # (groundtune.link.connection.load_signing_key); it is not on the truth's path. Listed here
-    # so that any further import fails; moving that loader out of groundtune.link removes it.
-    "sitl_bridge/server/cli.py": {"groundtune.link"},
+    # the MAVLink server's command line shares the ground station's one signing-key loader
+    # (groundtune.link.connection.load_signing_key) and its one scenario loader
+    # (groundtune.session.scenario.load_scenario, for --scenario); neither is on the truth's
+    # path. Listed so that any further import fails; moving those loaders removes the entry.
+    "sitl_bridge/server/cli.py": {"groundtune.link", "groundtune.session"},
 }
 
 
