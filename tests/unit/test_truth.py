@@ -233,6 +233,20 @@ def test_cli_reads_band_and_gains_from_a_scenario(capsys: pytest.CaptureFixture[
     assert rep["band_hz"] == [0.2, 2.0] and rep["gains"] == {"SAS_KALPHA": 0.0, "SAS_KQ": 0.0}
 
 
+def test_cli_confirms_on_the_nonlinear_loop_in_plain_text(capsys: pytest.CaptureFixture[str]
+                                                           ) -> None:
+    from sitl_bridge.cli import main
+
+    assert main(["truth", "--gains", "0", "0", "--method", "both", "--amplitude-deg", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "linearized loop" in out and "noise-free nonlinear loop" in out
+    assert "free (matched)" in out and "[0.2, 2.0]" in out
+    rep = _cli(capsys, "--gains", "0", "0", "--method", "both", "--amplitude-deg", "0.5")
+    d = rep["relative_difference"]
+    assert abs(d["zeta"]) < 0.01 and abs(d["omega_n_rad_s"]) < 0.01
+    assert rep["confirmation"]["amplitude_deg"] == 0.5
+
+
 def test_cli_refuses_other_loops_gains_on_the_linear_loop(capsys: pytest.CaptureFixture[str]
                                                           ) -> None:
     from sitl_bridge.cli import main
