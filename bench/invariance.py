@@ -8,7 +8,9 @@ truth, the equivalent-system match of the linearized closed loop:
 - ``fr_match``: :func:`sitl_bridge.truth.fr_match` as it is (α/η + q/η), for reference.
 
 Rows: multisine 8/10/12 s at 1°, 10 s at 0.5°, a linear sweep over the band (10 s),
-lead/tail 0.5/1.0/1.5 s, and a 2° multisine with the mismatch cost (the nonlinear row).
+lead/tail 0.5/1.0/1.5 s, a 2° multisine with the mismatch cost (the nonlinear row), and the
+same maneuver variants at 0.1°, where the airframe is linear (at 0.5-1° the SITL loop's
+amplitude-dependent response already moves the fits: the mismatch cost says so).
 Equation error holds the delay at the open-loop stick-to-elevator value (the paper's procedure,
 ``--ee-tau``). Prints JSON, then a table. Usage::
 
@@ -52,8 +54,14 @@ VARIANTS = [
     ("lead/tail 0.5", "multisine", 1.0, 10.0, 0.5),
     ("lead/tail 1.0", "multisine", 1.0, 10.0, 1.0),
     ("amplitude 2° (nonlinear)", "multisine", 2.0, 10.0, 1.5),
+    ("0.1°: multisine 10 s", "multisine", 0.1, 10.0, 1.5),
+    ("0.1°: multisine 8 s", "multisine", 0.1, 8.0, 1.5),
+    ("0.1°: multisine 12 s", "multisine", 0.1, 12.0, 1.5),
+    ("0.1°: sweep 10 s", "sweep", 0.1, 10.0, 1.5),
+    ("0.1°: lead/tail 0.5", "multisine", 0.1, 10.0, 0.5),
+    ("0.1°: lead/tail 1.0", "multisine", 0.1, 10.0, 1.0),
 ]
-QUICK = [VARIANTS[0], VARIANTS[3]]
+QUICK = [VARIANTS[8], VARIANTS[0]]  # the linear range and the scenario's 1° maneuver
 
 
 def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, float],

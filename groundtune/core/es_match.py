@@ -27,7 +27,11 @@ channel), which trades that definition for efficiency at noise. ``cost`` reports
 paper's end term does for equation error, ``x(0)`` and ``x(T)`` come from the *measured*
 outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha measured or, with
 no vane, from a_z through the output equation; then ``G_hat_c = (Y_c - T_c) / U``, with no
-free parameter that could absorb model mismatch. Optional free terms (fitted linearly for
+free parameter that could absorb model mismatch. ``"tails"`` instead fits the quiet lead and
+tail in the time domain (the LOES free response from a state at the end plus a slow
+polynomial per channel, the phugoid seen over the window), and adds the slow part's
+expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES end term; measured no better on
+the SITL than ``"ends"``, so not the default. Optional free terms (fitted linearly for
 each (theta, tau) on the linearised cost, i.e. variable projection): ``"loes"`` adds
 ``(b_0 + b_1 s) / D(s)`` per channel, ``"slowN"`` adds ``b_1 / s + ... + b_N / s^N`` (slow
 modes seen from the band), each also times ``e^{-sT}`` off the record harmonics. Measured on
@@ -36,7 +40,9 @@ the truth's) and bias zeta low, so they are off by default.
 
 **Start.** ``tau`` on a grid over ``[0, max_delay]`` (or around a given start), each with the
 linear equation-error fit of theta on the naive responses (alpha/eta synthesised from q and
-a_z when no vane is used); the best pair starts the match, which keeps ``tau`` in its window.
+a_z when no vane is used); the match runs from the best three local minima of that cost over
+``tau`` (``J`` is multimodal in ``tau``) and keeps the lowest final cost; ``tau`` stays in
+its window.
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
@@ -78,6 +84,10 @@ NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
 _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
+_STARTS = 3  # local minima of the start cost over tau from which the match is run
+_TAIL_MARGIN_S = 0.05  # the tail window starts this long after the delayed stick's last move
+_MIN_WINDOW_SAMPLES = 6
+SLOW_POLY_TERMS = 3  # slow part in the lead/tail windows: 1, dt, dt^2 (first N of them)
 
 
 def _is_slow(term: str) -> bool:
@@ -114,7 +124,7 @@ class MatchOptions:
         if self.noise not in NOISE_MODELS:
             raise IdentificationError(f"unknown noise model {self.noise!r}; valid: "
                                       f"{', '.join(NOISE_MODELS)}")
-        bad = [t for t in self.terms if t not in ("ends", "loes") and not _is_slow(t)]
+        bad = [t for t in self.terms if t not in ("ends", "tails", "loes") and not _is_slow(t)]
         if bad:
             raise IdentificationError(f"unknown transient terms {bad}; valid: 'ends', 'loes', "
                                       "'slowN' (N = 1..6)")
@@ -208,6 +218,85 @@ def _end_transient(theta: FloatArray, fr: FrequencyResponses) -> ComplexArray:
     return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
 
 
+def _output_rows(theta: FloatArray, channels: tuple[str, ...], v0_m_s: float) -> FloatArray:
+    """(C, 2) rows mapping the LOES state to each output when the stick is at trim."""
+    rows = {"alpha": [1.0, 0.0], "q": [0.0, 1.0],
+            "az": [(v0_m_s / G0_M_S2) * theta[0], (v0_m_s / G0_M_S2) * (theta[1] - 1.0)]}
+    return np.array([rows[c] for c in channels], dtype=np.float64)
+
+
+def _free_response(a: FloatArray, dt: FloatArray) -> FloatArray:
+    """(n, 2, 2) ``exp(A dt)`` for each dt (eigen-decomposition; expm if defective)."""
+    lam, vec = np.linalg.eig(a)
+    if abs(lam[0] - lam[1]) < 1e-6 * max(1.0, float(np.max(np.abs(lam)))):
+        from scipy.linalg import expm
+
+        return np.array([expm(a * d) for d in dt])
+    inv = np.linalg.inv(vec)
+    e = np.exp(np.outer(dt, lam))  # (n, 2)
+    return np.asarray(np.real(np.einsum("ij,nj,jk->nik", vec, e, inv)), dtype=np.float64)
+
+
+def _window_state(theta: FloatArray, fr: FrequencyResponses, tau_s: float, end: bool
+                  ) -> tuple[FloatArray, FloatArray] | None:
+    """LOES state and slow-polynomial coefficients (C, 3) at the start or end of the record.
+
+    Fits ``y_c(t) = C_c exp(A (t - t_ref)) x + a_c + b_c (t - t_ref) + c_c (t - t_ref)^2`` to
+    the quiet lead (``t_ref = 0``) or tail (``t_ref = T``, from the delayed stick's last
+    activity on); None if the window holds too few samples.
+    """
+    a = np.array([[theta[0], theta[1]], [theta[3], theta[4]]])
+    rows = _output_rows(theta, fr.channels, fr.v0_m_s)
+    n_ch = len(fr.channels)
+    t_ref = fr.duration_s if end else 0.0
+    blocks, targets = [], []
+    for c, (t, y) in enumerate(fr.quiet):
+        keep = t >= fr.stick_active_s[1] + tau_s + _TAIL_MARGIN_S if end else t <= \
+            fr.stick_active_s[0]
+        if np.count_nonzero(keep) < _MIN_WINDOW_SAMPLES:
+            return None
+        dt = t[keep] - t_ref
+        state = np.einsum("j,njk->nk", rows[c], _free_response(a, dt))  # (n, 2)
+        poly = np.zeros((dt.size, 3 * n_ch))
+        powers = [np.ones_like(dt), dt, dt * dt][:SLOW_POLY_TERMS]
+        poly[:, 3 * c : 3 * c + len(powers)] = np.column_stack(powers)
+        blocks.append(np.hstack([state, poly]))
+        targets.append(y[keep])
+    mat, rhs = np.vstack(blocks), np.concatenate(targets)
+    used = np.abs(mat).sum(axis=0) > 0.0
+    mat = mat[:, used] if not np.all(used) else mat
+    scale = np.linalg.norm(mat, axis=0)
+    scale[scale == 0.0] = 1.0
+    sol = np.zeros(used.size)
+    sol[used] = np.linalg.lstsq(mat / scale, rhs, rcond=1e-10)[0] / scale
+    return sol[:2], sol[2:].reshape(n_ch, 3)
+
+
+def _window_transient(theta: FloatArray, fr: FrequencyResponses, tau_s: float
+                      ) -> ComplexArray | None:
+    """(M, C) transient from the fitted lead and tail states (module docstring)."""
+    s = 1j * fr.omega
+    la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
+    den = s * s - (la + mq) * s + (la * mq - lq * ma)
+    rows = _output_rows(theta, fr.channels, fr.v0_m_s)
+    total = np.zeros((s.size, len(fr.channels)), dtype=np.complex128)
+    for end, sign in ((False, 1.0), (True, -1.0)):
+        fit = _window_state(theta, fr, tau_s, end)
+        if fit is None:
+            if end:
+                return None
+            continue  # no quiet lead: the record starts at rest by assumption
+        x, poly = fit
+        x_alpha = ((s - mq) * x[0] + lq * x[1]) / den
+        x_q = (ma * x[0] + (s - la) * x[1]) / den
+        phase = np.exp(-s * fr.duration_s) if end else np.ones_like(s)
+        for c in range(len(fr.channels)):
+            loes = rows[c, 0] * x_alpha + rows[c, 1] * x_q
+            slow = poly[c, 0] / s + poly[c, 1] / s**2 + 2.0 * poly[c, 2] / s**3
+            total[:, c] += sign * phase * (loes + slow)
+    return total
+
+
 @dataclass(frozen=True)
 class _Problem:
     """The data of one match and the residuals of (theta, tau)."""
@@ -227,7 +316,13 @@ class _Problem:
         model = loes_responses(p[:6], float(p[6]), s, fr.v0_m_s, fr.channels)
         if not self.transient:
             return fr.response, model, 0
-        if "ends" in self.terms:
+        if "tails" in self.terms:
+            windows = _window_transient(p[:6], fr, float(p[6]))
+            ends = windows if windows is not None else _end_transient(p[:6], fr)
+            if len(self.terms) == 1:
+                return (fr.output_f - ends) / fr.input_f[:, None], model, 0
+            fr = replace(fr, output_f=fr.output_f - ends)
+        elif "ends" in self.terms:
             ends = _end_transient(p[:6], fr)
             if self.terms == ("ends",):
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
@@ -307,11 +402,30 @@ def _window(options: MatchOptions) -> tuple[float, float]:
     return lo, min(options.max_delay_s, max(options.tau_start_s + 0.1, lo + 0.02))
 
 
-def _start(fr: FrequencyResponses, window: tuple[float, float]) -> FloatArray:
+def _starts(fr: FrequencyResponses, window: tuple[float, float]) -> list[FloatArray]:
+    """The best :data:`_STARTS` local minima over tau of the equation-error start's cost."""
     taus = np.arange(window[0], window[1] + 1e-12, _TAU_GRID_STEP_S)
     fits = [_equation_error_start(fr, float(t)) for t in taus]
-    best = int(np.argmin([c for _, c in fits]))
-    return np.concatenate([fits[best][0], [taus[best]]])
+    cost = np.array([c for _, c in fits])
+    lower_left = np.concatenate([[True], cost[1:] <= cost[:-1]])
+    lower_right = np.concatenate([cost[:-1] <= cost[1:], [True]])
+    local = [int(i) for i in np.nonzero(lower_left & lower_right)[0]]
+    best = sorted(local, key=lambda i: cost[i])[:_STARTS]
+    return [np.concatenate([fits[i][0], [taus[i]]]) for i in best]
+
+
+def _solve(problem: _Problem, p0: FloatArray, window: tuple[float, float]
+           ) -> optimize.OptimizeResult:
+    lower = np.concatenate([np.full(6, -np.inf), [window[0]]])
+    upper = np.concatenate([np.full(6, np.inf), [window[1]]])
+    p0 = p0.copy()
+    p0[6] = float(np.clip(p0[6], window[0] + 1e-6, window[1] - 1e-6))
+    try:
+        return optimize.least_squares(problem.residuals, p0, bounds=(lower, upper),
+                                      x_scale="jac", jac="3-point", xtol=1e-12, ftol=1e-12,
+                                      gtol=1e-12, max_nfev=400)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise IdentificationError(f"frequency-response match failed: {err}") from err
 
 
 def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -> MatchResult:
@@ -327,16 +441,8 @@ def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -
         raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
     window = _window(options)
     problem = _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms)
-    p0 = _start(fr, window)
-    lower = np.concatenate([np.full(6, -np.inf), [window[0]]])
-    upper = np.concatenate([np.full(6, np.inf), [window[1]]])
-    p0[6] = float(np.clip(p0[6], window[0] + 1e-6, window[1] - 1e-6))
-    try:
-        sol = optimize.least_squares(problem.residuals, p0, bounds=(lower, upper),
-                                     x_scale="jac", jac="3-point", xtol=1e-12, ftol=1e-12,
-                                     gtol=1e-12, max_nfev=400)
-    except (ValueError, np.linalg.LinAlgError) as err:
-        raise IdentificationError(f"frequency-response match failed: {err}") from err
+    sols = [_solve(problem, p0, window) for p0 in _starts(fr, window)]
+    sol = min(sols, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
     p = np.asarray(sol.x, dtype=np.float64)
     _check_interior(p[6], window, float(np.sum(sol.fun**2)))
     return _result(problem, p, np.asarray(sol.jac, dtype=np.float64), window, options.noise)

@@ -37,8 +37,10 @@ valid for noise that is white at the sample rate); :mod:`.es_match` can use the 
 instead. The Monte Carlo of ``tests/unit/test_freqresp.py`` checks the ratio's scatter.
 
 **Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
-(trapezoid in ``ln f``), so that a fit over the excited frequencies approximates the truth's
-fixed log-spaced grid over the band.
+(its cell in ``ln f``, clipped to the domain the truth's equally weighted log-spaced grid
+covers), so that a fit over the excited frequencies approximates the truth's fixed grid over
+the band. The record-harmonic grid includes one harmonic beyond each band edge so that the
+domain's ends are covered (noise-free, the edge alone moved zeta by 2 %).
 """
 
 from __future__ import annotations
@@ -70,6 +72,8 @@ ComplexArray = NDArray[np.complex128]
 
 TRIM_SPAN_S = 0.2  # start values are averaged over this span [s]
 OUTPUT_CHANNELS: tuple[str, ...] = ("q", "az", "alpha")
+TRUTH_POINTS = 40  # the truth's log-spaced grid over the band (sitl_bridge.truth)
+QUIET_FRACTION = 0.01  # stick "quiet": within this fraction of its peak excursion
 _MIN_POINTS = 6
 _SPLINE_REFINE = 4  # sub-grid points per sample interval for uneven samples
 
@@ -115,6 +119,10 @@ class FrequencyResponses:
     start_values, end_values : (C,) each output at the record's start (0: the start value is
         the trim) and end (quadratic fit over the last :data:`TRIM_SPAN_S`), trim removed.
     stick_end : the stick at the end (same fit), trim removed [rad].
+    stick_active_s : (first, last) time from ``t_0`` at which the stick leaves its start
+        value and last differs from its end value (by more than :data:`QUIET_FRACTION` of
+        its peak excursion): the record's quiet lead and tail lie outside [s].
+    quiet : per channel, ``(t - t_0, value - trim)`` of the samples in the quiet lead and tail.
     """
 
     freq_hz: FloatArray
@@ -131,6 +139,8 @@ class FrequencyResponses:
     start_values: FloatArray
     end_values: FloatArray
     stick_end: float
+    stick_active_s: tuple[float, float]
+    quiet: tuple[tuple[FloatArray, FloatArray], ...]
 
     @property
     def omega(self) -> FloatArray:
@@ -173,16 +183,24 @@ def nonuniform_transform(t_s: FloatArray, x: FloatArray, freq_hz: FloatArray,
     return np.asarray(kernel @ (trapezoid_weights(t) * np.asarray(x)), dtype=np.complex128)
 
 
-def log_weights(freq_hz: FloatArray) -> FloatArray:
-    """Share of log-frequency of each (ascending) grid point, trapezoid in ``ln f``."""
+def log_weights(freq_hz: FloatArray, band_hz: tuple[float, float] | None = None) -> FloatArray:
+    """Share of log-frequency of each (ascending) grid point.
+
+    Each point owns its cell in ``ln f`` (edges at the geometric midpoints), clipped to the
+    truth's domain: :data:`TRUTH_POINTS` equally weighted log-spaced points over the band
+    cover ``[ln f_min - h/2, ln f_max + h/2]``, ``h = ln(f_max / f_min) / (TRUTH_POINTS - 1)``.
+    A point outside that domain gets 0. Without a band the domain is the grid's own span.
+    """
     lf = np.log(np.asarray(freq_hz, dtype=np.float64))
     if lf.size < 2:
         return np.ones_like(lf)
-    w = np.empty_like(lf)
-    w[1:-1] = 0.5 * (lf[2:] - lf[:-2])
-    w[0] = 0.5 * (lf[1] - lf[0])
-    w[-1] = 0.5 * (lf[-1] - lf[-2])
-    return w
+    if band_hz is None:
+        lo, hi = lf[0], lf[-1]
+    else:
+        h = np.log(band_hz[1] / band_hz[0]) / (TRUTH_POINTS - 1)
+        lo, hi = np.log(band_hz[0]) - 0.5 * h, np.log(band_hz[1]) + 0.5 * h
+    edges = np.concatenate([[-np.inf], 0.5 * (lf[1:] + lf[:-1]), [np.inf]])
+    return np.asarray(np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None))
 
 
 def excitation_grid(duration_s: float, band_hz: tuple[float, float],
@@ -192,8 +210,9 @@ def excitation_grid(duration_s: float, band_hz: tuple[float, float],
     if excited_hz is not None:
         f = np.array(sorted(v for v in excited_hz if f_min - 1e-9 <= v <= f_max + 1e-9))
         on_harmonics = bool(np.allclose(f * duration_s, np.round(f * duration_s), atol=1e-6))
-    else:
-        f = harmonic_grid(f_min, f_max, duration_s)
+    else:  # the record harmonics covering the band, one beyond each edge
+        f = harmonic_grid(max(f_min - 1.0 / duration_s, 1e-9), f_max + 1.0 / duration_s,
+                          duration_s)
         on_harmonics = True
     if f.size < _MIN_POINTS:
         raise DataError(
@@ -214,6 +233,25 @@ def _end_value(s: Samples) -> float:
     if t.size < 4:
         return float(x[-1])
     return float(np.polyfit(t, x, 2)[-1])
+
+
+def _stick_activity(stick: Samples, t0: float) -> tuple[float, float]:
+    """(first, last) time from t0 at which the stick is away from its start / end value."""
+    x = stick.values
+    peak = float(np.max(np.abs(x - _start_value(stick))))
+    moving_start = np.abs(x - _start_value(stick)) > QUIET_FRACTION * peak
+    moving_end = np.abs(x - _end_value(stick)) > QUIET_FRACTION * peak
+    first = stick.t_s[int(np.argmax(moving_start))] if np.any(moving_start) else stick.t_s[-1]
+    last = stick.t_s[stick.t_s.size - 1 - int(np.argmax(moving_end[::-1]))] if np.any(
+        moving_end) else stick.t_s[0]
+    return float(first - t0), float(last - t0)
+
+
+def _quiet_samples(s: Samples, trim: float, t0: float, active: tuple[float, float]
+                   ) -> tuple[FloatArray, FloatArray]:
+    t = s.t_s - t0
+    keep = (t <= active[0]) | (t >= active[1])
+    return np.asarray(t[keep]), np.asarray(s.values[keep] - trim)
 
 
 def _noise_sigma(s: Samples) -> float:
@@ -239,6 +277,7 @@ def frequency_responses(
     band_hz : (f_min, f_max) [Hz].
     v0_m_s : trim airspeed [m/s].
     excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
+        The Nyquist check applies to the grid's top.
 
     Raises
     ------
@@ -259,6 +298,7 @@ def frequency_responses(
             raise DataError(f"band top {freq[-1]:.4g} Hz is above the Nyquist frequency "
                             f"{nyquist:.4g} Hz of signal {name}")
     trim = {c: _start_value(outputs[c]) for c in channels}
+    active = _stick_activity(stick, t0)
     u = nonuniform_transform(stick.t_s, stick.values - _start_value(stick), freq, t0)
     if not np.all(np.abs(u) > 0.0):
         raise DataError("the stick has no power at some excited frequency: no excitation")
@@ -271,7 +311,10 @@ def frequency_responses(
     return FrequencyResponses(
         freq_hz=freq, duration_s=duration, on_record_harmonics=on_harmonics, channels=channels,
         input_f=u, output_f=y, response=np.asarray(y / u[:, None], dtype=np.complex128),
-        noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq), v0_m_s=float(v0_m_s),
+        noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq, band_hz),
+        v0_m_s=float(v0_m_s),
+        stick_active_s=active,
+        quiet=tuple(_quiet_samples(outputs[c], trim[c], t0, active) for c in channels),
         start_values=np.zeros(len(channels)),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
         stick_end=_end_value(stick) - _start_value(stick))

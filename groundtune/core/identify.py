@@ -21,7 +21,8 @@ That is the ``"equation_error"`` method (the paper's). ``method = "frequency_res
 instead identifies from the outputs referenced to the stick (:mod:`.freqresp`: q and a_z by
 default, alpha optional, so no vane is needed) and fits the LOES with its equivalent delay by
 the weighted equivalent-system match (:mod:`.es_match`, the truth's cost); the delay is then
-always fitted with the LOES (a held ``tau_s`` only starts its search), and the stick-to-
+always fitted with the LOES (a held ``tau_s`` only starts its search, else a grid over
+``[0, max_delay_s]`` does), and the stick-to-
 elevator delay (:mod:`.delay`, when the elevator follows the stick) is reported beside it as
 ``stick_delay``. Both methods return the same :class:`Identification`. Its covariance uses
 the white sensor noise of the outputs (``noise = "sensor"`` of :mod:`.es_match`, whatever
@@ -410,9 +411,7 @@ def _identify_frequency_response(
     fr = frequency_responses(
         Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
         options.band_hz, record.v0_m_s, options.excited_hz)
-    start = options.tau_s
-    if start is None and stick_delay is not None:
-        start = stick_delay.tau_s
+    start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
     if start is not None:
         start = float(np.clip(start, 0.0, options.max_delay_s))
     match = match_loes(fr, MatchOptions(

@@ -92,9 +92,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "metric_set": _Key(str, "zeta_wn"),
         "coloured": _Key(bool, False),
         "covariance": _c("residual", "residual", "sensor"),
-        "method": _c("frequency_response", "frequency_response", "equation_error",
-                     doc="frequency_response (input-referenced responses, equivalent-system "
-                         "match, no vane needed) or equation_error (the paper's)"),
+        # equation_error stays the default until the frequency-response method meets the
+        # invariance target of issue #14 (bench/invariance.py); scenarios opt in by key
+        "method": _c("equation_error", "equation_error", "frequency_response",
+                     doc="equation_error (the paper's) or frequency_response (input-referenced "
+                         "responses, equivalent-system match, no vane needed)"),
         "channels": _Key(str, "q,az",
                          doc="outputs of the frequency-response match: q with az and/or alpha"),
     },

@@ -1,4 +1,5 @@
-"""Fast subset of bench/invariance.py: one gain point (open loop), two maneuver variants."""
+"""Fast subset of bench/invariance.py: one gain point (the paper scenario's final gains), two
+maneuver variants: the 10-s multisine at 0.1° (linear range) and at the scenario's 1°."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from bench.invariance import GAIN_POINTS, QUICK, measure, run, table
 
 @pytest.fixture(scope="module")
 def rows() -> list[dict[str, object]]:
-    return [measure(GAIN_POINTS["open"], v, 0.0499) for v in QUICK]
+    return [measure(GAIN_POINTS["paper"], v, 0.0499) for v in QUICK]
 
 
 def test_both_methods_report_beside_the_truth(rows: list[dict[str, object]]) -> None:
@@ -21,13 +22,27 @@ def test_both_methods_report_beside_the_truth(rows: list[dict[str, object]]) -> 
         assert 0.0 < float(row["fr_tau_s"]) < 0.3  # type: ignore[arg-type]
 
 
-@pytest.mark.xfail(strict=True, reason="issue #14 target not met yet: noise-free zeta of the "
-                   "frequency-response method is 1.3-2.1 % below the q/a_z truth at open loop "
-                   "(bench/invariance.py)")
-def test_noise_free_within_one_percent_of_the_truth(rows: list[dict[str, object]]) -> None:
-    for row in rows:
-        assert abs(float(row["fr_zeta_err_pct"])) < 1.0  # type: ignore[arg-type]
-        assert abs(float(row["fr_omega_n_err_pct"])) < 1.0  # type: ignore[arg-type]
+def _within_one_percent(row: dict[str, object]) -> bool:
+    return (abs(float(row["fr_zeta_err_pct"])) < 1.0  # type: ignore[arg-type]
+            and abs(float(row["fr_omega_n_err_pct"])) < 1.0)  # type: ignore[arg-type]
+
+
+def test_linear_range_within_one_percent_of_the_truth(rows: list[dict[str, object]]) -> None:
+    """0.1° multisine: noise-free zeta and omega_n within 1 % of the q/a_z truth."""
+    assert _within_one_percent(rows[0]), rows[0]
+
+
+@pytest.mark.xfail(strict=True, reason="issue #14 target not met at 1°: the SITL loop's "
+                   "amplitude-dependent (nonlinear) response moves the frequency-response zeta "
+                   "7 % below the linear truth at these gains, mismatch cost 1.1 against 0.2 at "
+                   "0.1° (bench/invariance.py)")
+def test_scenario_amplitude_within_one_percent_of_the_truth(
+        rows: list[dict[str, object]]) -> None:
+    assert _within_one_percent(rows[1]), rows[1]
+
+
+def test_mismatch_cost_flags_the_nonlinear_maneuver(rows: list[dict[str, object]]) -> None:
+    assert float(rows[1]["fr_cost"]) > 3.0 * float(rows[0]["fr_cost"])  # type: ignore[arg-type]
 
 
 def test_table_prints_every_row() -> None:
