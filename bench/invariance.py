@@ -2,10 +2,9 @@
 
 For each gain point × maneuver variant, one noise-free maneuver of the nonlinear SITL is
 identified by both methods of :func:`groundtune.core.identify.identify` and compared with the
-truth, the equivalent-system match of the linearized closed loop:
-
-- ``truth``: the joint q/η + a_z/η match of :mod:`bench.es_reference` (the issue's definition),
-- ``fr_match``: :func:`sitl_bridge.truth.fr_match` as it is (α/η + q/η), for reference.
+truth (:func:`sitl_bridge.truth.truth`): the joint q/η + a_z/η equivalent-system match of the
+linearized closed loop over the band. Beside it, per gain point, the truth's confirmation on
+the noise-free nonlinear loop (periodic multisine at 1° peak) with its mismatch cost.
 
 Rows: multisine 8/10/12 s at 1°, 10 s at 0.5°, a linear sweep over the band (10 s),
 lead/tail 0.5/1.0/1.5 s, a 2° multisine with the mismatch cost (the nonlinear row), and the
@@ -29,13 +28,12 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.es_reference import reference_match  # noqa: E402
 from groundtune.core.excitation import ExcitationSpec  # noqa: E402
 from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
-from sitl_bridge.truth import fr_match  # noqa: E402
+from sitl_bridge.truth import truth  # noqa: E402
 
 GAIN_POINTS = {
     "open": (0.0, 0.0),
@@ -71,9 +69,9 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
     spec = ExcitationSpec(shape, math.radians(amp), dur, BAND[0], BAND[1])  # type: ignore[arg-type]
     rec = fly_maneuver(Simulation(cfg, seed=0), spec, lead_s=lt, tail_s=lt)
-    truth = reference_match(gains[0], gains[1], BAND)
-    row: dict[str, object] = {"variant": name, "truth_zeta": truth.zeta,
-                              "truth_omega_n": truth.omega_n, "truth_cost": truth.cost}
+    ref = truth(gains[0], gains[1], band_hz=BAND)
+    row: dict[str, object] = {"variant": name, "truth_zeta": ref.zeta,
+                              "truth_omega_n": ref.omega_n}
     for method, tau in (("frequency_response", None), ("equation_error", ee_tau_s)):
         key = "fr" if method == "frequency_response" else "ee"
         try:
@@ -83,27 +81,28 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
             continue
         zeta, wn = (float(v) for v in idn.metrics.values)
         row.update({f"{key}_zeta": zeta, f"{key}_omega_n": wn, f"{key}_tau_s": idn.delay.tau_s,
-                    f"{key}_zeta_err_pct": 100.0 * (zeta / truth.zeta - 1.0),
-                    f"{key}_omega_n_err_pct": 100.0 * (wn / truth.omega_n - 1.0)})
+                    f"{key}_zeta_err_pct": 100.0 * (zeta / ref.zeta - 1.0),
+                    f"{key}_omega_n_err_pct": 100.0 * (wn / ref.omega_n - 1.0)})
         if idn.match_cost is not None:
             row[f"{key}_cost"] = idn.match_cost
     return row
 
 
 def run(points: list[str], variants: list[tuple[str, str, float, float, float]],
-        ee_tau_s: float) -> dict[str, object]:
+        ee_tau_s: float, confirm: bool = True) -> dict[str, object]:
     """All rows, with the truths of each gain point."""
     out: dict[str, object] = {"band_hz": BAND, "ee_tau_s": ee_tau_s, "points": {}}
     for point in points:
         gains = GAIN_POINTS[point]
-        ref = reference_match(gains[0], gains[1], BAND)
-        old = fr_match(replace(SimConfig(), k_alpha=gains[0], k_q=gains[1]), BAND, None)
+        spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, BAND[0], BAND[1])
+        ref = truth(gains[0], gains[1], band_hz=BAND, excitation=spec, confirm=confirm)
+        nonlinear = ref.confirmation
         out["points"][point] = {  # type: ignore[index]
             "gains": gains,
             "truth_q_az": {"zeta": ref.zeta, "omega_n": ref.omega_n, "tau_s": ref.tau_s,
-                           "cost": ref.cost},
-            "fr_match_alpha_q": {"zeta": old.zeta, "omega_n": old.omega_n, "tau_s": old.tau_s,
-                                 "cost": old.cost},
+                           "cost": ref.match.cost},
+            "nonlinear_1deg": None if nonlinear is None else {
+                "zeta": nonlinear.zeta, "omega_n": nonlinear.omega_n, "cost": nonlinear.cost},
             "rows": [measure(gains, v, ee_tau_s) for v in variants],
         }
     return out
@@ -121,10 +120,11 @@ def table(result: dict[str, object]) -> str:
     """The human-readable table."""
     lines = []
     for point, data in result["points"].items():  # type: ignore[attr-defined]
-        t, o = data["truth_q_az"], data["fr_match_alpha_q"]
+        t, o = data["truth_q_az"], data["nonlinear_1deg"]
+        confirmed = "" if o is None else (
+            f"; nonlinear loop at 1° {o['zeta']:.4f} / {o['omega_n']:.4f} cost {o['cost']:.3f}")
         lines.append(f"\n{point} gains {data['gains']}: truth (q/a_z match) zeta {t['zeta']:.4f} "
-                     f"omega_n {t['omega_n']:.4f} cost {t['cost']:.3f}; fr_match (alpha/q) "
-                     f"{o['zeta']:.4f} / {o['omega_n']:.4f}")
+                     f"omega_n {t['omega_n']:.4f} cost {t['cost']:.3f}{confirmed}")
         lines.append(f"{'variant':26s} {'frequency response: zeta, omega_n':38s} {'cost':>6s}  "
                      f"{'equation error: zeta, omega_n':38s}")
         for row in data["rows"]:
@@ -138,11 +138,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gains", default="open,paper,target_06_6")
     parser.add_argument("--quick", action="store_true", help="two variants only")
+    parser.add_argument("--no-confirm", action="store_true",
+                        help="skip the truth's nonlinear confirmation (slow)")
     parser.add_argument("--ee-tau", type=float, default=0.0499,
                         help="delay held by equation error [s]")
     args = parser.parse_args(argv)
     points = [p.strip() for p in args.gains.split(",")]
-    result = run(points, QUICK if args.quick else VARIANTS, args.ee_tau)
+    result = run(points, QUICK if args.quick else VARIANTS, args.ee_tau, not args.no_confirm)
     print(json.dumps(result, indent=1, default=float))
     print(table(result))
     return 0

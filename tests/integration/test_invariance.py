@@ -32,10 +32,11 @@ def test_linear_range_within_one_percent_of_the_truth(rows: list[dict[str, objec
     assert _within_one_percent(rows[0]), rows[0]
 
 
-@pytest.mark.xfail(strict=True, reason="issue #14 target not met at 1°: the SITL loop's "
-                   "amplitude-dependent (nonlinear) response moves the frequency-response zeta "
-                   "7 % below the linear truth at these gains, mismatch cost 1.1 against 0.2 at "
-                   "0.1° (bench/invariance.py)")
+@pytest.mark.xfail(strict=True, reason="issue #14 target not met at 1°: on one 13-s record "
+                   "the SITL loop's amplitude-dependent (nonlinear) response moves the "
+                   "frequency-response zeta 7 % below the linear truth at these gains, mismatch "
+                   "cost 1.1 against 0.2 at 0.1° (the truth's own 10-s periodic 1° confirmation "
+                   "is 2.4 % low; bench/invariance.py)")
 def test_scenario_amplitude_within_one_percent_of_the_truth(
         rows: list[dict[str, object]]) -> None:
     assert _within_one_percent(rows[1]), rows[1]
@@ -46,6 +47,6 @@ def test_mismatch_cost_flags_the_nonlinear_maneuver(rows: list[dict[str, object]
 
 
 def test_table_prints_every_row() -> None:
-    result = run(["open"], QUICK[:1], 0.0499)
+    result = run(["open"], QUICK[:1], 0.0499, confirm=False)
     text = table(result)
     assert QUICK[0][0] in text and "truth (q/a_z match)" in text

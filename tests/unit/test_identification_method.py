@@ -59,10 +59,10 @@ def test_vane_free_identification_on_the_sitl(sitl_record: ShortPeriodRecord) ->
         size=sitl_record.t_s.size))
     without = identify(garbage, opts)
     np.testing.assert_array_equal(with_vane.metrics.values, without.metrics.values)
-    from bench.es_reference import reference_match
+    from sitl_bridge.truth import truth as truth_oracle
 
     zeta, wn = with_vane.metrics.values
-    truth = reference_match(0.0, 0.0, (0.2, 2.0))  # the bare airframe's q/a_z match
+    truth = truth_oracle(0.0, 0.0, band_hz=(0.2, 2.0))  # the bare airframe's q/a_z match
     assert zeta == pytest.approx(truth.zeta, rel=0.01)
     assert wn == pytest.approx(truth.omega_n, rel=0.01)
     assert with_vane.stick_delay is not None
