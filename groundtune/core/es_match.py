@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
 
+from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
 from groundtune.core.freqresp import FrequencyResponses
 from groundtune.core.loes import G0_M_S2
 from groundtune.errors import IdentificationError
@@ -85,13 +86,6 @@ _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
 _STARTS = 3  # local minima of the start cost over tau from which the match is run
-_TAIL_MARGIN_S = 0.05  # the tail window starts this long after the delayed stick's last move
-_MIN_WINDOW_SAMPLES = 6
-SLOW_POLY_TERMS = 3  # slow part in the lead/tail windows: 1, dt, dt^2 (first N of them)
-
-
-def _is_slow(term: str) -> bool:
-    return term.startswith("slow") and term[4:] in ("", "1", "2", "3", "4", "5", "6")
 
 
 @dataclass(frozen=True)
@@ -124,7 +118,7 @@ class MatchOptions:
         if self.noise not in NOISE_MODELS:
             raise IdentificationError(f"unknown noise model {self.noise!r}; valid: "
                                       f"{', '.join(NOISE_MODELS)}")
-        bad = [t for t in self.terms if t not in ("ends", "tails", "loes") and not _is_slow(t)]
+        bad = [t for t in self.terms if t not in ("ends", "tails", "loes") and not is_slow(t)]
         if bad:
             raise IdentificationError(f"unknown transient terms {bad}; valid: 'ends', 'loes', "
                                       "'slowN' (N = 1..6)")
@@ -173,130 +167,6 @@ def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: flo
     return np.asarray(np.column_stack([table[c] * delay for c in channels]), dtype=np.complex128)
 
 
-def _transient_basis(theta: FloatArray, s: ComplexArray, duration_s: float,
-                     on_harmonics: bool, terms: tuple[str, ...]) -> ComplexArray:
-    """(M, n) transient shapes of one channel (module docstring)."""
-    den = s * s - (theta[0] + theta[4]) * s + (theta[0] * theta[4] - theta[1] * theta[3])
-    shapes: list[ComplexArray] = []
-    if "loes" in terms:
-        shapes += [1.0 / den, s / den]
-    for term in terms:
-        if term.startswith("slow"):
-            order = int(term[4:] or 2)
-            shapes += [s ** (-i) for i in range(1, order + 1)]
-    if not on_harmonics:
-        end = np.exp(-s * duration_s)
-        shapes += [end * v for v in shapes]
-    return np.asarray(np.column_stack(shapes), dtype=np.complex128)
-
-
-def _loes_state(theta: FloatArray, values: dict[str, float], stick: float, v0_m_s: float
-                ) -> FloatArray:
-    """LOES state [alpha, q] from measured output values (alpha from a_z if no vane)."""
-    q = values["q"]
-    if "alpha" in values:
-        return np.array([values["alpha"], q])
-    la, lq, le = theta[0], theta[1], theta[2]
-    alpha = ((G0_M_S2 / v0_m_s) * values["az"] - (lq - 1.0) * q - le * stick) / la
-    return np.array([alpha, q])
-
-
-def _end_transient(theta: FloatArray, fr: FrequencyResponses) -> ComplexArray:
-    """(M, C) transient of the LOES from its states at the record's ends (measured values)."""
-    s = 1j * fr.omega
-    start = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
-    end = dict(zip(fr.channels, (float(v) for v in fr.end_values), strict=True))
-    x0 = _loes_state(theta, start, 0.0, fr.v0_m_s)
-    xt = _loes_state(theta, end, fr.stick_end, fr.v0_m_s)
-    la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    drive = x0[:, None] - xt[:, None] * np.exp(-s * fr.duration_s)[None, :]  # (2, M)
-    x_alpha = ((s - mq) * drive[0] + lq * drive[1]) / den
-    x_q = (ma * drive[0] + (s - la) * drive[1]) / den
-    table = {"alpha": x_alpha, "q": x_q,
-             "az": (fr.v0_m_s / G0_M_S2) * (la * x_alpha + (lq - 1.0) * x_q)}
-    return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
-
-
-def _output_rows(theta: FloatArray, channels: tuple[str, ...], v0_m_s: float) -> FloatArray:
-    """(C, 2) rows mapping the LOES state to each output when the stick is at trim."""
-    rows = {"alpha": [1.0, 0.0], "q": [0.0, 1.0],
-            "az": [(v0_m_s / G0_M_S2) * theta[0], (v0_m_s / G0_M_S2) * (theta[1] - 1.0)]}
-    return np.array([rows[c] for c in channels], dtype=np.float64)
-
-
-def _free_response(a: FloatArray, dt: FloatArray) -> FloatArray:
-    """(n, 2, 2) ``exp(A dt)`` for each dt (eigen-decomposition; expm if defective)."""
-    lam, vec = np.linalg.eig(a)
-    if abs(lam[0] - lam[1]) < 1e-6 * max(1.0, float(np.max(np.abs(lam)))):
-        from scipy.linalg import expm
-
-        return np.array([expm(a * d) for d in dt])
-    inv = np.linalg.inv(vec)
-    e = np.exp(np.outer(dt, lam))  # (n, 2)
-    return np.asarray(np.real(np.einsum("ij,nj,jk->nik", vec, e, inv)), dtype=np.float64)
-
-
-def _window_state(theta: FloatArray, fr: FrequencyResponses, tau_s: float, end: bool
-                  ) -> tuple[FloatArray, FloatArray] | None:
-    """LOES state and slow-polynomial coefficients (C, 3) at the start or end of the record.
-
-    Fits ``y_c(t) = C_c exp(A (t - t_ref)) x + a_c + b_c (t - t_ref) + c_c (t - t_ref)^2`` to
-    the quiet lead (``t_ref = 0``) or tail (``t_ref = T``, from the delayed stick's last
-    activity on); None if the window holds too few samples.
-    """
-    a = np.array([[theta[0], theta[1]], [theta[3], theta[4]]])
-    rows = _output_rows(theta, fr.channels, fr.v0_m_s)
-    n_ch = len(fr.channels)
-    t_ref = fr.duration_s if end else 0.0
-    blocks, targets = [], []
-    for c, (t, y) in enumerate(fr.quiet):
-        keep = t >= fr.stick_active_s[1] + tau_s + _TAIL_MARGIN_S if end else t <= \
-            fr.stick_active_s[0]
-        if np.count_nonzero(keep) < _MIN_WINDOW_SAMPLES:
-            return None
-        dt = t[keep] - t_ref
-        state = np.einsum("j,njk->nk", rows[c], _free_response(a, dt))  # (n, 2)
-        poly = np.zeros((dt.size, 3 * n_ch))
-        powers = [np.ones_like(dt), dt, dt * dt][:SLOW_POLY_TERMS]
-        poly[:, 3 * c : 3 * c + len(powers)] = np.column_stack(powers)
-        blocks.append(np.hstack([state, poly]))
-        targets.append(y[keep])
-    mat, rhs = np.vstack(blocks), np.concatenate(targets)
-    used = np.abs(mat).sum(axis=0) > 0.0
-    mat = mat[:, used] if not np.all(used) else mat
-    scale = np.linalg.norm(mat, axis=0)
-    scale[scale == 0.0] = 1.0
-    sol = np.zeros(used.size)
-    sol[used] = np.linalg.lstsq(mat / scale, rhs, rcond=1e-10)[0] / scale
-    return sol[:2], sol[2:].reshape(n_ch, 3)
-
-
-def _window_transient(theta: FloatArray, fr: FrequencyResponses, tau_s: float
-                      ) -> ComplexArray | None:
-    """(M, C) transient from the fitted lead and tail states (module docstring)."""
-    s = 1j * fr.omega
-    la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    rows = _output_rows(theta, fr.channels, fr.v0_m_s)
-    total = np.zeros((s.size, len(fr.channels)), dtype=np.complex128)
-    for end, sign in ((False, 1.0), (True, -1.0)):
-        fit = _window_state(theta, fr, tau_s, end)
-        if fit is None:
-            if end:
-                return None
-            continue  # no quiet lead: the record starts at rest by assumption
-        x, poly = fit
-        x_alpha = ((s - mq) * x[0] + lq * x[1]) / den
-        x_q = (ma * x[0] + (s - la) * x[1]) / den
-        phase = np.exp(-s * fr.duration_s) if end else np.ones_like(s)
-        for c in range(len(fr.channels)):
-            loes = rows[c, 0] * x_alpha + rows[c, 1] * x_q
-            slow = poly[c, 0] / s + poly[c, 1] / s**2 + 2.0 * poly[c, 2] / s**3
-            total[:, c] += sign * phase * (loes + slow)
-    return total
-
-
 @dataclass(frozen=True)
 class _Problem:
     """The data of one match and the residuals of (theta, tau)."""
@@ -317,17 +187,17 @@ class _Problem:
         if not self.transient:
             return fr.response, model, 0
         if "tails" in self.terms:
-            windows = _window_transient(p[:6], fr, float(p[6]))
-            ends = windows if windows is not None else _end_transient(p[:6], fr)
+            windows = window_transient(p[:6], fr, float(p[6]))
+            ends = windows if windows is not None else end_transient(p[:6], fr)
             if len(self.terms) == 1:
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
         elif "ends" in self.terms:
-            ends = _end_transient(p[:6], fr)
+            ends = end_transient(p[:6], fr)
             if self.terms == ("ends",):
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
-        basis = _transient_basis(p[:6], s, fr.duration_s, fr.on_record_harmonics,
+        basis = transient_basis(p[:6], s, fr.duration_s, fr.on_record_harmonics,
                                  self.terms)
         g_hat = np.empty_like(model)
         for c in range(len(fr.channels)):

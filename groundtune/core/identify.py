@@ -45,14 +45,14 @@ from groundtune.core.delay import (
     estimate_delay,
     held_delay,
 )
-from groundtune.core.es_match import WEIGHTINGS, MatchOptions, MatchResult, match_loes
+from groundtune.core.es_match import WEIGHTINGS
 from groundtune.core.fourier import (
     finite_fourier,
     harmonic_grid,
     uniform_grid,
     white_noise_sigma,
 )
-from groundtune.core.freqresp import OUTPUT_CHANNELS, Samples, frequency_responses
+from groundtune.core.freqresp import OUTPUT_CHANNELS
 from groundtune.core.loes import (
     ALPHA_EQUATIONS,
     COVARIANCES,
@@ -76,6 +76,7 @@ __all__ = [
     "spectra_of",
     "MIN_FREQUENCIES",
     "METHODS",
+    "stick_delay_of",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -316,7 +317,9 @@ def identify(
         Singular regression, no stick power, or metrics undefined (det A <= 0).
     """
     if options.method == "frequency_response":
-        return _identify_frequency_response(record, options)
+        from groundtune.core.identify_fr import identify_frequency_response
+
+        return identify_frequency_response(record, options)
     freq = frequency_grid(record, options)
     bandwidth = _bandwidth(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
@@ -401,58 +404,9 @@ def _bandwidth(duration_s: float, df_hz: float | None) -> int:
     return int(np.ceil(2.0 / (duration_s * df_hz)))
 
 
-def _identify_frequency_response(
-    record: ShortPeriodRecord, options: IdentifyOptions
-) -> Identification:
-    """The frequency-response method (module docstring)."""
-    stick_delay = _stick_delay(record, options)
-    series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
-    t = record.t_s
-    fr = frequency_responses(
-        Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
-        options.band_hz, record.v0_m_s, options.excited_hz)
-    start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
-    if start is not None:
-        start = float(np.clip(start, 0.0, options.max_delay_s))
-    match = match_loes(fr, MatchOptions(
-        max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="sensor",
-        terms=options.transient_terms))
-    loes = _matched_loes(match)
-    metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
-                               beta=options.ut_beta, kappa=options.ut_kappa)
-    delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
-                          estimated=True, tau_start_s=float("nan") if start is None else start)
-    return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=fr.freq_hz,
-                          duration_s=record.duration_s, dt_s=record.dt_s, options=options,
-                          method="frequency_response", stick_delay=stick_delay,
-                          match_cost=match.cost)
 
-
-def _matched_loes(match: MatchResult) -> LoesEstimate:
-    """The match as a :class:`LoesEstimate` (cov(theta) marginal over the fitted delay)."""
-    from groundtune.core.loes import THETA_NAMES, a_matrix, b_matrix
-
-    a = a_matrix(match.theta)
-    err = np.abs(match.response - match.model) ** 2
-    fit = 1.0 - np.sum(err, axis=0) / np.sum(np.abs(match.response) ** 2, axis=0)
-    poles = np.linalg.eigvals(a).astype(np.complex128)
-    poles = poles[np.lexsort((-poles.real, -poles.imag))]
-    return LoesEstimate(
-        names=THETA_NAMES, theta=match.theta, cov=match.cov[:6, :6], a_matrix=a,
-        b_matrix=b_matrix(match.theta), poles=poles, tau_s=match.tau_s,
-        alpha_equation="frequency_response",
-        r_squared=(float(fit[0]), float(fit[-1])),
-        s2=(float(match.channel_cost[0]), float(match.channel_cost[-1])))
-
-
-def _stick_delay(record: ShortPeriodRecord, options: IdentifyOptions) -> DelayEstimate | None:
-    """The stick-to-elevator delay, or None when the elevator does not follow the stick."""
-    try:
-        grid_options = IdentifyOptions(band_hz=options.band_hz, max_delay_s=options.max_delay_s,
-                                       coloured=options.coloured)
-        freq = frequency_grid(record, grid_options)
-        _, stick = spectra_of(record, freq, options.trim_samples)
-        return _delay(record, grid_options, freq, stick, 0)
-    except (IdentificationError, DataError):
-        return None
+def stick_delay_of(record: ShortPeriodRecord, options: IdentifyOptions,
+                   freq: FloatArray) -> DelayEstimate:
+    """The stick-to-elevator delay of a record on the grid ``freq`` (see :mod:`.delay`)."""
+    _, stick = spectra_of(record, freq, options.trim_samples)
+    return _delay(record, options, freq, stick, 0)

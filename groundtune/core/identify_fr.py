@@ -1,0 +1,81 @@
+"""The frequency-response method of :func:`groundtune.core.identify.identify`.
+
+Outputs referenced to the stick (:mod:`.freqresp`), the LOES with its equivalent delay by the
+weighted equivalent-system match (:mod:`.es_match`), metrics by the unscented transform
+(:mod:`.metrics`), and the stick-to-elevator delay (:mod:`.delay`) beside the LOES delay, each
+named for what it is. Returns the same :class:`~groundtune.core.identify.Identification` as the
+equation-error method, so the strategies, journal and summary use either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from groundtune.core.delay import DelayEstimate
+from groundtune.core.es_match import MatchOptions, MatchResult, match_loes
+from groundtune.core.freqresp import Samples, frequency_responses
+from groundtune.core.identify import (
+    Identification,
+    IdentifyOptions,
+    frequency_grid,
+    stick_delay_of,
+)
+from groundtune.core.loes import THETA_NAMES, LoesEstimate, a_matrix, b_matrix
+from groundtune.core.metrics import estimate_metrics
+from groundtune.core.record import ShortPeriodRecord
+from groundtune.errors import DataError, IdentificationError
+
+__all__ = ["identify_frequency_response"]
+
+
+def identify_frequency_response(
+    record: ShortPeriodRecord, options: IdentifyOptions
+) -> Identification:
+    """The frequency-response method (module docstring)."""
+    stick_delay = _stick_delay(record, options)
+    series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
+    t = record.t_s
+    fr = frequency_responses(
+        Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
+        options.band_hz, record.v0_m_s, options.excited_hz)
+    start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
+    if start is not None:
+        start = float(np.clip(start, 0.0, options.max_delay_s))
+    match = match_loes(fr, MatchOptions(
+        max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
+        noise="sensor",
+        terms=options.transient_terms))
+    loes = _matched_loes(match)
+    metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
+                               beta=options.ut_beta, kappa=options.ut_kappa)
+    delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
+                          estimated=True, tau_start_s=float("nan") if start is None else start)
+    return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=fr.freq_hz,
+                          duration_s=record.duration_s, dt_s=record.dt_s, options=options,
+                          method="frequency_response", stick_delay=stick_delay,
+                          match_cost=match.cost)
+
+
+def _matched_loes(match: MatchResult) -> LoesEstimate:
+    """The match as a :class:`LoesEstimate` (cov(theta) marginal over the fitted delay)."""
+    a = a_matrix(match.theta)
+    err = np.abs(match.response - match.model) ** 2
+    fit = 1.0 - np.sum(err, axis=0) / np.sum(np.abs(match.response) ** 2, axis=0)
+    poles = np.linalg.eigvals(a).astype(np.complex128)
+    poles = poles[np.lexsort((-poles.real, -poles.imag))]
+    return LoesEstimate(
+        names=THETA_NAMES, theta=match.theta, cov=match.cov[:6, :6], a_matrix=a,
+        b_matrix=b_matrix(match.theta), poles=poles, tau_s=match.tau_s,
+        alpha_equation="frequency_response",
+        r_squared=(float(fit[0]), float(fit[-1])),
+        s2=(float(match.channel_cost[0]), float(match.channel_cost[-1])))
+
+
+def _stick_delay(record: ShortPeriodRecord, options: IdentifyOptions) -> DelayEstimate | None:
+    """The stick-to-elevator delay, or None when the elevator does not follow the stick."""
+    try:
+        grid_options = IdentifyOptions(band_hz=options.band_hz, max_delay_s=options.max_delay_s,
+                                       coloured=options.coloured)
+        return stick_delay_of(record, grid_options, frequency_grid(record, grid_options))
+    except (IdentificationError, DataError):
+        return None
