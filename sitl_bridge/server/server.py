@@ -200,7 +200,8 @@ class SitlServer:
         speed = "lockstep" if math.isinf(self.config.speedup) else f"{self.config.speedup:g}x"
         parts += [f"speedup={speed}", f"seed={self.config.seed}",
                   f"signing={'on' if self.signing.key else 'off'}",
-                  f"sim={type(self.sim).__module__}.{type(self.sim).__name__}"]
+                  f"sim={type(self.sim).__module__}.{type(self.sim).__name__}",
+                  f"autopilot={self.autopilot}"]
         return " ".join(parts)
 
     def counters(self) -> dict[str, int]:
