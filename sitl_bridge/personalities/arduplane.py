@@ -2,7 +2,10 @@
 
 Names, MAVLink types and semantics are ArduPlane 4.x's (../shared/notes/ardupilot-sitl.md).
 Bounds in the table are documentation (ArduPilot accepts any value and does not clamp). The
-defaults are ArduPilot's except the airframe rows marked "Ultra Stick 120", set for the paper's
+defaults are ArduPilot's (as remembered, not read in its source: PTCH_RATE_I 0.15, FF 0.345,
+IMAX 0.666, FLTT 3, FLTD 12, TCONST 0.5) except the rows marked "Ultra Stick 120": PTCH_RATE_P
+0.15 (ArduPilot's SITL plane.parm value; the firmware default is 0.04), PTCH_RATE_D 0.005
+(plane.parm 0.0073, firmware 0), and the airframe rows, set for the paper's
 condition (80 ft/s, 1000 ft: EAS 24.0 m/s, trim θ 2.33°), as an owner's parameter file would.
 SERVO2_TRIM stays 1500 (the linkage's neutral): the trim elevator (−3.74°, servo 1560 µs through
 the surrogate's ±400 µs = ±25° linkage) is held by the rate integrator, which starts there. A
@@ -54,9 +57,9 @@ _PITCH: tuple[ParamSpec, ...] = (
     _p("PTCH2SRV_RMAX_UP", _I16, 0, 0, 100, "deg/s", "max pitch-up rate demand (0 = none)"),
     _p("PTCH2SRV_RMAX_DN", _I16, 0, 0, 100, "deg/s", "max pitch-down rate demand (0 = none)"),
     _p("PTCH2SRV_RLL", _F, 1.0, 0.7, 1.5, "", "roll compensation of the pitch demand"),
-    _p("PTCH_RATE_P", _F, 0.15, 0.08, 0.35, "", "pitch rate P (on s^2 x rate error)"),
+    _p("PTCH_RATE_P", _F, 0.15, 0.08, 0.35, "", f"pitch rate P (on s^2 x rate error; {_US})"),
     _p("PTCH_RATE_I", _F, 0.15, 0.01, 0.6, "", "pitch rate I"),
-    _p("PTCH_RATE_D", _F, 0.005, 0.001, 0.03, "", "pitch rate D"),
+    _p("PTCH_RATE_D", _F, 0.005, 0.001, 0.03, "", f"pitch rate D ({_US})"),
     _p("PTCH_RATE_FF", _F, 0.345, 0.0, 3.0, "", "pitch rate feed-forward"),
     _p("PTCH_RATE_IMAX", _F, 0.666, 0.0, 1.0, "", "pitch rate integrator limit"),
     _p("PTCH_RATE_FLTT", _F, 3.0, 1.0, 100.0, "Hz", "pitch rate target filter (0 = off)"),
