@@ -224,6 +224,10 @@ class Simulation:
         k_alpha, k_q = self.gains
         self.set_gains(values.get("SAS_KALPHA", k_alpha), values.get("SAS_KQ", k_q))
 
+    def set_parameter(self, name: str, value: float) -> None:
+        """Set one parameter of the selected personality (the truth's named-gain hook)."""
+        self.set_autopilot_params({name: value})
+
     @property
     def autopilot_values(self) -> dict[str, float]:
         """Current parameter values of the selected personality (SAS: its two gains)."""

@@ -175,3 +175,13 @@ def test_linear_loop_matches_the_nonlinear_response(autopilot: str, params: dict
     assert lin.zeta == pytest.approx(non.zeta, rel=rel)
     assert lin.omega_n_rad_s == pytest.approx(non.omega_n_rad_s, rel=rel)
     assert lin.tau_s == pytest.approx(non.tau_s, abs=0.01)
+
+
+def test_the_truth_sets_named_personality_gains() -> None:
+    from sitl_bridge.truth.measured import set_named_gains
+
+    sim = Simulation(_quiet("px4"))
+    set_named_gains(sim, {"FW_PR_P": 0.12, "FW_P_TC": 0.5})
+    assert (sim.autopilot_values["FW_PR_P"], sim.autopilot_values["FW_P_TC"]) == (0.12, 0.5)
+    with pytest.raises(ScenarioError, match="unknown parameter"):
+        set_named_gains(sim, {"PTCH_RATE_P": 0.1})
