@@ -6,6 +6,8 @@ Subcommands:
   throttle) and the open-loop modes (short period, phugoid, Dutch roll, roll, spiral);
 - ``truth [--scenario F] [--gains KA KQ | --gain NAME=V ...] [--band F0 F1] [--method linear|
   nonlinear|both] [--json]``: the truth (equivalent-system match of q/η and a_z/η);
+- ``ardupilot-physics ...`` / ``px4-hil ...``: the airframe as real firmware's physics
+  (:mod:`sitl_bridge.firmware`);
 - ``serve ...``: the MAVLink vehicle (``sitl_bridge.server.cli``); also what runs when no
   subcommand is given.
 """
@@ -24,7 +26,7 @@ from sitl_bridge.sim import default_plant, default_trim
 
 __all__ = ["main", "build_parser", "trim_report", "truth_report"]
 
-SUBCOMMANDS = ("trim", "truth", "serve")
+SUBCOMMANDS = ("trim", "truth", "serve", "ardupilot-physics", "px4-hil")
 
 
 def _mode_dict(mode: Mode) -> dict[str, float]:
@@ -168,6 +170,10 @@ def build_parser() -> argparse.ArgumentParser:
                          help="nonlinear: peak stick [deg] (default: the scenario's, else 1)")
     p_truth.add_argument("--points", type=int, default=40, help="log-grid points")
     p_truth.set_defaults(func=lambda a: _print(truth_report(a), a.json))
+    from sitl_bridge.firmware import ardupilot_server, px4_server
+
+    ardupilot_server.register(sub)
+    px4_server.register(sub)
     try:
         from sitl_bridge.server import cli as server_cli
     except ImportError:  # the MAVLink server is optional for trim/truth
