@@ -79,8 +79,8 @@ def _wire_slices(cls: Any) -> dict[str, slice]:
     """Where each field of ``cls`` sits in its unpacked wire-order tuple."""
     out: dict[str, slice] = {}
     i = 0
-    for name in cls.ordered_fieldnames:
-        n = cls.array_lengths[cls.fieldnames.index(name)] or 1
+    for name, length in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+        n = length or 1  # array_lengths is in wire (ordered) order
         out[name] = slice(i, i + n)
         i += n
     return out
