@@ -1,0 +1,174 @@
+"""Firmware physics servers: lock-step rate against their fake firmware, beside the plain SITL.
+
+All in one run (absolute times on shared machines are noisy), each case flying the same number
+of physics seconds from trim:
+
+- ``ardupilot_json_lockstep``: ``python -m sitl_bridge ardupilot-physics`` in its own process
+  (as with real firmware), the fake ArduPlane (tests/integration/fake_ardupilot.py) in this one,
+  one servo packet per 2.5 ms physics step (400 frames per second of physics time) over
+  loopback UDP, each answered before the next is sent;
+- ``px4_hil_lockstep``: ``python -m sitl_bridge px4-hil --start air`` in its own process, the
+  fake PX4 (tests/integration/fake_px4.py, pymavlink parsing and packing) in this one,
+  HIL_SENSOR / HIL_ACTUATOR_CONTROLS per 4 ms step (250 Hz) plus HIL_GPS at 10 Hz, over
+  loopback TCP;
+- ``ardupilot_session_only`` / ``px4_session_only``: the servers' protocol sessions fed in
+  process without sockets or a client (the servers' own cost per frame);
+- ``sitl_simulation``: ``sitl_bridge.sim.Simulation.advance`` (the in-process SITL: airframe,
+  SAS, actuator, sensors; RK4 at 400 Hz).
+
+Figures are × real time (physics seconds per wall second). Prints one JSON object, then a
+table. Never asserts anything. Usage: ``python bench/firmware_physics.py [--seconds S]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "integration"))
+os.environ.setdefault("MAVLINK20", "1")
+
+from fake_ardupilot import FakeArduPilot, neutral_pwm, servo_packet  # noqa: E402
+from fake_px4 import FakePx4, controls  # noqa: E402
+
+from sitl_bridge.config import SimConfig  # noqa: E402
+from sitl_bridge.firmware.airframe_driver import (  # noqa: E402
+    PX4_MIN_NOISE,
+    AirframeDriver,
+    DriverOptions,
+    SurfaceCommand,
+)
+from sitl_bridge.firmware.ardupilot_json import ArduPilotSession, ServoMap  # noqa: E402
+from sitl_bridge.firmware.ardupilot_server import load_parm  # noqa: E402
+from sitl_bridge.firmware.px4_hil import Px4HilSession  # noqa: E402
+from sitl_bridge.model._jit import HAVE_NUMBA  # noqa: E402
+from sitl_bridge.sim import Simulation  # noqa: E402
+
+TRIM_THROTTLE_PWM = 1315
+TRIM_THROTTLE = 0.31546
+
+
+def _start(args: list[str], marker: str) -> tuple[subprocess.Popen[str], int]:
+    env = {**os.environ, "MAVLINK20": "1", "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", *args, "--port", "0"],
+                            stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    return proc, int(line.split(marker)[1].split()[0])
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    proc.terminate()
+    try:
+        proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+
+
+def ardupilot_lockstep(seconds: float) -> float:
+    """Physics seconds per wall second, server process against the fake ArduPlane."""
+    proc, port = _start(["ardupilot-physics"], "udp=127.0.0.1:")
+    try:
+        fw = FakeArduPilot(("127.0.0.1", port))
+        pwm = neutral_pwm(throttle=TRIM_THROTTLE_PWM)
+        fw.fly(400, pwm)  # warm-up (compilation, first packets)
+        frames = int(seconds * 400)
+        t0 = time.perf_counter()
+        fw.fly(frames, pwm)
+        wall = time.perf_counter() - t0
+        fw.close()
+    finally:
+        _stop(proc)
+    return frames / 400.0 / wall
+
+
+def px4_lockstep(seconds: float) -> float:
+    """Physics seconds per wall second, HIL server process against the fake PX4."""
+    proc, port = _start(["px4-hil", "--start", "air", "--boot-speedup", "0.01"],
+                        "tcp=127.0.0.1:")
+    try:
+        px4 = FakePx4(("127.0.0.1", port))
+        px4.keep = False
+        ctrl = controls(throttle=TRIM_THROTTLE)
+        px4.fly(250, ctrl, armed=True)
+        steps = int(seconds * 250)
+        t0 = time.perf_counter()
+        px4.fly(steps, ctrl, armed=True)
+        wall = time.perf_counter() - t0
+        px4.close()
+    finally:
+        _stop(proc)
+    return steps / 250.0 / wall
+
+
+def ardupilot_session_only(seconds: float) -> float:
+    """The JSON session's own rate: packets decoded, stepped, encoded, no sockets."""
+    params, _ = load_parm(None)
+    session = ArduPilotSession(AirframeDriver(SimConfig(), DriverOptions(step_s=0.0025)),
+                               ServoMap.from_params(params))
+    frames = int(seconds * 400)
+    packets = [servo_packet(i, neutral_pwm(throttle=TRIM_THROTTLE_PWM)) for i in range(frames)]
+    t0 = time.perf_counter()
+    for p in packets:
+        session.handle(p)
+    return seconds / (time.perf_counter() - t0)
+
+
+def px4_session_only(seconds: float) -> float:
+    """The HIL session's own rate: answers decoded, stepped, sensors encoded, no sockets."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    driver = AirframeDriver(SimConfig(), DriverOptions(step_s=0.004, noise=PX4_MIN_NOISE))
+    session = Px4HilSession(driver)
+    session.start()
+    mav = mavlink.MAVLink(None)
+    steps = int(seconds * 250)
+    payloads = [mav.hil_actuator_controls_encode((i + 1) * 4000, controls(throttle=TRIM_THROTTLE),
+                                                 129, 1).pack(mav)[10:-2] for i in range(steps)]
+    t0 = time.perf_counter()
+    for p in payloads:
+        session.on_message(93, p)
+    return seconds / (time.perf_counter() - t0)
+
+
+def simulation(seconds: float) -> float:
+    """The in-process SITL (sitl_bridge.sim) from trim."""
+    sim = Simulation(SimConfig(), seed=1)
+    t0 = time.perf_counter()
+    sim.advance(seconds)
+    return seconds / (time.perf_counter() - t0)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="physics seconds per case")
+    args = parser.parse_args()
+    Simulation().advance(0.1)  # tables, trim and compilation outside the timing
+    AirframeDriver().step(SurfaceCommand(0.0))
+    s = args.seconds
+    results = {
+        "ardupilot_json_lockstep": ardupilot_lockstep(s),
+        "px4_hil_lockstep": px4_lockstep(s),
+        "ardupilot_session_only": ardupilot_session_only(s),
+        "px4_session_only": px4_session_only(s),
+        "sitl_simulation": simulation(s),
+    }
+    report = {"real_time_factor": results, "physics_s_per_case": s,
+              "ardupilot_frames_per_physics_s": 400, "px4_steps_per_physics_s": 250,
+              "target_real_time_factor": 20.0, "compiled_path": HAVE_NUMBA}
+    print(json.dumps(report, indent=2))
+    print(f"{'case':28s} {'x real time':>12s}")
+    for name, rtf in results.items():
+        print(f"{name:28s} {rtf:12.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
