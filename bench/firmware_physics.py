@@ -8,9 +8,11 @@ of physics seconds from trim:
   one servo packet per 2.5 ms physics step (400 frames per second of physics time) over
   loopback UDP, each answered before the next is sent;
 - ``px4_hil_lockstep``: ``python -m sitl_bridge px4-hil --start air`` in its own process, the
-  fake PX4 (tests/integration/fake_px4.py, pymavlink parsing and packing) in this one,
-  HIL_SENSOR / HIL_ACTUATOR_CONTROLS per 4 ms step (250 Hz) plus HIL_GPS at 10 Hz, over
-  loopback TCP;
+  lean fake PX4 (tests/integration/fake_px4.py ``LeanFakePx4``: its own MAVLink 2 framing, as
+  cheap as a compiled firmware's) in this one, HIL_SENSOR / HIL_ACTUATOR_CONTROLS per 4 ms
+  step (250 Hz) plus HIL_GPS at 10 Hz, over loopback TCP;
+- ``px4_hil_lockstep_pymavlink_client``: the same against the protocol tests' fake PX4
+  (pymavlink parsing and packing: the client's own cost then dominates);
 - ``ardupilot_session_only`` / ``px4_session_only``: the servers' protocol sessions fed in
   process without sockets or a client (the servers' own cost per frame);
 - ``sitl_simulation``: ``sitl_bridge.sim.Simulation.advance`` (the in-process SITL: airframe,
@@ -35,7 +37,7 @@ sys.path.insert(0, str(ROOT / "tests" / "integration"))
 os.environ.setdefault("MAVLINK20", "1")
 
 from fake_ardupilot import FakeArduPilot, neutral_pwm, servo_packet  # noqa: E402
-from fake_px4 import FakePx4, controls  # noqa: E402
+from fake_px4 import FakePx4, LeanFakePx4, controls  # noqa: E402
 
 from sitl_bridge.config import SimConfig  # noqa: E402
 from sitl_bridge.firmware.airframe_driver import (  # noqa: E402
@@ -89,13 +91,15 @@ def ardupilot_lockstep(seconds: float) -> float:
     return frames / 400.0 / wall
 
 
-def px4_lockstep(seconds: float) -> float:
+def px4_lockstep(seconds: float, lean: bool = False) -> float:
     """Physics seconds per wall second, HIL server process against the fake PX4."""
     proc, port = _start(["px4-hil", "--start", "air", "--boot-speedup", "0.01"],
                         "tcp=127.0.0.1:")
     try:
-        px4 = FakePx4(("127.0.0.1", port))
-        px4.keep = False
+        px4: FakePx4 | LeanFakePx4 = (LeanFakePx4(("127.0.0.1", port)) if lean
+                                      else FakePx4(("127.0.0.1", port)))
+        if isinstance(px4, FakePx4):
+            px4.keep = False
         ctrl = controls(throttle=TRIM_THROTTLE)
         px4.fly(250, ctrl, armed=True)
         steps = int(seconds * 250)
@@ -155,7 +159,8 @@ def main() -> int:
     s = args.seconds
     results = {
         "ardupilot_json_lockstep": ardupilot_lockstep(s),
-        "px4_hil_lockstep": px4_lockstep(s),
+        "px4_hil_lockstep": px4_lockstep(s, lean=True),
+        "px4_hil_lockstep_pymavlink_client": px4_lockstep(s),
         "ardupilot_session_only": ardupilot_session_only(s),
         "px4_session_only": px4_session_only(s),
         "sitl_simulation": simulation(s),

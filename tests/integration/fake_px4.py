@@ -103,3 +103,81 @@ class FakePx4:
     def close(self) -> None:
         """Drop the connection (PX4 exiting)."""
         self.sock.close()
+
+
+class LeanFakePx4:
+    """A cheaper fake PX4 for the benchmark: its own MAVLink 2 framing, no message objects.
+
+    From the MAVLink 2 frame format (0xFD, len, incompat, compat, seq, sys, comp, msgid[3],
+    payload, CRC-16/MCRF4XX over header+payload+crc_extra): it scans the stream for HIL_SENSOR
+    frames, reads their time_usec (the payload's first 8 bytes), and answers each with a
+    HIL_ACTUATOR_CONTROLS frame built from a struct. CRCs are checked on what it reads.
+    """
+
+    def __init__(self, server: tuple[str, int], timeout_s: float = 5.0) -> None:
+        import struct
+
+        from fastcrc.crc16 import mcrf4xx
+
+        self._struct, self._crc = struct, mcrf4xx
+        self.sock = socket.create_connection(server, timeout=timeout_s)
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._buf = b""
+        self._seq = 0
+        self._extra = {m: mavlink.mavlink_map[m].crc_extra for m in mavlink.mavlink_map}
+        self._act = struct.Struct("<QQ16fB")  # wire order: time_usec, flags, controls, mode
+        self.sensors = 0
+
+    def next_sensor_time(self) -> int:
+        """time_usec of the next HIL_SENSOR (other frames skipped, CRC checked)."""
+        unpack_t = self._struct.Struct("<Q").unpack_from
+        while True:
+            buf, i = self._buf, 0
+            while len(buf) - i >= 12:
+                if buf[i] != 0xFD:
+                    i += 1
+                    continue
+                length = buf[i + 1]
+                total = 12 + length + (13 if buf[i + 2] & 1 else 0)
+                if len(buf) - i < total:
+                    break
+                msg_id = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+                crc = buf[i + 10 + length] | buf[i + 11 + length] << 8
+                body = buf[i + 1:i + 10 + length]
+                if self._crc(body + bytes((self._extra[msg_id],))) != crc:
+                    raise ValueError(f"bad CRC on message {msg_id}")
+                payload = buf[i + 10:i + 10 + length]
+                i += total
+                if msg_id == 107:  # HIL_SENSOR
+                    self._buf = buf[i:]
+                    self.sensors += 1
+                    return int(unpack_t(payload.ljust(8, b"\0"))[0])
+            self._buf = buf[i:]
+            data = self.sock.recv(65536)
+            if not data:
+                raise ConnectionError("server closed the connection")
+            self._buf += data
+
+    def answer(self, time_usec: int, ctrl: list[float], armed: bool = False) -> None:
+        """HIL_ACTUATOR_CONTROLS for ``time_usec``."""
+        payload = self._act.pack(time_usec, 1, *ctrl, CUSTOM_MODE_FLAG | (ARMED if armed else 0))
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        head = bytes((0xFD, n, 0, 0, self._seq, 1, 1, 93, 0, 0))
+        self._seq = (self._seq + 1) & 0xFF
+        frame = head + payload[:n]
+        crc = self._crc(frame[1:] + bytes((self._extra[93],)))
+        self.sock.sendall(frame + self._struct.pack("<H", crc))
+
+    def fly(self, steps: int, ctrl: list[float], armed: bool = False) -> int:
+        """Lock-step ``steps`` answers; the last time_usec answered."""
+        t = 0
+        for _ in range(steps):
+            t = self.next_sensor_time()
+            self.answer(t, ctrl, armed)
+        return t
+
+    def close(self) -> None:
+        """Drop the connection."""
+        self.sock.close()

@@ -96,7 +96,7 @@ def sensors(px4: FakePx4, n: int, ctrl: list[float], armed: bool = False) -> lis
 def longest_run(values: list[float]) -> int:
     """Longest stretch of consecutive identical values."""
     best = run = 1
-    for a, b in zip(values, values[1:]):
+    for a, b in zip(values, values[1:], strict=False):
         run = run + 1 if a == b else 1
         best = max(best, run)
     return best
@@ -269,3 +269,19 @@ def test_cli_listens_and_serves() -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_lean_fake_px4_of_the_benchmark_is_in_lock_step(air: Running) -> None:
+    """The benchmark's cheaper client: its own framing must keep the same lock-step."""
+    from fake_px4 import LeanFakePx4
+
+    px4 = LeanFakePx4(air.server.address)
+    try:
+        last = px4.fly(200, controls(throttle=TRIM_THROTTLE), armed=True)
+        assert last == 200 * STEP_US
+        assert px4.next_sensor_time() == 201 * STEP_US
+        assert air.server.session is not None and air.server.session.stale == 0
+        assert air.server.session.last_command is not None
+        assert air.server.session.last_command.throttle == pytest.approx(TRIM_THROTTLE)
+    finally:
+        px4.close()
