@@ -163,11 +163,13 @@ class AirframeDriver:
         de0, da0, dr0 = trim.inputs[0], trim.inputs[1], trim.inputs[2]
         self._delays = [TransportDelay(cfg.transport_delay_s, v) for v in (de0, da0, dr0)]
         self._cmd = [de0, da0, dr0]
-        self._u3[:] = (da0, dr0, trim.throttle)
+        self._surf = (da0, dr0, trim.throttle)  # aileron, rudder [rad], throttle (also in _u3)
+        self._u3[:] = self._surf
         self._t = 0.0
         self._phase = "flight" if opts.start == "air" else "ground"
         self._ground_speed = self._run_accel = 0.0
         if self._phase == "ground":
+            self._surf = (da0, dr0, 0.0)
             self._u3[2] = 0.0
             self._set_ground_state(0.0)
         self._state = self._observe(flying=self._phase == "flight")
@@ -195,7 +197,7 @@ class AirframeDriver:
     @property
     def surfaces_rad(self) -> tuple[float, float, float, float]:
         """Actual elevator, aileron, rudder [rad] and throttle after the actuators."""
-        return float(self._x[12]), float(self._u3[0]), float(self._u3[1]), float(self._u3[2])
+        return (float(self._x[12]), *self._surf)
 
     def step(self, command: SurfaceCommand) -> PhysicsState:
         """Advance one physics step with ``command`` issued now; return the new state."""
@@ -246,16 +248,20 @@ class AirframeDriver:
         """Aileron and rudder lags (exact over the step, then rate-limited), the throttle lag,
         and the elevator lag while it is not integrated with the airframe (ground phases)."""
         act, w = self._act, self._w_surface
-        rl = act.rate_limit_rad_s * dt
-        lim = act.limit_rad
-        u3 = self._u3
-        for i in (1, 2):
-            target = min(max(self._cmd[i], -lim), lim)
-            cur = float(u3[i - 1])
-            u3[i - 1] = cur + min(max((target - cur) * w, -rl), rl)
-        u3[2] += (thr_cmd - u3[2]) * self._w_throttle
+        rl, lim = act.rate_limit_rad_s * dt, act.limit_rad
+        u3, cmd = self._u3, self._cmd
+        da, dr, thr = self._surf
+        c = cmd[1]
+        m = ((lim if c > lim else (-lim if c < -lim else c)) - da) * w
+        da += rl if m > rl else (-rl if m < -rl else m)
+        c = cmd[2]
+        m = ((lim if c > lim else (-lim if c < -lim else c)) - dr) * w
+        dr += rl if m > rl else (-rl if m < -rl else m)
+        thr += (thr_cmd - thr) * self._w_throttle
+        self._surf = (da, dr, thr)
+        u3[0], u3[1], u3[2] = da, dr, thr
         if self._phase != "flight":
-            target = min(max(self._cmd[0], -lim), lim)
+            target = min(max(cmd[0], -lim), lim)
             self._x[12] += min(max((target - self._x[12]) * w, -rl), rl)
 
     def _ground_step(self, dt: float, armed: bool) -> None:

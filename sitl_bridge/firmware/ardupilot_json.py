@@ -175,12 +175,12 @@ class ServoMap:
     def normalized(self, pwm: tuple[int, ...]) -> tuple[float | None, float | None,
                                                          float | None, float | None]:
         """(elevator, aileron, rudder, throttle) normalized from a packet's PWM values."""
-        def pick(ch: ServoChannel | None, throttle: bool = False) -> float | None:
-            if ch is None or ch.index >= len(pwm):
-                return None
-            return ch.throttle(pwm[ch.index]) if throttle else ch.surface(pwm[ch.index])
-        return (pick(self.elevator), pick(self.aileron), pick(self.rudder),
-                pick(self.throttle, True))
+        n = len(pwm)
+        e, a, r, t = self.elevator, self.aileron, self.rudder, self.throttle
+        return (e.surface(pwm[e.index]) if e is not None and e.index < n else None,
+                a.surface(pwm[a.index]) if a is not None and a.index < n else None,
+                r.surface(pwm[r.index]) if r is not None and r.index < n else None,
+                t.throttle(pwm[t.index]) if t is not None and t.index < n else None)
 
 
 class FrameTracker:

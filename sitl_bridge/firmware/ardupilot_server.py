@@ -86,8 +86,7 @@ class ArduPilotPhysicsServer:
                  port: int = DEFAULT_PORT, log: Callable[[str], None] | None = None) -> None:
         self.session = session
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
-        self.sock.settimeout(0.2)
+        self.sock.bind((host, port))  # blocking: one system call per packet (see wake)
         self.log = log or (lambda line: print(line, flush=True))
         self.peer: tuple[str, int] | None = None
         self._last_gap_report = -math.inf
@@ -99,17 +98,17 @@ class ArduPilotPhysicsServer:
         return str(host), int(port)
 
     def serve(self, stop: threading.Event) -> None:
-        """Answer packets until ``stop`` is set."""
+        """Answer packets until ``stop`` is set (then :meth:`wake` the blocked receive)."""
         sock, handle = self.sock, self.session.handle
-        while not stop.is_set():
+        while True:
             try:
                 data, addr = sock.recvfrom(2048)
-            except TimeoutError:
-                continue
             except OSError:
                 if stop.is_set():
                     break
                 raise
+            if stop.is_set():
+                break
             reply, kind = handle(data)
             if kind != "new" or addr != self.peer:  # rare: report before answering
                 self._report(kind, addr)
@@ -131,6 +130,11 @@ class ArduPilotPhysicsServer:
         if kind == "gap" and now - self._last_gap_report > 1.0:
             self.log(f"frame_count gaps: {s.tracker.gaps} ({s.tracker.missed} frames missed)")
             self._last_gap_report = now
+
+    def wake(self) -> None:
+        """Unblock :meth:`serve` (after setting its stop event) with an empty datagram."""
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(b"", self.address)
 
     def close(self) -> None:
         """Close the socket."""
@@ -169,11 +173,11 @@ def run(args: argparse.Namespace) -> int:
     print("start ArduPlane with: arduplane --model JSON:127.0.0.1 --speedup 1 -I0 -w"
           f"{port_opt} --home LAT,LON,{d.trim.altitude_m:.1f},{args.heading:g} --defaults "
           f"Tools/autotest/models/plane.parm,{','.join(map(str, files))}", flush=True)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # both end the blocked receive
     try:
-        server.serve(stop)
+        server.serve(threading.Event())
+    except KeyboardInterrupt:
+        pass
     finally:
         server.close()
         print(json.dumps({"ardupilot_physics": session.stats()}), flush=True)

@@ -111,8 +111,12 @@ class Px4HilServer:
         decoder = MavlinkStreamDecoder()
         boot_timeout = session.driver.options.step_s / self.boot_speedup
         conn.sendall(session.start())
+        timeout = boot_timeout
+        conn.settimeout(timeout)
         while not stop.is_set():
-            conn.settimeout(0.5 if session.first_answer else boot_timeout)
+            if session.first_answer and timeout != 0.5:  # lock-step: wake only to check stop
+                timeout = 0.5
+                conn.settimeout(timeout)
             try:
                 data = conn.recv(65536)
             except TimeoutError:

@@ -50,7 +50,9 @@ class Running:
 
     def close(self) -> None:
         self.stop.set()
+        self.server.wake()
         self.thread.join(5.0)
+        assert not self.thread.is_alive()
         self.server.close()
         self.fw.close()
 
