@@ -29,6 +29,13 @@ Start (:class:`DriverOptions.start`):
   free flight in the trimmed state. The model has no ground: after release a descent below the
   runway is flown through, not crashed.
 
+Departure: when the airframe leaves the model's envelope (|α| > 90°, airspeed below 0.2 × trim,
+a non-finite state: :func:`sitl_bridge.sim.departure_reason`; or |θ| > 88°, where the Euler-angle
+kinematics of the rigid body are singular) it is put back in trimmed flight
+where it was, heading kept, and the event is counted (:attr:`AirframeDriver.departures`,
+:attr:`AirframeDriver.last_departure`) for the servers to report: the tables mean nothing
+there, and the firmware's clock must go on.
+
 :class:`PhysicsState` carries everything either protocol needs (body rates, specific force,
 NED velocity, Euler angles and quaternion, position from home, true airspeed, static and
 dynamic pressure, temperature, pressure altitude, magnetometer from a fixed earth field).
@@ -72,6 +79,8 @@ START_MODES: tuple[str, ...] = ("air", "ground")
 #: (Zurich: 0.48 G, inclination 63°, declination 2.5°).
 DEFAULT_MAG_FIELD_NED_GAUSS: tuple[float, float, float] = (0.2143, 0.0094, 0.4285)
 _TOL = 1e-12
+_PITCH_LIMIT_RAD = math.radians(88.0)
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -168,6 +177,8 @@ class AirframeDriver:
         self._t = 0.0
         self._phase = "flight" if opts.start == "air" else "ground"
         self._ground_speed = self._run_accel = 0.0
+        self.departures = 0
+        self.last_departure: str | None = None
         if self._phase == "ground":
             self._surf = (da0, dr0, 0.0)
             self._u3[2] = 0.0
@@ -223,10 +234,31 @@ class AirframeDriver:
         if self._turb is not None and self._phase == "flight":
             self._gust[:] = self._turb.step()
         fresh = flying and self._fast is not None and self._turb is None
+        if flying and self._departed():
+            fresh = False
         self._state = self._observe(flying=self._phase == "flight", computed=fresh)
         return self._state
 
     # ----------------------------------------------------------------- internals
+    def _departed(self) -> bool:
+        """Outside the model's envelope (see :func:`sitl_bridge.sim.departure_reason`)? Then
+        back to trimmed flight where it was (heading kept), counted in :attr:`departures`."""
+        from sitl_bridge.sim import departure_reason
+
+        x = self._x
+        reason = departure_reason(x.tolist(), self._gust.tolist(), self.trim.airspeed_m_s)
+        if reason is None and abs(x[7]) > _PITCH_LIMIT_RAD:
+            reason = (f"pitch {math.degrees(x[7]):.1f} deg beyond ±"
+                      f"{math.degrees(_PITCH_LIMIT_RAD):g} deg (Euler-angle kinematics)")
+        if reason is None:
+            return False
+        self.departures += 1
+        self.last_departure = f"t = {self._t:.3f} s: {reason}"
+        north, east, psi = (float(v) if math.isfinite(v) else 0.0 for v in (x[9], x[10], x[8]))
+        x[:12] = self.trim.state
+        x[8], x[9], x[10], x[12] = psi, north, east, self.trim.delta_trim_rad
+        return True
+
     def _fly_pure(self, dt: float) -> None:
         h = 1.0 / self._sub_rate_hz
         x = self._x.tolist()
@@ -310,7 +342,8 @@ class AirframeDriver:
         return PhysicsState(
             self._t, self._phase, (v[3], v[4], v[5]), (v[0], v[1], v[2]),
             (v[16], v[17], v[18]), (v[13], v[14], v[15]),
-            (float(x[6]), float(x[7]), float(x[8])), (v[20], v[21], v[22], v[23]),
+            (math.remainder(float(x[6]), _TWO_PI), float(x[7]),
+             math.remainder(float(x[8]), _TWO_PI)), (v[20], v[21], v[22], v[23]),
             float(x[11]), max(v[12], 0.0), v[9], v[10], v[11], _pressure_altitude_m(v[9]),
             (v[6], v[7], v[8]), v[19])
 

@@ -274,10 +274,10 @@ class ArduPilotSession:
 
     def stats(self) -> dict[str, int | float]:
         """Counters: frames stepped, repeats, restarts, gaps, frames missed, bad packets,
-        packets per layout, physics time [s]."""
+        packets per layout, departures from the model's envelope, physics time [s]."""
         t = self.tracker
         return {"frames": t.frames, "repeats": t.repeats, "restarts": t.restarts,
                 "gaps": t.gaps, "missed": t.missed, "bad_packets": self.bad_packets,
                 "packets_16ch": self.layouts.get(MAGIC_16, 0),
                 "packets_32ch": self.layouts.get(MAGIC_32, 0),
-                "physics_time_s": self.driver.time_s}
+                "departures": self.driver.departures, "physics_time_s": self.driver.time_s}

@@ -90,6 +90,7 @@ class ArduPilotPhysicsServer:
         self.log = log or (lambda line: print(line, flush=True))
         self.peer: tuple[str, int] | None = None
         self._last_gap_report = -math.inf
+        self._departures = 0
 
     @property
     def address(self) -> tuple[str, int]:
@@ -99,7 +100,7 @@ class ArduPilotPhysicsServer:
 
     def serve(self, stop: threading.Event) -> None:
         """Answer packets until ``stop`` is set (then :meth:`wake` the blocked receive)."""
-        sock, handle = self.sock, self.session.handle
+        sock, handle, drv = self.sock, self.session.handle, self.session.driver
         while True:
             try:
                 data, addr = sock.recvfrom(2048)
@@ -110,8 +111,8 @@ class ArduPilotPhysicsServer:
             if stop.is_set():
                 break
             reply, kind = handle(data)
-            if kind != "new" or addr != self.peer:  # rare: report before answering
-                self._report(kind, addr)
+            if kind != "new" or addr != self.peer or drv.departures != self._departures:
+                self._report(kind, addr)  # rare: report before answering
             if reply is not None:
                 sock.sendto(reply, addr)
 
@@ -121,6 +122,12 @@ class ArduPilotPhysicsServer:
             self.peer = addr
             layouts = "32" if s.layouts.get(29569) else "16"
             self.log(f"firmware connected from {addr[0]}:{addr[1]} ({layouts}-channel packets)")
+        d = s.driver
+        if d.departures != self._departures:
+            self._departures = d.departures
+            if d.departures:
+                self.log(f"departure {d.departures} from the model's envelope at "
+                         f"{d.last_departure}: back to trimmed flight")
         if kind == "restart":
             self.log(f"frame_count went back to {s.tracker.last}: firmware restarted, "
                      "physics reset")

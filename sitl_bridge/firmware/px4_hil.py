@@ -18,6 +18,9 @@ time_usec are counted as stale and ignored. Before PX4's first answer (it boots 
 before its controllers run) the caller steps on a timeout (:meth:`Px4HilSession.on_timeout`,
 paced by the server), with the outputs held at zero (disarmed).
 
+Other messages from PX4 (its HEARTBEAT; COMMAND_LONG SET_MESSAGE_INTERVAL asking for
+HIL_STATE_QUATERNION, which PX4 only republishes as ground truth) are counted and ignored.
+
 Actuators (:class:`Px4Mapping`, PX4's airframe 1030 plane): controls[7] elevator (+ nose up),
 [5] left / [6] right aileron (roll right: −1 / +1), [2] rudder (+ yaw right), [4] throttle
 (0–1); ``mode & 128`` = armed (starts a ground start's takeoff run).
@@ -278,10 +281,11 @@ class Px4HilSession:
                                      _cm(vd), cog, 10, 0, 0), "HIL_GPS")
 
     def stats(self) -> dict[str, int | float]:
-        """Counters: steps (answered and on timeout), stale answers, ignored messages, frames
-        sent per message, physics time [s]."""
+        """Counters: steps (answered and on timeout), stale answers, ignored messages,
+        departures from the model's envelope, frames sent per message, physics time [s]."""
         return {"steps": self.steps, "timeout_steps": self.timeout_steps, "stale": self.stale,
-                "ignored": self.ignored, **{f"sent_{k}": v for k, v in self.counts.items()},
+                "ignored": self.ignored, "departures": self.driver.departures,
+                **{f"sent_{k}": v for k, v in self.counts.items()},
                 "physics_time_s": self.driver.time_s}
 
 

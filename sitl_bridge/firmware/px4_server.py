@@ -113,6 +113,7 @@ class Px4HilServer:
         conn.sendall(session.start())
         timeout = boot_timeout
         conn.settimeout(timeout)
+        departures = 0
         while not stop.is_set():
             if session.first_answer and timeout != 0.5:  # lock-step: wake only to check stop
                 timeout = 0.5
@@ -132,6 +133,10 @@ class Px4HilServer:
             out_parts = [o for mid, pl in frames if (o := session.on_message(mid, pl))]
             if out_parts:
                 conn.sendall(b"".join(out_parts))
+            if session.driver.departures != departures:
+                departures = session.driver.departures
+                self.log(f"departure {departures} from the model's envelope at "
+                         f"{session.driver.last_departure}: back to trimmed flight")
 
     def close(self) -> None:
         """Close the listener."""

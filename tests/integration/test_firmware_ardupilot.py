@@ -180,6 +180,21 @@ def test_frame_count_gaps_are_counted_and_reported(running: Running) -> None:
     assert any("frames missed" in line for line in running.lines)
 
 
+def test_departure_is_reported_and_the_run_goes_on(running: Running) -> None:
+    pwm = neutral_pwm(throttle=1000)
+    pwm[0] = pwm[3] = 1900  # full right aileron and rudder, idle: a spiral dive
+    state = None
+    for _ in range(400 * 15):
+        state = running.fw.exchange(pwm)
+        if running.session.stats()["departures"]:
+            break
+    assert running.session.stats()["departures"] == 1
+    assert any("departure 1" in line for line in running.lines)
+    after = running.fw.exchange(level_pwm())
+    assert state is not None and after is not None
+    assert after["timestamp"] == pytest.approx(state["timestamp"] + DT, abs=1e-9)
+
+
 def test_garbage_is_ignored_and_counted(running: Running) -> None:
     addr = running.server.address
     running.fw.sock.sendto(b"\x00" * 40, addr)  # bad magic

@@ -216,3 +216,41 @@ def test_stream_decoder_finds_frames_split_anywhere_and_skips_garbage() -> None:
     acts = [decode_actuator_controls(p) for mid, p in got if mid == 93]
     assert acts[-1].controls == pytest.approx(ctrl, abs=1e-6) and acts[-1].armed
     assert dec.errors > 0
+
+
+CORE_FILES = ("airframe_driver.py", "signals.py", "_compiled.py", "ardupilot_json.py")
+FORBIDDEN = {"pymavlink", "rerun", "socket", "asyncio", "time", "threading", "mavsdk",
+             "subprocess"}
+
+
+@pytest.mark.parametrize("name", CORE_FILES)
+def test_firmware_core_imports_no_io(name: str) -> None:
+    """The shared core and the JSON protocol are pure: no sockets, clocks or MAVLink."""
+    import ast
+    from pathlib import Path
+
+    import sitl_bridge.firmware as pkg
+
+    path = Path(pkg.__file__).parent / name
+    roots: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            roots.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            roots.add(node.module.split(".")[0])
+    assert not roots & FORBIDDEN, f"{name} imports {sorted(roots & FORBIDDEN)}"
+
+
+def test_departure_puts_it_back_in_trimmed_flight_and_is_counted() -> None:
+    d = AirframeDriver()
+    dive = SurfaceCommand(0.0, 0.4, 0.4, 0.0)  # full aileron and rudder: a spiral dive
+    for _ in range(400 * 20):
+        s = d.step(dive)
+        if d.departures:
+            break
+    assert d.departures == 1 and d.last_departure is not None
+    assert "pitch" in d.last_departure or "airspeed" in d.last_departure
+    assert s.airspeed_m_s == pytest.approx(d.trim.airspeed_m_s)
+    assert s.euler_rad[1] == pytest.approx(d.trim.alpha_rad)
+    assert all(math.isfinite(v) for v in d.true_state)
+    assert -math.pi <= s.euler_rad[0] <= math.pi and -math.pi <= s.euler_rad[2] <= math.pi
