@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -37,6 +38,7 @@ pytestmark = pytest.mark.integration
 
 G = 9.80665
 STEP_US = 4000
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TRIM_THROTTLE = 0.31546  # the model's trim at 24.384 m/s, 304.8 m
 
 
@@ -241,13 +243,17 @@ def test_reconnect_starts_a_fresh_run(air: Running) -> None:
         px4.close()
 
 
-def test_session_factory_keeps_noise_floor_for_noise_free_scenarios() -> None:
-    args = argparse.Namespace(scenario=None, airspeed=None, altitude=None, turbulence=None,
-                              rate=250.0, start="ground", heading=0.0, seed=0,
+def test_session_factory_keeps_noise_floor_for_noise_free_scenarios(tmp_path: Path) -> None:
+    text = (SCENARIOS / "paper_baseline.toml").read_text()
+    assert "noise_scale = 1.0" in text
+    scenario = tmp_path / "quiet.toml"
+    scenario.write_text(text.replace("noise_scale = 1.0", "noise_scale = 0.0"))
+    args = argparse.Namespace(scenario=str(scenario), airspeed=None, altitude=None,
+                              turbulence=None, rate=250.0, start="ground", heading=0.0, seed=0,
                               no_mechanical_trim=False, home=DEFAULT_HOME, gps_rate=10.0)
     session = session_factory(args)()
-    noise = session.driver.options.noise
-    assert noise is not None and noise.gyro_rad_s[1] >= PX4_MIN_NOISE.gyro_rad_s[1]
+    assert session.driver.config.noise_scale == 0.0
+    assert session.driver.options.noise == PX4_MIN_NOISE
 
 
 def test_cli_listens_and_serves() -> None:
