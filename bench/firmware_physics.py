@@ -169,9 +169,9 @@ def main() -> int:
               "ardupilot_frames_per_physics_s": 400, "px4_steps_per_physics_s": 250,
               "target_real_time_factor": 20.0, "compiled_path": HAVE_NUMBA}
     print(json.dumps(report, indent=2))
-    print(f"{'case':28s} {'x real time':>12s}")
+    print(f"{'case':36s} {'x real time':>12s}")
     for name, rtf in results.items():
-        print(f"{name:28s} {rtf:12.1f}")
+        print(f"{name:36s} {rtf:12.1f}")
     return 0
 
 
