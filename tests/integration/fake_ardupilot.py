@@ -47,7 +47,25 @@ def parse_reply(data: bytes) -> dict[str, Any]:
         raise ValueError(f"reply lacks mandatory keys {missing}: {sorted(state)}")
     if "attitude" not in state and "quaternion" not in state:
         raise ValueError("reply has neither attitude nor quaternion")
+    for key, want in (("timestamp", state["timestamp"]), ("gyro", state["imu"]["gyro"]),
+                      ("accel_body", state["imu"]["accel_body"]),
+                      ("velocity", state["velocity"])):
+        if substring_value(lines[-1], key) != want:  # a key hidden inside an earlier one
+            raise ValueError(f"substring search finds another {key!r} than the JSON does")
     return state
+
+
+def substring_value(text: str, key: str) -> list[float] | float:
+    """A value read the way ArduPilot's parser reads it: the first occurrence of ``key`` found
+    by substring search, the value starting two characters after it (past ``":``)."""
+    i = text.find(key)
+    if i < 0:
+        raise ValueError(f"key {key!r} not found")
+    rest = text[i + len(key) + 2:]
+    if rest.startswith("["):
+        return [float(v) for v in rest[1:rest.index("]")].split(",")]
+    end = min((j for j in (rest.find(","), rest.find("}")) if j >= 0), default=len(rest))
+    return float(rest[:end])
 
 
 def neutral_pwm(channels: int = 16, throttle: int = 1000) -> list[int]:
