@@ -170,10 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help="nonlinear: peak stick [deg] (default: the scenario's, else 1)")
     p_truth.add_argument("--points", type=int, default=40, help="log-grid points")
     p_truth.set_defaults(func=lambda a: _print(truth_report(a), a.json))
-    from sitl_bridge.firmware import ardupilot_server, px4_server
+    from sitl_bridge.firmware.options import register as register_firmware
 
-    ardupilot_server.register(sub)
-    px4_server.register(sub)
+    register_firmware(sub)
     try:
         from sitl_bridge.server import cli as server_cli
     except ImportError:  # the MAVLink server is optional for trim/truth

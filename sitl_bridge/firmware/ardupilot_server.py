@@ -32,22 +32,20 @@ import json
 import math
 import signal
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from sitl_bridge.firmware.airframe_driver import AirframeDriver, DriverOptions, project_noise
 from sitl_bridge.firmware.ardupilot_json import ArduPilotSession, ServoMap, parse_parm
-from sitl_bridge.firmware.options import add_common_arguments, sim_config_from_args
+from sitl_bridge.firmware.options import ARDUPILOT_PORT, sim_config_from_args
 
-__all__ = ["ArduPilotPhysicsServer", "register", "run", "default_parm_path", "load_parm",
+__all__ = ["ArduPilotPhysicsServer", "run", "default_parm_path", "load_parm",
            "expected_parameters", "DEFAULT_PORT"]
 
-DEFAULT_PORT = 9002
+DEFAULT_PORT = ARDUPILOT_PORT
 PARM_NAME = "arduplane_ultrastick120.parm"
 _EXPECTED_PREFIXES = ("ARSPD_", "SIM_ARSPD_OFS", "SCHED_LOOP_RATE", "SIM_RATE_HZ",
                       "TRIM_THROTTLE")
@@ -189,24 +187,3 @@ def run(args: argparse.Namespace) -> int:
         server.close()
         print(json.dumps({"ardupilot_physics": session.stats()}), flush=True)
     return 0
-
-
-def register(sub: Any) -> None:
-    """Add the ``ardupilot-physics`` subcommand to an argparse subparsers object."""
-    p = sub.add_parser("ardupilot-physics", help="the airframe as ArduPilot SITL's JSON physics",
-                       description=__doc__.splitlines()[0])
-    add_common_arguments(p, default_port=DEFAULT_PORT, default_rate=400.0, default_start="air")
-    p.add_argument("--defaults", help="comma-separated .parm files for the servo mapping "
-                   "(default: the shipped arduplane_ultrastick120.parm)")
-    p.add_argument("--noise", action="store_true",
-                   help="add the project's sensor noise (× the scenario's noise_scale)")
-    p.add_argument("--print-defaults", action="store_true",
-                   help="print the path of the shipped defaults file and exit")
-    p.set_defaults(func=run)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    parser = argparse.ArgumentParser()
-    register(parser.add_subparsers(dest="command"))
-    ns = parser.parse_args(["ardupilot-physics", *sys.argv[1:]])
-    raise SystemExit(run(ns))

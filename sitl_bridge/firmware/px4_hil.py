@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fastcrc.crc16 import mcrf4xx
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # common messages, as transport
 
 from sitl_bridge.firmware.airframe_driver import (
     AirframeDriver,
@@ -45,14 +45,13 @@ from sitl_bridge.firmware.airframe_driver import (
     surfaces_from_normalized,
 )
 from sitl_bridge.firmware.ardupilot_json import FirmwareProtocolError
+from sitl_bridge.firmware.options import DEFAULT_HOME
 from sitl_bridge.server.transport import frame_values
 
 __all__ = ["Px4Mapping", "Px4HilSession", "MavlinkStreamDecoder", "ActuatorControls",
            "FIELDS_UPDATED_ALL", "DEFAULT_HOME", "decode_actuator_controls"]
 
 FIELDS_UPDATED_ALL = 0x1FFF
-#: PX4's default SITL home (latitude, longitude [deg]).
-DEFAULT_HOME: tuple[float, float] = (47.397742, 8.545594)
 _EARTH_RADIUS_M = 6378137.0
 _ID_SENSOR = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
 _ID_GPS = mavlink.MAVLINK_MSG_ID_HIL_GPS

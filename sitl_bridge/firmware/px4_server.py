@@ -35,7 +35,6 @@ import signal
 import socket
 import threading
 from collections.abc import Callable
-from typing import Any
 
 from sitl_bridge.firmware.airframe_driver import (
     PX4_MIN_NOISE,
@@ -43,12 +42,12 @@ from sitl_bridge.firmware.airframe_driver import (
     DriverOptions,
     project_noise,
 )
-from sitl_bridge.firmware.options import add_common_arguments, sim_config_from_args
-from sitl_bridge.firmware.px4_hil import DEFAULT_HOME, MavlinkStreamDecoder, Px4HilSession
+from sitl_bridge.firmware.options import PX4_PORT, sim_config_from_args
+from sitl_bridge.firmware.px4_hil import MavlinkStreamDecoder, Px4HilSession
 
-__all__ = ["Px4HilServer", "register", "run", "DEFAULT_PORT"]
+__all__ = ["Px4HilServer", "run", "session_factory", "DEFAULT_PORT"]
 
-DEFAULT_PORT = 4560
+DEFAULT_PORT = PX4_PORT
 
 
 class Px4HilServer:
@@ -143,14 +142,6 @@ class Px4HilServer:
         self.listener.close()
 
 
-def _home(text: str) -> tuple[float, float]:
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
-    return lat, lon
-
-
 def session_factory(args: argparse.Namespace) -> Callable[[], Px4HilSession]:
     """A function building a fresh session (driver included) per connection."""
     cfg = sim_config_from_args(args)
@@ -188,17 +179,3 @@ def run(args: argparse.Namespace) -> int:
         server.close()
         print(json.dumps({"px4_hil": server.finished}), flush=True)
     return 0
-
-
-def register(sub: Any) -> None:
-    """Add the ``px4-hil`` subcommand to an argparse subparsers object."""
-    p = sub.add_parser("px4-hil", help="the airframe as PX4 SITL's HIL simulator (TCP 4560)",
-                       description=__doc__.splitlines()[0])
-    add_common_arguments(p, default_port=DEFAULT_PORT, default_rate=250.0,
-                         default_start="ground")
-    p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON",
-                   help=f"position origin [deg] (default {DEFAULT_HOME[0]},{DEFAULT_HOME[1]})")
-    p.add_argument("--gps-rate", type=float, default=10.0, help="HIL_GPS rate [Hz] (default 10)")
-    p.add_argument("--boot-speedup", type=float, default=1.0,
-                   help="pace (x real time) of the steps before PX4's first answer (default 1)")
-    p.set_defaults(func=run)
