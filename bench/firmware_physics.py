@@ -18,8 +18,11 @@ of physics seconds from trim:
 - ``sitl_simulation``: ``sitl_bridge.sim.Simulation.advance`` (the in-process SITL: airframe,
   SAS, actuator, sensors; RK4 at 400 Hz).
 
-Figures are × real time (physics seconds per wall second). Prints one JSON object, then a
-table. Never asserts anything. Usage: ``python bench/firmware_physics.py [--seconds S]``
+Figures are × real time (physics seconds per wall second), the median of ``--repeats``
+interleaved runs, with the 1-minute load average before and after: the lock-step cases wait
+for two process wake-ups per frame, so they drop when the machine is loaded. Prints one JSON
+object, then a table. Never asserts anything.
+Usage: ``python bench/firmware_physics.py [--seconds S] [--repeats N]``
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -152,26 +156,38 @@ def simulation(seconds: float) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="physics seconds per case")
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="physics seconds per case and repeat (default 10)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="interleaved repeats of every case; the median is reported")
     args = parser.parse_args()
     Simulation().advance(0.1)  # tables, trim and compilation outside the timing
     AirframeDriver().step(SurfaceCommand(0.0))
     s = args.seconds
-    results = {
-        "ardupilot_json_lockstep": ardupilot_lockstep(s),
-        "px4_hil_lockstep": px4_lockstep(s, lean=True),
-        "px4_hil_lockstep_pymavlink_client": px4_lockstep(s),
-        "ardupilot_session_only": ardupilot_session_only(s),
-        "px4_session_only": px4_session_only(s),
-        "sitl_simulation": simulation(s),
+    cases = {
+        "ardupilot_json_lockstep": lambda: ardupilot_lockstep(s),
+        "px4_hil_lockstep": lambda: px4_lockstep(s, lean=True),
+        "px4_hil_lockstep_pymavlink_client": lambda: px4_lockstep(s),
+        "ardupilot_session_only": lambda: ardupilot_session_only(s),
+        "px4_session_only": lambda: px4_session_only(s),
+        "sitl_simulation": lambda: simulation(s),
     }
-    report = {"real_time_factor": results, "physics_s_per_case": s,
-              "ardupilot_frames_per_physics_s": 400, "px4_steps_per_physics_s": 250,
-              "target_real_time_factor": 20.0, "compiled_path": HAVE_NUMBA}
+    load_before = os.getloadavg()[0]
+    runs: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(args.repeats):  # interleaved: a load change hits every case alike
+        for name, case in cases.items():
+            runs[name].append(case())
+    results = {name: statistics.median(v) for name, v in runs.items()}
+    report = {"real_time_factor": results, "all_runs": runs, "physics_s_per_case": s,
+              "repeats": args.repeats, "ardupilot_frames_per_physics_s": 400,
+              "px4_steps_per_physics_s": 250, "target_real_time_factor": 20.0,
+              "compiled_path": HAVE_NUMBA, "cpu_count": os.cpu_count(),
+              "load_average_1min": [load_before, os.getloadavg()[0]]}
     print(json.dumps(report, indent=2))
-    print(f"{'case':36s} {'x real time':>12s}")
+    print(f"{'case (median of ' + str(args.repeats) + ')':36s} {'x real time':>12s} "
+          f"{'min':>8s} {'max':>8s}")
     for name, rtf in results.items():
-        print(f"{name:36s} {rtf:12.1f}")
+        print(f"{name:36s} {rtf:12.1f} {min(runs[name]):8.1f} {max(runs[name]):8.1f}")
     return 0
 
 

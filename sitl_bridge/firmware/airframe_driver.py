@@ -234,18 +234,29 @@ class AirframeDriver:
         if self._turb is not None and self._phase == "flight":
             self._gust[:] = self._turb.step()
         fresh = flying and self._fast is not None and self._turb is None
-        if flying and self._departed():
+        if flying and self._departed(fresh):
             fresh = False
         self._state = self._observe(flying=self._phase == "flight", computed=fresh)
         return self._state
 
     # ----------------------------------------------------------------- internals
-    def _departed(self) -> bool:
+    def _departed(self, fresh: bool) -> bool:
         """Outside the model's envelope (see :func:`sitl_bridge.sim.departure_reason`)? Then
-        back to trimmed flight where it was (heading kept), counted in :attr:`departures`."""
-        from sitl_bridge.sim import departure_reason
+        back to trimmed flight where it was (heading kept), counted in :attr:`departures`.
+
+        ``fresh``: the compiled output vector holds this state's air data, so the common case
+        (well inside the envelope, finite) is decided from it without the full check."""
+        from sitl_bridge.sim import ALPHA_ENVELOPE_RAD, MIN_AIRSPEED_FRACTION, departure_reason
 
         x = self._x
+        if fresh:
+            out = self._out
+            tas, alpha, th = float(out[12]), float(out[19]), float(x[7])
+            rates = float(x[3] + x[4] + x[5])  # NaN and inf fail every comparison below
+            if (tas >= MIN_AIRSPEED_FRACTION * self.trim.airspeed_m_s
+                    and ALPHA_ENVELOPE_RAD[0] <= alpha <= ALPHA_ENVELOPE_RAD[1]
+                    and -_PITCH_LIMIT_RAD <= th <= _PITCH_LIMIT_RAD and rates - rates == 0.0):
+                return False
         reason = departure_reason(x.tolist(), self._gust.tolist(), self.trim.airspeed_m_s)
         if reason is None and abs(x[7]) > _PITCH_LIMIT_RAD:
             reason = (f"pitch {math.degrees(x[7]):.1f} deg beyond ±"
