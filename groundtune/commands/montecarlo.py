@@ -27,7 +27,7 @@ from groundtune.evaluation.montecarlo import (
     summarize,
 )
 from groundtune.evaluation.simdrive import RunRecord, jsonable
-from groundtune.session.scenario import Scenario, builtin_scenario, load_scenario
+from groundtune.session.scenario import Scenario, load_scenario
 
 __all__ = ["register", "run_montecarlo", "resolve_scenario"]
 
@@ -67,9 +67,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def resolve_scenario(name: str) -> Scenario:
     """A scenario from a path or a built-in name."""
-    if name.endswith(".toml") or Path(name).is_file():
-        return load_scenario(name)
-    return builtin_scenario(name)
+    return load_scenario(name)
 
 
 def run_montecarlo(args: argparse.Namespace, out: IO[str] | None = None) -> int:

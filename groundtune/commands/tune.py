@@ -15,7 +15,7 @@ from typing import Any
 
 from groundtune.errors import ScenarioError
 from groundtune.session.app import TuneOptions, run_tune
-from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario, resolve_scenario_path
 from groundtune.session.summary import format_summary, summary_json
 
 __all__ = ["register", "run"]
@@ -28,7 +28,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "maneuver, perturb each gain, take Gauss-Newton steps until the metrics are within the "
         "threshold. Without --connect, a built-in SITL of the Ultra Stick 120 is started.")
     p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / "paper_baseline.toml",
-                   help="scenario TOML (default: scenarios/paper_baseline.toml)")
+                   help="scenario TOML, or a shipped scenario's name (default: paper_baseline)")
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
                    "/dev/ttyUSB0); default: start the built-in SITL")
@@ -58,18 +58,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _options(args: argparse.Namespace) -> TuneOptions:
-    if not args.scenario.is_file():
-        raise ScenarioError(f"scenario file {str(args.scenario)!r} does not exist")
+    scenario_path = resolve_scenario_path(args.scenario)
     if args.speedup <= 0:
         raise ScenarioError(f"--speedup must be positive, got {args.speedup!r}")
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(scenario_path)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     out = args.out if args.out is not None else Path("runs") / stamp
     rrd = None if args.no_rrd else (args.rrd if args.rrd is not None else out / "session.rrd")
     if args.resume is not None and args.rrd is None and not args.no_rrd:
         rrd = args.resume.parent / "session-resumed.rrd"
     seed = args.seed if args.seed is not None else int(scenario.seeds.get("sim", 1))
-    return TuneOptions(scenario=scenario, scenario_path=args.scenario, connect=args.connect,
+    return TuneOptions(scenario=scenario, scenario_path=scenario_path, connect=args.connect,
                        out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
                        view=args.view, serve=args.serve)

@@ -174,3 +174,23 @@ def test_strategy_options_reach_the_tuner() -> None:
     assert t.perturbation_max == (0.05, 0.01) and t.perturbation_floor == (0.01, 0.002)
     with pytest.raises(ScenarioError, match=r"perturbation_max = 0.0 out of range \(0"):
         scenario_from_dict(_with(("gains", "SAS_KQ", "perturbation_max"), 0.0))
+
+
+def test_shipped_scenarios_resolve_by_name_from_any_folder(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    # from a wheel the README's `--scenario scenarios/X.toml` has no such file in the user's
+    # folder: the shipped copy is found instead; a real file of that name still wins
+    from groundtune.session.scenario import resolve_scenario_path
+
+    monkeypatch.chdir(tmp_path)
+    for spelling in ("scenarios/paper_model_based.toml", "paper_model_based.toml",
+                     "paper_model_based"):
+        assert resolve_scenario_path(spelling) == SCENARIO_DIR / "paper_model_based.toml"
+    assert load_scenario("scenarios/paper_model_based.toml").strategy["name"] == "model_based"
+    (tmp_path / "scenarios").mkdir()
+    own = tmp_path / "scenarios" / "paper_model_based.toml"
+    own.write_text((SCENARIO_DIR / "paper_baseline.toml").read_text())
+    assert resolve_scenario_path("scenarios/paper_model_based.toml") == Path(
+        "scenarios/paper_model_based.toml")
+    with pytest.raises(ScenarioError, match="does not exist.*paper_baseline"):
+        resolve_scenario_path("elsewhere/paper_baseline.toml")
