@@ -711,15 +711,21 @@ def _pm(value: float, sigma: float) -> str:
 
 def _final_rows(data: ReportData) -> list[list[str]]:
     rows: list[list[str]] = []
+    at = ""
     if data.final_gains is not None:
         sig = data.final_gain_sigmas or (float("nan"),) * len(data.final_gains)
         rows += [[n, _pm(g, s), ""] for n, g, s in zip(data.gain_names, data.final_gains, sig,
                                                         strict=True)]
+    else:  # no stop decision: the last accepted maneuver, at the gains it flew
+        last = data.maneuvers[-1]
+        at = f"; maneuver {last.number} ({last.role}), the last accepted estimate"
+        rows += [[n, f"{g:+.4f} ± n/a", f"flown in maneuver {last.number} ({last.role}); the "
+                  "tuner did not stop"] for n, g in zip(data.gain_names, last.gains, strict=True)]
     for name, v, s, t, thr in zip(data.metric_names, data.final_metrics,
                                   data.final_metric_sigmas, data.targets, data.thresholds,
                                   strict=True):
         rows.append([name, _pm(v, s),
-                     f"target {t:g} ± {100 * thr:g} % ({100 * (v / t - 1):+.1f} %)"])
+                     f"target {t:g} ± {100 * thr:g} % ({100 * (v / t - 1):+.1f} %){at}"])
     first = data.maneuvers[0]
     if np.isfinite(first.tau_s):
         se = f" ± {_N_SIGMA * first.tau_se_s * 1e3:.2f}" if np.isfinite(first.tau_se_s) else ""
