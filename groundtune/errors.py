@@ -18,6 +18,7 @@ __all__ = [
     "SessionAborted",
     "LinkError",
     "LinkLost",
+    "NoVehicle",
     "ParamTimeout",
     "ParamRejected",
     "ReplayWriteRefused",
@@ -58,6 +59,10 @@ class LinkError(GroundtuneError, ConnectionError):
 
 class LinkLost(LinkError):
     """No heartbeat from the vehicle within the link-loss timeout."""
+
+
+class NoVehicle(LinkLost):
+    """No vehicle was ever reached: the link could not be opened, or no vehicle heartbeat came."""
 
 
 class ParamTimeout(LinkError, TimeoutError):

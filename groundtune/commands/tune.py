@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from groundtune.errors import ScenarioError
+from groundtune.errors import DataError, ScenarioError
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario, resolve_scenario_path
 from groundtune.session.summary import format_summary, summary_json
@@ -59,6 +59,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def _options(args: argparse.Namespace) -> TuneOptions:
     scenario_path = resolve_scenario_path(args.scenario)
+    if args.resume is not None:
+        check_resumable(args.resume, args.connect)
     if args.speedup <= 0:
         raise ScenarioError(f"--speedup must be positive, got {args.speedup!r}")
     scenario = load_scenario(scenario_path)
@@ -72,6 +74,32 @@ def _options(args: argparse.Namespace) -> TuneOptions:
                        out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
                        view=args.view, serve=args.serve)
+
+
+def check_resumable(journal_path: Path, connect: str | None) -> None:
+    """Refuse to resume a journal that never reached a vehicle, or on another kind of link.
+
+    Raises
+    ------
+    DataError
+        The journal is unusable, has no session start (no vehicle was ever reached), or was
+        flown on a vehicle (``--connect``) while this run would start the built-in SITL, or the
+        other way round.
+    """
+    from groundtune.commands.report import load_journal
+    from groundtune.protocol import session as ses
+
+    journal = load_journal(journal_path)
+    if not any(isinstance(e, ses.Start) for e in journal.events):
+        raise DataError(f"journal {str(journal_path)!r} has no session start (no vehicle was "
+                        "ever reached): nothing to resume; start a new session instead")
+    flown_on = str(journal.header.get("options", {}).get("connect", "builtin-sitl"))
+    if (flown_on == "builtin-sitl") != (connect is None):
+        where = "the built-in SITL" if flown_on == "builtin-sitl" else f"--connect {flown_on}"
+        now = "the built-in SITL" if connect is None else f"--connect {connect}"
+        raise DataError(f"journal {str(journal_path)!r} was flown on {where}; resuming it on "
+                        f"{now} would continue the session on another vehicle (give the same "
+                        "kind of link)")
 
 
 def run(args: argparse.Namespace) -> int:

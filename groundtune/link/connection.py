@@ -14,7 +14,9 @@ as MAVProxy and the SITL read it) that must not be readable by group or others.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import socket
 import stat
 import time
@@ -24,7 +26,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from groundtune.errors import LinkError, LinkLost, ScenarioError
+from groundtune.errors import LinkError, LinkLost, NoVehicle, ScenarioError
 from groundtune.link._mav import mavlink, mavutil
 from groundtune.link.tlog import TlogWriter
 
@@ -99,6 +101,33 @@ def _enlarge_receive_buffer(master: Any) -> None:
         pass
 
 
+_TCP_RETRIES = 3  # pymavlink's own retry loop, 1 s apart
+
+
+def _open(url: str, baud: int, source_system: int, source_component: int) -> Any:
+    """The pymavlink connection, or one :class:`NoVehicle` error saying why it cannot open.
+
+    pymavlink prints each failed TCP attempt (``[Errno 111] Connection refused sleeping``) on
+    stdout before giving up; those lines are kept and summarised in the error instead.
+    """
+    chatter = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(chatter):
+            return mavutil.mavlink_connection(
+                url, baud=baud, source_system=source_system, source_component=source_component,
+                dialect="ardupilotmega", autoreconnect=True, retries=_TCP_RETRIES,
+            )
+    except (OSError, ValueError) as err:
+        tries = 1 + chatter.getvalue().count("sleeping")
+        hint = ""
+        if isinstance(err, ConnectionRefusedError):
+            hint = "; nothing accepts connections there: is the vehicle (or MAVProxy) running?"
+        elif isinstance(err, FileNotFoundError):
+            hint = "; no such device (serial links: /dev/ttyUSB0, /dev/ttyACM0, ...)"
+        raise NoVehicle(f"cannot open MAVLink connection {url!r}: {err}"
+                        + (f" ({tries} attempts)" if tries > 1 else "") + hint) from err
+
+
 class Connection:
     """One MAVLink link to a vehicle (see the module doc).
 
@@ -126,13 +155,7 @@ class Connection:
         link_timeout_s: float = 3.0,
     ) -> None:
         self.url = url
-        try:
-            self.master = mavutil.mavlink_connection(
-                url, baud=baud, source_system=source_system, source_component=source_component,
-                dialect="ardupilotmega", autoreconnect=True,
-            )
-        except (OSError, ValueError) as err:
-            raise LinkError(f"cannot open MAVLink connection {url!r}: {err}") from err
+        self.master = _open(url, baud, source_system, source_component)
         self.master.mav.robust_parsing = True
         _enlarge_receive_buffer(self.master)
         self.mav: Any = self.master.mav  # encoder: conn.mav.<message>_send(...)
@@ -257,7 +280,7 @@ class Connection:
                 return v
             if v is not None:
                 self.vehicle = None  # another system: keep looking
-        raise LinkLost(f"no vehicle heartbeat on {self.url!r} within {timeout_s:g} s"
+        raise NoVehicle(f"no vehicle heartbeat on {self.url!r} within {timeout_s:g} s"
                        + (f" (looking for system {system_id})" if system_id is not None else ""))
 
     # -- link health ---------------------------------------------------------------------------

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from groundtune.core import excitation as exc
 from groundtune.core.identify import Identification, identify
 from groundtune.core.maneuvers import Window
 from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
-from groundtune.errors import GroundtuneError, LinkError, LinkLost, ParamTimeout
+from groundtune.errors import GroundtuneError, LinkError, LinkLost, NoVehicle, ParamTimeout
 from groundtune.link.connection import Connection
 from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
@@ -513,13 +514,19 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
 def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
     """Run one tuning session (against the built-in SITL when ``opts.connect`` is None)."""
     run_dir = opts.out_dir if opts.resume is None else opts.resume.parent
+    fresh = opts.resume is None and not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
-    if opts.connect is not None:
-        return _drive(opts, opts.connect, run_dir, progress)
-    progress(f"starting the built-in SITL ({opts.scenario.name}, {opts.speedup:g}x real time)")
     try:
-        with BuiltinSitl(opts.scenario_path, speedup=opts.speedup, seed=opts.seed,
-                         signing_key=opts.signing_key, log_path=run_dir / "sitl.log") as sitl:
-            return _drive(opts, sitl.url, run_dir, progress)
-    except OSError as err:
-        raise LinkError(f"built-in SITL: {err}") from err
+        if opts.connect is not None:
+            return _drive(opts, opts.connect, run_dir, progress)
+        progress(f"starting the built-in SITL ({opts.scenario.name}, {opts.speedup:g}x real time)")
+        try:
+            with BuiltinSitl(opts.scenario_path, speedup=opts.speedup, seed=opts.seed,
+                             signing_key=opts.signing_key, log_path=run_dir / "sitl.log") as sitl:
+                return _drive(opts, sitl.url, run_dir, progress)
+        except OSError as err:
+            raise LinkError(f"built-in SITL: {err}") from err
+    except NoVehicle:
+        if fresh:  # nothing was flown: leave no run folder (journal, tlog, .rrd) behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
