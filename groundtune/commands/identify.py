@@ -124,20 +124,21 @@ def run_identify(args: argparse.Namespace) -> int:
 
 
 def format_report(result: Identification) -> str:
-    """Human-readable summary: delay, theta +- se, gamma +- se, poles."""
+    """Human-readable summary: delay, theta, gamma with their ±2σ bands (labelled, as ``tune``
+    and ``replay`` print them), poles."""
     f = result.freq_hz
     lines = [
         f"record {result.duration_s:.3f} s, dt {result.dt_s:.4g} s, {f.size} frequencies "
         f"{f[0]:.4g}-{f[-1]:.4g} Hz",
-        f"tau = {result.delay.tau_s:.5f} +- {result.delay.se_s:.5f} s "
-        f"({'estimated' if result.delay.estimated else 'held'})",
+        f"tau = {result.delay.tau_s:.5f} ± {2 * result.delay.se_s:.5f} s (2σ, "
+        f"{'estimated' if result.delay.estimated else 'held'})",
     ]
     se = np.sqrt(np.diag(result.loes.cov))
     for name, value, s in zip(result.loes.names, result.loes.theta, se, strict=True):
-        lines.append(f"  {name:>8} = {value:>10.4f} +- {s:.4f}")
+        lines.append(f"  {name:>8} = {value:>10.4f} ± {2 * s:.4f} (2σ)")
     gse = np.sqrt(np.diag(result.metrics.cov))
     for name, value, s in zip(result.metrics.names, result.metrics.values, gse, strict=True):
-        lines.append(f"  {name:>14} = {value:>9.4f} +- {s:.4f}")
+        lines.append(f"  {name:>14} = {value:>9.4f} ± {2 * s:.4f} (2σ)")
     poles = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in result.loes.poles)
     lines.append(f"  poles: {poles} rad/s")
     return "\n".join(lines)

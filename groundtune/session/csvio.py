@@ -4,6 +4,11 @@ Format: optional comment lines starting with ``#`` (a line ``# v0_m_s = 24.384``
 airspeed), then a header naming at least the columns ``t`` (s), ``alpha`` (rad), ``q`` (rad/s),
 ``az`` (g, body z, down positive), ``eta`` (rad, stick as elevator command) and ``delta``
 (rad, elevator), in any order, then one row of numbers per sample. Extra columns are ignored.
+
+Units are checked for plausibility (:data:`PLAUSIBLE`): a column whose values leave the physical
+range of a fixed wing's short-period maneuver in the stated unit (α in degrees reads as more than
+40° in radians; a_z in m/s² as more than 8 g) is one error naming the column, never a silently
+wrong model. Every error names the file.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import numpy as np
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError
 
-__all__ = ["COLUMNS", "read_record", "write_record"]
+__all__ = ["COLUMNS", "PLAUSIBLE", "read_record", "write_record"]
 
 COLUMNS: dict[str, str] = {
     "t": "t_s",
@@ -28,6 +33,15 @@ COLUMNS: dict[str, str] = {
     "az": "az_g",
     "eta": "eta_rad",
     "delta": "delta_rad",
+}
+
+#: Largest plausible magnitude per column in its stated unit, and the likely wrong unit.
+PLAUSIBLE: dict[str, tuple[float, str, str]] = {
+    "alpha": (math.radians(40.0), "rad", "degrees"),
+    "q": (math.radians(300.0), "rad/s", "deg/s"),
+    "az": (8.0, "g", "m/s^2"),
+    "eta": (math.radians(45.0), "rad", "degrees"),
+    "delta": (math.radians(45.0), "rad", "degrees"),
 }
 
 _V0_COMMENT = re.compile(r"^#\s*v0_m_s\s*[=:]\s*([-+0-9.eE]+)\s*$")
@@ -50,14 +64,29 @@ def read_record(path: str | Path, v0_m_s: float | None = None) -> ShortPeriodRec
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as err:
-        raise DataError(f"cannot read {path}: {err}") from err
+        raise DataError(f"cannot read {path}: {err}") from err  # err names the file too
     comments = [ln.strip() for ln in lines if ln.lstrip().startswith("#")]
     body = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not body:
         raise DataError(f"{path}: no header line with columns {', '.join(COLUMNS)}")
     columns = _parse_columns(path, body)
+    _check_units(path, columns)
     v0 = v0_m_s if v0_m_s is not None else _v0_from_comments(path, comments)
-    return ShortPeriodRecord(v0_m_s=v0, **{COLUMNS[name]: columns[name] for name in COLUMNS})
+    try:
+        return ShortPeriodRecord(v0_m_s=v0, **{COLUMNS[name]: columns[name] for name in COLUMNS})
+    except DataError as err:
+        raise DataError(f"{path}: {err}") from err
+
+
+def _check_units(path: str | Path, columns: dict[str, np.ndarray]) -> None:
+    for name, (limit, unit, likely) in PLAUSIBLE.items():
+        values = columns[name]
+        peak = float(np.max(np.abs(values))) if values.size else 0.0
+        if peak > limit:
+            raise DataError(
+                f"{path}: column {name} reaches {peak:.4g} {unit}, beyond the plausible "
+                f"{limit:.3g} {unit} of a short-period maneuver: is it in {likely}? The file's "
+                f"units are t s, alpha rad, q rad/s, az g, eta rad, delta rad")
 
 
 def write_record(path: str | Path, record: ShortPeriodRecord, comments: Iterable[str] = ()) -> None:

@@ -103,3 +103,49 @@ def test_missing_file_is_an_error_line(tmp_path: Path, capsys: pytest.CaptureFix
 def test_v0_option_overrides_the_file(tmp_path: Path) -> None:
     assert read_record(EXAMPLE).v0_m_s == pytest.approx(24.384)
     assert read_record(EXAMPLE, 30.0).v0_m_s == 30.0
+
+
+def test_text_output_labels_every_band_as_two_sigma(capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = _run(capsys, "identify", str(EXAMPLE))
+    got = json.loads(_run(capsys, "identify", "--json", str(EXAMPLE))[1])
+    assert status == 0 and "+-" not in out
+    lines = out.splitlines()
+    assert lines[1].startswith("tau = ") and "(2σ, estimated)" in lines[1]
+    zeta = next(ln for ln in lines if ln.strip().startswith("zeta ="))
+    # the printed band is 2σ: twice the JSON's standard error
+    assert zeta.endswith("(2σ)") and f"± {2 * got['gamma_se'][0]:.4f}" in zeta
+
+
+def _example_with(tmp_path: Path, column: str, scale: float) -> Path:
+    lines = EXAMPLE.read_text().splitlines()
+    body = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")]
+    header = lines[body[0]].split(",")
+    col = header.index(column)
+    for i in body[1:]:
+        cells = lines[i].split(",")
+        cells[col] = repr(float(cells[col]) * scale)
+        lines[i] = ",".join(cells)
+    path = tmp_path / f"{column}_scaled.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(("column", "scale", "likely"), [
+    ("alpha", 180.0 / np.pi, "degrees"), ("q", 180.0 / np.pi, "deg/s"), ("az", 9.80665, "m/s^2"),
+])
+def test_a_column_in_the_wrong_unit_is_one_error_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], column: str, scale: float,
+        likely: str) -> None:
+    path = _example_with(tmp_path, column, scale)
+    status, out, err = _run(capsys, "identify", str(path))
+    assert status == 2 and out == ""
+    assert f"column {column} reaches" in err and likely in err and path.name in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_header_only_file_names_the_file(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "header_only.csv"
+    path.write_text("# v0_m_s = 24.384\nt,alpha,q,az,eta,delta\n")
+    status, _, err = _run(capsys, "identify", str(path))
+    assert status == 2 and "header_only.csv" in err and "at least 8 samples" in err, err
