@@ -146,7 +146,12 @@ class VehicleProfile:
         src = self.sources[name]
         if src.pwm is None:
             return np.asarray(raw, dtype=np.float64) * src.scale + src.offset
-        return pwm_to_angle(raw, src.pwm, self._lookup(params))
+        try:
+            return pwm_to_angle(raw, src.pwm, self._lookup(params))
+        except DataError as err:
+            raise DataError(f"profile {self.name!r} (parameter values decoded "
+                            f"{self.param_encoding}), signal {name} ({src.message}."
+                            f"{src.field}): {err}") from err
 
     def _lookup(self, params: Mapping[str, float]) -> Mapping[str, float]:
         merged = dict(self.defaults)
@@ -168,7 +173,11 @@ def pwm_to_angle(
     """Angle [rad] of PWM samples by ``cal`` with parameter values ``params``."""
     lo, trim, hi = (_value(v, params) for v in (cal.min, cal.trim, cal.max))
     if not lo < trim < hi:
-        raise DataError(f"PWM calibration needs MIN < TRIM < MAX, got {lo}, {trim}, {hi}")
+        got = ", ".join(f"{k} {v} = {x:g}" if isinstance(v, str) else f"{k} {x:g} (fixed)"
+                        for k, v, x in zip(("min", "trim", "max"), (cal.min, cal.trim, cal.max),
+                                           (lo, trim, hi), strict=True))
+        raise DataError(f"PWM calibration needs min < trim < max, got {got}: are these the "
+                        "vehicle's parameters for this channel (or the wrong profile)?")
     span = math.radians(_value(cal.range_deg, params))
     sign = cal.sign
     if cal.reversed is not None and _value(cal.reversed, params) not in (0.0, -0.0):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,3 +111,18 @@ def test_forget_before_bounds_the_buffers() -> None:
     q = tel.series("q_rad_s")
     assert q.t_s[0] == pytest.approx(0.5) and len(q) == 25
     np.testing.assert_allclose(q.values, q.t_s, rtol=1e-6)
+
+
+def test_a_bad_pwm_calibration_names_the_profile_signal_and_parameters(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # a SITL (ArduPilot-encoded) tlog read with the PX4 profile: its bytewise decoding turns the
+    # recorded RC2_* values into nonsense, which must be one error that says where it came from
+    from groundtune.cli import main
+
+    tlog = Path(__file__).parents[2] / "examples" / "paper_session" / "flight.tlog"
+    status = main(["replay", str(tlog), "--profile", "px4_fixedwing"])
+    err = capsys.readouterr().err
+    assert status == 2
+    for word in ("profile 'px4_fixedwing'", "bytewise", "eta_rad", "RC_CHANNELS.chan2_raw",
+                 "RC2_MIN = ", "RC2_TRIM = ", "RC2_MAX = "):
+        assert word in err, (word, err)
