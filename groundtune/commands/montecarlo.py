@@ -4,8 +4,9 @@ Each run is one complete session (the session machine and tuner driving the SITL
 :mod:`groundtune.evaluation.simdrive`) with its own seed ``seed0 + i``; the runs go to
 ``--workers`` local
 processes or to a dask.distributed scheduler (``--dask ADDRESS``). Progress goes to stderr;
-one JSON line per run goes to ``--out`` (and to stdout with ``--json``); the summary table
-(:func:`groundtune.evaluation.montecarlo.summarize`, with the Cramer-Rao bound) ends the output.
+one JSON line per run goes to ``--out`` (and to stdout with ``--json``); a few summary lines
+end the output (:func:`~groundtune.evaluation.montecarlo.format_brief`), or with ``--full`` the
+whole table with the Cramer-Rao bound and the diagnosis.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import IO, Any
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.montecarlo import (
     diagnose,
+    format_brief,
     format_diagnosis,
     format_summary,
     information_bound,
@@ -60,6 +62,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--retrim", action="store_true",
                         help="diagnostic: fly every maneuver from a fresh trim instead of one "
                         "continuous flight (isolates the flight condition's drift)")
+    parser.add_argument("--full", action="store_true",
+                        help="the full table (every coverage row, the Cramer-Rao bound) and the "
+                        "diagnosis, instead of the few summary lines")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     parser.set_defaults(func=run_montecarlo)
     return parser
@@ -94,9 +99,12 @@ def run_montecarlo(args: argparse.Namespace, out: IO[str] | None = None) -> int:
             _write_line(stdout, rec)
         stdout.write(json.dumps({"summary": _plain(summary), "bound": _plain(bound),
                                  "diagnosis": _plain(diagnose(records))}) + "\n")
-    else:
+    elif args.full:
         stdout.write(format_summary(summary, bound) + "\n\n")
         stdout.write(format_diagnosis(diagnose(records), records[0].metric_names) + "\n")
+    else:
+        stdout.write(format_brief(summary, bound) + "\n(--full: every coverage row, the "
+                     "bound and the diagnosis)\n")
     return 0
 
 

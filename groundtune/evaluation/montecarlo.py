@@ -53,7 +53,8 @@ from groundtune.evaluation.information_bound import InformationBound, informatio
 from groundtune.evaluation.simdrive import RunRecord, apply_strategy, run_session, target_gains
 from groundtune.session.scenario import Scenario
 
-__all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound",
+__all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound", "is_held",
+           "format_brief",
            "run_campaign", "summarize", "information_bound", "wilson_interval",
            "format_summary", "format_side_by_side", "Diagnosis", "diagnose", "format_diagnosis",
            "StepScore", "counterfactual_steps", "format_steps", "replayed_gains", "gn_quads"]
@@ -396,6 +397,19 @@ def _sp(s: Spread, unit: str = "") -> str:
     return f"{s.median:.4g} / {s.p90:.4g} / {s.max:.4g}{unit}"
 
 
+#: A reported sigma this many times the scatter of (estimate - truth) across runs means the
+#: quantity did not vary: held (e.g. the delay held from maneuver 1), not estimated per run.
+HELD_SIGMA_RATIO = 1000.0
+
+
+def is_held(c: Coverage) -> bool:
+    """The quantity was held or fixed across the runs: a coverage figure would be meaningless
+    (its band is wider than its scatter by :data:`HELD_SIGMA_RATIO` or more, or it has none)."""
+    if c.rate.n < 2:
+        return False
+    return not math.isfinite(c.sigma_ratio) or c.sigma_ratio >= HELD_SIGMA_RATIO
+
+
 def _cov_cell(c: Coverage, compact: bool) -> str:
     if compact:
         return f"{_pct(c.rate, True)} r{c.sigma_ratio:.2f} b{c.bias_sigma:+.2f}s"
@@ -418,7 +432,10 @@ def _summary_lines(s: CampaignSummary, compact: bool = False) -> list[tuple[str,
     lines += [(f"|truth - target|/target {n} med/p90/max", _sp(sp)) for n, sp in s.final_error]
     rows = [c for c in s.coverage if not compact or c.name.split(".")[0] in
             ("tau_s", "gamma", "k", "per-maneuver gamma")]
-    lines += [(f"coverage {c.name}", _cov_cell(c, compact)) for c in rows]
+    lines += [(f"coverage {c.name}", _cov_cell(c, compact)) for c in rows if not is_held(c)]
+    held = [c.name for c in rows if is_held(c)]
+    if held:
+        lines.append(("held or fixed across runs (no coverage)", ", ".join(held)))
     lines += [("ends", ", ".join(f"{k} {v}" for k, v in s.ends)),
               ("rejected estimates / safety refusals", f"{s.rejections} / {s.refusals}"),
               ("session wall s med/p90/max", _sp(s.wall_s, " s"))]
@@ -432,6 +449,24 @@ def format_summary(s: CampaignSummary, bound: InformationBound | None = None) ->
     lines = _summary_lines(s)
     if bound is not None:
         lines += _bound_lines(bound)
+    width = max(len(k) for k, _ in lines)
+    head = f"{s.scenario} [{s.strategy}]"
+    return "\n".join([head, "-" * len(head)] + [f"{k:<{width}}  {v}" for k, v in lines])
+
+
+def format_brief(s: CampaignSummary, bound: InformationBound | None = None) -> str:
+    """The few lines that answer "does it work": success, false convergence, flight time,
+    and the coverage of the final metrics and gains (``format_summary`` has everything)."""
+    lines = [("runs", str(s.runs)),
+             ("success (converged, truth in threshold)", _pct(s.success)),
+             ("false convergence (of all runs)", _pct(s.false_convergence)),
+             ("flight s to convergence med/p90/max", _sp(s.flight_s, " s")),
+             ("maneuvers to convergence med/p90/max", _sp(s.maneuvers))]
+    final = [c for c in s.coverage if c.name.split(".")[0] in ("gamma", "k") and not is_held(c)]
+    lines += [(f"±2σ coverage {c.name}", f"{_pct(c.rate, True)} (reported σ / scatter "
+               f"{c.sigma_ratio:.2f})") for c in final]
+    if bound is not None:
+        lines.append(("Cramér-Rao bound, flight s", f"{bound.flight_s:.0f} s"))
     width = max(len(k) for k, _ in lines)
     head = f"{s.scenario} [{s.strategy}]"
     return "\n".join([head, "-" * len(head)] + [f"{k:<{width}}  {v}" for k, v in lines])

@@ -161,3 +161,36 @@ def test_diagnosis_categories_stop_errors_and_steps() -> None:
     assert n == 4 + 4 + 4  # the baselines and updates of the three runs
     steps, reduced, _ = d.steps
     assert steps == 6 and reduced >= 5  # updates after perturbations (placement excluded)
+
+
+def test_a_held_quantity_gets_no_coverage_line_and_the_brief_is_short() -> None:
+    from groundtune.evaluation.montecarlo import format_brief, format_summary, is_held
+
+    # the delay identical in every run (held): its sigma is 1e5 times its scatter
+    records = [make(i, converged=True, truth=(0.7 + 0.001 * i, 5.0 - 0.01 * i),
+                    final=(0.7 + 0.002 * i, 5.0), tau=(0.05 + 1e-9 * i, 0.0004, 0.05))
+               for i in range(1, 6)]
+    summary = summarize(records)
+    tau = next(c for c in summary.coverage if c.name == "tau_s")
+    zeta = next(c for c in summary.coverage if c.name == "gamma.zeta")
+    assert is_held(tau) and not is_held(zeta)
+    full = format_summary(summary)
+    assert "coverage tau_s" not in full and "coverage gamma.zeta" in full
+    assert "held or fixed across runs (no coverage)" in full and "tau_s" in full
+    brief = format_brief(summary)
+    assert len(brief.splitlines()) <= 12 and "tau_s" not in brief
+    assert "success" in brief and "false convergence" in brief and "gamma.zeta" in brief
+
+
+def test_montecarlo_prints_the_brief_by_default_and_the_table_with_full(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from groundtune.cli import main
+
+    assert main(["montecarlo", "paper_baseline", "--runs", "1", "--workers", "1",
+                 "--no-progress"]) == 0
+    brief = capsys.readouterr().out
+    assert main(["montecarlo", "paper_baseline", "--runs", "1", "--workers", "1",
+                 "--no-progress", "--full"]) == 0
+    full = capsys.readouterr().out
+    assert len(brief.splitlines()) <= 14 < len(full.splitlines())
+    assert "where it goes wrong" in full and "where it goes wrong" not in brief
