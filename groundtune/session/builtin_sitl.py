@@ -16,6 +16,7 @@ import threading
 import time
 from pathlib import Path
 from types import TracebackType
+from typing import BinaryIO
 
 from groundtune.errors import LinkError
 
@@ -57,20 +58,33 @@ class BuiltinSitl:
         if signing_key is not None:
             self._cmd += ["--signing-key", str(signing_key)]
         self._proc: subprocess.Popen[bytes] | None = None
+        self._log: BinaryIO | None = None
 
     def start(self) -> BuiltinSitl:
-        """Start the process and wait until it says where it listens."""
-        log = self._log_path.open("wb") if self._log_path else subprocess.DEVNULL
+        """Start the process and wait until it says where it listens.
+
+        Its status lines (stdout) and its errors (stderr) both go to ``log_path``."""
+        self._log = self._log_path.open("ab", buffering=0) if self._log_path else None
+        log = self._log if self._log is not None else subprocess.DEVNULL
         env = dict(os.environ, MAVLINK20="1")
         self._proc = subprocess.Popen(self._cmd, stdout=subprocess.PIPE, stderr=log, env=env)
         self._wait_ready()
         return self
 
+    def _keep(self, line: bytes) -> None:
+        if self._log is not None and line:
+            try:
+                self._log.write(line)
+            except (OSError, ValueError):
+                pass  # log closed while stopping
+
     def _wait_ready(self) -> None:
         assert self._proc is not None and self._proc.stdout is not None
         end = time.monotonic() + _READY_TIMEOUT_S
         while time.monotonic() < end:
-            line = self._proc.stdout.readline().decode("utf-8", "replace")
+            raw = self._proc.stdout.readline()
+            self._keep(raw)
+            line = raw.decode("utf-8", "replace")
             if "listening" in line:
                 threading.Thread(target=self._drain, daemon=True).start()
                 return
@@ -85,8 +99,8 @@ class BuiltinSitl:
         if proc is None or proc.stdout is None:
             return
         try:
-            for _ in iter(proc.stdout.readline, b""):
-                pass
+            for line in iter(proc.stdout.readline, b""):
+                self._keep(line)
         except (OSError, ValueError):
             pass
 
@@ -104,6 +118,9 @@ class BuiltinSitl:
         if self._proc.stdout is not None:
             self._proc.stdout.close()
         self._proc = None
+        if self._log is not None:
+            self._log.close()
+            self._log = None
 
     def __enter__(self) -> BuiltinSitl:
         return self.start()
