@@ -1,6 +1,8 @@
-"""``groundtune replay FILE.tlog``: identify every maneuver of a recorded flight.
+"""``groundtune replay FILE``: identify every maneuver of a recorded flight.
 
-Reads the tlog exactly as the live link delivers messages (damage skipped and counted, with a
+The recording is a MAVLink ``.tlog``, an ArduPilot DataFlash ``.bin`` (pymavlink's DFReader,
+profile ``ardupilot_dataflash``) or a PX4 ``.ulg`` (pyulog, profile ``px4_ulog``). Reads the tlog
+exactly as the live link delivers messages (damage skipped and counted, with a
 warning), extracts the profile's signals on vehicle time, takes the maneuver windows given with
 ``--window T0 T1`` or detects them (onboard excitation marker, else stick activity), and runs
 :func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
@@ -31,6 +33,7 @@ from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.link.tlog import TlogReader, TlogStats
 
 __all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
+           "open_recording", "default_profile", "LOG_KINDS",
            "format_table", "to_json", "log_to_rerun"]
 
 
@@ -81,22 +84,50 @@ def identify_windows(
     return out
 
 
+#: Recording kinds by file suffix: (reader description, default profile).
+LOG_KINDS: dict[str, tuple[str, str]] = {
+    ".bin": ("ArduPilot DataFlash log", "ardupilot_dataflash"),
+    ".ulg": ("PX4 ULog file", "px4_ulog"),
+}
+
+
+def default_profile(path: str | Path) -> str:
+    """The profile a recording of this suffix is read with when none is given."""
+    return LOG_KINDS.get(Path(path).suffix.lower(), ("tlog", "sitl"))[1]
+
+
+def open_recording(path: str | Path, system_id: int = 1) -> Any:
+    """A reader of ``path`` by its suffix (.bin DataFlash, .ulg ULog, else tlog): an iterable
+    of pymavlink-like messages with a ``stats`` attribute (:class:`TlogStats`)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".bin":
+        from groundtune.link.dataflash import DataflashReader
+
+        return DataflashReader(path, system_id)
+    if suffix == ".ulg":
+        from groundtune.link.ulog import UlogReader
+
+        return UlogReader(path, system_id)
+    return TlogReader(path)
+
+
 def replay_tlog(
     path: str | Path,
     *,
-    profile: str = "sitl",
+    profile: str | None = None,
     spans: list[tuple[float, float]] | None = None,
     detect: str = "auto",
     options: IdentifyOptions | None = None,
     dt_s: float = 0.02,
     v0_m_s: float | None = None,
 ) -> ReplayResult:
-    """Read ``path`` and identify its maneuvers (``spans``: explicit windows [s])."""
-    prof = load_profile(profile)
+    """Read ``path`` (a tlog, a DataFlash .bin or a ULog .ulg) and identify its maneuvers
+    (``spans``: explicit windows [s]); the profile defaults by suffix (:func:`default_profile`)."""
+    prof = load_profile(profile if profile is not None else default_profile(path))
     tel = Telemetry(prof)
-    reader = TlogReader(path)
+    reader = open_recording(path, prof.system_id)
     for entry in reader:
-        tel.feed(entry.msg)
+        tel.feed(getattr(entry, "msg", entry))
     windows = explicit_windows(spans) if spans else find_windows(tel, detect)
     outcomes = identify_windows(tel, windows, options=options, dt_s=dt_s, v0_m_s=v0_m_s)
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
@@ -218,14 +249,18 @@ def log_to_rerun(result: ReplayResult, rrd_path: str | Path, journal: Path | Non
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``replay`` subcommand."""
     p: argparse.ArgumentParser = subparsers.add_parser(
-        "replay", help="identify the maneuvers of a recorded flight (.tlog); never writes",
-        description="Replay a .tlog: detect (or take --window) maneuvers and identify each: "
+        "replay", help="identify the maneuvers of a recorded flight (.tlog, .bin, .ulg); "
+        "never writes",
+        description="Replay a .tlog, a DataFlash .bin or a ULog .ulg: detect (or take "
+        "--window) maneuvers and identify each: "
         "delay tau, LOES theta and metrics gamma with ±2 sigma. Nothing is sent to a vehicle.")
-    p.add_argument("file", metavar="FILE.tlog")
+    p.add_argument("file", metavar="FILE",
+                   help="a .tlog, an ArduPilot DataFlash .bin or a PX4 .ulg")
     p.add_argument("--window", type=float, nargs=2, action="append", metavar=("T0", "T1"),
                    help="maneuver window in vehicle time [s] (repeatable; default: detect)")
-    p.add_argument("--profile", default="sitl",
-                   help=f"vehicle profile: {', '.join(available_profiles())} or a .toml file")
+    p.add_argument("--profile", default=None,
+                   help=f"vehicle profile: {', '.join(available_profiles())} or a .toml file "
+                   "(default: sitl for a .tlog, ardupilot_dataflash for .bin, px4_ulog for .ulg)")
     p.add_argument("--detect", default="auto", choices=("auto", "markers", "stick"),
                    help="window detection when no --window is given (default auto)")
     p.add_argument("--band", type=float, nargs=2, default=(0.1, 2.0), metavar=("FMIN", "FMAX"),
@@ -253,13 +288,15 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 def run_replay(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.is_file():
-        raise DataError(f"tlog file {str(path)!r} does not exist")
+        kind = LOG_KINDS.get(path.suffix.lower(), ("tlog", ""))[0]
+        raise DataError(f"{kind} {str(path)!r} does not exist")
     options = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
     result = replay_tlog(path, profile=args.profile, spans=args.window, detect=args.detect,
                          options=options, dt_s=args.dt, v0_m_s=args.v0)
     if result.stats.messages == 0:
         size = path.stat().st_size
-        raise DataError(f"tlog {str(path)!r} holds no MAVLink message: " + (
+        what = "log record" if path.suffix.lower() in LOG_KINDS else "MAVLink message"
+        raise DataError(f"{str(path)!r} holds no {what}: " + (
             "the file is empty" if size == 0 else f"{size} bytes, {result.stats.summary()}"))
     if result.stats.damaged:
         print(f"groundtune: warning: {path}: damaged recording: {result.stats.summary()}",
