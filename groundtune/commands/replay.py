@@ -143,7 +143,8 @@ def _pm(value: float, sigma: float, digits: int = 4) -> str:
 
 def format_table(result: ReplayResult) -> str:
     """Human-readable table: one line per maneuver (τ̂, γ), then θ, each ± 2σ."""
-    lines = [f"{result.path}: {len(result.maneuvers)} maneuver(s), profile {result.profile}"]
+    lines = [f"{result.path}: {len(result.maneuvers)} maneuver(s), profile {result.profile}; "
+             "bands are ± 2σ"]
     for m in result.maneuvers:
         w = m.window
         head = f"{w.label or w.source:<8} {w.t0_s:8.2f}-{w.t1_s:8.2f} s"

@@ -82,3 +82,14 @@ def test_resume_refuses_to_continue_a_vehicle_session_on_the_built_in_sitl(
     err = capsys.readouterr().err
     assert status == 2 and "--connect udpin:127.0.0.1:14550" in err and "built-in SITL" in err
     assert not (tmp_path / "session-resumed.rrd").exists()
+
+
+def test_a_missing_serial_device_is_one_line_not_a_traceback(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # before pyserial was a dependency: ModuleNotFoundError: No module named 'serial', exit 1
+    run = tmp_path / "run"
+    device = str(tmp_path / "ttyUSB_absent")
+    assert main(["tune", "--connect", device, "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and device in err and "Traceback" not in err, err
+    assert not run.exists()
