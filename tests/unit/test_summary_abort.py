@@ -114,3 +114,19 @@ def test_report_html_of_an_aborted_journal_names_the_maneuver_and_no_nan(tmp_pat
     assert "nan" not in page.replace("nanc", "")  # no '± nan' anywhere
     assert "flown in maneuver 4 (perturbation)" in page and "± n/a" in page
     assert "closed loop (gains of maneuver 4 (perturbation))" in page
+
+
+def test_params_export_refuses_a_journal_without_final_gains(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from groundtune.cli import main
+    from groundtune.session.journal import JournalWriter
+
+    source = read_journal(JOURNAL)
+    machine = ses.Session(config_from_header(source.header))
+    path = tmp_path / "journal.jsonl"
+    with JournalWriter(path, source.header) as out:
+        for event in source.events[:4]:  # maneuver 1 identified, then the link is gone
+            out.record(event, machine.handle(event), machine.state)
+    status = main(["params", "export", "--journal", str(path)])
+    err = capsys.readouterr().err
+    assert status == 2 and "no final gains" in err and "--connect" in err, err
