@@ -91,7 +91,10 @@ def test_a_serial_device_path_carries_discovery_telemetry_and_verified_writes(
     assert (vehicle.system_id, vehicle.component_id) == (1, 1)
     seen: set[str] = set()
     conn.add_listener(lambda m: seen.add(m.get_type()))
-    conn.pump(1.0)
+    for _ in range(50):  # the heartbeat is 1 Hz: wait for one (up to 5 s on a loaded machine)
+        conn.pump(0.1)
+        if {"HEARTBEAT", "ATTITUDE"} <= seen:
+            break
     assert {"HEARTBEAT", "ATTITUDE"} <= seen, seen
     pio = ParamIO(conn, timeout_s=2.0)
     assert pio.read("RC2_TRIM") == pytest.approx(1500.0)
