@@ -397,17 +397,15 @@ def _sp(s: Spread, unit: str = "") -> str:
     return f"{s.median:.4g} / {s.p90:.4g} / {s.max:.4g}{unit}"
 
 
-#: A reported sigma this many times the scatter of (estimate - truth) across runs means the
-#: quantity did not vary: held (e.g. the delay held from maneuver 1), not estimated per run.
+#: Reported sigma / scatter at which a quantity counts as held (it did not vary across runs).
 HELD_SIGMA_RATIO = 1000.0
 
 
 def is_held(c: Coverage) -> bool:
-    """The quantity was held or fixed across the runs: a coverage figure would be meaningless
-    (its band is wider than its scatter by :data:`HELD_SIGMA_RATIO` or more, or it has none)."""
-    if c.rate.n < 2:
-        return False
-    return not math.isfinite(c.sigma_ratio) or c.sigma_ratio >= HELD_SIGMA_RATIO
+    """Held or fixed across the runs (no scatter, or sigma >= HELD_SIGMA_RATIO x scatter): a
+    coverage figure would be meaningless."""
+    return c.rate.n >= 2 and (not math.isfinite(c.sigma_ratio)
+                              or c.sigma_ratio >= HELD_SIGMA_RATIO)
 
 
 def _cov_cell(c: Coverage, compact: bool) -> str:

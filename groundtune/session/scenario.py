@@ -27,6 +27,7 @@ from groundtune.core.safety import SafetyLimits
 from groundtune.core.tuner import TunerConfig
 from groundtune.errors import ScenarioError
 from groundtune.protocol.session import ExcitationPlan, SessionConfig
+from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_path
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
@@ -37,19 +38,6 @@ __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_
            "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path"]
 
 _DEG = math.pi / 180.0
-
-
-def _scenario_dir() -> Path:
-    """The shipped scenarios: ``groundtune/scenarios/`` in an installed wheel (put there by the
-    build hook in ``setup.py``), else the repository's top-level ``scenarios/`` (editable
-    install or source tree). One source file either way."""
-    packaged = Path(__file__).resolve().parents[1] / "scenarios"
-    if any(packaged.glob("*.toml")):
-        return packaged
-    return Path(__file__).resolve().parents[2] / "scenarios"
-
-
-SCENARIO_DIR = _scenario_dir()
 
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
@@ -321,31 +309,8 @@ class Scenario:
 # --- loading --------------------------------------------------------------------------------
 
 
-def resolve_scenario_path(path: str | Path) -> Path:
-    """``path`` if it is a file; else, for ``NAME``, ``NAME.toml`` or ``scenarios/NAME.toml``
-    (the README's spelling) run from a folder without it, the shipped scenario of that name.
-
-    Raises
-    ------
-    ScenarioError
-        Neither exists; the message lists the shipped scenarios.
-    """
-    p = Path(path)
-    if p.is_file():
-        return p
-    parts = p.parts
-    if not p.is_absolute() and (len(parts) == 1 or (len(parts) == 2 and parts[0] == "scenarios")):
-        shipped = SCENARIO_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
-        if shipped.is_file():
-            return shipped
-    known = ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
-    raise ScenarioError(f"cannot read scenario {str(p)!r}: the file does not exist (shipped "
-                        f"scenarios, usable by name: {known})")
-
-
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (a path, or a shipped scenario's name: see
-    :func:`resolve_scenario_path`).
+    """Read and validate a scenario file (or a shipped one by name: resolve_scenario_path).
 
     Raises
     ------
