@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from groundtune.errors import ScenarioError
+from groundtune.errors import DataError, ScenarioError
 from groundtune.session.app import TuneOptions, run_tune
-from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario, resolve_scenario_path
 from groundtune.session.summary import format_summary, summary_json
 
 __all__ = ["register", "run"]
@@ -28,7 +28,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "maneuver, perturb each gain, take Gauss-Newton steps until the metrics are within the "
         "threshold. Without --connect, a built-in SITL of the Ultra Stick 120 is started.")
     p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / "paper_baseline.toml",
-                   help="scenario TOML (default: scenarios/paper_baseline.toml)")
+                   help="scenario TOML, or a shipped scenario's name (default: paper_baseline)")
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
                    "/dev/ttyUSB0); default: start the built-in SITL")
@@ -58,21 +58,48 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _options(args: argparse.Namespace) -> TuneOptions:
-    if not args.scenario.is_file():
-        raise ScenarioError(f"scenario file {str(args.scenario)!r} does not exist")
+    scenario_path = resolve_scenario_path(args.scenario)
+    if args.resume is not None:
+        check_resumable(args.resume, args.connect)
     if args.speedup <= 0:
         raise ScenarioError(f"--speedup must be positive, got {args.speedup!r}")
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(scenario_path)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     out = args.out if args.out is not None else Path("runs") / stamp
     rrd = None if args.no_rrd else (args.rrd if args.rrd is not None else out / "session.rrd")
     if args.resume is not None and args.rrd is None and not args.no_rrd:
         rrd = args.resume.parent / "session-resumed.rrd"
     seed = args.seed if args.seed is not None else int(scenario.seeds.get("sim", 1))
-    return TuneOptions(scenario=scenario, scenario_path=args.scenario, connect=args.connect,
+    return TuneOptions(scenario=scenario, scenario_path=scenario_path, connect=args.connect,
                        out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
                        view=args.view, serve=args.serve)
+
+
+def check_resumable(journal_path: Path, connect: str | None) -> None:
+    """Refuse to resume a journal that never reached a vehicle, or on another kind of link.
+
+    Raises
+    ------
+    DataError
+        The journal is unusable, has no session start (no vehicle was ever reached), or was
+        flown on a vehicle (``--connect``) while this run would start the built-in SITL, or the
+        other way round.
+    """
+    from groundtune.commands.report import load_journal
+    from groundtune.protocol import session as ses
+
+    journal = load_journal(journal_path)
+    if not any(isinstance(e, ses.Start) for e in journal.events):
+        raise DataError(f"journal {str(journal_path)!r} has no session start (no vehicle was "
+                        "ever reached): nothing to resume; start a new session instead")
+    flown_on = str(journal.header.get("options", {}).get("connect", "builtin-sitl"))
+    if (flown_on == "builtin-sitl") != (connect is None):
+        where = "the built-in SITL" if flown_on == "builtin-sitl" else f"--connect {flown_on}"
+        now = "the built-in SITL" if connect is None else f"--connect {connect}"
+        raise DataError(f"journal {str(journal_path)!r} was flown on {where}; resuming it on "
+                        f"{now} would continue the session on another vehicle (give the same "
+                        "kind of link)")
 
 
 def run(args: argparse.Namespace) -> int:
