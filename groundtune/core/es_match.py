@@ -38,6 +38,15 @@ modes seen from the band), each also times ``e^{-sT}`` off the record harmonics.
 the SITL (bench/invariance.py), free terms absorb the LOES misfit (the cost falls far below
 the truth's) and bias zeta low, so they are off by default.
 
+**Pooling (sign-alternated pairs).** The SITL airframe's response at the scenarios' 1° stick
+has an even-order (quadratic) part ~10 % of the linear one, spread over the whole band; on one
+record it moves the fitted zeta by -7 % / +8 % at the paper gains for a +1° / -1° multisine (the
+error flips with the stick's sign and grows in proportion to the amplitude). It is the same
+for equal and opposite inputs, so :func:`match_loes_pooled` fits the pooled response
+``sum_k (Y_k - T_k) conj(U_k) / sum_k |U_k|^2`` of several records (each with its own measured
+end transient ``T_k``; :func:`.freqresp.pool_responses`): for a +/- pair of the same maneuver
+the even-order part cancels exactly and zeta, omega_n come within 1 % of the linear truth.
+
 **Start.** ``tau`` on a grid over ``[0, max_delay]`` (or around a given start), each with the
 linear equation-error fit of theta on the naive responses (alpha/eta synthesised from q and
 a_z when no vane is used); the match runs from the best three local minima of that cost over
@@ -62,7 +71,7 @@ from numpy.typing import NDArray
 from scipy import optimize
 
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
-from groundtune.core.freqresp import FrequencyResponses
+from groundtune.core.freqresp import FrequencyResponses, pool_responses
 from groundtune.core.loes import G0_M_S2
 from groundtune.errors import IdentificationError
 
@@ -74,6 +83,7 @@ __all__ = [
     "MatchResult",
     "loes_responses",
     "match_loes",
+    "match_loes_pooled",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -175,6 +185,14 @@ class _Problem:
     weight: FloatArray  # (M, C) cost weight of each point
     transient: bool
     terms: tuple[str, ...] = ("ends",)
+    pooled: tuple[FrequencyResponses, ...] = ()  # the records behind a pooled ``fr``
+
+    def end_terms(self, theta: FloatArray) -> ComplexArray:
+        """(M, C) the LOES end transient of ``fr`` (pooled like the outputs when pooled)."""
+        if not self.pooled:
+            return end_transient(theta, self.fr)
+        total = sum(end_transient(theta, r) * np.conj(r.input_f)[:, None] for r in self.pooled)
+        return np.asarray(total / self.fr.input_f[:, None], dtype=np.complex128)
 
     @property
     def s(self) -> ComplexArray:
@@ -193,7 +211,7 @@ class _Problem:
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
         elif "ends" in self.terms:
-            ends = end_transient(p[:6], fr)
+            ends = self.end_terms(p[:6])
             if self.terms == ("ends",):
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
@@ -307,10 +325,37 @@ def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -
         No q channel or neither a_z nor alpha, too few points, the fit failed, or the delay
         ended on the edge of its window (no interior minimum of the cost).
     """
+    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
+                           options.terms), options)
+
+
+def match_loes_pooled(records: tuple[FrequencyResponses, ...],
+                      options: MatchOptions = MatchOptions()) -> MatchResult:
+    """The match of several records on one grid, pooled (see the module docstring).
+
+    Each record's transient comes from its own measured ends; the corrected responses are
+    pooled as ``sum_k (Y_k - T_k) conj(U_k) / sum_k |U_k|^2``. One record: :func:`match_loes`.
+
+    Raises
+    ------
+    IdentificationError
+        As :func:`match_loes`, or transient terms other than ``("ends",)`` with several records.
+    DataError
+        The records' grids or channels differ.
+    """
+    if len(records) > 1 and options.transient and options.terms != ("ends",):
+        raise IdentificationError(f"pooled records take the transient terms ('ends',) only, "
+                                  f"got {options.terms}")
+    fr = pool_responses(records)
+    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
+                           options.terms, records if len(records) > 1 else ()), options)
+
+
+def _match(problem: _Problem, options: MatchOptions) -> MatchResult:
+    fr = problem.fr
     if "q" not in fr.channels:
         raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
     window = _window(options)
-    problem = _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms)
     sols = [_solve(problem, p0, window) for p0 in _starts(fr, window)]
     sol = min(sols, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
     p = np.asarray(sol.x, dtype=np.float64)

@@ -46,7 +46,7 @@ domain's ends are covered (noise-free, the edge alone moved zeta by 2 %).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +65,7 @@ __all__ = [
     "log_weights",
     "excitation_grid",
     "frequency_responses",
+    "pool_responses",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -266,6 +267,7 @@ def frequency_responses(
     band_hz: tuple[float, float],
     v0_m_s: float,
     excited_hz: tuple[float, ...] | None = None,
+    grid_hz: FloatArray | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -278,6 +280,7 @@ def frequency_responses(
     v0_m_s : trim airspeed [m/s].
     excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
         The Nyquist check applies to the grid's top.
+    grid_hz : use exactly this grid instead (the grid of another record of a pool).
 
     Raises
     ------
@@ -291,7 +294,11 @@ def frequency_responses(
     channels = tuple(c for c in OUTPUT_CHANNELS if c in outputs)
     t0 = float(stick.t_s[0])
     duration = float(stick.t_s[-1] - t0)
-    freq, on_harmonics = excitation_grid(duration, band_hz, excited_hz)
+    if grid_hz is None:
+        freq, on_harmonics = excitation_grid(duration, band_hz, excited_hz)
+    else:
+        freq = np.asarray(grid_hz, dtype=np.float64)
+        on_harmonics = bool(np.allclose(freq * duration, np.round(freq * duration), atol=1e-6))
     for name, s in (("eta", stick), *outputs.items()):
         nyquist = 0.5 / float(np.median(np.diff(s.t_s)))
         if freq[-1] > nyquist:
@@ -318,3 +325,31 @@ def frequency_responses(
         start_values=np.zeros(len(channels)),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
         stick_end=_end_value(stick) - _start_value(stick))
+
+
+def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:
+    """One equivalent record from several on the same grid (see :mod:`.es_match`, pooling).
+
+    ``U_eff = sqrt(sum_k |U_k|^2)`` (real), ``Y_eff = sum_k Y_k conj(U_k) / U_eff``: the ratio
+    ``Y_eff / U_eff`` is the pooled (H1) estimate ``sum_k Y_k conj(U_k) / sum_k |U_k|^2``, and
+    white noise of equal power in every record keeps its power ``P`` in ``Y_eff``. For a pair
+    of records whose stick inputs are equal and opposite the output's even-order (quadratic)
+    part, the same in both, cancels exactly. The end values, quiet windows and activity of the
+    first record are kept (the match computes each record's own transient). One record:
+    returned as it is.
+    """
+    first = records[0]
+    if len(records) == 1:
+        return first
+    for r in records[1:]:
+        if r.channels != first.channels or not np.array_equal(r.freq_hz, first.freq_hz):
+            raise DataError("pooled records need the same channels and frequency grid "
+                            f"(got {r.channels} on {r.freq_hz.size} points, {first.channels} "
+                            f"on {first.freq_hz.size})")
+    u_eff = np.sqrt(sum(np.abs(r.input_f) ** 2 for r in records))
+    y_eff = sum(r.output_f * np.conj(r.input_f)[:, None] for r in records) / u_eff[:, None]
+    return replace(first, input_f=np.asarray(u_eff, dtype=np.complex128),
+                   output_f=np.asarray(y_eff, dtype=np.complex128),
+                   response=np.asarray(y_eff / u_eff[:, None], dtype=np.complex128),
+                   noise_power=np.mean([r.noise_power for r in records], axis=0),
+                   noise_sigma=np.sqrt(np.mean([r.noise_sigma**2 for r in records], axis=0)))

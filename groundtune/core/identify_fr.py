@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from groundtune.core.delay import DelayEstimate
-from groundtune.core.es_match import MatchOptions, MatchResult, match_loes
-from groundtune.core.freqresp import Samples, frequency_responses
+from groundtune.core.es_match import MatchOptions, MatchResult, match_loes_pooled
+from groundtune.core.freqresp import FrequencyResponses, Samples, frequency_responses
 from groundtune.core.identify import (
     Identification,
     IdentifyOptions,
@@ -25,35 +25,65 @@ from groundtune.core.metrics import estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError, IdentificationError
 
-__all__ = ["identify_frequency_response"]
+__all__ = ["identify_frequency_response", "identify_frequency_response_pooled"]
 
 
 def identify_frequency_response(
     record: ShortPeriodRecord, options: IdentifyOptions
 ) -> Identification:
     """The frequency-response method (module docstring)."""
-    stick_delay = _stick_delay(record, options)
-    series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
-    t = record.t_s
-    fr = frequency_responses(
-        Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
-        options.band_hz, record.v0_m_s, options.excited_hz)
+    return identify_frequency_response_pooled((record,), options)
+
+
+def identify_frequency_response_pooled(
+    records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
+) -> Identification:
+    """One identification from several records of the same maneuver and gains, pooled.
+
+    Fly the maneuver with the stick sign alternated (``+u``, ``-u``): the pooled match
+    (:func:`.es_match.match_loes_pooled`) cancels the airframe's even-order response, which
+    on one record at 1° biases zeta by several percent. The first record sets the grid; the
+    stick delay, duration and sample interval reported are the first record's.
+
+    Raises
+    ------
+    DataError
+        No record, or the records' grids differ (different lengths).
+    """
+    if not records:
+        raise DataError("no record to identify")
+    stick_delay = _stick_delay(records[0], options)
+    frs = _responses(records, options)
     start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
     if start is not None:
         start = float(np.clip(start, 0.0, options.max_delay_s))
-    match = match_loes(fr, MatchOptions(
+    match = match_loes_pooled(frs, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="sensor",
-        terms=options.transient_terms))
+        noise="sensor", terms=options.transient_terms))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)
     delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
                           estimated=True, tau_start_s=float("nan") if start is None else start)
-    return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=fr.freq_hz,
-                          duration_s=record.duration_s, dt_s=record.dt_s, options=options,
+    first = records[0]
+    return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=frs[0].freq_hz,
+                          duration_s=first.duration_s, dt_s=first.dt_s, options=options,
                           method="frequency_response", stick_delay=stick_delay,
                           match_cost=match.cost)
+
+
+def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
+               ) -> tuple[FrequencyResponses, ...]:
+    """Each record's responses on the first record's grid."""
+    out: list[FrequencyResponses] = []
+    for record in records:
+        series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
+        t = record.t_s
+        out.append(frequency_responses(
+            Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
+            options.band_hz, record.v0_m_s, options.excited_hz,
+            grid_hz=out[0].freq_hz if out else None))
+    return tuple(out)
 
 
 def _matched_loes(match: MatchResult) -> LoesEstimate:
