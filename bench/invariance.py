@@ -11,7 +11,11 @@ lead/tail 0.5/1.0/1.5 s, a 2° multisine with the mismatch cost (the nonlinear r
 same maneuver variants at 0.1°, where the airframe is linear (at 0.5-1° the SITL loop's
 amplitude-dependent response already moves the fits: the mismatch cost says so).
 Equation error holds the delay at the open-loop stick-to-elevator value (the paper's procedure,
-``--ee-tau``). Prints JSON, then a table. Usage::
+``--ee-tau``). Beside each single record, the frequency-response method on the sign-alternated
+pair (the same maneuver flown with the stick sign flipped, pooled by
+:func:`groundtune.core.identify_fr.identify_frequency_response_pooled`): the airframe's
+even-order response, which on one record moves zeta by -7 % / +8 % at 1° (paper gains) and
+grows in proportion to the amplitude, cancels in the pair. Prints JSON, then a table. Usage::
 
     python bench/invariance.py [--gains open,paper,target_06_6] [--quick]
 """
@@ -28,11 +32,15 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from groundtune.core.excitation import ExcitationSpec  # noqa: E402
+import numpy as np  # noqa: E402
+
+from groundtune.core.excitation import ExcitationSpec, generate  # noqa: E402
 from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
+from groundtune.core.identify_fr import identify_frequency_response_pooled  # noqa: E402
+from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
-from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
+from sitl_bridge.sim import Simulation  # noqa: E402
 from sitl_bridge.truth import truth  # noqa: E402
 
 GAIN_POINTS = {
@@ -59,32 +67,60 @@ VARIANTS = [
     ("0.1°: lead/tail 0.5", "multisine", 0.1, 10.0, 0.5),
     ("0.1°: lead/tail 1.0", "multisine", 0.1, 10.0, 1.0),
 ]
-QUICK = [VARIANTS[8], VARIANTS[0]]  # the linear range and the scenario's 1° maneuver
+QUICK = [VARIANTS[8], VARIANTS[0], VARIANTS[3]]  # the linear range, the scenario's 1°, 0.5°
+
+
+def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0
+        ) -> ShortPeriodRecord:
+    """One maneuver of the nonlinear SITL from trim, the stick signal times ``sign`` (±1)."""
+    sim = Simulation(cfg, seed=0)
+    signal = generate(spec, 1.0 / cfg.integration_rate_hz)
+    sim.start_recording()
+    sim.advance(lead_tail_s)
+    sim.start_input(np.asarray(signal.t_s), sign * np.asarray(signal.u_rad))
+    sim.advance(spec.duration_s + lead_tail_s)
+    samples = sim.stop_recording()
+    return ShortPeriodRecord(
+        t_s=np.array([x.t_s for x in samples]), alpha_rad=np.array([x.alpha_rad for x in samples]),
+        q_rad_s=np.array([x.q_rad_s for x in samples]), az_g=np.array([x.az_g for x in samples]),
+        eta_rad=np.array([x.eta_rad for x in samples]),
+        delta_rad=np.array([x.delta_rad for x in samples]), v0_m_s=sim.trim.airspeed_m_s)
+
+
+def _metrics(row: dict[str, object], key: str, idn: object, ref: object) -> None:
+    zeta, wn = (float(v) for v in idn.metrics.values)  # type: ignore[attr-defined]
+    row.update({f"{key}_zeta": zeta, f"{key}_omega_n": wn,
+                f"{key}_tau_s": idn.delay.tau_s,  # type: ignore[attr-defined]
+                f"{key}_zeta_err_pct": 100.0 * (zeta / ref.zeta - 1.0),  # type: ignore[attr-defined]
+                f"{key}_omega_n_err_pct": 100.0 * (wn / ref.omega_n - 1.0)})  # type: ignore[attr-defined]
+    if idn.match_cost is not None:  # type: ignore[attr-defined]
+        row[f"{key}_cost"] = idn.match_cost  # type: ignore[attr-defined]
 
 
 def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, float],
             ee_tau_s: float) -> dict[str, object]:
-    """One row: both methods on one noise-free maneuver (errors in % of the q/a_z truth)."""
+    """One row: both methods on one noise-free maneuver, and the frequency-response method on
+    the sign-alternated pair (``pair``); errors in % of the q/a_z truth."""
     name, shape, amp, dur, lt = variant
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
     spec = ExcitationSpec(shape, math.radians(amp), dur, BAND[0], BAND[1])  # type: ignore[arg-type]
-    rec = fly_maneuver(Simulation(cfg, seed=0), spec, lead_s=lt, tail_s=lt)
+    rec = fly(cfg, spec, lt)
     ref = truth(gains[0], gains[1], band_hz=BAND)
     row: dict[str, object] = {"variant": name, "truth_zeta": ref.zeta,
                               "truth_omega_n": ref.omega_n}
     for method, tau in (("frequency_response", None), ("equation_error", ee_tau_s)):
         key = "fr" if method == "frequency_response" else "ee"
         try:
-            idn = identify(rec, IdentifyOptions(band_hz=BAND, method=method, tau_s=tau))
+            _metrics(row, key, identify(rec, IdentifyOptions(band_hz=BAND, method=method,
+                                                             tau_s=tau)), ref)
         except GroundtuneError as err:
             row[f"{key}_error"] = f"{type(err).__name__}: {err}"
-            continue
-        zeta, wn = (float(v) for v in idn.metrics.values)
-        row.update({f"{key}_zeta": zeta, f"{key}_omega_n": wn, f"{key}_tau_s": idn.delay.tau_s,
-                    f"{key}_zeta_err_pct": 100.0 * (zeta / ref.zeta - 1.0),
-                    f"{key}_omega_n_err_pct": 100.0 * (wn / ref.omega_n - 1.0)})
-        if idn.match_cost is not None:
-            row[f"{key}_cost"] = idn.match_cost
+    try:
+        pair = (rec, fly(cfg, spec, lt, sign=-1.0))
+        _metrics(row, "pair", identify_frequency_response_pooled(
+            pair, IdentifyOptions(band_hz=BAND, method="frequency_response")), ref)
+    except GroundtuneError as err:
+        row["pair_error"] = f"{type(err).__name__}: {err}"
     return row
 
 
@@ -126,18 +162,21 @@ def table(result: dict[str, object]) -> str:
         lines.append(f"\n{point} gains {data['gains']}: truth (q/a_z match) zeta {t['zeta']:.4f} "
                      f"omega_n {t['omega_n']:.4f} cost {t['cost']:.3f}{confirmed}")
         lines.append(f"{'variant':26s} {'frequency response: zeta, omega_n':38s} {'cost':>6s}  "
+                     f"{'FR on the +/- pair: zeta, omega_n':38s} {'cost':>6s}  "
                      f"{'equation error: zeta, omega_n':38s}")
         for row in data["rows"]:
-            cost = row.get("fr_cost")
+            cost, pair_cost = row.get("fr_cost"), row.get("pair_cost")
             lines.append(f"{row['variant']:26s} {_fmt(row, 'fr')} "
-                         f"{'' if cost is None else f'{cost:6.3f}':>6s}  {_fmt(row, 'ee')}")
+                         f"{'' if cost is None else f'{cost:6.3f}':>6s}  {_fmt(row, 'pair')} "
+                         f"{'' if pair_cost is None else f'{pair_cost:6.3f}':>6s}  "
+                         f"{_fmt(row, 'ee')}")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gains", default="open,paper,target_06_6")
-    parser.add_argument("--quick", action="store_true", help="two variants only")
+    parser.add_argument("--quick", action="store_true", help="three variants only")
     parser.add_argument("--no-confirm", action="store_true",
                         help="skip the truth's nonlinear confirmation (slow)")
     parser.add_argument("--ee-tau", type=float, default=0.0499,

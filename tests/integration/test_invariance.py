@@ -1,5 +1,6 @@
-"""Fast subset of bench/invariance.py: one gain point (the paper scenario's final gains), two
-maneuver variants: the 10-s multisine at 0.1° (linear range) and at the scenario's 1°."""
+"""Fast subset of bench/invariance.py: one gain point (the paper scenario's final gains), three
+maneuver variants: the 10-s multisine at 0.1° (linear range), at the scenario's 1° and at 0.5°,
+each on one record and on the sign-alternated pair (pooled)."""
 
 from __future__ import annotations
 
@@ -22,9 +23,9 @@ def test_both_methods_report_beside_the_truth(rows: list[dict[str, object]]) -> 
         assert 0.0 < float(row["fr_tau_s"]) < 0.3  # type: ignore[arg-type]
 
 
-def _within_one_percent(row: dict[str, object]) -> bool:
-    return (abs(float(row["fr_zeta_err_pct"])) < 1.0  # type: ignore[arg-type]
-            and abs(float(row["fr_omega_n_err_pct"])) < 1.0)  # type: ignore[arg-type]
+def _within_one_percent(row: dict[str, object], key: str = "fr") -> bool:
+    return (abs(float(row[f"{key}_zeta_err_pct"])) < 1.0  # type: ignore[arg-type]
+            and abs(float(row[f"{key}_omega_n_err_pct"])) < 1.0)  # type: ignore[arg-type]
 
 
 def test_linear_range_within_one_percent_of_the_truth(rows: list[dict[str, object]]) -> None:
@@ -32,14 +33,40 @@ def test_linear_range_within_one_percent_of_the_truth(rows: list[dict[str, objec
     assert _within_one_percent(rows[0]), rows[0]
 
 
-@pytest.mark.xfail(strict=True, reason="issue #14 target not met at 1°: on one 13-s record "
-                   "the SITL loop's amplitude-dependent (nonlinear) response moves the "
-                   "frequency-response zeta 7 % below the linear truth at these gains, mismatch "
-                   "cost 1.1 against 0.2 at 0.1° (the truth's own 10-s periodic 1° confirmation "
-                   "is 2.4 % low; bench/invariance.py)")
-def test_scenario_amplitude_within_one_percent_of_the_truth(
+@pytest.mark.xfail(strict=True, reason="issue #14: on one record the SITL airframe's even-order "
+                   "(quadratic) response at 1° moves the frequency-response zeta 7 % below the "
+                   "linear truth at these gains (+8 % with the stick sign flipped); the "
+                   "sign-alternated pair below removes it")
+def test_scenario_amplitude_single_record_within_one_percent(
         rows: list[dict[str, object]]) -> None:
     assert _within_one_percent(rows[1]), rows[1]
+
+
+@pytest.mark.parametrize("index", [1, 2], ids=["1deg", "0.5deg"])
+def test_sign_alternated_pair_within_one_percent_of_the_truth(
+        rows: list[dict[str, object]], index: int) -> None:
+    """1° and 0.5° multisine flown +u and -u, pooled: zeta, omega_n within 1 % of the truth."""
+    assert _within_one_percent(rows[index], "pair"), rows[index]
+
+
+def test_single_record_error_flips_with_the_stick_sign() -> None:
+    """The 1° single-record bias is even-order: the -u record errs the other way."""
+    from dataclasses import replace
+
+    from bench.invariance import BAND, fly
+    from groundtune.core.excitation import ExcitationSpec
+    from groundtune.core.identify import IdentifyOptions, identify
+    from sitl_bridge.config import SimConfig
+    from sitl_bridge.truth import truth
+
+    gains = GAIN_POINTS["paper"]
+    cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
+    spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND)
+    ref = truth(gains[0], gains[1], band_hz=BAND)
+    errors = [float(identify(fly(cfg, spec, 1.5, sign), IdentifyOptions(
+        band_hz=BAND, method="frequency_response")).metrics.values[0]) / ref.zeta - 1.0
+        for sign in (1.0, -1.0)]
+    assert errors[0] < -0.02 and errors[1] > 0.02, errors
 
 
 def test_mismatch_cost_flags_the_nonlinear_maneuver(rows: list[dict[str, object]]) -> None:
