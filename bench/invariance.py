@@ -70,14 +70,19 @@ VARIANTS = [
 QUICK = [VARIANTS[8], VARIANTS[0], VARIANTS[3]]  # the linear range, the scenario's 1°, 0.5°
 
 
-def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0
-        ) -> ShortPeriodRecord:
-    """One maneuver of the nonlinear SITL from trim, the stick signal times ``sign`` (±1)."""
+def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0,
+        then_flipped_after_s: float | None = None) -> ShortPeriodRecord:
+    """One maneuver of the nonlinear SITL from trim, the stick signal times ``sign`` (±1);
+    with ``then_flipped_after_s`` the same signal again with the sign flipped, that long after
+    the first ended (one maneuver holding both halves of the pair)."""
     sim = Simulation(cfg, seed=0)
     signal = generate(spec, 1.0 / cfg.integration_rate_hz)
     sim.start_recording()
     sim.advance(lead_tail_s)
     sim.start_input(np.asarray(signal.t_s), sign * np.asarray(signal.u_rad))
+    if then_flipped_after_s is not None:
+        sim.advance(spec.duration_s + then_flipped_after_s)
+        sim.start_input(np.asarray(signal.t_s), -sign * np.asarray(signal.u_rad))
     sim.advance(spec.duration_s + lead_tail_s)
     samples = sim.stop_recording()
     return ShortPeriodRecord(
@@ -85,6 +90,34 @@ def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 
         q_rad_s=np.array([x.q_rad_s for x in samples]), az_g=np.array([x.az_g for x in samples]),
         eta_rad=np.array([x.eta_rad for x in samples]),
         delta_rad=np.array([x.delta_rad for x in samples]), v0_m_s=sim.trim.airspeed_m_s)
+
+
+def window(rec: ShortPeriodRecord, t0_s: float, span_s: float) -> ShortPeriodRecord:
+    """The samples of ``rec`` in ``[t0, t0 + span]`` (times from the record's start)."""
+    t = rec.t_s - rec.t_s[0]
+    keep = (t >= t0_s - 1e-9) & (t <= t0_s + span_s + 1e-9)
+    return replace(rec, t_s=rec.t_s[keep], alpha_rad=rec.alpha_rad[keep],
+                   q_rad_s=rec.q_rad_s[keep], az_g=rec.az_g[keep], eta_rad=rec.eta_rad[keep],
+                   delta_rad=rec.delta_rad[keep])
+
+
+def one_maneuver_pair(gains: tuple[float, float], amp_deg: float = 1.0, gap_s: float = 3.0,
+                      lead_tail_s: float = 1.5) -> dict[str, object]:
+    """The 10-s multisine and its sign-flipped copy ``gap_s`` apart in one maneuver, cut into
+    two windows (each lead + 10 s + tail, the second's lead inside the gap) and pooled."""
+    cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
+    spec = ExcitationSpec("multisine", math.radians(amp_deg), 10.0, BAND[0], BAND[1])
+    rec = fly(cfg, spec, lead_tail_s, then_flipped_after_s=gap_s)
+    span = spec.duration_s + 2.0 * lead_tail_s
+    halves = (window(rec, 0.0, span), window(rec, spec.duration_s + gap_s, span))
+    row: dict[str, object] = {"amplitude_deg": amp_deg, "gap_s": gap_s}
+    try:
+        _metrics(row, "pair", identify_frequency_response_pooled(
+            halves, IdentifyOptions(band_hz=BAND, method="frequency_response")),
+            truth(gains[0], gains[1], band_hz=BAND))
+    except GroundtuneError as err:
+        row["pair_error"] = f"{type(err).__name__}: {err}"
+    return row
 
 
 def _metrics(row: dict[str, object], key: str, idn: object, ref: object) -> None:
@@ -140,6 +173,7 @@ def run(points: list[str], variants: list[tuple[str, str, float, float, float]],
             "nonlinear_1deg": None if nonlinear is None else {
                 "zeta": nonlinear.zeta, "omega_n": nonlinear.omega_n, "cost": nonlinear.cost},
             "rows": [measure(gains, v, ee_tau_s) for v in variants],
+            "one_maneuver_pair_1deg": one_maneuver_pair(gains),
         }
     return out
 
@@ -161,6 +195,9 @@ def table(result: dict[str, object]) -> str:
             f"; nonlinear loop at 1° {o['zeta']:.4f} / {o['omega_n']:.4f} cost {o['cost']:.3f}")
         lines.append(f"\n{point} gains {data['gains']}: truth (q/a_z match) zeta {t['zeta']:.4f} "
                      f"omega_n {t['omega_n']:.4f} cost {t['cost']:.3f}{confirmed}")
+        one = data["one_maneuver_pair_1deg"]
+        lines.append(f"+u, {one['gap_s']:g} s, -u in one maneuver at 1° (two windows, pooled): "
+                     f"{_fmt(one, 'pair')} cost {one.get('pair_cost', float('nan')):.3f}")
         lines.append(f"{'variant':26s} {'frequency response: zeta, omega_n':38s} {'cost':>6s}  "
                      f"{'FR on the +/- pair: zeta, omega_n':38s} {'cost':>6s}  "
                      f"{'equation error: zeta, omega_n':38s}")

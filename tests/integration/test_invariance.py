@@ -77,3 +77,11 @@ def test_table_prints_every_row() -> None:
     result = run(["open"], QUICK[:1], 0.0499, confirm=False)
     text = table(result)
     assert QUICK[0][0] in text and "truth (q/a_z match)" in text
+
+
+def test_pair_in_one_maneuver_within_one_percent_of_the_truth() -> None:
+    """+u, 3 s, -u flown as one maneuver, cut into two windows and pooled (paper gains, 1°)."""
+    from bench.invariance import one_maneuver_pair
+
+    row = one_maneuver_pair(GAIN_POINTS["paper"])
+    assert _within_one_percent(row, "pair"), row
