@@ -3,8 +3,13 @@
 Outputs referenced to the stick (:mod:`.freqresp`), the LOES with its equivalent delay by the
 weighted equivalent-system match (:mod:`.es_match`), metrics by the unscented transform
 (:mod:`.metrics`), and the stick-to-elevator delay (:mod:`.delay`) beside the LOES delay, each
-named for what it is. Returns the same :class:`~groundtune.core.identify.Identification` as the
-equation-error method, so the strategies, journal and summary use either.
+named for what it is. :func:`identify_frequency_response_pooled` identifies one LOES from
+several records of the same maneuver at the same gains, pooled; flown with the stick sign
+alternated (+u, -u: two maneuvers, or one maneuver holding both, cut into two windows) the
+airframe's even-order response cancels (issue #14: on one 1° record it moves zeta by several
+percent, with a sign that follows the stick's). Returns the same
+:class:`~groundtune.core.identify.Identification` as the equation-error method, so the
+strategies, journal and summary use either.
 """
 
 from __future__ import annotations
