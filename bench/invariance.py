@@ -71,11 +71,11 @@ QUICK = [VARIANTS[8], VARIANTS[0], VARIANTS[3]]  # the linear range, the scenari
 
 
 def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0,
-        then_flipped_after_s: float | None = None) -> ShortPeriodRecord:
+        then_flipped_after_s: float | None = None, seed: int = 0) -> ShortPeriodRecord:
     """One maneuver of the nonlinear SITL from trim, the stick signal times ``sign`` (±1);
     with ``then_flipped_after_s`` the same signal again with the sign flipped, that long after
-    the first ended (one maneuver holding both halves of the pair)."""
-    sim = Simulation(cfg, seed=0)
+    the first ended (one maneuver holding both halves of the pair). ``seed``: sensor noise."""
+    sim = Simulation(cfg, seed=seed)
     signal = generate(spec, 1.0 / cfg.integration_rate_hz)
     sim.start_recording()
     sim.advance(lead_tail_s)
