@@ -9,7 +9,7 @@ Map of the package, in data-flow order::
 
     MAVLink bytes -> link.connection -> link.telemetry -> core.maneuvers (ShortPeriodRecord)
       -> core.fourier -> core.delay -> core.regression -> core.loes -> core.metrics
-      -> core.tuner (core.joint, core.placement) -> core.safety
+      -> core.tuner (core.strategies, core.joint, core.placement) -> core.safety
       -> protocol.params (PARAM_SET + echo) -> vehicle
     driven by protocol.session from session.app; side sinks: session.journal (JSONL),
     viz.rerun_sink, viz.report

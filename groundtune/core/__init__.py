@@ -17,7 +17,11 @@ Modules in data-flow order:
 - ``identify``   the pipeline: record -> delay -> LOES -> metrics
 - ``excitation`` multisine, sweep, 3-2-1-1, doublet
 - ``loes_sim``   exact simulation of a short-period model (tests, examples, benchmarks)
-- ``tuner``      strategies, sensitivities, Gauss-Newton steps, stop rules
+- ``tuner``      the tuner's public face: decide / record (re-exports the pieces below)
+- ``tuner_types`` estimates, plans, history, stop (the tuner's vocabulary)
+- ``tuner_config`` the tuning problem: gains, bounds, targets, budget, strategy config
+- ``tuner_steps`` Gauss-Newton, finite differences, placement proposal, stop tests
+- ``strategies`` one module per strategy (paper/statistical, model_based) + registry
 - ``joint``      the model-based strategy's joint gain-parameterised LOES fit
 - ``placement``  pole placement and loop prediction from declared feedback terms
 - ``safety``     bounds, maximum step, predicted stability, estimate plausibility

@@ -1,4 +1,4 @@
-"""The ``model_based`` strategy: one gain-parameterised closed-loop LOES fitted to all maneuvers.
+"""The joint model: one gain-parameterised closed-loop LOES fitted to all maneuvers.
 
 Theory of operation
 -------------------
@@ -39,58 +39,21 @@ X(k) cov(beta) X(k)'; d gamma / d k = (d g / d theta) Theta analytically (the cl
 d zeta, d omega_n by d tr A, d det A for ``zeta_wn``; a central difference of the smooth map
 g for other metric sets) -- no finite differences of noisy estimates.
 
-**Experiment design.** Maneuver 1 at the start gains; the first update by pole placement on
-the maneuver-1 model (as the paper) when the scenario declares the feedback structure. Until
-the joint model is identifiable, the next maneuver is pole placement on the *latest*
-maneuver's model (limited by max_step), made to leave the affine span of the gains flown by
-at least as much as the probe below would: a step too nearly along the gains flown has its
-part across them lengthened to the probe's and its part along them shortened to stay within
-max_step. It both approaches the target and supplies the missing direction (on the paper case
-it lands maneuver 3 near the target). Without a feedback structure or a model it perturbs all
-gains at once from the
-latest gains along the direction (in gains scaled by max_step) orthogonal to the gain
-differences already flown: the direction the joint information matrix lacks. For an affine
-model the information along it grows with the square of the step, so the step is as large
-as the scenario allows for a perturbation: ``probe_scale`` max_step (scaled length), each
-gain at most its ``perturbation_max``, inside the bounds; of the two signs, the one toward
-the unlimited target of the last proposal (the placement's), else the one inside the bounds.
-
-**Step.** Levenberg-Marquardt on the joint model, J(k) = 1/2 nu' W nu, nu = gamma_d - gamma(k),
-W = diag(1 / (threshold * gamma_d)^2) (errors in units of the tolerance), iterated on the
-model to its minimum (the model is cheap), then limited to ``max_step`` from the latest
-gains and clipped into the bounds.
-
-**Stop.** At the gains of the latest maneuver (which was flown at the gains proposed by the
-previous decision, so it confirms them) the joint model's +-``band_sigma`` band of every
-metric lies inside its threshold: stop, report those gains, gamma(k) with its covariance and
-the probability that the true metrics are inside (Gaussian, deterministic quadrature).
-Otherwise fly the next Levenberg-Marquardt gains; the budget ends it in any case.
-
-Every decision is a pure function of the history (journal resume and replay).
+Its user is the ``model_based`` strategy (:mod:`groundtune.core.strategies.model_based`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.metrics import METRIC_SETS, estimate_metrics, metric_function
-from groundtune.core.tuner import (
-    Decision,
-    GainProposal,
-    ManeuverPlan,
-    MetricEstimate,
-    Sensitivity,
-    Stop,
-    TunerConfig,
-    TunerState,
-    placement_plan,
-    placement_proposal,
-)
+from groundtune.core.tuner_config import TunerConfig
+from groundtune.core.tuner_types import MetricEstimate
 from groundtune.errors import DataError, IdentificationError
 
 __all__ = [
@@ -103,14 +66,11 @@ __all__ = [
     "probability_inside",
     "gain_design_rank",
     "locality_factors",
-    "joint_model_of",
-    "decide_model_based",
 ]
 
 FloatArray = NDArray[np.float64]
 
 _LM_ITERATIONS = 30
-_EXTRAPOLATION = 4.0  # largest growth of the predicted metric sigma over one step
 _GAUSS_NODES = 48  # Gauss-Legendre nodes per dimension of probability_inside
 
 
@@ -293,40 +253,43 @@ def metric_jacobian(theta: FloatArray, set_name: str) -> FloatArray:
     return jac
 
 
-def _metric_index(config: TunerConfig) -> list[int]:
-    names = METRIC_SETS[config.metric_set][0]
+def _metric_index(config: TunerConfig, metric_set: str) -> list[int]:
+    names = METRIC_SETS[metric_set][0]
     missing = [m for m in config.metric_names if m not in names]
     if missing:
         raise IdentificationError(
-            f"metrics {missing} are not in the metric set {config.metric_set!r} ({names})")
+            f"metrics {missing} are not in the metric set {metric_set!r} ({names})")
     return [names.index(m) for m in config.metric_names]
 
 
-def predict(model: JointModel, gains: Sequence[float] | FloatArray,
-            config: TunerConfig) -> JointPrediction:
-    """gamma(k), cov(gamma(k)) and d gamma / d k of the joint model at ``gains``."""
-    idx = _metric_index(config)
+def predict(model: JointModel, gains: Sequence[float] | FloatArray, config: TunerConfig,
+            metric_set: str) -> JointPrediction:
+    """gamma(k), cov(gamma(k)) and d gamma / d k of the joint model at ``gains``
+    (``config.metric_names`` of the identifier's ``metric_set``)."""
+    idx = _metric_index(config, metric_set)
     theta, cov = model.theta_at(gains), model.theta_cov_at(gains)
-    est = estimate_metrics(theta, cov, config.metric_set)
+    est = estimate_metrics(theta, cov, metric_set)
     values = np.asarray(est.values)[idx]
     r = np.asarray(est.cov)[np.ix_(idx, idx)]
-    jac = metric_jacobian(theta, config.metric_set)[idx] @ model.slopes
+    jac = metric_jacobian(theta, metric_set)[idx] @ model.slopes
     return JointPrediction(tuple(float(g) for g in gains),
                            MetricEstimate(config.metric_names, values, r), jac, theta, cov)
 
 
-def _gamma(model: JointModel, gains: FloatArray, config: TunerConfig) -> FloatArray:
+def _gamma(model: JointModel, gains: FloatArray, config: TunerConfig,
+           metric_set: str) -> FloatArray:
     theta = model.theta_at(gains)
-    return np.asarray(metric_function(config.metric_set)(theta)[_metric_index(config)])
+    return np.asarray(metric_function(metric_set)(theta)[_metric_index(config, metric_set)])
 
 
-def _jac(model: JointModel, gains: FloatArray, config: TunerConfig) -> FloatArray:
+def _jac(model: JointModel, gains: FloatArray, config: TunerConfig,
+         metric_set: str) -> FloatArray:
     theta = model.theta_at(gains)
-    return np.asarray(metric_jacobian(theta, config.metric_set)[_metric_index(config)]
+    return np.asarray(metric_jacobian(theta, metric_set)[_metric_index(config, metric_set)]
                       @ model.slopes)
 
 
-def levenberg_marquardt(model: JointModel, config: TunerConfig,
+def levenberg_marquardt(model: JointModel, config: TunerConfig, metric_set: str,
                         start: Sequence[float] | FloatArray,
                         damping: float = 1e-2) -> FloatArray:
     """Gains minimising 1/2 nu' W nu on the joint model, from ``start``, inside the bounds.
@@ -338,15 +301,15 @@ def levenberg_marquardt(model: JointModel, config: TunerConfig,
     k = np.clip(np.asarray(start, dtype=np.float64), config.lower, config.upper)
     tol = np.asarray(config.thresholds) * np.abs(config.targets)
     target = np.asarray(config.targets)
-    cost = _cost(model, k, config, target, tol)
+    cost = _cost(model, k, config, metric_set, target, tol)
     lam = damping
     for _ in range(_LM_ITERATIONS):
-        jw = _jac(model, k, config) / tol[:, None]
-        rw = (target - _gamma(model, k, config)) / tol
+        jw = _jac(model, k, config, metric_set) / tol[:, None]
+        rw = (target - _gamma(model, k, config, metric_set)) / tol
         h = jw.T @ jw
         step = np.linalg.solve(h + lam * np.diag(np.diag(h) + 1e-12), jw.T @ rw)
         trial = np.clip(k + step, config.lower, config.upper)
-        c_trial = _cost(model, trial, config, target, tol)
+        c_trial = _cost(model, trial, config, metric_set, target, tol)
         if c_trial < cost:
             k, cost, lam = trial, c_trial, lam / 3.0
             if float(np.max(np.abs(step))) < 1e-10:
@@ -356,10 +319,10 @@ def levenberg_marquardt(model: JointModel, config: TunerConfig,
     return k
 
 
-def _cost(model: JointModel, k: FloatArray, config: TunerConfig, target: FloatArray,
-          tol: FloatArray) -> float:
+def _cost(model: JointModel, k: FloatArray, config: TunerConfig, metric_set: str,
+          target: FloatArray, tol: FloatArray) -> float:
     try:
-        nu = (target - _gamma(model, k, config)) / tol
+        nu = (target - _gamma(model, k, config, metric_set)) / tol
     except IdentificationError:
         return math.inf
     c = 0.5 * float(nu @ nu)
@@ -390,61 +353,6 @@ def probability_inside(est: MetricEstimate, targets: Sequence[float],
     return float(np.clip(np.sum(w * dens * inner), 0.0, 1.0))
 
 
-# --- the strategy ---------------------------------------------------------------------------
-
-
-def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
-    """The next maneuver or the stop of the ``model_based`` strategy (module doc)."""
-    hist = state.history
-    if not hist:
-        k0 = tuple(float(k) for k in state.start_gains)
-        return ManeuverPlan(0, "baseline", k0, k0, None, note="maneuver 1 at the start gains")
-    if len(hist) == 1 and config.first_update == "pole_placement" and config.feedback:
-        plan = placement_plan(config, state)
-        if isinstance(plan, ManeuverPlan) or len(hist) >= config.max_maneuvers:
-            return plan
-    flown = [r.plan.gains for r in hist]
-    if gain_design_rank(flown) < len(config.gain_names):
-        if len(hist) >= config.max_maneuvers:
-            return _stop(config, state, None, "budget", "joint model never identifiable")
-        probe = _probe_plan(config, state)
-        return _approach_plan(config, state, probe) or probe
-    model = joint_model_of(config, state)
-    latest = hist[-1].plan.gains
-    pred = predict(model, latest, config)
-    if _band_inside(config, pred.metrics):
-        return _stop(config, state, model, "statistical",
-                     f"the joint model's +-{config.band_sigma:g} sigma band at the flown gains "
-                     f"is inside the threshold after {len(hist)} maneuvers")
-    if len(hist) >= config.max_maneuvers:
-        return _stop(config, state, model, "budget",
-                     f"not converged within the budget of {config.max_maneuvers} maneuvers")
-    return _update_plan(config, state, model, pred)
-
-
-def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
-    """The joint model of every maneuver in the history, expanded around the latest gains.
-
-    Raises
-    ------
-    IdentificationError
-        If a maneuver has no theta / cov(theta) or the model is not identifiable.
-    """
-    gains, thetas, covs = [], [], []
-    for rec in state.history:
-        obs = rec.observation
-        if obs.theta is None or obs.theta_cov is None:
-            raise IdentificationError(
-                f"maneuver {rec.plan.index + 1}: the model_based strategy needs theta and "
-                "cov(theta) in the observation")
-        gains.append(rec.plan.gains)
-        thetas.append(np.asarray(obs.theta, dtype=np.float64))
-        covs.append(np.asarray(obs.theta_cov, dtype=np.float64))
-    latest = state.history[-1].plan.gains
-    factors = locality_factors(gains, latest, config.max_step, config.locality)
-    return fit_joint(gains, thetas, covs, latest, config.scale_prior_dof, factors)
-
-
 def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
                      unit: Sequence[float], locality: float) -> FloatArray:
     """Covariance inflation 1 + (d / rho)^4 of each maneuver for the affine model's error.
@@ -459,187 +367,3 @@ def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
     if math.isinf(locality):
         return np.ones(k.shape[0])
     return np.asarray(1.0 + (d / locality) ** 4, dtype=np.float64)
-
-
-def _band_inside(config: TunerConfig, est: MetricEstimate) -> bool:
-    err = np.abs(est.values - np.asarray(config.targets)) + config.band_sigma * est.sigma
-    return bool(np.all(err <= np.asarray(config.thresholds) * np.abs(config.targets)))
-
-
-def _probe_direction(config: TunerConfig, flown: Sequence[Sequence[float]]) -> FloatArray:
-    """Unit direction (in gains scaled by max_step) orthogonal to the gain differences flown."""
-    k = np.asarray(flown, dtype=np.float64) / np.asarray(config.max_step, dtype=np.float64)
-    n = k.shape[1]
-    diffs = k[:-1] - k[-1] if k.shape[0] > 1 else np.zeros((1, n))
-    _, sv, vt = np.linalg.svd(np.vstack([diffs, np.zeros((1, n))]))
-    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
-    free = vt[min(rank, n - 1):]
-    d = free[0] if free.shape[0] == 1 else np.sum(free, axis=0)
-    return np.asarray(d / np.linalg.norm(d), dtype=np.float64)
-
-
-def _probe_plan(config: TunerConfig, state: TunerState) -> ManeuverPlan:
-    flown = [r.plan.gains for r in state.history]
-    last = np.asarray(flown[-1], dtype=np.float64)
-    unit = np.asarray(config.max_step, dtype=np.float64)
-    u = _probe_direction(config, flown)
-    step = u * unit * config.probe_scale
-    step *= min(1.0, float(np.min(np.asarray(config.perturbation_max)
-                                  / np.maximum(np.abs(step), 1e-300))))
-    toward = _remaining_target(config, state) - last
-    if float(step @ (toward / unit**2)) < 0.0:
-        step = -step
-    if not np.all((last + step >= config.lower) & (last + step <= config.upper)):
-        step = -step
-    new = np.clip(last + step, config.lower, config.upper)
-    delta = new - last
-    i = int(np.argmax(np.abs(delta) / unit))
-    return ManeuverPlan(
-        len(state.history), "perturbation", tuple(float(x) for x in new), tuple(flown[-1]),
-        config.tau_hold(state), perturbed=i, delta=float(delta[i]),
-        note="simultaneous perturbation of all gains, orthogonal to the gains flown "
-             f"({', '.join(f'{x:+.4g}' for x in delta)})")
-
-
-def _split(config: TunerConfig, flown: Sequence[Sequence[float]],
-           new: Sequence[float] | FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``new - flown[-1]`` in gains scaled by max_step, split into its parts inside and
-    outside the affine span of the gain sets flown (the outside part is what ``new`` adds to
-    the joint model's design)."""
-    unit = np.asarray(config.max_step, dtype=np.float64)
-    k = np.asarray(flown, dtype=np.float64) / unit
-    step = np.asarray(new, dtype=np.float64) / unit - k[-1]
-    diffs = k[:-1] - k[-1]
-    if diffs.shape[0] == 0:
-        return np.zeros_like(step), step
-    _, sv, vt = np.linalg.svd(diffs)
-    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
-    inside = vt[:rank].T @ (vt[:rank] @ step)
-    return inside, step - inside
-
-
-def _tilted(along: FloatArray, across: FloatArray, length: float) -> FloatArray:
-    """A scaled step with ``across`` lengthened to ``length`` and ``along`` shortened until
-    no gain moves more than one max_step (``across`` alone is kept if it must be)."""
-    u = across / np.linalg.norm(across)
-    across_full = length * u
-    for c in np.linspace(1.0, 0.0, 21):
-        step = c * along + across_full
-        if float(np.max(np.abs(step))) <= 1.0 + 1e-12:
-            return np.asarray(step, dtype=np.float64)
-    return np.asarray(across_full / max(1.0, float(np.max(np.abs(across_full)))),
-                      dtype=np.float64)
-
-
-def _approach_plan(config: TunerConfig, state: TunerState,
-                   probe: ManeuverPlan) -> ManeuverPlan | None:
-    """Pole placement on the latest maneuver's model (limited by max_step), made to add at
-    least as much to the joint model's design as the orthogonal ``probe`` would: when its step
-    along the gains flown is too nearly collinear, its part across them is lengthened to the
-    probe's (toward the placement's side) and its part along them shortened to stay within
-    max_step. It then both approaches the target and makes the joint model identifiable.
-    None when the scenario's first update is not pole placement, there is no feedback
-    structure or model, or the placement has no solution."""
-    if config.first_update != "pole_placement":
-        return None
-    rec = state.history[-1]
-    try:
-        prop = placement_proposal(config, rec)
-    except IdentificationError:
-        return None
-    if prop is None:
-        return None
-    k = np.asarray(rec.plan.gains, dtype=np.float64)
-    flown = [r.plan.gains for r in state.history]
-    need = float(np.linalg.norm(_split(config, flown, probe.gains)[1]))
-    along, across = _split(config, flown, prop.gains_to)
-    note = "pole placement on the latest model: toward the target and across the gains flown"
-    if float(np.linalg.norm(across)) < need:
-        if float(np.linalg.norm(across)) < 1e-9:
-            across = _split(config, flown, probe.gains)[1]
-        wanted = k + np.asarray(config.max_step, dtype=np.float64) * _tilted(along, across, need)
-        tilted = np.clip(wanted, config.lower, config.upper)
-        if float(np.linalg.norm(_split(config, flown, tilted)[1])) < 0.5 * need:
-            return None
-        prop = replace(prop, gains_to=tuple(float(x) for x in tilted),
-                       clipped=bool(np.any(tilted != wanted)))
-        note = ("pole placement on the latest model, tilted across the gains flown by the "
-                "probe's length")
-    return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
-                        config.tau_hold(state), proposal=prop, note=note)
-
-
-def _remaining_target(config: TunerConfig, state: TunerState) -> FloatArray:
-    """The unlimited target of the last proposal (the latest gains if none)."""
-    plan = state.history[-1].plan
-    last = np.asarray(plan.gains, dtype=np.float64)
-    prop = plan.proposal
-    if prop is None or not np.all(np.isfinite(prop.raw_step)):
-        return last
-    goal = np.asarray(prop.gains_from) + np.asarray(prop.raw_step)
-    return np.asarray(np.clip(goal, config.lower, config.upper), dtype=np.float64)
-
-
-def _update_plan(config: TunerConfig, state: TunerState, model: JointModel,
-                 pred: JointPrediction) -> ManeuverPlan:
-    latest = np.asarray(state.history[-1].plan.gains, dtype=np.float64)
-    best = levenberg_marquardt(model, config, latest, config.lm_damping)
-    raw = best - latest
-    ratios = np.abs(raw) / np.asarray(config.max_step)
-    reach = max(float(np.max(ratios)), float(np.linalg.norm(ratios)) / config.trust_radius)
-    scale = _supported_scale(config, model, pred, latest, raw,
-                             1.0 / reach if reach > 1.0 else 1.0)
-    target = latest + scale * raw
-    new = np.clip(target, config.lower, config.upper)
-    nu = np.asarray(config.targets) - pred.metrics.values
-    tol = np.asarray(config.thresholds) * np.abs(config.targets)
-    cost = 0.5 * float(np.sum((nu / tol) ** 2))
-    gain_cov = _gain_cov(pred)
-    sens = Sensitivity(pred.jacobian, tuple(float(x) for x in latest),
-                       tuple(0.0 for _ in latest), "joint_model")
-    prop = GainProposal(
-        tuple(float(x) for x in latest), tuple(float(x) for x in new), "levenberg_marquardt",
-        tuple(float(x) for x in raw), scale, bool(np.any(new != target)), cost,
-        tuple(float(x) for x in nu), gain_cov, sens)
-    return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
-                        config.tau_hold(state), note="Levenberg-Marquardt step on the joint model",
-                        proposal=prop)
-
-
-def _supported_scale(config: TunerConfig, model: JointModel, pred: JointPrediction,
-                     latest: FloatArray, raw: FloatArray, scale: float) -> float:
-    """Halve the step (at most 4 times) while the model extrapolates: the predicted sigma
-    of a metric at the new gains above ``_EXTRAPOLATION`` times that at the latest gains
-    (in threshold units, floored at half the threshold), or the metrics undefined there."""
-    tol = np.asarray(config.thresholds) * np.abs(config.targets)
-    allowed = _EXTRAPOLATION * np.maximum(pred.metrics.sigma / tol, 0.5)
-    for _ in range(4):
-        new = np.clip(latest + scale * raw, config.lower, config.upper)
-        try:
-            sigma = predict(model, new, config).metrics.sigma / tol
-        except IdentificationError:
-            sigma = np.full(tol.shape, np.inf)
-        if np.all(sigma <= allowed):
-            break
-        scale *= 0.5
-    return scale
-
-
-def _gain_cov(pred: JointPrediction) -> FloatArray:
-    """cov(k) of the gains meeting the target: (S' R^-1 S)^-1 with the model's S and R."""
-    s = pred.jacobian
-    r_inv = np.linalg.pinv(pred.metrics.cov)
-    return np.asarray(np.linalg.pinv(s.T @ r_inv @ s), dtype=np.float64)
-
-
-def _stop(config: TunerConfig, state: TunerState, model: JointModel | None, reason: str,
-          msg: str) -> Stop:
-    gains = state.history[-1].plan.gains
-    if model is None:
-        est = state.history[-1].observation.metrics.select(config.metric_names)
-        return Stop("budget", False, gains, est, None, msg)
-    pred = predict(model, gains, config)
-    p_in = probability_inside(pred.metrics, config.targets, config.thresholds)
-    ok = reason == "statistical"
-    return Stop("statistical" if ok else "budget", ok, gains, pred.metrics, _gain_cov(pred),
-                f"{msg}; P(true metrics inside) = {p_in:.3f}", probability_inside=p_in)

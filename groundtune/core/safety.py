@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.placement import FeedbackTerm, LinearModel, predict_loop
-from groundtune.core.tuner import MetricEstimate, Observation, Sensitivity
+from groundtune.core.tuner_types import MetricEstimate, Observation, Sensitivity
 from groundtune.errors import EstimateRejected, ScenarioError, UnsafeGains
 
 __all__ = [

@@ -292,7 +292,8 @@ def counterfactual_steps(scenario: Scenario, records: Sequence[RunRecord], *,
 def replayed_gains(cfg: Any, oracle: Callable[[FloatArray], FloatArray],
                     quad: tuple[Any, Any, Any, Any], h: float) -> dict[str, FloatArray]:
     """Gains of one update recomputed with the measured S / gamma swapped for the oracle's."""
-    from groundtune.core.tuner import MetricEstimate, Sensitivity, gauss_newton
+    from groundtune.core.tuner_steps import gauss_newton
+    from groundtune.core.tuner_types import MetricEstimate, Sensitivity
 
     base, p1, p2, upd = quad
     kb = np.asarray(base.gains, dtype=np.float64)

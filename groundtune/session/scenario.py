@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 from groundtune.core.placement import FeedbackTerm
 from groundtune.core.safety import SafetyLimits
-from groundtune.core.tuner import TunerConfig
+from groundtune.core.strategies.registry import STRATEGIES, strategy_config
+from groundtune.core.tuner_config import TunerConfig
 from groundtune.errors import ScenarioError
 from groundtune.protocol.session import ExcitationPlan, SessionConfig
 from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_path
@@ -101,16 +102,18 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                          doc="outputs of the frequency-response match: q with az and/or alpha"),
     },
     "strategy": {
-        "name": _c("paper", "paper", "model_based",
-                   doc="paper (core.tuner) or model_based (core.joint)"),
+        "name": _c("paper", *STRATEGIES,
+                   doc="a strategy of groundtune.core.strategies.registry; paper with "
+                       "[stop] rule = statistical is the statistical strategy"),
         "differences": _c("backward", "backward", "central"),
         "sensitivity_update": _c("perturb", "perturb", "broyden", "reuse"),
         "first_update": _c("pole_placement", "pole_placement", "none"),
         "hold_tau": _Key(bool, True),
         "floor_sigma": _f(4.0, 0.0, 100.0),
         "max_maneuvers": _Key(int, 12, 1, 200),
-        # model_based only (groundtune.core.joint)
-        "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True, doc="stop band half-width [sigma]"),
+        "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True,
+                         doc="stop band half-width [sigma] (statistical, model_based)"),
+        # model_based only (groundtune.core.strategies.model_based)
         "probe_scale": _f(0.5, 0.0, 10.0, open_lo=True,
                           doc="simultaneous perturbation length, max_step units"),
         "lm_damping": _f(1e-2, 0.0, 1e6, open_lo=True, doc="initial Levenberg-Marquardt damping"),
@@ -215,7 +218,7 @@ class Scenario:
         return tuple(float(s or 0.0) for s in starts)
 
     def tuner_config(self) -> TunerConfig:
-        """The strategy as :class:`~groundtune.core.tuner.TunerConfig`."""
+        """The problem and the strategy as :class:`~groundtune.core.tuner_config.TunerConfig`."""
         g, st = self.gains, self.strategy
         feedback = None
         if all(x.feedback_state is not None for x in g):
@@ -226,19 +229,23 @@ class Scenario:
             targets=tuple(m.target for m in self.metrics),
             thresholds=tuple(m.threshold for m in self.metrics),
             lower=tuple(x.lower for x in g), upper=tuple(x.upper for x in g),
-            max_step=tuple(x.max_step for x in g), perturbation_rel=g[0].perturbation,
+            max_step=tuple(x.max_step for x in g),
             perturbation_floor=tuple(x.perturbation_floor for x in g),
             perturbation_max=tuple(x.max_step if x.perturbation_max is None
                                    else x.perturbation_max for x in g),
-            floor_sigma=st["floor_sigma"], differences=st["differences"],
-            sensitivity_update=st["sensitivity_update"], stop=self.stop_rule,  # type: ignore[arg-type]
             first_update=st["first_update"], hold_tau=st["hold_tau"],
             max_maneuvers=st["max_maneuvers"], feedback=feedback,
-            strategy=st["name"], metric_set=self.identification["metric_set"],
-            band_sigma=st["band_sigma"], probe_scale=st["probe_scale"],
-            lm_damping=st["lm_damping"], scale_prior_dof=st["scale_prior_dof"],
-            locality=st["locality"], trust_radius=st["trust_radius"],
+            strategy=strategy_config(self.strategy_name, {
+                **st, "perturbation_rel": g[0].perturbation,
+                "metric_set": self.identification["metric_set"]}),
         )
+
+    @property
+    def strategy_name(self) -> str:
+        """The registered strategy: ``[strategy] name``, ``paper`` with the statistical stop
+        rule being ``statistical``."""
+        name = str(self.strategy["name"])
+        return "statistical" if name == "paper" and self.stop_rule == "statistical" else name
 
     def safety_limits(self) -> SafetyLimits:
         """The limits as :class:`~groundtune.core.safety.SafetyLimits`."""

@@ -8,6 +8,7 @@ be given a known error (b scaled) so that pole placement misses and Gauss-Newton
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,6 +19,8 @@ from scipy.optimize import fsolve
 
 from groundtune.core.placement import FeedbackTerm, LinearModel
 from groundtune.core.safety import SafetyLimits
+from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
+from groundtune.core.strategies.registry import strategy_config
 from groundtune.core.tuner import MetricEstimate, Observation, TunerConfig
 
 A_OL = np.array([[-2.0, 1.0], [-33.93, -9.68]])
@@ -71,12 +74,26 @@ class NoisyPlant:
                            model=model, input_rms_rad=0.02)
 
 
+_STRATEGY_KEYS = {f.name for kind in (PaperConfig, StatisticalConfig, ModelBasedConfig)
+                  for f in dataclasses.fields(kind)}
+
+
 def config(**overrides: object) -> TunerConfig:
-    """The paper-like tuner configuration on the synthetic plant."""
+    """The paper-like tuner configuration on the synthetic plant.
+
+    ``strategy`` names the strategy (``stop="statistical"`` makes ``paper`` the
+    ``statistical`` one, as a scenario's ``[stop] rule`` does); the strategy's own keys go to
+    its config type.
+    """
+    name = str(overrides.pop("strategy", "paper"))
+    if name == "paper" and overrides.pop("stop", "threshold") == "statistical":
+        name = "statistical"
+    own = {k: overrides.pop(k) for k in list(overrides) if k in _STRATEGY_KEYS}
     base: dict[str, object] = dict(
         gain_names=GAINS, metric_names=NAMES, targets=(0.7, 5.0), thresholds=(0.02, 0.02),
         lower=(-1.0, -0.3), upper=(1.0, 0.3), max_step=(0.3, 0.1),
         perturbation_floor=(0.002, 0.001), feedback=FEEDBACK, max_maneuvers=12,
+        strategy=strategy_config(name, own),
     )
     base.update(overrides)
     return TunerConfig(**base)  # type: ignore[arg-type]

@@ -62,7 +62,7 @@ def test_noise_free_affine_data_give_the_true_slopes_and_metrics() -> None:
     np.testing.assert_allclose(model.theta0, theta_true(GAINS[-1]), atol=1e-9)
     assert model.chi2 < 1e-12 and model.dof == 6 * 5 - 18
     k = np.array([-0.16, 0.068])
-    pred = predict(model, k, config())
+    pred = predict(model, k, config(), "zeta_wn")
     np.testing.assert_allclose(pred.metrics.values, true_metrics(k), rtol=1e-9)
     # d gamma / d k against a central difference of the exact metrics
     fd = np.column_stack([(true_metrics(k + e) - true_metrics(k - e)) / 2e-6
@@ -117,7 +117,7 @@ def test_levenberg_marquardt_finds_the_gains_of_the_target() -> None:
     ths = [theta_true(k) for k in GAINS]
     model = fit_joint(GAINS, ths, [P_THETA] * len(GAINS), GAINS[-1], math.inf)
     cfg = config()
-    k = levenberg_marquardt(model, cfg, (0.0, 0.0))
+    k = levenberg_marquardt(model, cfg, "zeta_wn", (0.0, 0.0))
     np.testing.assert_allclose(k, gains_for(0.7, 5.0), rtol=1e-6)
 
 

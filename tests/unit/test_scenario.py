@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
 from groundtune.errors import ScenarioError
 from groundtune.session.scenario import (
     SCENARIO_DIR,
@@ -39,7 +40,7 @@ def test_paper_baseline_is_the_papers_case() -> None:
     assert s.gain_names == ("SAS_KALPHA", "SAS_KQ") and s.start_gains == (0.0, 0.0)
     t = s.tuner_config()
     assert t.targets == (0.7, 5.0) and t.thresholds == (0.02, 0.02)
-    assert t.metric_names == ("zeta", "omega_n_rad_s") and t.perturbation_rel == 0.10
+    assert t.metric_names == ("zeta", "omega_n_rad_s") and t.strategy.perturbation_rel == 0.10  # type: ignore[attr-defined]
     assert t.feedback is not None and [f.state_index for f in t.feedback] == [0, 1]
     assert all(f.sign == -1.0 for f in t.feedback)
     plan = s.excitation_plan()
@@ -88,7 +89,7 @@ def test_the_variants_differ_where_they_should() -> None:
         (("identification", "band_hz"), [2.0, 0.1], "band_hz = [2.0, 0.1]"),
         (("identification", "metric_set"), "xyz", "metric_set = 'xyz'; valid"),
         (("seeds", "sim"), -3, "[seeds] sim = -3 out of range"),
-        (("strategy", "name"), "newton", "name = 'newton'; valid: paper, model_based"),
+        (("strategy", "name"), "newton", "name = 'newton'; valid: paper, statistical, model_based"),
         (("strategy", "band_sigma"), 0.0, "[strategy] band_sigma = 0.0 out of range"),
         (("strategy", "locality"), -1.0, "[strategy] locality = -1.0 out of range"),
     ],
@@ -102,9 +103,11 @@ def test_bad_values_name_the_key(path: tuple[str, ...], value: Any, fragment: st
 def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> None:
     mb, paper = builtin_scenario("paper_model_based"), builtin_scenario("paper_baseline")
     cfg, ref = mb.tuner_config(), paper.tuner_config()
-    assert cfg.strategy == "model_based" and ref.strategy == "paper"
-    assert cfg.metric_set == "zeta_wn" and cfg.band_sigma == 2.0
-    assert (cfg.locality, cfg.probe_scale, cfg.scale_prior_dof) == (0.7, 0.5, 4.0)
+    assert isinstance(cfg.strategy, ModelBasedConfig) and type(ref.strategy) is PaperConfig
+    assert cfg.strategy.name == "model_based" and ref.strategy.name == "paper"
+    mbc = cfg.strategy
+    assert mbc.metric_set == "zeta_wn" and mbc.band_sigma == 2.0
+    assert (mbc.locality, mbc.probe_scale, mbc.scale_prior_dof) == (0.7, 0.5, 4.0)
     assert mb.identify_options().covariance == "sensor"
     assert paper.identify_options().covariance == "residual"
     same = ("gain_names", "targets", "thresholds", "lower", "upper", "max_step", "feedback")
@@ -169,7 +172,9 @@ def test_fuzz_the_loader_only_ever_raises_scenario_error(
 
 def test_strategy_options_reach_the_tuner() -> None:
     s = scenario_from_dict(_with(("strategy", "sensitivity_update"), "broyden"))
-    assert s.tuner_config().sensitivity_update == "broyden"
+    assert s.tuner_config().strategy == PaperConfig(floor_sigma=2.0, sensitivity_update="broyden")
+    stat = scenario_from_dict(_with(("stop", "rule"), "statistical")).tuner_config().strategy
+    assert type(stat) is StatisticalConfig and stat.band_sigma == 2.0
     t = builtin_scenario("paper_baseline").tuner_config()
     assert t.perturbation_max == (0.05, 0.01) and t.perturbation_floor == (0.01, 0.002)
     with pytest.raises(ScenarioError, match=r"perturbation_max = 0.0 out of range \(0"):

@@ -25,13 +25,15 @@ from groundtune.core.tuner import (
     Stop,
     TunerConfig,
     TunerState,
+    decide,
+    record,
+)
+from groundtune.core.tuner_steps import (
     band_within_threshold,
     broyden_update,
-    decide,
     finite_difference_sensitivity,
     gauss_newton,
     pooled_estimate,
-    record,
     within_threshold,
 )
 from groundtune.errors import IdentificationError, ScenarioError
@@ -163,7 +165,7 @@ def test_perturbation_floor_is_sized_from_the_metric_uncertainty() -> None:
     s_true = predicted_sensitivity(model, FEEDBACK, k, NAMES)[:, 0]
     r = np.diag((np.array([0.025, 0.02]) * true_metrics(k)) ** 2)
     snr = abs(plan.delta) * math.sqrt(s_true @ np.linalg.inv(r) @ s_true) / math.sqrt(2.0)
-    assert snr == pytest.approx(cfg.floor_sigma, rel=1e-3)
+    assert snr == pytest.approx(cfg.strategy.floor_sigma, rel=1e-3)  # type: ignore[attr-defined]
 
 
 def test_absolute_floor_applies_without_any_sensitivity_knowledge() -> None:
@@ -212,15 +214,15 @@ def test_statistical_stop_pools_repeats_until_the_band_fits() -> None:
         state = record(state, d, obs)
     # THEN 2 sigma / sqrt(n) + 0 <= 2 % needs n = 3 maneuvers
     assert isinstance(d, Stop) and d.reason == "statistical" and len(state.history) == 3
-    assert band_within_threshold(cfg, d.metrics)  # type: ignore[arg-type]
+    assert band_within_threshold(cfg, d.metrics, 2.0)  # type: ignore[arg-type]
 
 
 def test_threshold_and_band_checks() -> None:
     cfg = config()
     on = MetricEstimate(NAMES, np.array([0.71, 5.05]), np.diag([1e-6, 1e-6]))
-    assert within_threshold(cfg, on) and band_within_threshold(cfg, on)
+    assert within_threshold(cfg, on) and band_within_threshold(cfg, on, 2.0)
     wide = MetricEstimate(NAMES, np.array([0.71, 5.05]), np.diag([0.01**2, 1e-6]))
-    assert within_threshold(cfg, wide) and not band_within_threshold(cfg, wide)
+    assert within_threshold(cfg, wide) and not band_within_threshold(cfg, wide, 2.0)
     off = MetricEstimate(NAMES, np.array([0.72, 5.0]), np.diag([1e-6, 1e-6]))
     assert not within_threshold(cfg, off)
 

@@ -1,0 +1,130 @@
+"""Each strategy's own settings, as frozen dataclasses validated on construction.
+
+The problem shared by every strategy (gain names, bounds, targets, budget, feedback structure)
+is :class:`groundtune.core.tuner_config.TunerConfig`; what only one strategy reads is here, in
+the strategy's config type, named by the class attribute ``name`` (the registry key of
+:mod:`groundtune.core.strategies.registry`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+from groundtune.errors import ScenarioError
+
+__all__ = ["StrategyConfig", "PaperConfig", "StatisticalConfig", "ModelBasedConfig"]
+
+
+@dataclass(frozen=True)
+class StrategyConfig:
+    """Base of the strategy config types (``name``: the strategy's registry key)."""
+
+    name: ClassVar[str] = ""
+
+
+@dataclass(frozen=True)
+class PaperConfig(StrategyConfig):
+    """The paper's procedure (``groundtune.core.strategies.paper``).
+
+    Attributes
+    ----------
+    perturbation_rel : backward perturbation as a fraction of the gain (0.10).
+    floor_sigma : minimum signal-to-noise ratio of a finite difference (4).
+    differences : ``"backward"`` (paper) or ``"central"``.
+    sensitivity_update : after a Gauss-Newton update that did not converge, ``"perturb"``
+        measures the sensitivity again around the new gains (the paper's procedure repeated);
+        ``"broyden"`` corrects the last S by the rank-one (Broyden) update from the observed
+        step and steps again at once; ``"reuse"`` steps again with the last S; both perturb
+        again only if the weighted error grew.
+    """
+
+    name: ClassVar[str] = "paper"
+    perturbation_rel: float = 0.10
+    floor_sigma: float = 4.0
+    differences: Literal["backward", "central"] = "backward"
+    sensitivity_update: Literal["perturb", "broyden", "reuse"] = "perturb"
+
+    @property
+    def stop_band_sigma(self) -> float | None:
+        """Half-width of the statistical stop band [sigma]; None: the threshold rule."""
+        return None
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.perturbation_rel <= 1.0):
+            raise ScenarioError(f"perturbation_rel {self.perturbation_rel!r} must be in (0, 1]")
+        if not (0.0 <= self.floor_sigma < math.inf):
+            raise ScenarioError(f"floor_sigma {self.floor_sigma!r} must be finite and >= 0")
+        if self.differences not in ("backward", "central"):
+            raise ScenarioError(f"differences {self.differences!r}; valid: backward, central")
+        if self.sensitivity_update not in ("perturb", "broyden", "reuse"):
+            raise ScenarioError(f"sensitivity_update {self.sensitivity_update!r}; valid: "
+                                "perturb, broyden, reuse")
+
+
+@dataclass(frozen=True)
+class StatisticalConfig(PaperConfig):
+    """The paper's procedure with the statistical stop: the +-``band_sigma`` band of the
+    estimate pooled at the current gains inside the threshold (while the point estimate is
+    inside but the band is not, the same gains are flown again to pool).
+
+    Attributes
+    ----------
+    band_sigma : half-width of the stop band in standard deviations (2).
+    """
+
+    name: ClassVar[str] = "statistical"
+    band_sigma: float = 2.0
+
+    @property
+    def stop_band_sigma(self) -> float | None:
+        """Half-width of the statistical stop band [sigma]."""
+        return self.band_sigma
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive("band_sigma", self.band_sigma)
+
+
+@dataclass(frozen=True)
+class ModelBasedConfig(StrategyConfig):
+    """The joint-model strategy (``groundtune.core.strategies.model_based``).
+
+    Attributes
+    ----------
+    metric_set : the identifier's metric set (``groundtune.core.metrics.METRIC_SETS``), the
+        map theta -> gamma the joint model evaluates.
+    band_sigma : half-width of the stop band in standard deviations (2).
+    probe_scale : simultaneous perturbation length in max_step units (each gain at most its
+        ``perturbation_max``) (0.5).
+    lm_damping : initial Levenberg-Marquardt damping (Marquardt scaling) (0.01).
+    scale_prior_dof : weight nu_0 (in degrees of freedom) of the reported covariances' scale
+        in the joint fit's variance factor (``inf``: use the reported covariances as they are).
+    locality : distance (in max_step units) at which the affine model's error is taken equal
+        to a maneuver's noise (``inf``: a global affine model).
+    trust_radius : largest Levenberg-Marquardt step length, in max_step units (0.7).
+    """
+
+    name: ClassVar[str] = "model_based"
+    metric_set: str = "zeta_wn"
+    band_sigma: float = 2.0
+    probe_scale: float = 0.5
+    lm_damping: float = 1e-2
+    scale_prior_dof: float = 2.0
+    locality: float = 0.7
+    trust_radius: float = 0.7
+
+    def __post_init__(self) -> None:
+        for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius"):
+            _positive(name, getattr(self, name))
+        if not self.locality > 0.0:
+            raise ScenarioError(f"locality must be > 0 (inf allowed), got {self.locality!r}")
+        if not self.scale_prior_dof >= 0.0:
+            raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
+                                f"{self.scale_prior_dof!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    if not (value > 0.0 and math.isfinite(value)):
+        raise ScenarioError(f"{name} must be finite and > 0, got {value!r}")
