@@ -51,6 +51,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.link.connection import Connection
 from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
@@ -252,7 +253,7 @@ def _vehicle(target: tuple[str, int], tmp: Path, scenario: Scenario, spec: CellS
              ) -> SitlServer:
     params = tmp / "vehicle.params"
     params.write_text("".join(f"{k},{v}\n" for k, v in PRE_SESSION.items()))
-    sim = make_simulation(scenario.sim_config(), seed=spec.seed)
+    sim = make_simulation(sim_config(scenario), seed=spec.seed)
     server = SitlServer(ServerConfig(udp_target=target, speedup=spec.speedup, seed=spec.seed,
                                      params_file=params), sim=sim)
     server.start()

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from groundtune.core.placement import LinearModel, predicted_sensitivity
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.truth import truth
@@ -32,7 +33,7 @@ SCENARIO = SCENARIO_DIR / "paper_baseline.toml"
 
 def _truth(sc: Any, k: tuple[float, float], tau_s: float | None) -> Any:
     plan = sc.excitation_plan()
-    return truth(k[0], k[1], config=sc.sim_config(), excitation=sc.excitation_spec(),
+    return truth(k[0], k[1], config=sim_config(sc), excitation=sc.excitation_spec(),
                  options=sc.identify_options(tau_s), lead_s=plan.lead_s, tail_s=plan.tail_s)
 
 

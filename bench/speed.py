@@ -50,6 +50,7 @@ from bench.sim_speed import numpy_rk4_rtf, sitl_rtf  # noqa: E402
 from groundtune.core.identify import frequency_grid, identify  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.evaluation.simdrive import apply_strategy, run_session, target_gains  # noqa: E402
 from groundtune.session.scenario import Scenario, builtin_scenario  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
@@ -214,7 +215,7 @@ def _ratio(num: float, den: float) -> float:
 def fly_window(scenario: Scenario, seed: int) -> ShortPeriodRecord:
     """One noisy maneuver window of the scenario's excitation at its start gains."""
     plan = scenario.excitation_plan()
-    sim = Simulation(scenario.sim_config(), seed=seed)
+    sim = Simulation(sim_config(scenario), seed=seed)
     return fly_maneuver(sim, scenario.excitation_spec(), lead_s=plan.lead_s, tail_s=plan.tail_s)
 
 
@@ -262,7 +263,7 @@ def time_bare_maneuvers(scenario: Scenario, seed: int, count: int) -> float:
     """Wall time of ``count`` bare ``fly_maneuver`` calls on one fresh simulation [s]."""
     plan = scenario.excitation_plan()
     spec = scenario.excitation_spec()
-    sim = Simulation(scenario.sim_config(), seed=seed)
+    sim = Simulation(sim_config(scenario), seed=seed)
     t0 = time.perf_counter()
     for _ in range(count):
         fly_maneuver(sim, spec, lead_s=plan.lead_s, tail_s=plan.tail_s)

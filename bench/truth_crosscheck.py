@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from groundtune.evaluation.estimator_limit import estimator_limit  # noqa: E402
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import Scenario, load_scenario  # noqa: E402
 from sitl_bridge.truth import linear_truth, nonlinear_truth  # noqa: E402
 
@@ -59,14 +60,14 @@ def _targets(sc: Scenario) -> tuple[float, float]:
 
 def new_truth_metric(sc: Scenario) -> Metric:
     band = tuple(sc.identification["band_hz"])
-    cfg = sc.sim_config()
+    cfg = sim_config(sc)
     return lambda k: np.array([(m := linear_truth(cfg, band, k_alpha=k[0], k_q=k[1])).zeta,
                                m.omega_n])
 
 
 def estimator_limit_metric(sc: Scenario) -> Metric:
     e = sc.excitation
-    kw = dict(config=sc.sim_config(), excitation=sc.excitation_spec(), lead_s=e["lead_s"],
+    kw = dict(config=sim_config(sc), excitation=sc.excitation_spec(), lead_s=e["lead_s"],
               tail_s=e["tail_s"])
     start = sc.start_gains or (0.0, 0.0)  # the former harness held maneuver 1's delay
     tau = estimator_limit(start[0], start[1], options=sc.identify_options(None), **kw).tau_s
@@ -77,7 +78,7 @@ def estimator_limit_metric(sc: Scenario) -> Metric:
 def gain_point(sc: Scenario, label: str, k: tuple[float, float]) -> dict[str, Any]:
     """Linear and nonlinear truth at one gain point."""
     band = tuple(sc.identification["band_hz"])
-    cfg = sc.sim_config()
+    cfg = sim_config(sc)
     lin = linear_truth(cfg, band, k_alpha=k[0], k_q=k[1])
     lin_aq = linear_truth(cfg, band, k_alpha=k[0], k_q=k[1], responses=("alpha", "q"))
     nl = nonlinear_truth(cfg, {"SAS_KALPHA": k[0], "SAS_KQ": k[1]}, band,
@@ -102,7 +103,7 @@ def amplitude_case(sc: Scenario, k: tuple[float, float]) -> list[dict[str, Any]]
     rows = []
     for amp in AMPLITUDES_DEG:
         try:
-            nl = nonlinear_truth(sc.sim_config(), {"SAS_KALPHA": k[0], "SAS_KQ": k[1]}, band,
+            nl = nonlinear_truth(sim_config(sc), {"SAS_KALPHA": k[0], "SAS_KQ": k[1]}, band,
                                  amplitude_rad=math.radians(amp))
         except Exception as err:  # noqa: BLE001 (a departure at large amplitude is a result)
             rows.append({"amplitude_deg": amp, "error": f"{type(err).__name__}: {err}"})
@@ -119,7 +120,7 @@ def gap_explanation(sc: Scenario, k: tuple[float, float]) -> list[dict[str, Any]
     rows = []
     for responses, aliases in ((("q", "az"), 0), (("q", "az"), 20), (("alpha", "q"), 0),
                                (("alpha", "q", "az"), 0)):
-        m = linear_truth(sc.sim_config(), band, k_alpha=k[0], k_q=k[1], responses=responses,
+        m = linear_truth(sim_config(sc), band, k_alpha=k[0], k_q=k[1], responses=responses,
                          fcs_aliases=aliases)
         rows.append({"responses": list(responses), "fcs_aliases": aliases, "zeta": m.zeta,
                      "omega_n": m.omega_n, "tau_s": m.tau_s, "cost": m.cost})

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.errors import ScenarioError
+from groundtune.evaluation.sim_setup import sim_config, sim_gains
 from groundtune.evaluation.simdrive import target_gains
 from groundtune.session.scenario import Scenario
 
@@ -95,7 +96,7 @@ def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: 
     from sitl_bridge.config import DEFAULT_SENSOR_SIGMA
 
     freq, eta_f, dt, span, v0 = _stick_spectrum(scenario, gains)
-    cfg = scenario.sim_config()
+    cfg = sim_config(scenario)
     sig = np.array([DEFAULT_SENSOR_SIGMA[c] for c in ("alpha_rad", "q_rad_s", "az_g")])
     power = (sig * cfg.noise_scale) ** 2 * dt * span
     if not np.all(power > 0):
@@ -115,9 +116,8 @@ def _stick_spectrum(scenario: Scenario, gains: Sequence[float]
     from groundtune.core.identify import frequency_grid
     from sitl_bridge.sim import Simulation, fly_maneuver
 
-    k = dict(zip(scenario.gain_names, gains, strict=True))
-    cfg = scenario.sim_config(noise_scale=0.0, k_alpha=k.get("SAS_KALPHA", 0.0),
-                              k_q=k.get("SAS_KQ", 0.0))
+    k_alpha, k_q = sim_gains(scenario.gain_names, gains)
+    cfg = sim_config(scenario, noise_scale=0.0, k_alpha=k_alpha, k_q=k_q)
     exc = scenario.excitation
     rec = fly_maneuver(Simulation(cfg, seed=0), scenario.excitation_spec(),
                        lead_s=exc["lead_s"], tail_s=exc["tail_s"])

@@ -49,6 +49,7 @@ from groundtune.core.identify import Identification, identify
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.core.tuner import ManeuverRecord, Stop, observation_from_identification
 from groundtune.errors import GroundtuneError, ScenarioError
+from groundtune.evaluation.sim_setup import named_gains, sim_config, sim_gains
 from groundtune.protocol import session as ses
 from groundtune.session.scenario import Scenario, scenario_from_dict
 
@@ -329,10 +330,9 @@ def truth_at(scenario: Scenario, gains: ArrayLike, tau_s: float | None
     from groundtune.evaluation.estimator_limit import estimator_limit as truth
 
     values = np.asarray(gains, dtype=np.float64).reshape(-1)
-    k = dict(zip(scenario.gain_names, (float(g) for g in values), strict=True))
+    k_alpha, k_q = sim_gains(scenario.gain_names, tuple(float(g) for g in values))
     exc = scenario.excitation
-    result = truth(k.get("SAS_KALPHA", 0.0), k.get("SAS_KQ", 0.0),
-                   config=scenario.sim_config(), excitation=scenario.excitation_spec(),
+    result = truth(k_alpha, k_q, config=sim_config(scenario), excitation=scenario.excitation_spec(),
                    options=scenario.identify_options(tau_s), lead_s=exc["lead_s"],
                    tail_s=exc["tail_s"])
     return tuple(result.metrics), tuple(result.theta), float(result.tau_s)
@@ -436,7 +436,7 @@ def run_session(scenario: Scenario, seed: int, *, strategy: str = "paper",
     wall = time.perf_counter()
     sc = apply_strategy(scenario, strategy) if strategy != "paper" else scenario
     _, id_over = split_identify_overrides(strategy)
-    flight = _Flight(sc, Simulation(sc.sim_config(), seed=seed),
+    flight = _Flight(sc, Simulation(sim_config(sc), seed=seed),
                      ses.Session(sc.session_config(mode="sim")), retrim=retrim,
                      identify_overrides=id_over, seed=seed)
     _drive(flight)
@@ -461,8 +461,9 @@ def _cached_target(sc: Scenario) -> tuple[float, ...]:
 
 def _drive(flight: _Flight) -> None:
     sim, machine = flight.sim, flight.machine
-    gains = dict(zip(flight.scenario.gain_names, sim.gains, strict=True))
-    queue: deque[ses.Event] = deque([ses.Start(flight.now, tuple(gains.items()))])
+    names = flight.scenario.gain_names
+    gains = zip(names, named_gains(names, *sim.gains), strict=True)
+    queue: deque[ses.Event] = deque([ses.Start(flight.now, tuple(gains))])
     for _ in range(_MAX_EVENTS):
         if not queue:
             break
@@ -506,9 +507,10 @@ def _execute(flight: _Flight, command: ses.Command) -> list[ses.Event]:
 
 def _write(flight: _Flight, values: ses.Gains) -> list[ses.Event]:
     sim = flight.sim
-    current = dict(zip(flight.scenario.gain_names, sim.gains, strict=True))
-    current.update({n: float(v) for n, v in values})
-    sim.set_gains(current.get("SAS_KALPHA", 0.0), current.get("SAS_KQ", 0.0))
+    k_alpha, k_q = sim.gains
+    names = tuple(n for n, _ in values)
+    sim.set_gains(*sim_gains(names, tuple(float(v) for _, v in values),
+                             {"k_alpha": k_alpha, "k_q": k_q}))
     return [ses.ParamConfirmed(flight.now, n, float(v)) for n, v in values]
 
 
@@ -534,7 +536,7 @@ def _retrim(flight: _Flight) -> None:
     old = flight.sim
     ka, kq = old.gains
     seed = int(np.random.SeedSequence([flight.seed, flight.flown]).generate_state(1)[0])
-    sim = Simulation(flight.scenario.sim_config(k_alpha=ka, k_q=kq), seed=seed)
+    sim = Simulation(sim_config(flight.scenario, k_alpha=ka, k_q=kq), seed=seed)
     flight.offset_s += float(old.time_s)  # the session's clock stays monotonic
     flight.sim = sim
 

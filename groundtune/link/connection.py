@@ -15,10 +15,8 @@ as MAVProxy and the SITL read it) that must not be readable by group or others.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import socket
-import stat
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -29,6 +27,7 @@ from typing import Any
 from groundtune.errors import LinkError, LinkLost, NoVehicle, ScenarioError
 from groundtune.link._mav import mavlink, mavutil
 from groundtune.link.tlog import TlogWriter
+from groundtune.signing_key import load_signing_key
 
 __all__ = ["Connection", "VehicleInfo", "load_signing_key", "default_tlog_path"]
 
@@ -46,39 +45,6 @@ class VehicleInfo:
     component_id: int
     mav_type: int
     autopilot: int
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """The 32-byte key in ``path``; refuses a file readable by group or others.
-
-    Raises
-    ------
-    ScenarioError
-        Missing or empty file, or permissions wider than 0600.
-    """
-    p = Path(path)
-    try:
-        mode = p.stat().st_mode
-        raw = p.read_bytes()
-    except OSError as err:
-        raise ScenarioError(f"cannot read signing key file {str(p)!r}: {err}") from err
-    if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ScenarioError(
-            f"signing key file {str(p)!r} has mode {stat.filemode(mode)}: it must be private "
-            f"(chmod 600 {p})"
-        )
-    if len(raw) == 32:
-        return raw
-    text = raw.decode("utf-8", errors="replace").strip()
-    if not text:
-        raise ScenarioError(f"signing key file {str(p)!r} is empty; expected 32 raw bytes, "
-                            "64 hex characters or a passphrase")
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text)
-        except ValueError:
-            pass
-    return hashlib.sha256(text.encode("utf-8")).digest()
 
 
 def default_tlog_path(directory: str | Path = ".") -> Path:

@@ -6,7 +6,10 @@ perturbation, how each enters the loop), the metrics with targets and thresholds
 excitation, the identification band, the strategy and stop rule, the seeds and the safety
 limits. The schema is :data:`SCHEMA` (documented in ``scenarios/README.md``). Unknown keys,
 wrong types and out-of-range values raise :class:`~groundtune.errors.ScenarioError` naming the
-key (``[gains.SAS_KQ] max_step``) and the valid values.
+key (``[gains.SAS_KQ] max_step``) and the valid values. The ``[sitl]`` table is the
+simulator's: kept here as numbers, its keys are checked where the simulator runs
+(``groundtune.evaluation.sim_setup``, the SITL process), so that ``tune --connect`` to a real
+aircraft does not need sitl_bridge.
 
 Precedence: command-line argument > scenario file > the defaults in :data:`SCHEMA`; the CLI
 applies its overrides with :func:`dataclasses.replace` or the ``*_config`` arguments.
@@ -14,7 +17,6 @@ applies its overrides with :func:`dataclasses.replace` or the ``*_config`` argum
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
@@ -33,7 +35,6 @@ from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_pat
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
     from groundtune.core.identify import IdentifyOptions
-    from sitl_bridge.config import SimConfig
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
            "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path"]
@@ -42,9 +43,6 @@ _DEG = math.pi / 180.0
 
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
-
-#: SITL gain fields fed by the start value of the gain with this parameter name.
-_SIM_GAIN_FIELDS: dict[str, str] = {"SAS_KALPHA": "k_alpha", "SAS_KQ": "k_q"}
 
 _REQUIRED = object()
 
@@ -73,8 +71,10 @@ def _c(default: Any, *choices: str, doc: str = "") -> _Key:
 
 
 #: The schema: section -> key -> rule. ``gains.<PARAM>`` and ``metrics.<name>`` are tables of
-#: :data:`GAIN_KEYS` and :data:`METRIC_KEYS`; ``sitl`` keys are ``sitl_bridge.config.SimConfig``
-#: fields (except the SAS gains, which come from the gains' start values).
+#: :data:`GAIN_KEYS` and :data:`METRIC_KEYS`. ``[sitl]`` is kept as data (numbers): its keys
+#: are the simulator's and are checked where the simulator runs
+#: (``sitl_bridge.scenario_sim.sim_config_from_tables``), so that the live path never imports
+#: sitl_bridge.
 SCHEMA: dict[str, dict[str, _Key]] = {
     "scenario": {"name": _Key(str), "description": _Key(str, "")},
     "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120")},
@@ -283,21 +283,6 @@ class Scenario:
                                method=i["method"],
                                channels=tuple(c.strip() for c in i["channels"].split(",")))
 
-    def sim_config(self, **overrides: Any) -> SimConfig:
-        """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""
-        from sitl_bridge.config import SimConfig
-
-        values: dict[str, Any] = {"airspeed_m_s": self.flight["airspeed_m_s"],
-                                  "altitude_m": self.flight["altitude_m"], **self.sitl}
-        for g in self.gains:
-            if g.name in _SIM_GAIN_FIELDS and g.start is not None:
-                values[_SIM_GAIN_FIELDS[g.name]] = g.start
-        values.update(overrides)
-        try:
-            return SimConfig(**values)
-        except (TypeError, ValueError) as err:
-            raise ScenarioError(f"{self.source}: [sitl] {err}") from err
-
     def session_config(self, *, keep: bool = False, mode: str = "live",
                        start_gains: tuple[float, ...] | None = None) -> SessionConfig:
         """The whole session configuration (CLI overrides as arguments)."""
@@ -484,23 +469,15 @@ def _metrics(table: Any, metric_set: str, source: str) -> tuple[MetricSpec, ...]
     return tuple(out)
 
 
-def _sitl(table: Any, source: str) -> dict[str, Any]:
-    from sitl_bridge.config import SimConfig
-
+def _sitl(table: Any, source: str) -> dict[str, float]:
+    """The ``[sitl]`` table as numbers; its keys are checked by the simulator (module doc)."""
     if not isinstance(table, Mapping):
         raise ScenarioError(f"{source}: [sitl] must be a table")
-    allowed = {f.name for f in dataclasses.fields(SimConfig)} - set(_SIM_GAIN_FIELDS.values())
-    allowed -= {"airspeed_m_s", "altitude_m", "sensor_biases"}
-    _no_unknown(table, allowed, source, "[sitl]")
-    out: dict[str, Any] = {}
+    out: dict[str, float] = {}
     for name, value in table.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a number")
-        out[name] = float(value)
-    try:
-        SimConfig(**out)
-    except ValueError as err:
-        raise ScenarioError(f"{source}: [sitl] {err}") from err
+        out[str(name)] = float(value)
     return out
 
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 from sitl_bridge.config import SimConfig
+from sitl_bridge.scenario_sim import load_sim_setup
 
 __all__ = ["add_common_arguments", "sim_config_from_args", "register", "ARDUPILOT_PORT",
            "PX4_PORT", "DEFAULT_HOME", "parse_home"]
@@ -29,12 +31,10 @@ def sim_config_from_args(args: argparse.Namespace) -> SimConfig:
     if args.turbulence is not None:
         overrides["turbulence_w20_m_s"] = args.turbulence
     if args.scenario:
-        # the one scenario loader sitl_bridge may reach (tests/meta/test_truth_independence)
-        from sitl_bridge.server.cli import _scenario
-
-        scenario = _scenario(Path(args.scenario))
-        if scenario is not None:
-            return scenario.sim_config(**overrides)  # type: ignore[no-any-return]
+        # the simulator's reading of a scenario (sitl_bridge.scenario_sim); the firmware flies
+        # the bare airframe, so the SAS personality
+        config, _ = load_sim_setup(Path(args.scenario), autopilot="sas")
+        return dataclasses.replace(config, **overrides)
     return SimConfig(**overrides)
 
 

@@ -15,13 +15,14 @@ import argparse
 import dataclasses
 import math
 import signal
-import sys
 import threading
 from pathlib import Path
 from typing import Any
 
 from groundtune.errors import ScenarioError
-from groundtune.link.connection import load_signing_key  # one loader: refuses a non-private file
+from groundtune.signing_key import load_signing_key  # one loader: refuses a non-private file
+from sitl_bridge.config import SimConfig
+from sitl_bridge.scenario_sim import load_sim_setup
 from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
 
 __all__ = ["register", "add_arguments", "run_server", "config_from_args", "load_signing_key",
@@ -111,49 +112,17 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
                         params_file=args.params)
 
 
-def _scenario(path: Path | None) -> Any:
-    """The scenario of ``path`` (groundtune.session.scenario.load_scenario), or None."""
+def _sim_setup(path: Path | None, autopilot: str | None = None,
+               mode: str = "") -> tuple[SimConfig | None, int]:
+    """SimConfig and seed of the scenario file ``path`` (None, 0 without one, unless a
+    personality is asked for). The personality is ``autopilot`` if given, else the one of the
+    scenario's vehicle profile (``scenario_sim.PROFILE_AUTOPILOT``), else the SAS; the start
+    values of the scenario's gains become its parameter values."""
     if path is None:
-        return None
+        return (SimConfig(autopilot=autopilot, autopilot_mode=mode) if autopilot else None), 0
     if not path.exists():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        from groundtune.session.scenario import load_scenario
-    except ImportError:  # pragma: no cover - the loader is part of the package now
-        print("sitl_bridge: scenario loader not available; using SimConfig defaults",
-              file=sys.stderr)
-        return None
-    return load_scenario(path)
-
-
-#: The surrogate personality that speaks a ground-station vehicle profile's dialect.
-PROFILE_AUTOPILOT = {"ardupilot_plane": "arduplane", "px4_fixedwing": "px4"}
-
-
-def _scenario_sim_config(scenario: Any, autopilot: str | None = None,
-                         mode: str = "") -> object | None:
-    """SimConfig of a scenario (flight condition, [sitl] section, start gains), or None.
-
-    The personality is ``autopilot`` if given, else the one of the scenario's vehicle profile
-    (:data:`PROFILE_AUTOPILOT`), else the SAS; the start values of the scenario's gains that the
-    personality has become its parameter values.
-    """
-    from sitl_bridge.config import SimConfig
-    from sitl_bridge.personalities import get_personality
-
-    if scenario is None:
-        return SimConfig(autopilot=autopilot, autopilot_mode=mode) if autopilot else None
-    make = getattr(scenario, "sim_config", None)
-    config: object = make() if callable(make) else make
-    profile = str(getattr(scenario, "vehicle", {}).get("profile", "sitl"))
-    chosen = autopilot or PROFILE_AUTOPILOT.get(profile, "sas")
-    if chosen == "sas" or not isinstance(config, SimConfig):
-        return config
-    names = {s.name for s in get_personality(chosen).table}
-    start = tuple((g.name, float(g.start)) for g in getattr(scenario, "gains", ())
-                  if g.name in names and g.start is not None)
-    return dataclasses.replace(config, autopilot=chosen, autopilot_mode=mode,
-                               autopilot_params=start)
+    return load_sim_setup(path, autopilot, mode)
 
 
 def run_server(config: ServerConfig, *, sim_config: object | None = None, standin: bool = False,
@@ -201,12 +170,10 @@ def _status_printer(server: SitlServer) -> threading.Event:
 
 def serve_command(args: argparse.Namespace) -> int:
     """``func`` of the serve subcommand (``--seed`` overrides the scenario's ``seeds.sim``)."""
-    scenario = _scenario(args.scenario)
+    sim_config, seed = _sim_setup(args.scenario, args.autopilot, args.autopilot_mode)
     config = config_from_args(args)
     if args.seed is None:
-        seed = int(scenario.seeds.get("sim", 0)) if scenario is not None else 0
         config = dataclasses.replace(config, seed=seed)
-    sim_config = _scenario_sim_config(scenario, args.autopilot, args.autopilot_mode)
     return run_server(config, sim_config=sim_config, standin=args.standin,
                       headless=args.headless, save_params=args.save_params)
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.protocol import session as ses
 from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.journal import read_journal
@@ -37,7 +38,7 @@ class Vehicle:
     def __init__(self, target: tuple[str, int], tmp: Path, speedup: float = 8.0) -> None:
         params = tmp / "vehicle.params"
         params.write_text("".join(f"{k},{v}\n" for k, v in PRE_SESSION.items()))
-        sim = make_simulation(load_scenario(PAPER).sim_config(), seed=5)
+        sim = make_simulation(sim_config(load_scenario(PAPER)), seed=5)
         self.server = SitlServer(ServerConfig(udp_target=target, speedup=speedup, seed=5,
                                               params_file=params), sim=sim)
         self.server.start()

@@ -18,6 +18,7 @@ import pytest
 # issue 14: until the frequency-response identifier lands, sessions are judged by the former
 # oracle (the estimator limit); sitl_bridge.truth.truth takes the same call
 from groundtune.evaluation.estimator_limit import estimator_limit as truth
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.link.tlog import TlogReader
 from groundtune.protocol import session as ses
 from groundtune.session.app import TuneOptions, run_tune
@@ -41,7 +42,7 @@ def _truth_errors(summary: SessionSummary, scenario_path: Path) -> tuple[float, 
     sc = load_scenario(scenario_path)
     gains = dict(zip(summary.gain_names, summary.gains, strict=True))
     plan = sc.excitation_plan()
-    tr = truth(gains["SAS_KALPHA"], gains["SAS_KQ"], config=sc.sim_config(),
+    tr = truth(gains["SAS_KALPHA"], gains["SAS_KQ"], config=sim_config(sc),
                excitation=sc.excitation_spec(), options=sc.identify_options(summary.tau_s),
                lead_s=plan.lead_s, tail_s=plan.tail_s)
     targets = dict(zip(summary.metric_names, summary.targets, strict=True))

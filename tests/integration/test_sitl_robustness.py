@@ -23,6 +23,7 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from groundtune.evaluation.sim_setup import sim_config
 from sitl_bridge.server.client import UdpClient  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -199,7 +200,7 @@ def test_scenario_start_gains_become_the_sas_parameters() -> None:
             msg = client.wait_type("PARAM_VALUE", 2.0, lambda m, n=name: m.param_id == n)
             assert msg is not None
             values[name] = msg.param_value
-        expected = loaded.sim_config()
+        expected = sim_config(loaded)
         assert (expected.k_alpha, expected.k_q) != (0.0, 0.0)
         assert values == pytest.approx({"SAS_KALPHA": expected.k_alpha, "SAS_KQ": expected.k_q},
                                        rel=1e-6)

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
 from groundtune.errors import ScenarioError
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import (
     SCENARIO_DIR,
     builtin_scenario,
@@ -46,7 +47,7 @@ def test_paper_baseline_is_the_papers_case() -> None:
     plan = s.excitation_plan()
     assert plan.shape == "multisine" and 5 * plan.window_s == pytest.approx(65.0)
     assert plan.amplitude_rad == pytest.approx(math.radians(1.0))
-    sim = s.sim_config()
+    sim = sim_config(s)
     assert (sim.k_alpha, sim.k_q, sim.noise_scale) == (0.0, 0.0, 1.0)
     assert s.identify_options().band_hz == (0.2, 2.0)
     assert s.session_config(keep=True).keep
@@ -57,13 +58,13 @@ def test_paper_baseline_is_the_papers_case() -> None:
 def test_every_shipped_scenario_loads_and_builds_its_configs(name: str) -> None:
     s = builtin_scenario(name)
     assert s.name == name
-    s.session_config(), s.sim_config(), s.excitation_spec(), s.identify_options()
+    s.session_config(), sim_config(s), s.excitation_spec(), s.identify_options()
 
 
 def test_the_variants_differ_where_they_should() -> None:
     nz, tb, t6 = (builtin_scenario(n) for n in ("nonzero_start", "turbulence", "target_06_6"))
-    assert nz.start_gains == (-0.08, 0.02) and nz.sim_config().k_alpha == -0.08
-    assert tb.sim_config().turbulence_w20_m_s > 0 and tb.sim_config().noise_scale > 1
+    assert nz.start_gains == (-0.08, 0.02) and sim_config(nz).k_alpha == -0.08
+    assert sim_config(tb).turbulence_w20_m_s > 0 and sim_config(tb).noise_scale > 1
     assert t6.tuner_config().targets == (0.6, 6.0)
 
 
@@ -84,8 +85,7 @@ def test_the_variants_differ_where_they_should() -> None:
         (("stop", "rule"), "never", "rule = 'never'; valid: threshold, statistical"),
         (("strategy", "max_maneuvers"), 0, "max_maneuvers = 0 out of range"),
         (("strategy", "hold_tau"), 1, "hold_tau = 1: expected true or false"),
-        (("sitl", "fcs_rate"), 50.0, "unknown key 'fcs_rate' in [sitl]"),
-        (("sitl", "noise_scale"), -1.0, "noise_scale must be >= 0"),
+        (("sitl", "noise_scale"), "x", "[sitl] noise_scale = 'x': expected a number"),
         (("identification", "band_hz"), [2.0, 0.1], "band_hz = [2.0, 0.1]"),
         (("identification", "metric_set"), "xyz", "metric_set = 'xyz'; valid"),
         (("seeds", "sim"), -3, "[seeds] sim = -3 out of range"),
@@ -98,6 +98,30 @@ def test_bad_values_name_the_key(path: tuple[str, ...], value: Any, fragment: st
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(_with(path, value), source="x.toml")
     assert fragment in str(info.value) and "x.toml" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "fragment"),
+    [
+        (("sitl", "fcs_rate"), 50.0, "unknown key 'fcs_rate' in [sitl]; valid keys: "),
+        (("sitl", "noise_scale"), -1.0, "noise_scale must be >= 0"),
+    ],
+)
+def test_sitl_keys_are_checked_where_the_simulator_runs(
+        path: tuple[str, ...], value: Any, fragment: str) -> None:
+    scenario = scenario_from_dict(_with(path, value), source="x.toml")  # the ground station's
+    with pytest.raises(ScenarioError) as info:  # ... and the simulator's verdict
+        sim_config(scenario)
+    assert fragment in str(info.value) and "x.toml" in str(info.value)
+
+
+def test_a_gain_the_sitl_does_not_have_is_an_error_not_zero() -> None:
+    raw = _with(("gains", "SAS_KTHETA"), {"start": 0.1, "min": -1.0, "max": 1.0,
+                                          "max_step": 0.1})
+    scenario = scenario_from_dict(raw, source="x.toml")
+    with pytest.raises(ScenarioError, match="'SAS_KTHETA' is not a SAS parameter of the SITL; "
+                                            "valid: SAS_KALPHA, SAS_KQ"):
+        sim_config(scenario)
 
 
 def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> None:
@@ -113,7 +137,7 @@ def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> Non
     same = ("gain_names", "targets", "thresholds", "lower", "upper", "max_step", "feedback")
     assert all(getattr(cfg, f) == getattr(ref, f) for f in same)
     assert mb.excitation_plan() == paper.excitation_plan()
-    assert mb.sim_config() == paper.sim_config()
+    assert sim_config(mb) == sim_config(paper)
 
 
 def test_missing_required_keys_and_files(tmp_path: Path) -> None:
@@ -165,7 +189,10 @@ def test_fuzz_the_loader_only_ever_raises_scenario_error(
     except ScenarioError:
         return
     s.session_config()  # whatever loads also builds
-    s.sim_config()
+    try:
+        sim_config(s)
+    except ScenarioError as err:  # [sitl] keys are the simulator's, checked where it runs
+        assert "[sitl]" in str(err) or "[gains]" in str(err)
     s.excitation_spec()
     s.identify_options()
 

@@ -10,6 +10,7 @@ import pytest
 from scipy.interpolate import RegularGridInterpolator
 
 from groundtune.core.excitation import ExcitationSpec
+from groundtune.evaluation.sim_setup import sim_config
 from sitl_bridge.config import SimConfig
 from sitl_bridge.model.aerodynamics import load_tables
 from sitl_bridge.sim import Simulation, fly_maneuver
@@ -183,7 +184,7 @@ def _continuous_flight(amplitude_deg: float, n: int = 15, seed: int = 1,
     sc = builtin_scenario("paper_baseline")
     e = sc.excitation
     spec = dataclasses.replace(sc.excitation_spec(), amplitude_rad=math.radians(amplitude_deg))
-    sim = Simulation(sc.sim_config(**overrides), seed=seed)
+    sim = Simulation(sim_config(sc, **overrides), seed=seed)
     starts, records = [], []
     for ka, kq in _gain_path(n):
         sim.set_gains(ka, kq)
@@ -227,7 +228,7 @@ def test_outer_loops_leave_the_truth_and_a_late_maneuver_matches_it() -> None:
 
     def t(amp_deg: float, **kw: Any) -> tuple[float, float]:
         exc = dataclasses.replace(spec, amplitude_rad=math.radians(amp_deg))
-        return truth(*gains, config=sc.sim_config(**kw), excitation=exc, options=opts,
+        return truth(*gains, config=sim_config(sc, **kw), excitation=exc, options=opts,
                      lead_s=e["lead_s"], tail_s=e["tail_s"]).metrics
 
     on = t(1.0)
