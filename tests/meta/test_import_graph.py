@@ -34,7 +34,8 @@ MAY_REACH_SITL = ("groundtune.evaluation", "groundtune.commands.montecarlo",
 #: Layer of each groundtune sub-package, inner (0) to outer; a module may import its own layer
 #: and inner ones only (the first matching prefix counts). Top-level helpers (errors,
 #: signing_key) are layer 0; the live driver ``session.app`` wires link, viz and protocol.
-LAYERS = {"groundtune.session.app": 5, "groundtune.core": 0, "groundtune.errors": 0, "groundtune.signing_key": 0,
+LAYERS = {"groundtune.session.app": 5,
+          "groundtune.core": 0, "groundtune.errors": 0, "groundtune.signing_key": 0,
           "groundtune.protocol": 1, "groundtune.link": 2, "groundtune.session": 3,
           "groundtune.viz": 4, "groundtune.testing": 4, "groundtune.evaluation": 5,
           "groundtune.commands": 6, "groundtune.cli": 7, "groundtune.__main__": 7}
