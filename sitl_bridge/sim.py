@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from groundtune.errors import GroundtuneError
+from sitl_bridge.aero_data import default_aero
 from sitl_bridge.config import DEFAULT_SENSOR_SIGMA, SimConfig
 from sitl_bridge.fcs.actuator import ActuatorSpec, TransportDelay, actuator_rate
 from sitl_bridge.fcs.outer import Autothrottle, AutothrottleSpec, SafetyPilot, SafetyPilotSpec
@@ -108,7 +109,7 @@ def departure_reason(x: Sequence[float], gust: Sequence[float], v_trim_m_s: floa
 @lru_cache(maxsize=8)
 def default_plant(advance_ratio: float = 0.7) -> UltraStick120:
     """The calibrated Ultra Stick 120 (cached: building the tables takes a few ms)."""
-    return UltraStick120(advance_ratio=advance_ratio)
+    return UltraStick120(default_aero(advance_ratio=advance_ratio))
 
 
 @lru_cache(maxsize=64)

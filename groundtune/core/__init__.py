@@ -7,7 +7,7 @@ frozen, named result object.
 Modules in data-flow order:
 
 - ``record``     ShortPeriodRecord: one maneuver's five signals on a uniform grid
-- ``signals``    signal catalogue (names, units, MAVLink sources)
+- ``signals``    signal catalogue (names, SI units); the MAVLink mapping is link.signal_map
 - ``maneuvers``  telemetry samples -> maneuver windows -> ShortPeriodRecord (resample, checks)
 - ``fourier``    finite Fourier transform on a band (chirp-z + end correction; recursive)
 - ``delay``      equivalent time delay from stick and elevator

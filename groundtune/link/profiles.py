@@ -6,8 +6,8 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from groundtune.core.signals import VehicleProfile, profile_from_dict
 from groundtune.errors import ScenarioError
+from groundtune.link.signal_map import VehicleProfile, profile_from_dict
 
 __all__ = ["available_profiles", "load_profile"]
 

@@ -26,8 +26,9 @@ from groundtune.core.maneuvers import (
     windows_from_markers,
 )
 from groundtune.core.record import SIGNAL_FIELDS
-from groundtune.core.signals import SignalSeries, SignalSource, VehicleProfile
+from groundtune.core.signals import SignalSeries
 from groundtune.errors import ScenarioError
+from groundtune.link.signal_map import SignalSource, VehicleProfile
 from groundtune.protocol.params import Encoding, decode_value
 
 __all__ = ["Telemetry", "TelemetryStats", "find_windows", "extract_window"]

@@ -1,7 +1,9 @@
 """Aerodynamic coefficients of the Ultra Stick 120 from the NASA FASER tunnel tables.
 
 The project's data file ``sitl_bridge/data/ultrastick120_aero.npz`` (made by
-``scripts/convert_aero.py``) holds the tables with native α. At construction they are resampled
+``scripts/convert_aero.py``) holds the tables with native α; it is read at the edge
+(:func:`sitl_bridge.aero_data.load_tables`) and the arrays passed in. At construction they are
+resampled
 onto fixed grids (α every 0.25°, β every 5°, δ every 5°) that contain every original breakpoint,
 so multilinear interpolation on the fine grid reproduces the original piecewise-linear tables
 exactly, while the hot loop needs only one index computation per axis and plain floats.
@@ -20,12 +22,11 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AeroCalibration", "AeroModel", "load_tables", "DEFAULT_CALIBRATION"]
+__all__ = ["AeroCalibration", "AeroModel", "DEFAULT_CALIBRATION", "DATA_FILE"]
 
 _DEG = math.pi / 180.0
 _ALPHA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG = -15.0, 40.0, 0.25
@@ -59,13 +60,6 @@ class AeroCalibration:
 
 
 DEFAULT_CALIBRATION = AeroCalibration()
-
-
-def load_tables() -> dict[str, NDArray[np.float64]]:
-    """Read the project's aerodynamic data file into a dict of arrays."""
-    ref = resources.files("sitl_bridge").joinpath("data", DATA_FILE)
-    with resources.as_file(ref) as path, np.load(path) as npz:
-        return {key: np.asarray(npz[key], dtype=np.float64) for key in npz.files}
 
 
 def _grid(lo: float, hi: float, step: float) -> NDArray[np.float64]:
@@ -105,15 +99,16 @@ class AeroModel:
 
     Parameters
     ----------
-    tables : arrays from :func:`load_tables` (native α, degrees).
+    tables : arrays of the data file (:func:`sitl_bridge.aero_data.load_tables`; native α,
+        degrees).
     calibration : the pitch-moment calibration.
     advance_ratio : propeller J for the power-dependent tables (0.7 = power-off reference).
     """
 
-    def __init__(self, tables: dict[str, NDArray[np.float64]] | None = None,
+    def __init__(self, tables: dict[str, NDArray[np.float64]],
                  calibration: AeroCalibration = DEFAULT_CALIBRATION,
                  advance_ratio: float = 0.7) -> None:
-        t = load_tables() if tables is None else tables
+        t = tables
         self.calibration = calibration
         self.advance_ratio = advance_ratio
         self.alpha_grid_deg = _grid(_ALPHA_MIN_DEG, _ALPHA_MAX_DEG, _ALPHA_STEP_DEG)

@@ -11,7 +11,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from sitl_bridge.model.aerodynamics import DEFAULT_CALIBRATION, AeroCalibration, AeroModel
+from sitl_bridge.model.aerodynamics import AeroModel
 from sitl_bridge.model.atmosphere import G0, isa_density
 from sitl_bridge.model.plant import INPUT_NAMES, NO_GUST, STATE_NAMES, AirframeOutputs, TrimResult
 from sitl_bridge.model.propulsion import Propulsion
@@ -39,20 +39,19 @@ class UltraStick120:
 
     Parameters
     ----------
-    calibration : pitch-moment calibration of the tables.
-    advance_ratio : propeller J at which the power tables are read (0.7: power-off reference).
-    aero : a prebuilt :class:`AeroModel` (overrides the two above).
+    aero : the table aerodynamics (:class:`AeroModel`, with its calibration and the advance
+        ratio J at which the power tables are read); :func:`sitl_bridge.aero_data.default_aero`
+        reads the project's tables.
     """
 
     state_names = STATE_NAMES
     input_names = INPUT_NAMES
 
-    def __init__(self, calibration: AeroCalibration = DEFAULT_CALIBRATION,
-                 advance_ratio: float = 0.7, aero: AeroModel | None = None,
+    def __init__(self, aero: AeroModel,
                  mass: MassProperties = ULTRASTICK_MASS,
                  geometry: Geometry = ULTRASTICK_GEOMETRY,
                  propulsion: Propulsion | None = None) -> None:
-        self.aero = aero if aero is not None else AeroModel(None, calibration, advance_ratio)
+        self.aero = aero
         self.mass = mass
         self.geometry = geometry
         self.propulsion = propulsion if propulsion is not None else Propulsion()

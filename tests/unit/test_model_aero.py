@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl_bridge.model.aerodynamics import AeroCalibration, AeroModel, load_tables
+from sitl_bridge.aero_data import load_tables
+from sitl_bridge.model.aerodynamics import AeroCalibration, AeroModel
 
 DEG = math.pi / 180.0
 NO_CAL = AeroCalibration(0.0, 0.0, 0.0)
@@ -114,11 +115,11 @@ def test_calibration_terms() -> None:
 def test_non_finite_air_data_is_a_clear_error(alpha: float, beta: float) -> None:
     # was: int(nan) deep in the α index ("cannot convert float NaN to integer")
     with pytest.raises(ValueError, match="finite alpha and beta"):
-        AeroModel().coefficients(alpha, beta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        AeroModel(load_tables()).coefficients(alpha, beta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def test_alpha_beyond_tables_reads_the_edge() -> None:
-    model = AeroModel()
+    model = AeroModel(load_tables())
     edge = model.coefficients(math.radians(40.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     far = model.coefficients(math.radians(80.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     # CL and CD equal at the clamp (Cm differs only by the linear calibration term in α)
@@ -129,7 +130,7 @@ def test_alpha_beyond_tables_reads_the_edge() -> None:
 def test_pitch_stiffness_continues_below_the_tables() -> None:
     # the source tables start at α = -5°; held constant below, only the calibration's
     # destabilizing ΔCmα (+0.25/rad) remained and every gust past -5° tumbled the airframe
-    model = AeroModel()
+    model = AeroModel(load_tables())
 
     def c(alpha_deg: float) -> tuple[float, ...]:
         return model.coefficients(alpha_deg * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

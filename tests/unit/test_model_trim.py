@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import pytest
 
+from sitl_bridge.aero_data import default_aero
 from sitl_bridge.model.atmosphere import isa, isa_density
 from sitl_bridge.model.plant import Plant
 from sitl_bridge.model.trim import TrimError
@@ -40,7 +41,7 @@ def test_trim_meets_paper_condition() -> None:
 
 
 def test_plant_protocol_and_heavier_airframe_trims_higher() -> None:
-    heavy = UltraStick120(mass=replace(ULTRASTICK_MASS, mass_kg=9.0))
+    heavy = UltraStick120(default_aero(), mass=replace(ULTRASTICK_MASS, mass_kg=9.0))
     assert isinstance(heavy, Plant)
     assert heavy.trim(V, H).alpha_rad > default_trim(V, H).alpha_rad
 

@@ -69,7 +69,7 @@ def test_px4_has_no_alpha_and_refuses_naming_it() -> None:
 def test_bad_profiles_are_refused_with_the_valid_choices(tmp_path: object) -> None:
     with pytest.raises(ScenarioError, match="valid: .*sitl"):
         load_profile("no_such_vehicle")
-    from groundtune.core.signals import profile_from_dict
+    from groundtune.link.signal_map import profile_from_dict
 
     with pytest.raises(ScenarioError, match="unknown key.*'colour'"):
         profile_from_dict({"name": "x", "colour": "red"})

@@ -11,8 +11,8 @@ from scipy.interpolate import RegularGridInterpolator
 
 from groundtune.core.excitation import ExcitationSpec
 from groundtune.evaluation.sim_setup import sim_config
+from sitl_bridge.aero_data import load_tables
 from sitl_bridge.config import SimConfig
-from sitl_bridge.model.aerodynamics import load_tables
 from sitl_bridge.sim import Simulation, fly_maneuver
 
 
