@@ -192,16 +192,16 @@ def _journal_context(journal: Path | None) -> tuple[list[_Span], tuple[float, fl
     session journal; nothing when there is no usable journal."""
     if journal is None or not journal.is_file():
         return [], None
+    from groundtune.session.history import session_history, zeta_wn_target
     from groundtune.session.journal import read_journal
-    from groundtune.viz.report import report_data, target_of
 
     try:
-        data = report_data(read_journal(journal), str(journal))
+        history = session_history(read_journal(journal))
     except (GroundtuneError, KeyError, TypeError, ValueError) as err:
         print(f"groundtune: warning: {journal}: not used for roles ({err})", file=sys.stderr)
         return [], None
-    spans = [(w.number, w.role, w.t0_s, w.t1_s) for w in data.windows]
-    tgt = target_of(data)
+    spans = [(w.number, w.role, w.t0_s, w.t1_s) for w in history.windows]
+    tgt = zeta_wn_target(history.config)
     return spans, None if tgt is None else (tgt[0], tgt[1], tgt[2])
 
 

@@ -91,7 +91,8 @@ def make_report(journal_path: Path, out_dir: Path | None = None,
         If the journal is unusable (see :func:`load_journal`), has no accepted estimate, or an
         explicitly given ``tlog`` does not exist.
     """
-    from groundtune.viz.report import report_data, write_report
+    from groundtune.viz.report import write_report
+    from groundtune.viz.report_data import report_data
 
     journal = load_journal(journal_path)
     data = report_data(journal, str(journal_path))

@@ -48,6 +48,7 @@ __all__ = [
     "unscented_transform",
     "estimate_metrics",
     "zeta_omega_n",
+    "step_overshoot",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -110,13 +111,18 @@ def _pole(theta: FloatArray) -> FloatArray:
     return np.array([0.5 * tr, np.sqrt(max(det - 0.25 * tr * tr, 0.0))], dtype=np.float64)
 
 
+def step_overshoot(zeta: float) -> float:
+    """Step overshoot exp(-pi zeta / sqrt(1 - zeta^2)) of the standard second-order response
+    (0 for zeta >= 1) [-]."""
+    return float(np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2))) if zeta < 1.0 else 0.0
+
+
 def _settling_overshoot(theta: FloatArray) -> FloatArray:
     tr, _ = _trace_det(theta)
     if not tr < 0.0:
         raise IdentificationError(f"tr A = {tr:.6g} >= 0: settling time undefined (unstable)")
     zeta = float(zeta_omega_n(theta)[0])
-    overshoot = float(np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2))) if zeta < 1.0 else 0.0
-    return np.array([-8.0 / tr, overshoot], dtype=np.float64)
+    return np.array([-8.0 / tr, step_overshoot(zeta)], dtype=np.float64)
 
 
 METRIC_SETS: dict[str, tuple[tuple[str, ...], MetricMap]] = {

@@ -1,9 +1,17 @@
 """Side sinks for people: the Rerun live view and the static report.
 
-- ``rerun_sink``  :class:`~groundtune.viz.rerun_sink.RerunSink`, the live view of a tuning
-  session (s-plane pole migration, signals, θ/τ/γ/gain estimates with ±2σ). It is the only
-  module of groundtune that imports ``rerun``, lazily, in ``RerunSink.open``: importing this
-  package never loads rerun.
-- ``web_viewer``  ``rerun --serve-web`` on 127.0.0.1 as a child process (start, wait, stop).
-- ``report``      static figures and an HTML page of a session (matplotlib, imported lazily).
+- ``splane``          s-plane geometry both share: second-order roots, the ±2σ ellipse, the
+                      threshold outline, the role colours (pure numpy).
+- ``rerun_entities``  what the live view logs where: entity paths, timelines, layout, rows
+                      (pure numpy, no rerun).
+- ``rerun_blueprint`` the viewer layout, declared once.
+- ``rerun_sink``      :class:`~groundtune.viz.rerun_sink.RerunSink`, the live view of a tuning
+                      session (s-plane pole migration, signals, θ/τ/γ/gain estimates with ±2σ).
+                      It and ``rerun_blueprint`` are the only modules that import ``rerun``,
+                      lazily: importing this package never loads rerun.
+- ``web_viewer``      ``rerun --serve-web`` on 127.0.0.1 as a child process (start, wait, stop).
+- ``report_data``     a journal -> :class:`~groundtune.viz.report_data.ReportData` (through
+                      ``session.history``, the rebuilt session machine).
+- ``report_figures``  the paper's Figs. 4-8 (matplotlib, imported lazily).
+- ``report``          PNG files and the HTML page of a session.
 """

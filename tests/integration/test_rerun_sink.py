@@ -263,7 +263,7 @@ def test_importing_groundtune_does_not_load_rerun() -> None:
 
 
 def test_pole_metric_set_contour_is_the_ellipse_itself() -> None:
-    from groundtune.viz.rerun_sink import _pole_contours
+    from groundtune.viz.rerun_entities import pole_contours as _pole_contours
 
     names = ("pole_real_rad_s", "pole_imag_rad_s")
     up, low = _pole_contours(names, np.array([-3.0, 4.0]), np.diag([0.1**2, 0.3**2]))

@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import pytest
-from _imports import Import, cycles, module_files, project_imports
+from _imports import Import, all_imports, cycles, module_files, project_imports
 
 #: What sitl_bridge may import from groundtune: errors, the excitation shapes, the maneuver
 #: record the simulator fills, and the signing-key file loader.
@@ -109,3 +109,12 @@ def test_groundtune_imports_point_inward(edges: list[Import]) -> None:
         if src is not None and dst is not None and dst > src:
             bad.append((e.importer, e.target, e.line))
     assert sorted(set(bad)) == []
+
+
+#: The modules that may import rerun (lazily): the sink and its viewer layout.
+RERUN_MODULES = frozenset({"groundtune.viz.rerun_sink", "groundtune.viz.rerun_blueprint"})
+
+
+def test_only_the_rerun_sink_imports_rerun() -> None:
+    users = {e.importer for e in all_imports() if e.target.split(".")[0] == "rerun"}
+    assert users == RERUN_MODULES

@@ -18,8 +18,9 @@ import pytest
 
 from groundtune.cli import main
 from groundtune.session.journal import read_journal
-from groundtune.viz.report import FIGURE_FILES, report_data
-from groundtune.viz.rerun_sink import ROLE_COLORS
+from groundtune.viz.report import FIGURE_FILES
+from groundtune.viz.report_data import report_data
+from groundtune.viz.splane import ROLE_COLORS
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper_session"
 JOURNAL = EXAMPLE / "journal.jsonl"
