@@ -20,6 +20,8 @@ from typing import Any
 
 from groundtune.evaluation.estimator_limit import estimator_limit as truth
 from groundtune.evaluation.sim_setup import sim_config
+from groundtune.evaluation.targets import truth_delay
+from groundtune.evaluation.variants import Variant
 from groundtune.session.scenario import builtin_scenario, load_scenario
 
 PAPER_TARGET_GAINS = (-0.157, 0.0679)  # truth oracle: zeta 0.700, omega_n 5.00 rad/s
@@ -46,9 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sc = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
           else builtin_scenario(args.scenario))
-    e, start = sc.excitation, sc.start_gains or (0.0, 0.0)
-    tau = truth(start[0], start[1], config=sim_config(sc), excitation=sc.excitation_spec(),
-                options=sc.identify_options(None), lead_s=e["lead_s"], tail_s=e["tail_s"]).tau_s
+    tau = truth_delay(Variant(sc))
     rows = []
     for label, spec, lead, tail in variants(sc):
         t = truth(args.gains[0], args.gains[1], config=sim_config(sc), excitation=spec,

@@ -51,7 +51,9 @@ from groundtune.core.identify import frequency_grid, identify  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config
-from groundtune.evaluation.simdrive import apply_strategy, run_session, target_gains  # noqa: E402
+from groundtune.evaluation.simdrive import run_session  # noqa: E402
+from groundtune.evaluation.targets import target_gains  # noqa: E402
+from groundtune.evaluation.variants import apply_strategy, variant  # noqa: E402
 from groundtune.session.scenario import Scenario, builtin_scenario  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
 from sitl_bridge.model._jit import HAVE_NUMBA  # noqa: E402
@@ -287,8 +289,7 @@ def time_sessions(scenario: Scenario, seeds: Sequence[int],
     """Sessions on ``seeds`` (the oracle's target gains computed once, outside the timing)."""
     if not seeds:
         raise ValueError("need at least one seed, got none")
-    applied = apply_strategy(scenario, strategy) if strategy != "paper" else scenario
-    target = target_gains(applied)
+    target = target_gains(variant(scenario, strategy))
     runs = tuple(time_session(scenario, s, strategy, target) for s in seeds)
     sums = {k: float(sum(getattr(r, k) for r in runs)) for k in
             ("session_wall_s", "drive_wall_s", "fly_wall_s", "flight_s", "vehicle_s")}

@@ -48,7 +48,7 @@ from groundtune.evaluation.montecarlo import (
     run_campaign,
     summarize,
 )
-from groundtune.evaluation.simdrive import RunRecord, jsonable
+from groundtune.evaluation.run_record import RunRecord, jsonable
 
 
 def paired(ref: list[RunRecord], other: list[RunRecord]) -> dict[str, Any]:

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from groundtune.evaluation.estimator_limit import estimator_limit  # noqa: E402
-from groundtune.evaluation.sim_setup import sim_config
+from groundtune.evaluation.sim_setup import sim_config  # noqa: E402
 from groundtune.session.scenario import Scenario, load_scenario  # noqa: E402
 from sitl_bridge.truth import linear_truth, nonlinear_truth  # noqa: E402
 

@@ -28,7 +28,7 @@ from groundtune.evaluation.montecarlo import (
     run_campaign,
     summarize,
 )
-from groundtune.evaluation.simdrive import RunRecord, jsonable
+from groundtune.evaluation.run_record import RunRecord, jsonable
 from groundtune.session.scenario import Scenario, load_scenario
 
 __all__ = ["register", "run_montecarlo", "resolve_scenario"]

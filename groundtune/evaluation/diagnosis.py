@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from groundtune.evaluation.simdrive import RunRecord, apply_strategy
+from groundtune.evaluation.run_record import RunRecord
+from groundtune.evaluation.variants import variant
 from groundtune.session.scenario import Scenario
 
 __all__ = ["Diagnosis", "diagnose", "format_diagnosis", "StepScore", "counterfactual_steps",
@@ -104,7 +105,7 @@ def _category(r: RunRecord) -> str:
 
 
 def _inside(values: Sequence[float], r: RunRecord) -> bool:
-    from groundtune.evaluation.simdrive import within
+    from groundtune.evaluation.run_record import within
 
     return within(values, r.targets, r.thresholds)
 
@@ -260,16 +261,15 @@ def counterfactual_steps(scenario: Scenario, records: Sequence[RunRecord], *,
     Needs the oracle (about 5 evaluations of 0.05 s per step); the records must come from
     ``scenario`` (their strategy spec is applied) with backward differences on two gains.
     """
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.targets import truth_at, truth_hold
 
-    sc = scenario if records[0].strategy == "paper" else apply_strategy(
-        scenario, records[0].strategy)
-    cfg = sc.tuner_config()
-    tau = truth_delay(sc) if sc.strategy["hold_tau"] else None
+    setup = variant(scenario, records[0].strategy)
+    cfg = setup.scenario.tuner_config()
+    tau = truth_hold(setup)
     tgt, thr = np.asarray(cfg.targets), np.asarray(cfg.thresholds) * np.abs(cfg.targets)
 
     def oracle(k: FloatArray) -> FloatArray:
-        return np.asarray(truth_at(sc, k, tau)[0], dtype=np.float64)
+        return np.asarray(truth_at(setup, k, tau)[0], dtype=np.float64)
 
     cases = ("actual", "measured", "true_S", "true_gamma", "true_S_true_gamma", "newton")
     out: dict[str, list[tuple[float, float, bool]]] = {c: [] for c in cases}

@@ -16,7 +16,8 @@ from numpy.typing import NDArray
 
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.sim_setup import sim_config, sim_gains
-from groundtune.evaluation.simdrive import target_gains
+from groundtune.evaluation.targets import target_gains, truth_at, truth_hold
+from groundtune.evaluation.variants import Variant
 from groundtune.session.scenario import Scenario
 
 __all__ = ["InformationBound", "information_bound"]
@@ -66,13 +67,11 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
     ScenarioError
         If the target gains are unknown (the oracle could not be matched to the targets).
     """
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
-
-    k = tuple(gains) if gains is not None else target_gains(scenario)
+    setup = Variant(scenario)
+    k = tuple(gains) if gains is not None else target_gains(setup)
     if not k:
         raise ScenarioError(f"{scenario.name}: no gains meet the targets on the truth oracle")
-    tau = truth_delay(scenario) if scenario.strategy["hold_tau"] else None
-    metrics, theta_t, tau_t = truth_at(scenario, k, tau)
+    metrics, theta_t, tau_t = truth_at(setup, k, truth_hold(setup))
     theta = np.asarray(theta_t, dtype=np.float64)
     info = _fisher(scenario, k, theta, tau_t)
     cov: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)

@@ -50,7 +50,10 @@ from groundtune.evaluation.diagnosis import (
     replayed_gains,
 )
 from groundtune.evaluation.information_bound import InformationBound, information_bound
-from groundtune.evaluation.simdrive import RunRecord, apply_strategy, run_session, target_gains
+from groundtune.evaluation.run_record import RunRecord
+from groundtune.evaluation.simdrive import run_session
+from groundtune.evaluation.targets import target_gains
+from groundtune.evaluation.variants import variant
 from groundtune.session.scenario import Scenario
 
 __all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound", "is_held",
@@ -173,7 +176,7 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
     Parameters
     ----------
     scenario : the base scenario; strategy : a
-    :func:`groundtune.evaluation.simdrive.apply_strategy` spec.
+    :func:`groundtune.evaluation.variants.variant` spec; the target gains are the variant's.
     seeds : one session per seed.
     workers : local processes (1: in this process); ignored with ``dask_address``.
     dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).
@@ -186,8 +189,7 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
         raise ScenarioError(f"workers must be >= 1, got {workers}")
     if len(set(seeds)) != len(seeds):
         raise ScenarioError("seeds must be distinct")
-    apply_strategy(scenario, strategy)  # validate before starting workers
-    target = target_gains(scenario)
+    target = target_gains(variant(scenario, strategy))  # also validates the spec
     args = (scenario, strategy, target, truth_every, retrim)
     bar = _Progress(progress, len(seeds), f"{scenario.name} [{strategy}]")
     done: dict[int, RunRecord] = {}

@@ -10,7 +10,8 @@ import pytest
 
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.montecarlo import run_campaign
-from groundtune.evaluation.simdrive import apply_strategy, run_session
+from groundtune.evaluation.simdrive import run_session
+from groundtune.evaluation.variants import Variant, apply_strategy
 from groundtune.session.scenario import builtin_scenario
 
 SHORT = "strategy.max_maneuvers=4"
@@ -108,14 +109,15 @@ def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  #
     import numpy as np
 
     from groundtune.evaluation.montecarlo import gn_quads, replayed_gains
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.targets import truth_at, truth_delay
 
     rec = run_session(scenario, 5, strategy="strategy.max_maneuvers=6")
     quads = gn_quads(rec)
     assert quads, [e.role for e in rec.estimates]
-    tau = truth_delay(scenario)
+    setup = Variant(scenario)
+    tau = truth_delay(setup)
     gains = replayed_gains(scenario.tuner_config(),
-                           lambda k: np.asarray(truth_at(scenario, k, tau)[0]),
+                           lambda k: np.asarray(truth_at(setup, k, tau)[0]),
                            quads[0], 1e-3)
     assert tuple(gains["measured"]) == pytest.approx(tuple(gains["actual"]), abs=1e-9)
     assert tuple(gains["newton"]) != pytest.approx(tuple(gains["actual"]), abs=1e-6)

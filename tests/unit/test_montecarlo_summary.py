@@ -10,7 +10,7 @@ import pytest
 
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.montecarlo import summarize, wilson_interval
-from groundtune.evaluation.simdrive import EstimateRecord, RunRecord, record_from_dict
+from groundtune.evaluation.run_record import EstimateRecord, RunRecord, record_from_dict
 
 TARGETS = (0.7, 5.0)
 NAN2 = (math.nan, math.nan)
