@@ -15,7 +15,6 @@ __all__ = [
     "IdentificationError",
     "EstimateRejected",
     "UnsafeGains",
-    "SessionAborted",
     "LinkError",
     "LinkLost",
     "NoVehicle",
@@ -47,10 +46,6 @@ class EstimateRejected(GroundtuneError):
 
 class UnsafeGains(GroundtuneError, ValueError):
     """A proposed gain update failed the safety checks; nothing was written."""
-
-
-class SessionAborted(GroundtuneError):
-    """The tuning session stopped before convergence (operator, link loss, timeout)."""
 
 
 class LinkError(GroundtuneError, ConnectionError):

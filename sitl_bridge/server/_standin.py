@@ -1,26 +1,25 @@
 """A small stand-in for :class:`sitl_bridge.sim.Simulation` (same interface, linear physics).
 
 A linear two-state short period (alpha, q) with ζ = 0.80, ωn = 7.30 rad/s open loop, the SAS of
-docs/contracts.md, a first-order actuator, seeded white sensor noise and a crude scripted pilot.
+docs/contracts.md, a first-order actuator, seeded white sensor noise and a scripted pilot
+playing the excitation shapes of :mod:`groundtune.core.excitation`.
 It exists so that the MAVLink endpoint can be tested fast and without the 6-DOF model; the
 numbers are plausible, not the Ultra Stick's. Select it with ``SitlServer(..., sim=StandinSim())``
-(the CLI uses the real Simulation when it is importable).
+or ``serve --standin`` (the CLI otherwise always uses the real Simulation).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from groundtune.core.excitation import ExcitationSignal, ExcitationSpec, generate, sample
 from sitl_bridge.fcs.sensors import SensorSample as StandinSample  # the same fields
 
 G0 = 9.80665
-_SHAPES = ("multisine", "sweep", "3211", "doublet")
 
 
 @dataclass(frozen=True)
@@ -30,31 +29,6 @@ class StandinTrim:
     alpha_rad: float = 0.035
     delta_trim_rad: float = 0.02
     throttle: float = 0.45
-
-
-def _scripted(spec: Any, t: float) -> float:
-    """Crude scripted pilot: stick [rad] at time ``t`` [s] into the maneuver."""
-    amp, dur = float(spec.amplitude_rad), float(spec.duration_s)
-    if not 0.0 <= t < dur:
-        return 0.0
-    shape = str(spec.shape)
-    if shape == "doublet":
-        return amp if t < dur / 2 else -amp
-    if shape == "3211":
-        unit = dur / 7.0
-        k = int(t / unit)
-        return amp * (1.0 if k < 3 else -1.0 if k < 5 else 1.0 if k < 6 else -1.0)
-    f0, f1 = float(spec.f_min_hz), float(spec.f_max_hz)
-    if shape == "sweep":
-        phase = 2 * math.pi * (f0 * t + 0.5 * (f1 - f0) * t * t / dur)
-        return amp * math.sin(phase)
-    freqs = np.arange(max(1, math.ceil(f0 * dur)), math.floor(f1 * dur) + 1) / dur
-    if freqs.size == 0:
-        return 0.0
-    idx = np.arange(1, freqs.size + 1)
-    phases = -math.pi * idx * (idx - 1) / freqs.size
-    value = float(np.sum(np.sin(2 * math.pi * freqs * t + phases)))
-    return amp * value / math.sqrt(freqs.size * 2.0)
 
 
 class StandinSim:
@@ -94,7 +68,7 @@ class StandinSim:
         self._x: NDArray[np.float64] = np.zeros(4)
         self._steps = 0
         self._stick = 0.0
-        self._exc: Any = None
+        self._exc: ExcitationSignal | None = None
         self._exc_t0 = 0.0
         self._eta = 0.0
         self._cmd = 0.0
@@ -123,11 +97,10 @@ class StandinSim:
         """Hold the pilot stick [rad of elevator command]."""
         self._stick = float(eta_rad)
 
-    def start_excitation(self, spec: Any) -> None:
-        """Start the scripted pilot (an ExcitationSpec-like object) now."""
-        if str(spec.shape) not in _SHAPES:
-            raise ValueError(f"unknown shape {spec.shape!r}; valid: {', '.join(_SHAPES)}")
-        self._exc, self._exc_t0 = spec, self.time_s
+    def start_excitation(self, spec: ExcitationSpec) -> None:
+        """Start the scripted pilot now: ``spec`` as groundtune.core.excitation generates it
+        (the shapes the real simulation plays), sampled at the FCS steps."""
+        self._exc, self._exc_t0 = generate(spec, self._dt_fcs), self.time_s
 
     def sensors(self) -> StandinSample:
         """Latest noisy sample (taken at the last FCS step)."""
@@ -143,10 +116,10 @@ class StandinSim:
         exc = 0.0
         if self._exc is not None:
             t = self.time_s - self._exc_t0
-            if t >= float(self._exc.duration_s):
+            if t >= float(self._exc.t_s[-1]):
                 self._exc = None
             else:
-                exc = _scripted(self._exc, t)
+                exc = float(sample(self._exc, t))
         self._eta = self._stick + exc
         k_a, k_q = self._gains
         self._cmd = self._eta - k_a * self._x[0] - k_q * self._x[1]

@@ -10,28 +10,12 @@ rounded to 7 significant digits (they travel as float32).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
 
+from groundtune.core.excitation import SHAPE_CODES, ExcitationSpec
 from sitl_bridge.params import ParamServer
 
 __all__ = ["SHAPE_CODES", "make_spec"]
 
-try:  # the real spec when the excitation module exists
-    from groundtune.core.excitation import SHAPE_CODES as _CODES
-    from groundtune.core.excitation import ExcitationSpec as _Spec
-except ImportError:  # pragma: no cover - only until groundtune.core.excitation lands
-    _CODES = {"multisine": 0, "sweep": 1, "3211": 2, "doublet": 3}
-
-    @dataclass(frozen=True)
-    class _Spec:  # type: ignore[no-redef]
-        shape: str
-        amplitude_rad: float
-        duration_s: float
-        f_min_hz: float = 0.1
-        f_max_hz: float = 2.0
-
-SHAPE_CODES: dict[str, int] = dict(_CODES)
 _NAMES = {code: name for name, code in SHAPE_CODES.items()}
 _ARG_PARAMS = ("EXC_SHAPE", "EXC_AMP", "EXC_DUR", "EXC_FMIN", "EXC_FMAX")
 
@@ -52,7 +36,7 @@ def _resolve(args: list[float], params: ParamServer) -> list[float]:
     return values
 
 
-def make_spec(args: list[float], params: ParamServer) -> Any:
+def make_spec(args: list[float], params: ParamServer) -> ExcitationSpec:
     """The ExcitationSpec asked by a MAV_CMD_USER_1's param1..param5.
 
     Raises
@@ -66,5 +50,6 @@ def make_spec(args: list[float], params: ParamServer) -> Any:
                          + ", ".join(f"{c} {n}" for c, n in sorted(_NAMES.items())))
     if not f_min < f_max:
         raise ValueError(f"f_min {f_min:g} Hz must be below f_max {f_max:g} Hz")
-    return _Spec(shape=_NAMES[int(shape_code)], amplitude_rad=math.radians(amp_deg),  # type: ignore[arg-type]
-                 duration_s=dur_s, f_min_hz=f_min, f_max_hz=f_max)
+    return ExcitationSpec(shape=_NAMES[int(shape_code)],  # type: ignore[arg-type]
+                          amplitude_rad=math.radians(amp_deg), duration_s=dur_s,
+                          f_min_hz=f_min, f_max_hz=f_max)

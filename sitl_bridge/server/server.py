@@ -86,7 +86,10 @@ class ServerConfig:
 
 def make_simulation(sim_config: object | None = None, *, seed: int = 0,
                     standin: bool = False) -> Any:
-    """The real :class:`sitl_bridge.sim.Simulation` if importable, else the stand-in.
+    """The real :class:`sitl_bridge.sim.Simulation`, or the linear stand-in when asked for.
+
+    An import error of the real simulation (a missing compiled extension, say) is raised as it
+    is: the stand-in is only ever used on purpose, and then said so on stderr.
 
     Parameters
     ----------
@@ -95,20 +98,19 @@ def make_simulation(sim_config: object | None = None, *, seed: int = 0,
     seed : int
         Noise seed.
     standin : bool
-        Force the fast linear stand-in (sitl_bridge.server._standin).
+        Use the fast linear stand-in (sitl_bridge.server._standin) instead.
     """
-    if not standin:
-        try:
-            from sitl_bridge.config import SimConfig
-            from sitl_bridge.sim import Simulation
-        except ImportError as err:
-            print(f"sitl_bridge: real simulation unavailable ({err}); using the stand-in",
-                  file=sys.stderr)
-        else:
-            cfg = sim_config if isinstance(sim_config, SimConfig) else SimConfig()
-            return Simulation(cfg, seed=seed)
-    from sitl_bridge.server._standin import StandinSim
-    return StandinSim(sim_config, seed=seed)
+    if standin:
+        from sitl_bridge.server._standin import StandinSim
+
+        print("sitl_bridge: --standin: the linear stand-in plant, not the 6-DOF model",
+              file=sys.stderr)
+        return StandinSim(sim_config, seed=seed)
+    from sitl_bridge.config import SimConfig
+    from sitl_bridge.sim import Simulation
+
+    cfg = sim_config if isinstance(sim_config, SimConfig) else SimConfig()
+    return Simulation(cfg, seed=seed)
 
 
 class SitlServer:
