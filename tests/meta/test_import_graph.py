@@ -20,12 +20,6 @@ from _imports import Import, all_imports, cycles, module_files, project_imports
 SITL_MAY_USE = frozenset({"groundtune.errors", "groundtune.core.excitation",
                           "groundtune.core.record", "groundtune.signing_key"})
 
-#: Imports of groundtune's estimator that another engineer is removing (A1 rewrites
-#: sitl_bridge.truth as an estimator-free truth; the ``truth`` subcommand follows it).
-#: Only these exact edges are tolerated; any other sitl_bridge -> groundtune edge fails.
-PENDING = frozenset({("sitl_bridge.truth", "groundtune.core.identify"),
-                     ("sitl_bridge.cli", "groundtune.core.identify")})
-
 #: groundtune modules that may reach sitl_bridge: the evaluation harness and the commands
 #: that run it or the simulator.
 MAY_REACH_SITL = ("groundtune.evaluation", "groundtune.commands.montecarlo",
@@ -98,7 +92,7 @@ def test_the_live_path_never_reaches_sitl_bridge(edges: list[Import]) -> None:
 def test_sitl_bridge_uses_only_groundtunes_pure_published_pieces(edges: list[Import]) -> None:
     bad = sorted({(e.importer, e.target, e.line) for e in edges
                   if e.importer.startswith("sitl_bridge") and e.target.startswith("groundtune")
-                  and e.target not in SITL_MAY_USE and (e.importer, e.target) not in PENDING})
+                  and e.target not in SITL_MAY_USE})
     assert bad == []
 
 

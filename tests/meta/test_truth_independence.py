@@ -19,11 +19,8 @@ FORBIDDEN = tuple(f"groundtune.core.{m}" for m in
                   ("identify", "loes", "regression", "delay", "fourier", "metrics")) + (
     "groundtune.session", "groundtune.link")
 KNOWN_EXCEPTIONS: dict[str, set[str]] = {
-    # the MAVLink server's command line shares the ground station's one signing-key loader
-    # (groundtune.link.connection.load_signing_key) and its one scenario loader
-    # (groundtune.session.scenario.load_scenario, for --scenario); neither is on the truth's
-    # path. Listed so that any further import fails; moving those loaders removes the entry.
-    "sitl_bridge/server/cli.py": {"groundtune.link", "groundtune.session"},
+    # none: the server CLI's signing-key loader is groundtune.signing_key (errors only) and its
+    # scenario reader sitl_bridge.scenario_sim (issue 18)
 }
 
 
