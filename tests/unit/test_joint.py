@@ -177,6 +177,14 @@ def test_model_based_converges_and_the_truth_is_inside(seed: int) -> None:
     assert gain_design_rank([r.plan.gains for r in state.history[:3]]) == 2
 
 
+@pytest.mark.parametrize("hold", [True, False])
+def test_model_based_holds_the_delay_only_when_asked(hold: bool) -> None:
+    state, _ = _fly(5, hold_tau=hold)
+    assert len(state.history) >= 3 and state.history[0].plan.tau_s is None
+    later = [r.plan.tau_s for r in state.history[1:]]
+    assert later == ([pytest.approx(TAU_S)] * len(later) if hold else [None] * len(later))
+
+
 def test_a_collinear_second_placement_is_tilted_across_the_gains_flown() -> None:
     """On the affine plant the placement from maneuver 2 continues along the line from
     maneuver 1 (both limited by max_step toward the same gains), which would leave the joint

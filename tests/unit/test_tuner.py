@@ -72,12 +72,23 @@ def test_paper_sequence_with_an_exact_model_converges_after_placement() -> None:
     assert state.history[1].plan.proposal.method == "pole_placement"
 
 
-def test_tau_is_estimated_once_then_held() -> None:
-    state, _ = _run(config(), NoisyPlant((0.001, 0.001), 0.85, seed=3))
+@pytest.mark.parametrize("strategy", ["paper", "statistical"])
+def test_tau_is_estimated_once_then_held(strategy: str) -> None:
+    # WHEN the strategy holds the delay, maneuver 1 estimates it and every later plan holds it
+    state, _ = _run(config(strategy=strategy, max_maneuvers=8),
+                    NoisyPlant((0.001, 0.001), 0.85, seed=3))
+    assert len(state.history) >= 3
     assert state.history[0].plan.tau_s is None
     assert all(r.plan.tau_s == pytest.approx(0.049) for r in state.history[1:])
-    _, d = _run(config(hold_tau=False), NoisyPlant((0.001, 0.001), 0.85, seed=3))
-    assert isinstance(d, Stop)
+
+
+@pytest.mark.parametrize("strategy", ["paper", "statistical"])
+def test_without_hold_tau_every_maneuver_estimates_the_delay(strategy: str) -> None:
+    # WHEN hold_tau is off, no plan holds a delay: every identification estimates its own
+    state, _ = _run(config(strategy=strategy, hold_tau=False, max_maneuvers=8),
+                    NoisyPlant((0.001, 0.001), 0.85, seed=3))
+    assert len(state.history) >= 3
+    assert [r.plan.tau_s for r in state.history] == [None] * len(state.history)
 
 
 def test_paper_noise_over_seeds_mostly_lands_near_the_target() -> None:
