@@ -11,7 +11,8 @@ import pytest
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.montecarlo import run_campaign
 from groundtune.evaluation.simdrive import run_session
-from groundtune.evaluation.variants import Variant, apply_strategy
+from groundtune.evaluation.targets import truth_at, truth_delay, truth_hold
+from groundtune.evaluation.variants import Variant, apply_strategy, variant
 from groundtune.session.scenario import builtin_scenario
 
 SHORT = "strategy.max_maneuvers=4"
@@ -36,7 +37,7 @@ def short_run(scenario):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_run) -> None:  # type: ignore[no-untyped-def]
+def test_short_session_ends_with_a_consistent_record(scenario, short_run) -> None:  # type: ignore[no-untyped-def]
     r = short_run
     assert r.state in ("done", "aborted", "failed")
     assert r.maneuvers >= r.maneuvers_used == len(r.estimates)
@@ -56,8 +57,12 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_r
     assert -0.5 <= r.final_gains[0] <= 0.5 and -0.1 <= r.final_gains[1] <= 0.2
     if not r.converged:  # the pre-session gains are back on the vehicle
         assert r.vehicle_gains == (0.0, 0.0)
-    assert r.success == (r.converged and all(
-        abs(t - g) <= 0.02 * g for t, g in zip(r.truth_metrics, (0.7, 5.0), strict=True)))
+    # the record's truth is the truth at its final gains, with maneuver 1's noise-free delay
+    # held as the strategy holds it (what RunRecord.success judges: test_montecarlo_summary)
+    setup = variant(scenario, SHORT)
+    assert r.truth_tau_s == truth_delay(setup) == truth_hold(setup)
+    assert r.truth_metrics == truth_at(setup, r.final_gains, truth_hold(setup))[0]
+    assert r.truth_metrics != truth_at(setup, r.final_gains, None)[0]  # the hold matters
     ka, kq = r.truth_target_gains
     assert ka < 0.0 < kq
 
@@ -109,7 +114,6 @@ def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  #
     import numpy as np
 
     from groundtune.evaluation.montecarlo import gn_quads, replayed_gains
-    from groundtune.evaluation.targets import truth_at, truth_delay
 
     rec = run_session(scenario, 5, strategy="strategy.max_maneuvers=6")
     quads = gn_quads(rec)
