@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from groundtune.cli import main
+from groundtune.core.identify import identify
 from groundtune.session.csvio import read_record
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -22,20 +23,49 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
     return status, out, err
 
 
-def test_json_output_reproduces_the_example_truth_within_two_sigma(
+def test_json_output_is_the_identification_of_the_file(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     status, out, _ = _run(capsys, "identify", "--json", str(EXAMPLE))
     assert status == 0
     got = json.loads(out)
-    truth = json.loads(TRUTH.read_text())
-    assert got["theta_names"] == truth["theta_names"]
-    est = np.array([*got["theta"], got["tau_s"], *got["gamma"]])
-    se = np.array([*got["theta_se"], got["tau_se_s"], *got["gamma_se"]])
-    true = np.array([*truth["theta"], truth["tau_s"], *truth["gamma"]])
-    assert np.all(se > 0.0)
-    assert np.all(np.abs(est - true) <= 2.0 * se), (est - true) / se
+    ident = identify(read_record(EXAMPLE))
+    assert got["theta_names"] == list(ident.loes.names)
+    assert got["theta"] == pytest.approx(list(ident.loes.theta), rel=1e-12)
+    assert got["theta_se"] == pytest.approx(list(np.sqrt(np.diag(ident.loes.cov))), rel=1e-12)
+    assert (got["tau_s"], got["tau_se_s"]) == pytest.approx(
+        (ident.delay.tau_s, ident.delay.se_s), rel=1e-12)
+    assert got["gamma"] == pytest.approx(list(ident.metrics.values), rel=1e-12)
     assert len(got["cov_theta"]) == 6 and len(got["R"]) == 2 and len(got["poles"]) == 2
+
+
+def test_the_examples_truth_is_covered_over_unselected_noise_seeds() -> None:
+    """The example's maneuver (scripts/make_example.py) with seeds 1..200, none selected: each
+    of theta, tau, gamma has its +-2 sigma band around the truth in the binomial 99.9 % band of
+    the nominal 95.4 % (n = 200: >= 0.905), no mean error beyond 0.3 sigma (4 standard errors of
+    the mean z) and a z spread within 25 % of 1 (honest standard errors)."""
+    from groundtune.core.excitation import ExcitationSpec, generate
+    from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
+    from groundtune.core.metrics import zeta_omega_n
+
+    truth = json.loads(TRUTH.read_text())
+    theta, tau = np.array(truth["theta"]), float(truth["tau_s"])
+    spec = ExcitationSpec(**truth["excitation"])
+    clean = simulate_loes(theta, tau, generate(spec, 0.001), dt_s=truth["dt_s"],
+                          v0_m_s=truth["v0_m_s"])
+    true = np.concatenate([theta, [tau], zeta_omega_n(theta)])
+    z = []
+    for seed in range(1, 201):
+        r = identify(add_noise(clean, NoiseLevels(), np.random.default_rng(seed)))
+        est = np.concatenate([r.loes.theta, [r.delay.tau_s], r.metrics.values])
+        se = np.sqrt(np.concatenate([np.diag(r.loes.cov), [r.delay.se_s ** 2],
+                                     np.diag(r.metrics.cov)]))
+        z.append((est - true) / se)
+    zz = np.array(z)
+    cover = np.mean(np.abs(zz) <= 2.0, axis=0)
+    assert np.all(cover >= 0.905), cover
+    assert np.all(np.abs(zz.mean(axis=0)) <= 0.3), zz.mean(axis=0)
+    assert np.all((zz.std(axis=0) >= 0.75) & (zz.std(axis=0) <= 1.25)), zz.std(axis=0)
 
 
 def test_held_delay_option_is_used(capsys: pytest.CaptureFixture[str]) -> None:
