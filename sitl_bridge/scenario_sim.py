@@ -13,12 +13,12 @@ SITL process (the other tables are the ground station's and are not read here).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from groundtune.errors import ScenarioError
+from groundtune.toml_file import read_toml
 from sitl_bridge.config import SimConfig
 
 __all__ = ["GAIN_FIELDS", "SITL_KEYS", "PROFILE_AUTOPILOT", "gain_fields",
@@ -119,12 +119,7 @@ def load_sim_setup(path: str | Path, autopilot: str | None = None,
         If the file cannot be read or parsed, or its SITL tables are invalid.
     """
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read scenario {p}: {err.strerror}") from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"scenario {p} is not valid TOML: {err}") from err
+    raw = read_toml(p)
     gains = raw.get("gains", {})
     starts = {str(n): g.get("start") for n, g in gains.items() if isinstance(g, Mapping)}
     profile = str(raw.get("vehicle", {}).get("profile", "sitl"))

@@ -18,7 +18,6 @@ applies its overrides with :func:`dataclasses.replace` or the ``*_config`` argum
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from groundtune.core.tuner_config import TunerConfig
 from groundtune.errors import ScenarioError
 from groundtune.protocol.session import ExcitationPlan, SessionConfig
 from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_path
+from groundtune.toml_file import read_toml
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
@@ -310,12 +310,7 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read or parsed, or any key is unknown, mistyped or out of range.
     """
     p = resolve_scenario_path(path)
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read scenario {p}: {err.strerror}") from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"scenario {p} is not valid TOML: {err}") from err
+    raw = read_toml(p)
     return scenario_from_dict(raw, source=p.name)
 
 

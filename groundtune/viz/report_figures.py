@@ -283,11 +283,15 @@ def figure_theta(data: ReportData) -> Figure:
     return fig
 
 
+def _column(n: int) -> tuple[Figure, Any]:
+    """A figure of ``n`` stacked axes sharing the maneuver axis."""
+    fig = _new_figure(6.0, 2.8 * n)
+    return fig, np.atleast_1d(fig.subplots(n, 1, sharex=True))
+
+
 def figure_metrics(data: ReportData) -> Figure:
     """Fig. 7: γ ±2σ per maneuver, the target (dashed) and the threshold band (shaded)."""
-    n = len(data.metric_names)
-    fig = _new_figure(6.0, 2.8 * n)
-    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
+    fig, axes = _column(len(data.metric_names))
     values = np.array([p.metrics for p in data.maneuvers])
     sigmas = np.array([p.metric_sigmas for p in data.maneuvers])
     for k, name in enumerate(data.metric_names):
@@ -304,9 +308,7 @@ def figure_metrics(data: ReportData) -> Figure:
 
 def figure_gains(data: ReportData) -> Figure:
     """Fig. 8: gains flown per maneuver, ±2σ from cov(k) = M⁻¹ where an update has one."""
-    n = len(data.gain_names)
-    fig = _new_figure(6.0, 2.8 * n)
-    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
+    fig, axes = _column(len(data.gain_names))
     gains = np.array([p.gains for p in data.maneuvers])
     sigmas = np.array([p.gain_sigmas for p in data.maneuvers])
     for k, name in enumerate(data.gain_names):

@@ -16,9 +16,10 @@ import pytest
 from _imports import Import, all_imports, cycles, module_files, project_imports
 
 #: What sitl_bridge may import from groundtune: errors, the excitation shapes, the maneuver
-#: record the simulator fills, and the signing-key file loader.
+#: record the simulator fills, and the two small file readers (signing key, TOML document).
 SITL_MAY_USE = frozenset({"groundtune.errors", "groundtune.core.excitation",
-                          "groundtune.core.record", "groundtune.signing_key"})
+                          "groundtune.core.record", "groundtune.signing_key",
+                          "groundtune.toml_file"})
 
 #: groundtune modules that may reach sitl_bridge: the evaluation harness and the commands
 #: that run it or the simulator.
@@ -30,6 +31,7 @@ MAY_REACH_SITL = ("groundtune.evaluation", "groundtune.commands.montecarlo",
 #: signing_key) are layer 0; the live driver ``session.app`` wires link, viz and protocol.
 LAYERS = {"groundtune.session.app": 5,
           "groundtune.core": 0, "groundtune.errors": 0, "groundtune.signing_key": 0,
+          "groundtune.toml_file": 0,
           "groundtune.protocol": 1, "groundtune.link": 2, "groundtune.session": 3,
           "groundtune.viz": 4, "groundtune.testing": 4, "groundtune.evaluation": 5,
           "groundtune.commands": 6, "groundtune.cli": 7, "groundtune.__main__": 7}

@@ -12,7 +12,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -21,7 +21,15 @@ from groundtune.core.placement import FeedbackTerm, LinearModel
 from groundtune.core.safety import SafetyLimits
 from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
 from groundtune.core.strategies.registry import strategy_config
-from groundtune.core.tuner import MetricEstimate, Observation, TunerConfig
+from groundtune.core.tuner import (
+    MetricEstimate,
+    Observation,
+    Stop,
+    TunerConfig,
+    TunerState,
+    decide,
+    record,
+)
 
 A_OL = np.array([[-2.0, 1.0], [-33.93, -9.68]])
 B = np.array([-0.1, -40.0])
@@ -200,3 +208,21 @@ class FakeVehicle:
             obs = self.plant.fly(tuple(self.params[n] for n in GAINS))
             return [ses.EstimateReady(self.t_s, cmd.maneuver, obs)]
         return []
+
+
+class Flyer(Protocol):
+    """Anything that flies a maneuver at some gains and returns what was identified."""
+
+    def fly(self, gains: tuple[float, ...]) -> Observation: ...
+
+
+def fly_session(cfg: TunerConfig, plant: Flyer, start: tuple[float, ...] = (0.0, 0.0),
+                limit: int = 100) -> tuple[TunerState, Stop]:
+    """Let the strategy decide and the plant fly until the stop (at most ``limit`` maneuvers)."""
+    state = TunerState(start)
+    for _ in range(limit):
+        d = decide(cfg, state)
+        if isinstance(d, Stop):
+            return state, d
+        state = record(state, d, plant.fly(d.gains))
+    raise AssertionError(f"the {cfg.strategy.name} strategy never stopped")

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from _gt_synthetic_plant import TAU_S, B, config, gains_for, true_metrics
+from _gt_synthetic_plant import TAU_S, B, config, fly_session, gains_for, true_metrics
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -34,7 +34,6 @@ from groundtune.core.tuner import (
     Stop,
     TunerState,
     decide,
-    record,
 )
 from groundtune.errors import IdentificationError, ScenarioError
 from groundtune.session.journal import decode, encode
@@ -156,13 +155,7 @@ class AffinePlant:
 
 def _fly(seed: int, **over: object) -> tuple[TunerState, Stop]:
     cfg = config(**{"strategy": "model_based", "max_maneuvers": 25, **over})
-    plant, state = AffinePlant(seed), TunerState((0.0, 0.0))
-    for _ in range(40):
-        d = decide(cfg, state)
-        if isinstance(d, Stop):
-            return state, d
-        state = record(state, d, plant.fly(d.gains))
-    raise AssertionError("the model_based strategy never stopped")
+    return fly_session(cfg, AffinePlant(seed), limit=40)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

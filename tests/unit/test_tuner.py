@@ -12,6 +12,7 @@ from _gt_synthetic_plant import (
     NoisyPlant,
     a_closed,
     config,
+    fly_session,
     gains_for,
     true_metrics,
 )
@@ -43,13 +44,7 @@ TARGET = np.array([0.7, 5.0])
 
 def _run(cfg: TunerConfig, plant: NoisyPlant, start: tuple[float, ...] = (0.0, 0.0)
          ) -> tuple[TunerState, Stop]:
-    state = TunerState(start)
-    for _ in range(100):
-        d = decide(cfg, state)
-        if isinstance(d, Stop):
-            return state, d
-        state = record(state, d, plant.fly(d.gains))
-    raise AssertionError("the strategy never stopped")
+    return fly_session(cfg, plant, start)
 
 
 def test_paper_strategy_converges_on_a_nearly_noise_free_loop() -> None:
