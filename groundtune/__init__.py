@@ -7,7 +7,8 @@ within the threshold of their targets.
 
 Map of the package, in data-flow order::
 
-    MAVLink bytes -> link.connection -> link.telemetry -> core.maneuvers (ShortPeriodRecord)
+    MAVLink bytes -> link.connection -> link.telemetry (link.signal_map)
+      -> core.maneuvers (ShortPeriodRecord)
       -> core.fourier -> core.delay -> core.regression -> core.loes -> core.metrics
       -> core.tuner (core.strategies, core.joint, core.placement) -> core.safety
       -> protocol.params (PARAM_SET + echo) -> vehicle
@@ -15,15 +16,19 @@ Map of the package, in data-flow order::
     viz.rerun_sink, viz.report
 
 - ``errors``        the one error tree
+- ``signing_key``, ``toml_file``  the two small file readers shared with sitl_bridge
 - ``core/``         pure numerics (numpy/scipy only); see its docstring
 - ``protocol/``     sans-I/O state machines: parameter client, tuning session
-- ``link/``         MAVLink connection, verified parameter I/O, telemetry by vehicle profile, tlog
+- ``link/``         all MAVLink knowledge: connection, verified parameter I/O, telemetry by vehicle
+                    profile (signal_map), tlog
 - ``profiles/``     vehicle profiles as data (TOML): sitl, ardupilot_plane, px4_fixedwing
 - ``session/``      the live session: scenario loader, built-in SITL process, live driver (app),
-                    journal, summary, CSV records
-- ``evaluation/``   in-process sessions against the SITL, Monte Carlo campaigns, information
-                    bound, diagnosis (the only part that imports sitl_bridge)
-- ``viz/``          Rerun live view (the only rerun import) and the static report figures
+                    journal and its history, summary, CSV records
+- ``evaluation/``   in-process sessions against the SITL (simdrive, variants, targets, run_record,
+                    sim_setup), Monte Carlo campaigns, information bound, diagnosis (the only
+                    part that imports sitl_bridge)
+- ``viz/``          Rerun live view (rerun_sink/rerun_blueprint: the only rerun imports) and the
+                    static report (report_data, report_figures, report)
 - ``testing/``      fault-injecting UDP relay and synthetic flights for tests
 - ``cli``           command line, one module per subcommand in ``commands/``
 """
