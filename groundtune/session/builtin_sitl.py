@@ -12,11 +12,12 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import IO, BinaryIO
 
 from groundtune.errors import LinkError
 
@@ -63,12 +64,28 @@ class BuiltinSitl:
     def start(self) -> BuiltinSitl:
         """Start the process and wait until it says where it listens.
 
-        Its status lines (stdout) and its errors (stderr) both go to ``log_path``."""
+        Its status lines (stdout) and its errors (stderr) both go to ``log_path``.
+
+        Raises
+        ------
+        LinkError
+            If it exits or stays silent; the message ends with its last line of stderr (e.g.
+            the scenario's unknown ``[sitl]`` key, which the SITL checks).
+        """
         self._log = self._log_path.open("ab", buffering=0) if self._log_path else None
-        log = self._log if self._log is not None else subprocess.DEVNULL
+        log: IO[bytes] = self._log if self._log is not None else tempfile.TemporaryFile()
         env = dict(os.environ, MAVLINK20="1")
         self._proc = subprocess.Popen(self._cmd, stdout=subprocess.PIPE, stderr=log, env=env)
-        self._wait_ready()
+        try:
+            self._wait_ready()
+        except LinkError as err:
+            if self._log_path is not None:
+                text = self._log_path.read_bytes()
+            else:
+                log.seek(0)
+                text = log.read()
+            lines = [ln for ln in text.decode("utf-8", "replace").splitlines() if ln]
+            raise LinkError(f"{err}: {lines[-1]}" if lines else str(err)) from None
         return self
 
     def _keep(self, line: bytes) -> None:

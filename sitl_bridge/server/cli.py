@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import math
 import signal
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -170,7 +171,11 @@ def _status_printer(server: SitlServer) -> threading.Event:
 
 def serve_command(args: argparse.Namespace) -> int:
     """``func`` of the serve subcommand (``--seed`` overrides the scenario's ``seeds.sim``)."""
-    sim_config, seed = _sim_setup(args.scenario, args.autopilot, args.autopilot_mode)
+    try:
+        sim_config, seed = _sim_setup(args.scenario, args.autopilot, args.autopilot_mode)
+    except ScenarioError as err:  # e.g. an unknown [sitl] key: one line, exit status 2
+        print(f"sitl_bridge: error: {err}", file=sys.stderr, flush=True)
+        return 2
     config = config_from_args(args)
     if args.seed is None:
         config = dataclasses.replace(config, seed=seed)
