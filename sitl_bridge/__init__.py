@@ -3,11 +3,13 @@
 Modules in data-flow order:
 
 - ``config``     SimConfig: flight condition, rates, noise, turbulence, actuator (no file I/O)
+- ``scenario_sim`` a scenario's simulator tables ([flight], [sitl], start gains) -> SimConfig
+- ``aero_data``  reads the aerodynamic data file for the pure model (the edge)
 - ``model/``     pure physics: atmosphere, aerodynamic tables + calibration, propulsion,
                  6-DOF rigid body, RK4 integration, trim, numerical linearization
 - ``fcs/``       stability augmentation, actuators, sensors, Dryden turbulence, scripted pilot
 - ``sim``        Simulation: airframe + FCS + sensors advanced in vehicle time
-- ``truth``      the truth oracle: the identifier's noise-free limit at given gains
+- ``truth/``     the truth: the estimator-free equivalent-system match at given gains
 - ``params``     the one table of vehicle parameters and a sans-I/O parameter server
 - ``server/``    the MAVLink endpoint (UDP/TCP), telemetry streams, clock, signing
 - ``cli``        ``python -m sitl_bridge`` / ``groundtune sitl``

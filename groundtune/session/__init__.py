@@ -2,10 +2,12 @@
 
 Modules in data-flow order:
 
-- ``scenario``      the one TOML scenario loader (rejects unknown keys)
+- ``scenario``      the one TOML scenario loader (rejects unknown keys; ``[sitl]`` is kept as
+                    data and checked where the simulator runs)
 - ``builtin_sitl``  the built-in SITL started as a separate process (no import of sitl_bridge)
 - ``app``           the live driver: link -> core -> protocol (``groundtune tune``)
 - ``journal``       append-only JSONL session journal; resume and replay
+- ``history``       what a journal says: the rebuilt machine's maneuvers, windows and roles
 - ``summary``       the final report of a session (text and JSON)
 - ``csvio``         CSV records for ``groundtune identify``
 """
