@@ -3,7 +3,7 @@
 Outputs referenced to the stick (:mod:`.freqresp`), the LOES with its equivalent delay by the
 weighted equivalent-system match (:mod:`.es_match`), metrics by the unscented transform
 (:mod:`.metrics`), and the stick-to-elevator delay (:mod:`.delay`) beside the LOES delay, each
-named for what it is. Returns the same :class:`~groundtune.core.identify.Identification` as the
+named for what it is. Returns the same :class:`~groundtune.core.identify_base.Identification` as the
 equation-error method, so the strategies, journal and summary use either.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 from groundtune.core.delay import DelayEstimate
 from groundtune.core.es_match import MatchOptions, MatchResult, match_loes
 from groundtune.core.freqresp import Samples, frequency_responses
-from groundtune.core.identify import (
+from groundtune.core.identify_base import (
     Identification,
     IdentifyOptions,
     frequency_grid,
