@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="nonlinear: peak stick [deg] (default: the scenario's, else 1)")
     p_truth.add_argument("--points", type=int, default=40, help="log-grid points")
     p_truth.set_defaults(func=lambda a: _print(truth_report(a), a.json))
-    from sitl_bridge.firmware.options import register as register_firmware
+    from sitl_bridge.firmware.cli import register as register_firmware
 
     register_firmware(sub)
     try:

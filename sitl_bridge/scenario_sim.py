@@ -60,13 +60,13 @@ def sim_config_from_tables(flight: Mapping[str, Any], sitl: Mapping[str, Any],
                            **overrides: Any) -> SimConfig:
     """The SITL set-up of a scenario: flight condition, ``[sitl]``, the gains' start values
     (``None``: the SITL's default) as the SAS gains or, for another ``autopilot`` personality,
-    as its parameter values; then ``overrides`` (SimConfig fields).
+    as its parameter values (those it has); then ``overrides`` (SimConfig fields).
 
     Raises
     ------
     ScenarioError
-        For an unknown ``[sitl]`` key, a non-numeric or out-of-range value, or a gain the chosen
-        personality does not have (all named with ``source``).
+        For an unknown ``[sitl]`` key, a non-numeric or out-of-range value, or, with the SAS, a
+        gain that is not a SAS parameter (all named with ``source``).
     """
     unknown = sorted(set(sitl) - SITL_KEYS)
     if unknown:
@@ -96,14 +96,12 @@ def sim_config_from_tables(flight: Mapping[str, Any], sitl: Mapping[str, Any],
 
 def _personality_params(autopilot: str, starts: Mapping[str, float]
                         ) -> tuple[tuple[str, float], ...]:
+    """The start values of the gains the personality has (a personality forced on a scenario
+    written for another keeps its own defaults for the rest)."""
     from sitl_bridge.personalities import get_personality
 
-    names = [p.name for p in get_personality(autopilot).table]
-    unknown = sorted(set(starts) - set(names))
-    if unknown:
-        raise ScenarioError(f"gain {unknown[0]!r} is not a parameter of the {autopilot} "
-                            f"personality; valid: {', '.join(names)}")
-    return tuple(starts.items())
+    names = {p.name for p in get_personality(autopilot).table}
+    return tuple((n, v) for n, v in starts.items() if n in names)
 
 
 def load_sim_setup(path: str | Path, autopilot: str | None = None,

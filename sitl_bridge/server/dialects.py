@@ -20,28 +20,14 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from groundtune.errors import ScenarioError
 from sitl_bridge.params import ParamServer
 from sitl_bridge.server.telemetry import StreamScheduler
 from sitl_bridge.server.vehicle import Outbox, Vehicle
 
-__all__ = ["vehicle_class", "personality_params", "LoopTickScheduler", "AutopilotVehicle",
+__all__ = ["personality_params", "LoopTickScheduler", "AutopilotVehicle",
            "FORCE_DISARM_MAGIC"]
 
 FORCE_DISARM_MAGIC = 21196.0
-
-
-def vehicle_class(autopilot: str) -> type[Vehicle]:
-    """The Vehicle class serving personality ``autopilot``."""
-    if autopilot == "sas":
-        return Vehicle
-    if autopilot == "arduplane":
-        from sitl_bridge.server.vehicle_arduplane import ArduPlaneVehicle
-        return ArduPlaneVehicle
-    if autopilot == "px4":
-        from sitl_bridge.server.vehicle_px4 import Px4Vehicle
-        return Px4Vehicle
-    raise ScenarioError(f"unknown autopilot {autopilot!r}; valid: sas, arduplane, px4")
 
 
 def personality_params(sim: Any, params_file: Path | None) -> ParamServer:

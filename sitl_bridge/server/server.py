@@ -131,7 +131,7 @@ class SitlServer:
                  params: ParamServer | None = None) -> None:
         self.config = config
         self.sim = sim if sim is not None else make_simulation(seed=config.seed)
-        from sitl_bridge.server.dialects import vehicle_class
+        from sitl_bridge.server.vehicles import vehicle_class
 
         self.autopilot = str(getattr(getattr(self.sim, "config", None), "autopilot", "sas"))
         cls = vehicle_class(self.autopilot)

@@ -115,8 +115,7 @@ def test_personality_linear_model_scales_to_the_elevator(autopilot: str) -> None
 
 
 def test_scenario_selects_the_personality_by_profile(tmp_path: Path) -> None:
-    from groundtune.session.scenario import load_scenario
-    from sitl_bridge.server.cli import _scenario_sim_config
+    from sitl_bridge.scenario_sim import load_sim_setup
 
     text = (Path(__file__).parents[2] / "scenarios" / "paper_baseline.toml").read_text()
     text = (text.replace('profile = "sitl"', 'profile = "ardupilot_plane"')
@@ -124,15 +123,14 @@ def test_scenario_selects_the_personality_by_profile(tmp_path: Path) -> None:
             .replace("[gains.SAS_KQ]", "[gains.PTCH2SRV_TCONST]"))
     path = tmp_path / "ap.toml"
     path.write_text(text)
-    config = _scenario_sim_config(load_scenario(path))
+    config, _ = load_sim_setup(path)
     assert isinstance(config, SimConfig) and config.autopilot == "arduplane"
     assert dict(config.autopilot_params) == {"PTCH_RATE_P": 0.0, "PTCH2SRV_TCONST": 0.0}
-    forced = _scenario_sim_config(load_scenario(path), "px4", "MANUAL")
+    forced, _ = load_sim_setup(path, "px4", "MANUAL")
     assert isinstance(forced, SimConfig)
     assert (forced.autopilot, forced.autopilot_mode, forced.autopilot_params) == (
         "px4", "MANUAL", ())
-    paper = _scenario_sim_config(load_scenario(Path(__file__).parents[2] / "scenarios"
-                                               / "paper_baseline.toml"))
+    paper, _ = load_sim_setup(Path(__file__).parents[2] / "scenarios" / "paper_baseline.toml")
     assert isinstance(paper, SimConfig) and paper.autopilot == "sas"
 
 
