@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
@@ -74,7 +75,7 @@ class Observer:
 @pytest.fixture
 def routed(tmp_path: Path) -> Iterator[tuple[SitlServer, str, Observer]]:
     master, gcs, observer_port = free_udp_port(), free_udp_port(), free_udp_port()
-    sim = make_simulation(load_scenario(SCENARIO).sim_config(), seed=8)
+    sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=8)
     server = SitlServer(ServerConfig(udp_target=("127.0.0.1", master), speedup=SPEEDUP, seed=8),
                         sim=sim)
     server.start()
