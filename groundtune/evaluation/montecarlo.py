@@ -168,16 +168,14 @@ def _task(seed: int, scenario: Scenario, strategy: str, truth_target: tuple[floa
 
 def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "paper",
                  workers: int = 1, dask_address: str | None = None,
-                 progress: IO[str] | None = None, truth_every: bool = True,
-                 retrim: bool = False,
+                 progress: IO[str] | None = None, truth_every: bool = True, retrim: bool = False,
                  on_record: Callable[[RunRecord], None] | None = None) -> tuple[RunRecord, ...]:
     """Run one in-process session per seed; return the records in seed order.
 
     Parameters
     ----------
-    scenario : the base scenario; strategy : a
-    :func:`groundtune.evaluation.variants.variant` spec; the target gains are the variant's.
-    seeds : one session per seed.
+    scenario, strategy : the base scenario and a variant spec (``evaluation.variants``).
+    seeds : one session per seed (the target gains are the variant's).
     workers : local processes (1: in this process); ignored with ``dask_address``.
     dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).
     progress : stream for the progress line (None: silent).
