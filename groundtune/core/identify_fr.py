@@ -8,7 +8,7 @@ several records of the same maneuver at the same gains, pooled; flown with the s
 alternated (+u, -u: two maneuvers, or one maneuver holding both, cut into two windows) the
 airframe's even-order response cancels (issue #14: on one 1° record it moves zeta by several
 percent, with a sign that follows the stick's). Returns the same
-:class:`~groundtune.core.identify.Identification` as the equation-error method, so the
+:class:`~groundtune.core.identify_base.Identification` as the equation-error method, so the
 strategies, journal and summary use either.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from groundtune.core.delay import DelayEstimate
 from groundtune.core.es_match import MatchOptions, MatchResult, match_loes_pooled
 from groundtune.core.freqresp import FrequencyResponses, Samples, frequency_responses
-from groundtune.core.identify import (
+from groundtune.core.identify_base import (
     Identification,
     IdentifyOptions,
     frequency_grid,

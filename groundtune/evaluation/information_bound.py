@@ -15,7 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.errors import ScenarioError
-from groundtune.evaluation.simdrive import target_gains
+from groundtune.evaluation.sim_setup import sim_config, sim_gains
+from groundtune.evaluation.targets import target_gains, truth_at, truth_hold
+from groundtune.evaluation.variants import Variant
 from groundtune.session.scenario import Scenario
 
 __all__ = ["InformationBound", "information_bound"]
@@ -65,13 +67,11 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
     ScenarioError
         If the target gains are unknown (the oracle could not be matched to the targets).
     """
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
-
-    k = tuple(gains) if gains is not None else target_gains(scenario)
+    setup = Variant(scenario)
+    k = tuple(gains) if gains is not None else target_gains(setup)
     if not k:
         raise ScenarioError(f"{scenario.name}: no gains meet the targets on the truth oracle")
-    tau = truth_delay(scenario) if scenario.strategy["hold_tau"] else None
-    metrics, theta_t, tau_t = truth_at(scenario, k, tau)
+    metrics, theta_t, tau_t = truth_at(setup, k, truth_hold(setup))
     theta = np.asarray(theta_t, dtype=np.float64)
     info = _fisher(scenario, k, theta, tau_t)
     cov: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
@@ -95,7 +95,7 @@ def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: 
     from sitl_bridge.config import DEFAULT_SENSOR_SIGMA
 
     freq, eta_f, dt, span, v0 = _stick_spectrum(scenario, gains)
-    cfg = scenario.sim_config()
+    cfg = sim_config(scenario)
     sig = np.array([DEFAULT_SENSOR_SIGMA[c] for c in ("alpha_rad", "q_rad_s", "az_g")])
     power = (sig * cfg.noise_scale) ** 2 * dt * span
     if not np.all(power > 0):
@@ -115,9 +115,8 @@ def _stick_spectrum(scenario: Scenario, gains: Sequence[float]
     from groundtune.core.identify import frequency_grid
     from sitl_bridge.sim import Simulation, fly_maneuver
 
-    k = dict(zip(scenario.gain_names, gains, strict=True))
-    cfg = scenario.sim_config(noise_scale=0.0, k_alpha=k.get("SAS_KALPHA", 0.0),
-                              k_q=k.get("SAS_KQ", 0.0))
+    k_alpha, k_q = sim_gains(scenario.gain_names, gains)
+    cfg = sim_config(scenario, noise_scale=0.0, k_alpha=k_alpha, k_q=k_q)
     exc = scenario.excitation
     rec = fly_maneuver(Simulation(cfg, seed=0), scenario.excitation_spec(),
                        lead_s=exc["lead_s"], tail_s=exc["tail_s"])

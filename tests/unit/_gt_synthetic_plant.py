@@ -8,17 +8,28 @@ be given a known error (b scaled) so that pole placement misses and Gauss-Newton
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import fsolve
 
 from groundtune.core.placement import FeedbackTerm, LinearModel
 from groundtune.core.safety import SafetyLimits
-from groundtune.core.tuner import MetricEstimate, Observation, TunerConfig
+from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
+from groundtune.core.strategies.registry import strategy_config
+from groundtune.core.tuner import (
+    MetricEstimate,
+    Observation,
+    Stop,
+    TunerConfig,
+    TunerState,
+    decide,
+    record,
+)
 
 A_OL = np.array([[-2.0, 1.0], [-33.93, -9.68]])
 B = np.array([-0.1, -40.0])
@@ -71,12 +82,26 @@ class NoisyPlant:
                            model=model, input_rms_rad=0.02)
 
 
+_STRATEGY_KEYS = {f.name for kind in (PaperConfig, StatisticalConfig, ModelBasedConfig)
+                  for f in dataclasses.fields(kind)}
+
+
 def config(**overrides: object) -> TunerConfig:
-    """The paper-like tuner configuration on the synthetic plant."""
+    """The paper-like tuner configuration on the synthetic plant.
+
+    ``strategy`` names the strategy (``stop="statistical"`` makes ``paper`` the
+    ``statistical`` one, as a scenario's ``[stop] rule`` does); the strategy's own keys go to
+    its config type.
+    """
+    name = str(overrides.pop("strategy", "paper"))
+    if name == "paper" and overrides.pop("stop", "threshold") == "statistical":
+        name = "statistical"
+    own = {k: overrides.pop(k) for k in list(overrides) if k in _STRATEGY_KEYS}
     base: dict[str, object] = dict(
         gain_names=GAINS, metric_names=NAMES, targets=(0.7, 5.0), thresholds=(0.02, 0.02),
         lower=(-1.0, -0.3), upper=(1.0, 0.3), max_step=(0.3, 0.1),
         perturbation_floor=(0.002, 0.001), feedback=FEEDBACK, max_maneuvers=12,
+        strategy=strategy_config(name, own),
     )
     base.update(overrides)
     return TunerConfig(**base)  # type: ignore[arg-type]
@@ -183,3 +208,21 @@ class FakeVehicle:
             obs = self.plant.fly(tuple(self.params[n] for n in GAINS))
             return [ses.EstimateReady(self.t_s, cmd.maneuver, obs)]
         return []
+
+
+class Flyer(Protocol):
+    """Anything that flies a maneuver at some gains and returns what was identified."""
+
+    def fly(self, gains: tuple[float, ...]) -> Observation: ...
+
+
+def fly_session(cfg: TunerConfig, plant: Flyer, start: tuple[float, ...] = (0.0, 0.0),
+                limit: int = 100) -> tuple[TunerState, Stop]:
+    """Let the strategy decide and the plant fly until the stop (at most ``limit`` maneuvers)."""
+    state = TunerState(start)
+    for _ in range(limit):
+        d = decide(cfg, state)
+        if isinstance(d, Stop):
+            return state, d
+        state = record(state, d, plant.fly(d.gains))
+    raise AssertionError(f"the {cfg.strategy.name} strategy never stopped")

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from _gt_synthetic_plant import TAU_S, B, config, gains_for, true_metrics
+from _gt_synthetic_plant import TAU_S, B, config, fly_session, gains_for, true_metrics
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -34,7 +34,6 @@ from groundtune.core.tuner import (
     Stop,
     TunerState,
     decide,
-    record,
 )
 from groundtune.errors import IdentificationError, ScenarioError
 from groundtune.session.journal import decode, encode
@@ -62,7 +61,7 @@ def test_noise_free_affine_data_give_the_true_slopes_and_metrics() -> None:
     np.testing.assert_allclose(model.theta0, theta_true(GAINS[-1]), atol=1e-9)
     assert model.chi2 < 1e-12 and model.dof == 6 * 5 - 18
     k = np.array([-0.16, 0.068])
-    pred = predict(model, k, config())
+    pred = predict(model, k, config(), "zeta_wn")
     np.testing.assert_allclose(pred.metrics.values, true_metrics(k), rtol=1e-9)
     # d gamma / d k against a central difference of the exact metrics
     fd = np.column_stack([(true_metrics(k + e) - true_metrics(k - e)) / 2e-6
@@ -117,7 +116,7 @@ def test_levenberg_marquardt_finds_the_gains_of_the_target() -> None:
     ths = [theta_true(k) for k in GAINS]
     model = fit_joint(GAINS, ths, [P_THETA] * len(GAINS), GAINS[-1], math.inf)
     cfg = config()
-    k = levenberg_marquardt(model, cfg, (0.0, 0.0))
+    k = levenberg_marquardt(model, cfg, "zeta_wn", (0.0, 0.0))
     np.testing.assert_allclose(k, gains_for(0.7, 5.0), rtol=1e-6)
 
 
@@ -156,13 +155,7 @@ class AffinePlant:
 
 def _fly(seed: int, **over: object) -> tuple[TunerState, Stop]:
     cfg = config(**{"strategy": "model_based", "max_maneuvers": 25, **over})
-    plant, state = AffinePlant(seed), TunerState((0.0, 0.0))
-    for _ in range(40):
-        d = decide(cfg, state)
-        if isinstance(d, Stop):
-            return state, d
-        state = record(state, d, plant.fly(d.gains))
-    raise AssertionError("the model_based strategy never stopped")
+    return fly_session(cfg, AffinePlant(seed), limit=40)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -175,6 +168,14 @@ def test_model_based_converges_and_the_truth_is_inside(seed: int) -> None:
     roles = [r.plan.role for r in state.history]
     assert roles[:3] == ["baseline", "update", "update"]  # placement, then placement again
     assert gain_design_rank([r.plan.gains for r in state.history[:3]]) == 2
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_model_based_holds_the_delay_only_when_asked(hold: bool) -> None:
+    state, _ = _fly(5, hold_tau=hold)
+    assert len(state.history) >= 3 and state.history[0].plan.tau_s is None
+    later = [r.plan.tau_s for r in state.history[1:]]
+    assert later == ([pytest.approx(TAU_S)] * len(later) if hold else [None] * len(later))
 
 
 def test_a_collinear_second_placement_is_tilted_across_the_gains_flown() -> None:

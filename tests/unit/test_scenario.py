@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StatisticalConfig
 from groundtune.errors import ScenarioError
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import (
     SCENARIO_DIR,
     builtin_scenario,
@@ -39,13 +41,13 @@ def test_paper_baseline_is_the_papers_case() -> None:
     assert s.gain_names == ("SAS_KALPHA", "SAS_KQ") and s.start_gains == (0.0, 0.0)
     t = s.tuner_config()
     assert t.targets == (0.7, 5.0) and t.thresholds == (0.02, 0.02)
-    assert t.metric_names == ("zeta", "omega_n_rad_s") and t.perturbation_rel == 0.10
+    assert t.metric_names == ("zeta", "omega_n_rad_s") and t.strategy.perturbation_rel == 0.10  # type: ignore[attr-defined]
     assert t.feedback is not None and [f.state_index for f in t.feedback] == [0, 1]
     assert all(f.sign == -1.0 for f in t.feedback)
     plan = s.excitation_plan()
     assert plan.shape == "multisine" and 5 * plan.window_s == pytest.approx(65.0)
     assert plan.amplitude_rad == pytest.approx(math.radians(1.0))
-    sim = s.sim_config()
+    sim = sim_config(s)
     assert (sim.k_alpha, sim.k_q, sim.noise_scale) == (0.0, 0.0, 1.0)
     assert s.identify_options().band_hz == (0.2, 2.0)
     assert s.session_config(keep=True).keep
@@ -56,13 +58,13 @@ def test_paper_baseline_is_the_papers_case() -> None:
 def test_every_shipped_scenario_loads_and_builds_its_configs(name: str) -> None:
     s = builtin_scenario(name)
     assert s.name == name
-    s.session_config(), s.sim_config(), s.excitation_spec(), s.identify_options()
+    s.session_config(), sim_config(s), s.excitation_spec(), s.identify_options()
 
 
 def test_the_variants_differ_where_they_should() -> None:
     nz, tb, t6 = (builtin_scenario(n) for n in ("nonzero_start", "turbulence", "target_06_6"))
-    assert nz.start_gains == (-0.08, 0.02) and nz.sim_config().k_alpha == -0.08
-    assert tb.sim_config().turbulence_w20_m_s > 0 and tb.sim_config().noise_scale > 1
+    assert nz.start_gains == (-0.08, 0.02) and sim_config(nz).k_alpha == -0.08
+    assert sim_config(tb).turbulence_w20_m_s > 0 and sim_config(tb).noise_scale > 1
     assert t6.tuner_config().targets == (0.6, 6.0)
 
 
@@ -83,12 +85,11 @@ def test_the_variants_differ_where_they_should() -> None:
         (("stop", "rule"), "never", "rule = 'never'; valid: threshold, statistical"),
         (("strategy", "max_maneuvers"), 0, "max_maneuvers = 0 out of range"),
         (("strategy", "hold_tau"), 1, "hold_tau = 1: expected true or false"),
-        (("sitl", "fcs_rate"), 50.0, "unknown key 'fcs_rate' in [sitl]"),
-        (("sitl", "noise_scale"), -1.0, "noise_scale must be >= 0"),
+        (("sitl", "noise_scale"), "x", "[sitl] noise_scale = 'x': expected a number"),
         (("identification", "band_hz"), [2.0, 0.1], "band_hz = [2.0, 0.1]"),
         (("identification", "metric_set"), "xyz", "metric_set = 'xyz'; valid"),
         (("seeds", "sim"), -3, "[seeds] sim = -3 out of range"),
-        (("strategy", "name"), "newton", "name = 'newton'; valid: paper, model_based"),
+        (("strategy", "name"), "newton", "name = 'newton'; valid: paper, statistical, model_based"),
         (("strategy", "band_sigma"), 0.0, "[strategy] band_sigma = 0.0 out of range"),
         (("strategy", "locality"), -1.0, "[strategy] locality = -1.0 out of range"),
     ],
@@ -99,18 +100,44 @@ def test_bad_values_name_the_key(path: tuple[str, ...], value: Any, fragment: st
     assert fragment in str(info.value) and "x.toml" in str(info.value)
 
 
+@pytest.mark.parametrize(
+    ("path", "value", "fragment"),
+    [
+        (("sitl", "fcs_rate"), 50.0, "unknown key 'fcs_rate' in [sitl]; valid keys: "),
+        (("sitl", "noise_scale"), -1.0, "noise_scale must be >= 0"),
+    ],
+)
+def test_sitl_keys_are_checked_where_the_simulator_runs(
+        path: tuple[str, ...], value: Any, fragment: str) -> None:
+    scenario = scenario_from_dict(_with(path, value), source="x.toml")  # the ground station's
+    with pytest.raises(ScenarioError) as info:  # ... and the simulator's verdict
+        sim_config(scenario)
+    assert fragment in str(info.value) and "x.toml" in str(info.value)
+
+
+def test_a_gain_the_sitl_does_not_have_is_an_error_not_zero() -> None:
+    raw = _with(("gains", "SAS_KTHETA"), {"start": 0.1, "min": -1.0, "max": 1.0,
+                                          "max_step": 0.1})
+    scenario = scenario_from_dict(raw, source="x.toml")
+    with pytest.raises(ScenarioError, match="'SAS_KTHETA' is not a SAS parameter of the SITL; "
+                                            "valid: SAS_KALPHA, SAS_KQ"):
+        sim_config(scenario)
+
+
 def test_model_based_scenario_is_the_paper_case_with_the_joint_strategy() -> None:
     mb, paper = builtin_scenario("paper_model_based"), builtin_scenario("paper_baseline")
     cfg, ref = mb.tuner_config(), paper.tuner_config()
-    assert cfg.strategy == "model_based" and ref.strategy == "paper"
-    assert cfg.metric_set == "zeta_wn" and cfg.band_sigma == 2.0
-    assert (cfg.locality, cfg.probe_scale, cfg.scale_prior_dof) == (0.7, 0.5, 4.0)
+    assert isinstance(cfg.strategy, ModelBasedConfig) and type(ref.strategy) is PaperConfig
+    assert cfg.strategy.name == "model_based" and ref.strategy.name == "paper"
+    mbc = cfg.strategy
+    assert mbc.metric_set == "zeta_wn" and mbc.band_sigma == 2.0
+    assert (mbc.locality, mbc.probe_scale, mbc.scale_prior_dof) == (0.7, 0.5, 4.0)
     assert mb.identify_options().covariance == "sensor"
     assert paper.identify_options().covariance == "residual"
     same = ("gain_names", "targets", "thresholds", "lower", "upper", "max_step", "feedback")
     assert all(getattr(cfg, f) == getattr(ref, f) for f in same)
     assert mb.excitation_plan() == paper.excitation_plan()
-    assert mb.sim_config() == paper.sim_config()
+    assert sim_config(mb) == sim_config(paper)
 
 
 def test_missing_required_keys_and_files(tmp_path: Path) -> None:
@@ -162,14 +189,19 @@ def test_fuzz_the_loader_only_ever_raises_scenario_error(
     except ScenarioError:
         return
     s.session_config()  # whatever loads also builds
-    s.sim_config()
+    try:
+        sim_config(s)
+    except ScenarioError as err:  # [sitl] keys are the simulator's, checked where it runs
+        assert "[sitl]" in str(err) or "[gains]" in str(err)
     s.excitation_spec()
     s.identify_options()
 
 
 def test_strategy_options_reach_the_tuner() -> None:
     s = scenario_from_dict(_with(("strategy", "sensitivity_update"), "broyden"))
-    assert s.tuner_config().sensitivity_update == "broyden"
+    assert s.tuner_config().strategy == PaperConfig(floor_sigma=2.0, sensitivity_update="broyden")
+    stat = scenario_from_dict(_with(("stop", "rule"), "statistical")).tuner_config().strategy
+    assert type(stat) is StatisticalConfig and stat.band_sigma == 2.0
     t = builtin_scenario("paper_baseline").tuner_config()
     assert t.perturbation_max == (0.05, 0.01) and t.perturbation_floor == (0.01, 0.002)
     with pytest.raises(ScenarioError, match=r"perturbation_max = 0.0 out of range \(0"):
