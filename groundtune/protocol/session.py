@@ -14,6 +14,7 @@ Theory of operation
 ::
 
     IDLE --Start--> WRITING --all ParamConfirmed--> SETTLING --Tick >= wait--> EXCITING
+    EXCITING --ExcitationStarted--> EXCITING (the deadline now counts from the vehicle's ack)
     EXCITING --ManeuverWindowReady--> IDENTIFYING --EstimateReady--> (tuner decides)
         next maneuver: WRITING (or SETTLING when the gains are already on the vehicle)
         stop, converged: DONE (tuned gains kept)
@@ -28,7 +29,16 @@ Theory of operation
         were restored): the same, the maneuver in progress checked by safety again (an update
         refused as unsafe is refused again); DONE and FAILED sessions stay ended
 
-Each state has a deadline; a :class:`Tick` past it is a timeout. Events that a state does not
+Each state has a deadline; a :class:`Tick` past it is a timeout. Deadlines survive stalls of the
+ground station: the maneuver's deadline counts from the vehicle's acknowledgement of the
+excitation (:class:`ExcitationStarted`), not from when the command was sent, and when ticks carry
+the ground station's wall clock a deadline also needs ``min_wall_s`` of it, so that a ground
+station that was stalled (or is still reading a backlog of telemetry) while the vehicle flew on
+does not time itself out.
+
+The events, commands and configuration live in ``session_events``, ``session_commands`` and
+``session_config``; this module re-exports them, so ``from groundtune.protocol import session``
+gives the whole vocabulary. Events that a state does not
 expect (a duplicate PARAM_VALUE echo, a late window) are ignored. :class:`ParamConfirmed` means
 "the parameter client confirmed a write of this value" (``protocol.params`` WriteConfirmed); one
 whose value is not the value pending is the confirmation of an earlier write and is ignored; a
@@ -41,35 +51,59 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from enum import Enum
-from typing import Any, Literal
+from typing import Any
 
-from groundtune.core.safety import SafetyLimits, check_estimate, check_update
-from groundtune.core.tuner import (
-    Decision,
-    ManeuverPlan,
-    Observation,
-    Stop,
-    TunerConfig,
-    TunerState,
-    decide,
-    record,
+from groundtune.core.safety import check_estimate, check_update
+from groundtune.core.tuner import ManeuverPlan, Stop, TunerState, decide, record
+from groundtune.errors import DataError, IdentificationError, ReplayWriteRefused
+from groundtune.protocol.session_commands import (
+    COMMAND_TYPES,
+    Command,
+    Decided,
+    ExcitationPlan,
+    ExpectGains,
+    Finish,
+    Identify,
+    Outcome,
+    Refused,
+    Rejected,
+    RevertGains,
+    Source,
+    StartExcitation,
+    Wait,
+    WriteGains,
 )
-from groundtune.errors import DataError, IdentificationError, ReplayWriteRefused, ScenarioError
+from groundtune.protocol.session_config import SessionConfig
+from groundtune.protocol.session_events import (
+    EVENT_TYPES,
+    EstimateFailed,
+    EstimateReady,
+    Event,
+    ExcitationRefused,
+    ExcitationStarted,
+    Gains,
+    LinkLost,
+    ManeuverWindowReady,
+    OperatorAbort,
+    ParamConfirmed,
+    ParamFailed,
+    Resume,
+    Start,
+    Tick,
+    Timeout,
+)
 
 __all__ = [
     "State", "TERMINAL_STATES",
     "Start", "Resume", "ParamConfirmed", "ParamFailed", "Tick", "ExcitationRefused",
-    "ManeuverWindowReady", "EstimateReady", "EstimateFailed", "LinkLost", "OperatorAbort",
-    "Timeout", "Event", "EVENT_TYPES",
+    "ExcitationStarted", "ManeuverWindowReady", "EstimateReady", "EstimateFailed", "LinkLost",
+    "OperatorAbort", "Timeout", "Event", "EVENT_TYPES",
     "WriteGains", "RevertGains", "ExpectGains", "Wait", "StartExcitation", "Identify",
     "Decided", "Rejected", "Refused", "Finish", "Command", "COMMAND_TYPES",
-    "ExcitationPlan", "SessionConfig", "Outcome", "Session",
+    "ExcitationPlan", "SessionConfig", "Outcome", "Session", "Gains", "Source",
 ]
-
-Gains = tuple[tuple[str, float], ...]
-Source = Literal["onboard", "gcs", "pilot"]
 
 
 class State(Enum):
@@ -88,306 +122,6 @@ class State(Enum):
 
 TERMINAL_STATES = frozenset({State.DONE, State.ABORTED, State.FAILED})
 
-# --- events ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Start:
-    """Begin; ``vehicle_gains`` are the pre-session values read from the vehicle (the backup)."""
-
-    t_s: float
-    vehicle_gains: Gains
-
-
-@dataclass(frozen=True)
-class Resume:
-    """Continue after a restart; ``vehicle_gains`` are the values read now."""
-
-    t_s: float
-    vehicle_gains: Gains
-
-
-@dataclass(frozen=True)
-class ParamConfirmed:
-    """A PARAM_VALUE echo matched a write (value as echoed)."""
-
-    t_s: float
-    name: str
-    value: float
-
-
-@dataclass(frozen=True)
-class ParamFailed:
-    """A write failed after all retries (timeout or rejected)."""
-
-    t_s: float
-    name: str
-    reason: str
-
-
-@dataclass(frozen=True)
-class Tick:
-    """Time passes (send at least at :meth:`Session.next_deadline`)."""
-
-    t_s: float
-
-
-@dataclass(frozen=True)
-class ExcitationRefused:
-    """The vehicle refused to start the onboard excitation (COMMAND_ACK denied)."""
-
-    t_s: float
-    reason: str
-
-
-@dataclass(frozen=True)
-class ManeuverWindowReady:
-    """The maneuver's data window is complete (vehicle time span)."""
-
-    t_s: float
-    maneuver: int
-    start_s: float
-    end_s: float
-
-
-@dataclass(frozen=True)
-class EstimateReady:
-    """The identification of a maneuver finished."""
-
-    t_s: float
-    maneuver: int
-    observation: Observation
-
-
-@dataclass(frozen=True)
-class EstimateFailed:
-    """The identification of a maneuver raised (DataError, IdentificationError, ...)."""
-
-    t_s: float
-    maneuver: int
-    reason: str
-
-
-@dataclass(frozen=True)
-class LinkLost:
-    """No heartbeat within the link-loss timeout."""
-
-    t_s: float
-
-
-@dataclass(frozen=True)
-class OperatorAbort:
-    """The operator stopped the session (Ctrl-C, button)."""
-
-    t_s: float
-    reason: str = "operator abort"
-
-
-@dataclass(frozen=True)
-class Timeout:
-    """A driver-side timeout (the machine also times out on its own deadlines)."""
-
-    t_s: float
-    what: str
-
-
-Event = (Start | Resume | ParamConfirmed | ParamFailed | Tick | ExcitationRefused
-         | ManeuverWindowReady | EstimateReady | EstimateFailed | LinkLost | OperatorAbort
-         | Timeout)
-EVENT_TYPES: tuple[type, ...] = (
-    Start, Resume, ParamConfirmed, ParamFailed, Tick, ExcitationRefused, ManeuverWindowReady,
-    EstimateReady, EstimateFailed, LinkLost, OperatorAbort, Timeout)
-
-# --- commands -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class WriteGains:
-    """Write these gains (PARAM_SET each, verify by echo) for ``maneuver``."""
-
-    values: Gains
-    maneuver: int
-
-
-@dataclass(frozen=True)
-class RevertGains:
-    """Write the pre-session gains back (verify by echo)."""
-
-    values: Gains
-    reason: str
-
-
-@dataclass(frozen=True)
-class ExpectGains:
-    """Replay only: the session would write these gains now; nothing is written."""
-
-    values: Gains
-    maneuver: int
-
-
-@dataclass(frozen=True)
-class Wait:
-    """Nothing to do until ``until_s`` (send a Tick then)."""
-
-    until_s: float
-    reason: str
-
-
-@dataclass(frozen=True)
-class ExcitationPlan:
-    """What to play and how long to record around it.
-
-    Attributes
-    ----------
-    shape, amplitude_rad, duration_s, f_min_hz, f_max_hz : as ``core.excitation.ExcitationSpec``.
-    lead_s, tail_s : recording before and after the excitation [s].
-    """
-
-    shape: str
-    amplitude_rad: float
-    duration_s: float
-    f_min_hz: float
-    f_max_hz: float
-    lead_s: float = 1.5
-    tail_s: float = 1.5
-
-    @property
-    def window_s(self) -> float:
-        """Length of one maneuver's record [s]."""
-        return self.lead_s + self.duration_s + self.tail_s
-
-
-@dataclass(frozen=True)
-class StartExcitation:
-    """Start maneuver ``maneuver``: onboard command, ground-streamed stick, or pilot prompt."""
-
-    maneuver: int
-    source: Source
-    excitation: ExcitationPlan
-    role: str
-    note: str
-    attempt: int
-
-
-@dataclass(frozen=True)
-class Identify:
-    """Identify the window of ``maneuver``; hold ``tau_s`` (None: estimate the delay)."""
-
-    maneuver: int
-    tau_s: float | None
-    start_s: float
-    end_s: float
-
-
-@dataclass(frozen=True)
-class Decided:
-    """The tuner's decision (for the journal and the operator)."""
-
-    decision: Decision
-
-
-@dataclass(frozen=True)
-class Rejected:
-    """An estimate was not used; the maneuver will be flown again if attempts remain."""
-
-    maneuver: int
-    reasons: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class Refused:
-    """Safety refused a gain write; nothing was written."""
-
-    maneuver: int
-    gains: Gains
-    reasons: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """How the session ended.
-
-    Attributes
-    ----------
-    state : terminal state name (``done``, ``aborted``, ``failed``).
-    converged : the stop rule was met.
-    reason : why it ended.
-    restored : the pre-session gains were written back and confirmed.
-    vehicle_gains : gains on the vehicle at the end, as last confirmed.
-    stop : the tuner's stop decision (None when interrupted).
-    maneuvers_used : maneuvers identified and used; excitations : maneuvers started.
-    flight_s : seconds of maneuver data recorded (excitations x window length).
-    """
-
-    state: str
-    converged: bool
-    reason: str
-    restored: bool
-    vehicle_gains: Gains
-    stop: Stop | None
-    maneuvers_used: int
-    excitations: int
-    flight_s: float
-
-
-@dataclass(frozen=True)
-class Finish:
-    """The session is over."""
-
-    outcome: Outcome
-
-
-Command = (WriteGains | RevertGains | ExpectGains | Wait | StartExcitation | Identify | Decided
-           | Rejected | Refused | Finish)
-COMMAND_TYPES: tuple[type, ...] = (WriteGains, RevertGains, ExpectGains, Wait, StartExcitation,
-                                   Identify, Decided, Rejected, Refused, Finish)
-
-# --- configuration --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SessionConfig:
-    """Everything the machine needs (built by ``groundtune.session.scenario``).
-
-    Attributes
-    ----------
-    tuner, safety : strategy and limits. excitation, source : what to fly and who flies it.
-    start_gains : gains of maneuver 1 (None: the vehicle's current gains).
-    settle_s : wait after a confirmed write before exciting [s].
-    write_timeout_s, identify_timeout_s, revert_timeout_s : state deadlines [s].
-    window_margin_s : extra time allowed for a window beyond its length [s].
-    pilot_timeout_s : time allowed for a pilot-flown maneuver [s].
-    max_rejects : consecutive rejected estimates tolerated per maneuver.
-    keep : keep the session's gains on abort instead of restoring.
-    mode : ``live``, ``sim`` or ``replay`` (replay never writes).
-    value_rtol : relative tolerance of an echo against the requested value.
-    """
-
-    tuner: TunerConfig
-    safety: SafetyLimits
-    excitation: ExcitationPlan
-    source: Source = "onboard"
-    start_gains: tuple[float, ...] | None = None
-    settle_s: float = 1.0
-    write_timeout_s: float = 20.0
-    identify_timeout_s: float = 60.0
-    revert_timeout_s: float = 20.0
-    window_margin_s: float = 10.0
-    pilot_timeout_s: float = 120.0
-    max_rejects: int = 2
-    keep: bool = False
-    mode: Literal["live", "sim", "replay"] = "live"
-    value_rtol: float = 1e-4
-
-    def __post_init__(self) -> None:
-        if self.source not in ("onboard", "gcs", "pilot"):
-            raise ScenarioError(f"excitation source {self.source!r}; valid: onboard, gcs, pilot")
-        if self.mode not in ("live", "sim", "replay"):
-            raise ScenarioError(f"session mode {self.mode!r}; valid: live, sim, replay")
-        if self.tuner.gain_names != self.safety.gain_names:
-            raise ScenarioError("tuner and safety limits name different gains")
-
-
 # --- the machine ----------------------------------------------------------------------------
 
 _Handler = Callable[["Session", Any], list[Command]]
@@ -405,6 +139,8 @@ class Session:
         self._plan: ManeuverPlan | None = None
         self._pending: dict[str, float] = {}
         self._deadline: float | None = None
+        self._deadline_wall: float | None = None  # the deadline's wall-clock part
+        self._last_wall: float | None = None  # the newest Tick.wall_s seen
         self._wait_until: float | None = None
         self._rejects = 0
         self._excitations = 0
@@ -452,10 +188,33 @@ class Session:
             return []
         if isinstance(event, (LinkLost, OperatorAbort, Timeout)):
             return self._on_abort_event(event)
-        if isinstance(event, Tick) and self._deadline is not None and event.t_s >= self._deadline:
+        if isinstance(event, Tick) and self._deadline_passed(event):
             return self._on_deadline(event.t_s)
         handler = _TRANSITIONS[self._state].get(type(event))
         return [] if handler is None else handler(self, event)
+
+    # -- deadlines --
+    def _arm(self, until_s: float | None) -> None:
+        """Set the state's deadline [vehicle s]; its wall-clock part counts from the newest
+        wall clock seen (or from the next tick that has one)."""
+        self._deadline = until_s
+        self._deadline_wall = (None if self._last_wall is None
+                               else self._last_wall + self.config.min_wall_s)
+
+    def _deadline_passed(self, tick: Tick) -> bool:
+        """Vehicle time is past the deadline and, when the tick has a wall clock, at least
+        ``min_wall_s`` of it passed since the deadline was armed (a stalled ground station
+        reading its backlog sees vehicle time leap, not progress missing)."""
+        if tick.wall_s is not None:
+            self._last_wall = tick.wall_s
+        if self._deadline is None:
+            return False
+        if tick.wall_s is not None and self._deadline_wall is None:
+            self._deadline_wall = tick.wall_s + self.config.min_wall_s
+        if tick.t_s < self._deadline:
+            return False
+        return tick.wall_s is None or self._deadline_wall is None or \
+            tick.wall_s >= self._deadline_wall
 
     # -- handlers --
     def _on_start(self, ev: Start) -> list[Command]:
@@ -518,11 +277,19 @@ class Session:
             return []
         return self._excite(ev.t_s)
 
+    def _on_excitation_started(self, ev: ExcitationStarted) -> list[Command]:
+        """The vehicle runs the maneuver: its deadline counts from the acknowledgement."""
+        cfg = self.config
+        if self._plan is None or ev.maneuver != self._plan.index or cfg.source == "pilot":
+            return []
+        self._arm(ev.t_s + cfg.excitation.window_s + cfg.window_margin_s)
+        return []
+
     def _on_window(self, ev: ManeuverWindowReady) -> list[Command]:
         if self._plan is None or ev.maneuver != self._plan.index:
             return []
         self._state = State.IDENTIFYING
-        self._deadline = ev.t_s + self.config.identify_timeout_s
+        self._arm(ev.t_s + self.config.identify_timeout_s)
         return [Identify(ev.maneuver, self._plan.tau_s, ev.start_s, ev.end_s)]
 
     def _on_estimate(self, ev: EstimateReady) -> list[Command]:
@@ -595,7 +362,7 @@ class Session:
         self._state = State.WRITING
         self._pending = dict(todo)
         self._written = True
-        self._deadline = now + self.config.write_timeout_s
+        self._arm(now + self.config.write_timeout_s)
         return [self._write(WriteGains(tuple(todo.items()), plan.index))]
 
     def _safety_reasons(self, plan: ManeuverPlan) -> tuple[str, ...]:
@@ -617,7 +384,7 @@ class Session:
     def _settle(self, now: float) -> list[Command]:
         self._state = State.SETTLING
         self._wait_until = now + self.config.settle_s
-        self._deadline = None
+        self._arm(None)
         if self.config.settle_s <= 0.0:
             return self._excite(now)
         return [Wait(self._wait_until, "let the aircraft settle at the new gains")]
@@ -629,7 +396,7 @@ class Session:
         self._wait_until = None
         allowed = (cfg.pilot_timeout_s if cfg.source == "pilot"
                    else cfg.excitation.window_s + cfg.window_margin_s)
-        self._deadline = now + allowed
+        self._arm(now + allowed)
         self._excitations += 1
         p = self._plan
         return [StartExcitation(p.index, cfg.source, cfg.excitation, p.role, p.note,
@@ -667,7 +434,7 @@ class Session:
         self._state = State.REVERTING
         self._pending = dict(self._backup)
         self._wait_until = None
-        self._deadline = now + self.config.revert_timeout_s
+        self._arm(now + self.config.revert_timeout_s)
         return [self._write(RevertGains(tuple(self._backup.items()), reason))]
 
     def _after_revert(self) -> list[Command]:
@@ -683,7 +450,8 @@ class Session:
     def _terminal(self, state: State, converged: bool, reason: str, stop: Stop | None,
                   restored: bool) -> list[Command]:
         self._state = state
-        self._deadline = self._wait_until = None
+        self._arm(None)
+        self._wait_until = None
         self._pending = {}
         used = 0 if self._tuner is None else len(self._tuner.history)
         flight_s = self._excitations * self.config.excitation.window_s
@@ -717,6 +485,7 @@ _TRANSITIONS: dict[State, dict[type, _Handler]] = {
     State.SETTLING: {Tick: Session._on_settle_tick, Resume: Session._on_resume},
     State.EXCITING: {ManeuverWindowReady: Session._on_window,
                      ExcitationRefused: Session._on_excitation_refused,
+                     ExcitationStarted: Session._on_excitation_started,
                      Resume: Session._on_resume},
     State.IDENTIFYING: {EstimateReady: Session._on_estimate,
                         EstimateFailed: Session._on_estimate_failed,

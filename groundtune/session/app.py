@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -42,12 +42,19 @@ from groundtune.session.journal import (
 from groundtune.session.scenario import Scenario
 from groundtune.session.summary import SessionSummary, summarize
 
-__all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDetector"]
+__all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDetector",
+           "catch_up", "backlog", "patiently"]
 
 Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
 _ACK_TRIES = 3
-_ACK_TIMEOUT_S = 1.0
+_ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
+_ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
+_ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
+_CATCH_UP_S = 5.0  # wall seconds spent at most reading a backlog before a command
+_PATIENT_ROUNDS = 4  # parameter operations re-tried this often while the station is behind
+_BACKLOG_MESSAGES = 50  # messages waiting after a timeout that mean "behind", not "silent"
+T = TypeVar("T")
 _LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver
 _LIVE_MIN_S = 4.0  # vehicle seconds of a maneuver before the first live estimate
 
@@ -97,6 +104,8 @@ class LiveDriver:
         self._streaming: tuple[exc.ExcitationSignal, float] | None = None
         self._roles: dict[int, str] = {}
         self._acks: list[Any] = []
+        self._ack_times: list[float] = []  # vehicle time when each ack was read
+        self._ack_time_s: float | None = None
         self._link_lost = False
         self._reboot = RebootDetector()
         self._last_live = -math.inf
@@ -144,7 +153,7 @@ class LiveDriver:
         due = [t for t in (self._wait_until, deadline) if t is not None]
         if due and now >= min(due):
             self._wait_until = None
-            self.feed(ses.Tick(now))
+            self.feed(ses.Tick(now, wall_s=time.monotonic()))
 
     def feed(self, event: ses.Event) -> None:
         """Hand one event to the machine, journal it, queue its commands."""
@@ -185,6 +194,7 @@ class LiveDriver:
             self.say(f"  write refused by the ground station: {refusal[1]}")
             self.feed(ses.ParamFailed(self.now(), *refusal))
             return
+        catch_up(self.conn)  # the echo then comes behind fresh telemetry, not a backlog
         for name, value in cmd.values:
             try:
                 echoed = self._write_one(name, value, deadline)
@@ -199,7 +209,8 @@ class LiveDriver:
     def _write_one(self, name: str, value: float, deadline: float) -> float:
         while True:
             try:
-                return self.params.write(name, value)
+                return patiently(self.conn, lambda: self.params.write(name, value),
+                                 lambda: _echoed(self.params, name, value))
             except (ParamTimeout, LinkError) as err:
                 if time.monotonic() >= deadline:
                     raise
@@ -218,6 +229,7 @@ class LiveDriver:
         self._roles[cmd.maneuver] = cmd.role
         self.say(f"maneuver {cmd.maneuver + 1} ({cmd.role}, attempt {cmd.attempt}): {cmd.note}")
         plan = cmd.excitation
+        catch_up(self.conn)  # send at the vehicle's present, not behind a backlog
         t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
             refusal = self._command_excitation(plan, t_sent)
@@ -228,6 +240,7 @@ class LiveDriver:
             if refusal is not None:
                 self.feed(ses.ExcitationRefused(self.now(), refusal))
                 return
+            self.feed(ses.ExcitationStarted(self._ack_time_s or self.now(), cmd.maneuver))
         elif cmd.source == "gcs":
             signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
@@ -252,6 +265,8 @@ class LiveDriver:
         """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""
         code = exc.SHAPE_CODES[plan.shape]
         self._acks.clear()  # a late ack of an earlier try counts too
+        self._ack_times.clear()
+        self._ack_time_s = None
         for attempt in range(_ACK_TRIES):
             if attempt and self._marker_started(t_sent, 0.0):
                 return None  # the ack was lost, the maneuver runs: do not start a second one
@@ -259,13 +274,28 @@ class LiveDriver:
                 self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
                 plan.f_max_hz, 0.0, 0.0)
-            end = time.monotonic() + _ACK_TIMEOUT_S
-            while time.monotonic() < end and not self._acks:
-                self.conn.pump(0.01)
+            self._await_ack()
             if self._acks:  # a duplicated command is denied as "running": one accept is enough
                 results = [int(a.result) for a in self._acks]
-                return None if 0 in results else f"COMMAND_ACK result {results[-1]}"
+                if 0 in results:
+                    self._ack_time_s = self._ack_times[results.index(0)]
+                    return None
+                return f"COMMAND_ACK result {results[-1]}"
         return "no COMMAND_ACK for the excitation command"
+
+    def _await_ack(self) -> None:
+        """Read until an ack comes, or until ``_ACK_TIMEOUT_S`` of wall time passed *and* the
+        socket was found empty ``_ANSWER_S`` after the send: a backlog of telemetry the ground
+        station is still reading may hold the ack, so its reading time does not count."""
+        sent = time.monotonic()
+        drained_after_answer = False
+        while not self._acks:
+            now = time.monotonic()
+            if now - sent >= _ACK_MAX_WAIT_S or (now - sent >= _ACK_TIMEOUT_S
+                                                  and drained_after_answer):
+                return
+            if self.conn.recv(0.01) is None and time.monotonic() - sent >= _ANSWER_S:
+                drained_after_answer = True
 
     def _identify(self, cmd: ses.Identify) -> None:
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
@@ -325,6 +355,7 @@ class LiveDriver:
     def _on_message(self, msg: Any) -> None:
         if msg.get_type() == "COMMAND_ACK" and int(msg.command) == MAV_CMD_USER_1:
             self._acks.append(msg)
+            self._ack_times.append(self.now())
         if msg.get_srcSystem() == self.conn.target_system:
             self._reboot.feed(msg)
 
@@ -380,6 +411,64 @@ class LiveDriver:
             return None
         fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
         return fresh[-1] if fresh else None
+
+
+def patiently(conn: Connection, op: Callable[[], T], answered: Callable[[], T | None],
+              rounds: int = _PATIENT_ROUNDS) -> T:
+    """Run a parameter operation that stalls of the ground station must not fail.
+
+    When ``op`` times out while telemetry was waiting (the ground station is behind the
+    vehicle, and the answer may be in that backlog), the backlog is read and ``answered()``
+    asked whether the answer came after all (e.g. the echo of the value written is now in the
+    parameter cache); if not, the operation is tried again, up to ``rounds`` times. A timeout
+    with nothing waiting is the vehicle's silence and is raised at once.
+    """
+    for attempt in range(rounds + 1):
+        try:
+            return op()
+        except ParamTimeout:
+            behind = backlog(conn) >= _BACKLOG_MESSAGES
+            got = answered()
+            if got is not None:
+                return got
+            if not behind or attempt == rounds:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _echoed(params: ParamIO, name: str, value: float) -> float | None:
+    """The vehicle's echo of ``value`` for ``name`` if it is in the parameter cache."""
+    entry = params.cache.get(name)
+    if entry is None or not abs(entry.value - value) <= 1e-4 * abs(value) + 1e-7:
+        return None
+    return entry.value
+
+
+def _read_patiently(conn: Connection, params: ParamIO, name: str) -> float:
+    def cached() -> float | None:
+        entry = params.cache.get(name)
+        return None if entry is None else entry.value
+    return patiently(conn, lambda: params.read(name), cached)
+
+
+def backlog(conn: Connection, max_s: float = _CATCH_UP_S) -> int:
+    """Read the messages already waiting (at most ``max_s`` wall seconds); how many."""
+    end, count = time.monotonic() + max_s, 0
+    while time.monotonic() < end and conn.recv(0.0) is not None:
+        count += 1
+    return count
+
+
+def catch_up(conn: Connection, max_s: float = _CATCH_UP_S) -> bool:
+    """Read every message already waiting (at most ``max_s`` wall seconds); True when the
+    socket was emptied. A ground station that was stalled has a backlog of telemetry behind
+    which the vehicle's answers queue: a command sent after reading it goes out at the vehicle's
+    present, and its answer is not mistaken for a late one."""
+    end = time.monotonic() + max_s
+    while time.monotonic() < end:
+        if conn.recv(0.0) is None:
+            return True
+    return False
 
 
 class RebootDetector:
@@ -484,20 +573,27 @@ def _session(opts: TuneOptions, run_dir: Path) -> tuple[ses.Session, JournalWrit
 def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> SessionSummary:
     profile = load_profile(str(opts.scenario.vehicle.get("profile", "sitl")))
     session, journal, jpath, resumed = _session(opts, run_dir)
-    conn = Connection(url, tlog=run_dir / "flight.tlog", signing_key=opts.signing_key,
-                      link_timeout_s=opts.link_timeout_s)
-    sink = _open_sink(opts, run_dir)
+    sink = _open_sink(opts, run_dir)  # before the link: telemetry would queue while it opens
+    try:
+        conn = Connection(url, tlog=run_dir / "flight.tlog", signing_key=opts.signing_key,
+                          link_timeout_s=opts.link_timeout_s)
+    except BaseException:
+        if sink is not None:
+            sink.close()
+        raise
     try:
         vehicle = conn.wait_vehicle(timeout_s=15.0)
+        catch_up(conn)
         progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
                  f"journal {jpath}")
         params = ParamIO(conn, profile.param_encoding)
-        tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
-                        system_id=vehicle.system_id)
+        calibration = patiently(conn, lambda: params.read_calibration(
+            profile.calibration_params()), lambda: None)
+        tel = Telemetry(profile, calibration, system_id=vehicle.system_id)
         conn.add_listener(tel.feed)
         conn.request_streams(profile.streams_hz)
         conn.pump(0.5)
-        gains = tuple((n, params.read(n)) for n in opts.scenario.gain_names)
+        gains = tuple((n, _read_patiently(conn, params, n)) for n in opts.scenario.gain_names)
         driver = LiveDriver(conn, params, tel, session, journal, opts.scenario, sink=sink,
                             progress=progress)
         first: ses.Event = (ses.Resume(driver.now(), gains) if resumed

@@ -1,0 +1,163 @@
+"""The commands a tuning session (``groundtune.protocol.session``) gives its driver, and its
+outcome.
+
+A driver executes each command in order (write and verify gains, start an excitation, identify a
+window, wait) and reports back with events (``groundtune.protocol.session_events``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from groundtune.core.tuner import Decision, Stop
+from groundtune.protocol.session_events import Gains
+
+__all__ = [
+    "Source", "WriteGains", "RevertGains", "ExpectGains", "Wait", "ExcitationPlan",
+    "StartExcitation", "Identify", "Decided", "Rejected", "Refused", "Outcome", "Finish",
+    "Command", "COMMAND_TYPES",
+]
+
+Source = Literal["onboard", "gcs", "pilot"]
+
+@dataclass(frozen=True)
+class WriteGains:
+    """Write these gains (PARAM_SET each, verify by echo) for ``maneuver``."""
+
+    values: Gains
+    maneuver: int
+
+
+@dataclass(frozen=True)
+class RevertGains:
+    """Write the pre-session gains back (verify by echo)."""
+
+    values: Gains
+    reason: str
+
+
+@dataclass(frozen=True)
+class ExpectGains:
+    """Replay only: the session would write these gains now; nothing is written."""
+
+    values: Gains
+    maneuver: int
+
+
+@dataclass(frozen=True)
+class Wait:
+    """Nothing to do until ``until_s`` (send a Tick then)."""
+
+    until_s: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class ExcitationPlan:
+    """What to play and how long to record around it.
+
+    Attributes
+    ----------
+    shape, amplitude_rad, duration_s, f_min_hz, f_max_hz : as ``core.excitation.ExcitationSpec``.
+    lead_s, tail_s : recording before and after the excitation [s].
+    """
+
+    shape: str
+    amplitude_rad: float
+    duration_s: float
+    f_min_hz: float
+    f_max_hz: float
+    lead_s: float = 1.5
+    tail_s: float = 1.5
+
+    @property
+    def window_s(self) -> float:
+        """Length of one maneuver's record [s]."""
+        return self.lead_s + self.duration_s + self.tail_s
+
+
+@dataclass(frozen=True)
+class StartExcitation:
+    """Start maneuver ``maneuver``: onboard command, ground-streamed stick, or pilot prompt."""
+
+    maneuver: int
+    source: Source
+    excitation: ExcitationPlan
+    role: str
+    note: str
+    attempt: int
+
+
+@dataclass(frozen=True)
+class Identify:
+    """Identify the window of ``maneuver``; hold ``tau_s`` (None: estimate the delay)."""
+
+    maneuver: int
+    tau_s: float | None
+    start_s: float
+    end_s: float
+
+
+@dataclass(frozen=True)
+class Decided:
+    """The tuner's decision (for the journal and the operator)."""
+
+    decision: Decision
+
+
+@dataclass(frozen=True)
+class Rejected:
+    """An estimate was not used; the maneuver will be flown again if attempts remain."""
+
+    maneuver: int
+    reasons: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Refused:
+    """Safety refused a gain write; nothing was written."""
+
+    maneuver: int
+    gains: Gains
+    reasons: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How the session ended.
+
+    Attributes
+    ----------
+    state : terminal state name (``done``, ``aborted``, ``failed``).
+    converged : the stop rule was met.
+    reason : why it ended.
+    restored : the pre-session gains were written back and confirmed.
+    vehicle_gains : gains on the vehicle at the end, as last confirmed.
+    stop : the tuner's stop decision (None when interrupted).
+    maneuvers_used : maneuvers identified and used; excitations : maneuvers started.
+    flight_s : seconds of maneuver data recorded (excitations x window length).
+    """
+
+    state: str
+    converged: bool
+    reason: str
+    restored: bool
+    vehicle_gains: Gains
+    stop: Stop | None
+    maneuvers_used: int
+    excitations: int
+    flight_s: float
+
+
+@dataclass(frozen=True)
+class Finish:
+    """The session is over."""
+
+    outcome: Outcome
+
+
+Command = (WriteGains | RevertGains | ExpectGains | Wait | StartExcitation | Identify | Decided
+           | Rejected | Refused | Finish)
+COMMAND_TYPES: tuple[type, ...] = (WriteGains, RevertGains, ExpectGains, Wait, StartExcitation,
+                                   Identify, Decided, Rejected, Refused, Finish)
