@@ -71,7 +71,7 @@ def identify_windows(
     opts = options if options is not None else IdentifyOptions()
     out = []
     for w in windows:
-        res = extract_window(tel, w, dt_s=dt_s, v0_m_s=v0_m_s)
+        res = extract_window(tel, w, dt_s=dt_s, v0_m_s=v0_m_s, band_hz=opts.band_hz)
         if res.record is None:
             out.append(ManeuverOutcome(w, res, None, "; ".join(res.reasons)))
             continue

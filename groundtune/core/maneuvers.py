@@ -4,13 +4,24 @@ Windows come from explicit start/end times (operator, ground excitation), from t
 excitation marker (``excitation_id`` non-zero while it plays) or are detected from stick activity
 (a piloted maneuver, or a long recorded flight). :func:`extract` checks a window before building
 the record and says why it refuses one: a signal missing from the vehicle, samples not covering
-the window, a gap longer than ``max_gap_s``, too many dropped samples, or the stick or elevator
-sitting at its limit. Resampling is linear interpolation, so a record is exactly reproducible
-from the same samples (live or replayed).
+the window, information missing, or the stick or elevator sitting at its limit.
+
+A window is judged by the information that arrived, not by the cadence it arrived at: a real
+radio loses 5-20 % of packets and ArduPilot at SCHED_LOOP_RATE 50 delivers a 40-Hz stream as a
+50-Hz cadence with every fifth slot empty, and neither loses what the identification needs. With
+the identification band given (``WindowChecks.band_hz``) a window is accepted when, for every
+signal, the longest gap between samples is small against the period of the highest identified
+frequency (``max_gap_periods``) and there are enough samples per excited frequency
+(``min_samples_per_frequency``, the excited frequencies being the harmonics of 1/T in the band);
+only then is a gap a reason to refuse, and the reason names it and where it is. The samples that
+arrived are kept at their own times (``WindowResult.samples``) for estimators that use them so;
+the record for the equation-error path is resampled onto a uniform grid by linear interpolation,
+so it is exactly reproducible from the same samples (live or replayed).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -53,29 +64,67 @@ class Window:
 class WindowChecks:
     """Acceptance limits of a window.
 
-    max_gap_s : longest interval without a sample of any signal [s].
-    max_dropout : largest fraction of samples missing against the signal's nominal rate.
+    band_hz : the identification band (f_min, f_max) [Hz]; when given, the gap limit is
+        ``max_gap_periods`` periods of f_max and the sample count is checked per excited
+        frequency. None: the fixed ``max_gap_s`` only.
+    max_gap_periods : longest interval without a sample, in periods of the band's highest
+        frequency (0.4 at 2 Hz: 0.2 s, ten 50-Hz slots in a row).
+    min_samples_per_frequency : samples of each signal per excited frequency (harmonics of
+        1/T in the band, T the window length), at least.
+    max_gap_s : longest interval without a sample when no band is given [s].
+    max_dropout : None (judge by information), or a largest fraction of samples missing
+        against the signal's nominal (median-step) rate, for callers that want the old rule.
     max_saturated : largest fraction of time stick or elevator may sit at its limit.
     saturation_margin : a sample within this fraction of the limit counts as saturated.
     limits_rad : saturation limits by signal name (e.g. eta_rad, delta_rad) [rad].
     """
 
+    band_hz: tuple[float, float] | None = None
+    max_gap_periods: float = 0.4
+    min_samples_per_frequency: float = 4.0
     max_gap_s: float = 0.12
-    max_dropout: float = 0.05
+    max_dropout: float | None = None
     max_saturated: float = 0.02
     saturation_margin: float = 0.01
     limits_rad: Mapping[str, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.band_hz is not None and not 0.0 <= self.band_hz[0] < self.band_hz[1]:
+            raise DataError(f"band_hz {self.band_hz!r}: need 0 <= f_min < f_max")
+        if not self.max_gap_periods > 0.0 or not self.max_gap_s > 0.0:
+            raise DataError(f"gap limits must be > 0, got max_gap_periods "
+                            f"{self.max_gap_periods!r}, max_gap_s {self.max_gap_s!r}")
+
+    def gap_limit_s(self) -> float:
+        """The longest gap accepted [s]."""
+        if self.band_hz is None:
+            return self.max_gap_s
+        return self.max_gap_periods / self.band_hz[1]
+
+    def excited_frequencies(self, duration_s: float) -> int:
+        """Harmonics of 1/T within the band (0 without a band)."""
+        if self.band_hz is None or duration_s <= 0.0:
+            return 0
+        f_lo, f_hi = self.band_hz
+        lo = max(1, math.ceil(f_lo * duration_s - 1e-9))
+        return max(0, math.floor(f_hi * duration_s + 1e-9) - lo + 1)
+
 
 @dataclass(frozen=True)
 class WindowResult:
-    """A window, its record (None when refused) and the reasons it was refused."""
+    """A window, its record (None when refused) and the reasons it was refused.
+
+    samples : each signal's samples in the window, at their own times (as they arrived).
+    dropout : fraction of each signal's samples missing against its nominal rate (reported).
+    max_gap_s : the longest gap of any signal [s].
+    """
 
     window: Window
     record: ShortPeriodRecord | None
     reasons: tuple[str, ...] = ()
     dropout: Mapping[str, float] = field(default_factory=dict)
     max_gap_s: float = 0.0
+    samples: Mapping[str, SignalSeries] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -159,7 +208,8 @@ def _coverage_reasons(name: str, s: SignalSeries, w: Window, checks: WindowCheck
     if len(s) < 2:
         return [f"{name}: {len(s)} samples in the window"]
     reasons = []
-    if s.t_s[0] > w.t0_s + checks.max_gap_s or s.t_s[-1] < w.t1_s - checks.max_gap_s:
+    pad = checks.gap_limit_s()
+    if s.t_s[0] > w.t0_s + pad or s.t_s[-1] < w.t1_s - pad:
         reasons.append(
             f"{name}: samples cover {s.t_s[0]:.3f}..{s.t_s[-1]:.3f} s, window is "
             f"{w.t0_s:.3f}..{w.t1_s:.3f} s"
@@ -167,30 +217,55 @@ def _coverage_reasons(name: str, s: SignalSeries, w: Window, checks: WindowCheck
     return reasons
 
 
-def _gap_and_dropout(s: SignalSeries) -> tuple[float, float]:
+def _longest_gap(s: SignalSeries) -> tuple[float, float]:
+    """The longest interval between samples [s] and where it starts [s]."""
     steps = np.diff(s.t_s)
-    nominal = float(np.median(steps))
+    k = int(np.argmax(steps))
+    return float(steps[k]), float(s.t_s[k])
+
+
+def _dropout(s: SignalSeries) -> float:
+    """Fraction of samples missing against the signal's nominal (median-step) rate."""
+    nominal = float(np.median(np.diff(s.t_s)))
     expected = (s.t_s[-1] - s.t_s[0]) / nominal + 1.0
-    return float(steps.max()), max(0.0, 1.0 - s.t_s.size / expected)
+    return max(0.0, 1.0 - s.t_s.size / float(expected))
 
 
 def _saturated_fraction(values: FloatArray, limit: float, margin: float) -> float:
     return float(np.mean(np.abs(values) >= limit * (1.0 - margin)))
 
 
-def _timing_reasons(
-    parts: Mapping[str, SignalSeries], checks: WindowChecks
+def _gap_reason(name: str, gap: float, at: float, checks: WindowChecks) -> str:
+    limit = checks.gap_limit_s()
+    if checks.band_hz is None:
+        why = f"limit {limit:.3f} s"
+    else:
+        f_hi = checks.band_hz[1]
+        why = (f"limit {limit:.3f} s: {checks.max_gap_periods:g} of the {1.0 / f_hi:.3f}-s "
+               f"period of {f_hi:g} Hz, the band's highest frequency")
+    return f"{name}: gap of {gap:.3f} s at {at:.3f}..{at + gap:.3f} s ({why})"
+
+
+def _information_reasons(
+    parts: Mapping[str, SignalSeries], window: Window, checks: WindowChecks
 ) -> tuple[list[str], dict[str, float], float]:
-    """Gap and dropout problems of each signal, the dropout fractions and the worst gap [s]."""
+    """Gaps and missing information of each signal, the dropout fractions and the worst gap."""
     reasons: list[str] = []
     dropout: dict[str, float] = {}
     worst_gap = 0.0
+    n_freq = checks.excited_frequencies(window.duration_s)
+    need = int(math.ceil(checks.min_samples_per_frequency * n_freq))
     for name, s in parts.items():
-        gap, dropout[name] = _gap_and_dropout(s)
+        gap, at = _longest_gap(s)
+        dropout[name] = _dropout(s)
         worst_gap = max(worst_gap, gap)
-        if gap > checks.max_gap_s:
-            reasons.append(f"{name}: gap of {gap:.3f} s (limit {checks.max_gap_s:.3f} s)")
-        if dropout[name] > checks.max_dropout:
+        if gap > checks.gap_limit_s():
+            reasons.append(_gap_reason(name, gap, at, checks))
+        inside = int(np.count_nonzero((s.t_s >= window.t0_s) & (s.t_s <= window.t1_s)))
+        if inside < need:
+            reasons.append(f"{name}: {inside} samples for {n_freq} excited frequencies "
+                           f"(need {checks.min_samples_per_frequency:g} per frequency, {need})")
+        if checks.max_dropout is not None and dropout[name] > checks.max_dropout:
             reasons.append(f"{name}: {dropout[name]:.1%} samples missing "
                            f"(limit {checks.max_dropout:.1%})")
     return reasons, dropout, worst_gap
@@ -226,14 +301,14 @@ def extract(
         if name not in signals:
             why = (missing or {}).get(name, "no such signal in the telemetry")
             raise DataError(f"signal {name} is needed for a short-period record: {why}")
-    pad = checks.max_gap_s
+    pad = checks.gap_limit_s()
     parts = {k: signals[k].between(window.t0_s - pad, window.t1_s + pad) for k in SIGNAL_FIELDS}
     reasons: list[str] = []
     for name, s in parts.items():
         reasons += _coverage_reasons(name, s, window, checks)
     if reasons:
-        return WindowResult(window, None, tuple(reasons))
-    reasons, dropout, worst_gap = _timing_reasons(parts, checks)
+        return WindowResult(window, None, tuple(reasons), samples=parts)
+    reasons, dropout, worst_gap = _information_reasons(parts, window, checks)
     grid = _uniform_grid(window, dt_s)
     values = {name: resample(s, grid) for name, s in parts.items()}
     reasons += _saturation_reasons(values, checks)
@@ -241,9 +316,9 @@ def extract(
     if v0 is None:
         reasons.append("airspeed_m_s: no airspeed in the window and no v0_m_s given")
     if reasons or v0 is None:
-        return WindowResult(window, None, tuple(reasons), dropout, worst_gap)
+        return WindowResult(window, None, tuple(reasons), dropout, worst_gap, parts)
     record = ShortPeriodRecord(t_s=grid, v0_m_s=v0, **values)
-    return WindowResult(window, record, (), dropout, worst_gap)
+    return WindowResult(window, record, (), dropout, worst_gap, parts)
 
 
 def _mean_airspeed(signals: Mapping[str, SignalSeries], window: Window) -> float | None:

@@ -183,12 +183,15 @@ def extract_window(
     dt_s: float = 0.02,
     v0_m_s: float | None = None,
     checks: WindowChecks | None = None,
+    band_hz: tuple[float, float] | None = None,
 ) -> WindowResult:
     """The window's checked record (see :func:`groundtune.core.maneuvers.extract`); the
-    saturation limits default to the profile's. Raises DataError if the profile lacks a signal
-    the record needs, naming it."""
+    saturation limits default to the profile's, and with ``band_hz`` (the identification band)
+    the window is judged by the information that arrived for that band. Raises DataError if the
+    profile lacks a signal the record needs, naming it."""
     prof = tel.profile
     prof.require(SIGNAL_FIELDS)
-    chk = checks if checks is not None else WindowChecks(limits_rad=prof.limits_rad)
+    chk = checks if checks is not None else WindowChecks(limits_rad=prof.limits_rad,
+                                                         band_hz=band_hz)
     signals = {name: tel.series(name) for name in prof.sources}
     return extract(window, signals, dt_s=dt_s, v0_m_s=v0_m_s, checks=chk, missing=prof.missing)

@@ -300,7 +300,8 @@ class LiveDriver:
     def _identify(self, cmd: ses.Identify) -> None:
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
         try:
-            res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0)
+            res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0,
+                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz)
         except GroundtuneError as err:  # e.g. a signal the profile lacks: no estimate, no raise
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return

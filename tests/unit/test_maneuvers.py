@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from groundtune.core.maneuvers import (
     resample,
     windows_from_markers,
 )
+from groundtune.core.record import SIGNAL_FIELDS
 from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
 from groundtune.link._mav import new_codec
@@ -97,11 +99,79 @@ def test_gap_is_refused_with_reason() -> None:
     assert not res.ok and any(r.startswith("q_rad_s: gap of 0.3") for r in res.reasons)
 
 
-def test_dropout_is_refused_with_reason() -> None:
+BAND = WindowChecks(limits_rad=PROFILE.limits_rad, band_hz=(0.2, 2.0))
+
+
+def _thinned(keep: Callable[[str, np.ndarray], np.ndarray]) -> dict[str, SignalSeries]:
+    """Every record signal with only the samples ``keep(name, t)`` selects."""
+    out = dict(SIGNALS)
+    for name in SIGNAL_FIELDS:
+        s = SIGNALS[name]
+        k = keep(name, s.t_s)
+        out[name] = SignalSeries(s.t_s[k], s.values[k])
+    return out
+
+
+def test_dropout_without_gaps_is_accepted_when_judged_by_information() -> None:
     t = SIGNALS["alpha_rad"].t_s
     keep = np.arange(t.size) % 8 != 0  # 12.5 % lost, no gap longer than 0.04 s
-    res = extract(Window(3.0, 9.0), _without("alpha_rad", keep), checks=CHECKS)
+    res = extract(Window(3.0, 9.0), _without("alpha_rad", keep), checks=BAND)
+    assert res.ok, res.reasons
+    assert res.dropout["alpha_rad"] == pytest.approx(0.125, abs=0.01)  # reported, not refused
+
+
+def test_the_old_cadence_rule_is_still_available_on_request() -> None:
+    t = SIGNALS["alpha_rad"].t_s
+    keep = np.arange(t.size) % 8 != 0
+    old = WindowChecks(limits_rad=PROFILE.limits_rad, max_dropout=0.05)
+    res = extract(Window(3.0, 9.0), _without("alpha_rad", keep), checks=old)
     assert not res.ok and any("alpha_rad: 12." in r and "missing" in r for r in res.reasons)
+
+
+def test_ardupilots_40_hz_in_50_hz_slots_is_accepted() -> None:
+    """SCHED_LOOP_RATE 50 sends a 40-Hz stream as a 50-Hz cadence, every fifth slot empty."""
+    res = extract(Window(3.0, 9.0),
+                  _thinned(lambda _, t: np.round(t * 50.0).astype(int) % 5 != 0), checks=BAND)
+    assert res.ok, res.reasons
+    assert res.max_gap_s == pytest.approx(0.04, abs=1e-6)
+    assert all(len(res.samples[n]) < 0.81 * len(SIGNALS[n].between(2.8, 9.2))
+               for n in SIGNAL_FIELDS)  # the samples kept at their own times, none invented
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_random_loss_of_20_percent_on_every_signal_is_accepted(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    res = extract(Window(3.0, 9.0), _thinned(lambda _, t: rng.random(t.size) >= 0.2),
+                  checks=BAND)
+    assert res.ok, res.reasons
+
+
+def test_a_burst_longer_than_the_band_allows_is_refused_naming_the_gap() -> None:
+    res = extract(Window(3.0, 9.0), _thinned(lambda _, t: (t < 5.0) | (t > 6.0)), checks=BAND)
+    assert not res.ok
+    gaps = [r for r in res.reasons if "gap of 1.0" in r]
+    assert len(gaps) == len(SIGNAL_FIELDS)
+    assert all("at 4.98" in r and "2 Hz" in r and "limit 0.200 s" in r for r in gaps), gaps
+
+
+def test_a_gap_just_inside_the_limit_is_accepted_and_just_outside_refused() -> None:
+    inside = extract(Window(3.0, 9.0), _thinned(lambda _, t: (t < 4.99) | (t > 5.15)),
+                     checks=BAND)  # 4.98 -> 5.16: 0.18 s
+    outside = extract(Window(3.0, 9.0), _thinned(lambda _, t: (t < 4.99) | (t > 5.21)),
+                      checks=BAND)  # 4.98 -> 5.22: 0.24 s
+    assert inside.ok, inside.reasons
+    assert not outside.ok and any("gap of 0.240" in r for r in outside.reasons)
+
+
+def test_too_few_samples_per_excited_frequency_are_refused() -> None:
+    sparse = WindowChecks(limits_rad=PROFILE.limits_rad, band_hz=(0.2, 2.0), max_gap_periods=1.0)
+    # 5 Hz: no gap beyond the (relaxed) limit, but 30 samples for 11 frequencies in 6 s
+    res = extract(Window(3.0, 9.0),
+                  _thinned(lambda n, t: np.round(t * 50.0).astype(int) % 10 == 0
+                           if n == "q_rad_s" else np.ones(t.size, bool)), checks=sparse)
+    assert not res.ok
+    assert any(r.startswith("q_rad_s: 3") and "11 excited frequencies" in r
+               for r in res.reasons), res.reasons
 
 
 def test_saturation_is_refused_with_reason() -> None:
