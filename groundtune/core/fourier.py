@@ -36,6 +36,7 @@ __all__ = [
     "check_grid",
     "RecursiveFourier",
     "white_noise_sigma",
+    "white_noise_sigma_at",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -209,6 +210,41 @@ def white_noise_sigma(x: FloatArray, dt_s: float, f_from_hz: float | None = None
     if not np.any(select):
         raise DataError(f"no frequency at or above {start:.6g} Hz below Nyquist {0.5 / dt_s:.6g}")
     return float(np.sqrt(np.mean(np.abs(spectrum[select]) ** 2) / n))
+
+
+def white_noise_sigma_at(t_s: FloatArray, x: FloatArray, order: int = 4) -> float:
+    """Standard deviation of white measurement noise from samples at their own times.
+
+    For samples that arrived unevenly (lost packets, ArduPilot's 40 Hz in 50-Hz slots) or at a
+    rate other than the record's grid: estimating on an interpolated grid would read the
+    interpolation's smoothing as missing noise (0.14-0.6 of the true sigma at 20-40 Hz resampled
+    to 50 Hz). Each run of ``order + 1`` consecutive samples gives the divided-difference
+    combination ``sum w_i x_i`` (``w_i = 1 / prod_{j != i} (t_i - t_j)``), which cancels every
+    polynomial of degree below ``order`` (the smooth response) and, for white noise, has
+    variance ``sigma^2 sum w_i^2``; sigma^2 is the mean of ``(sum w_i x_i)^2 / sum w_i^2`` over
+    all runs (overlapping: correlated, but every sample counts). Runs spanning more than twice
+    the median span (a gap) are left out, since the response leaks into them. A signal at
+    ``f`` sampled every ``h`` leaks about ``(2 pi f h)^order / sqrt(C(2 order, order))`` of its
+    amplitude: 1 % of a 2-Hz signal at 20 Hz.
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    v = np.asarray(x, dtype=np.float64)
+    if t.shape != v.shape or t.ndim != 1:
+        raise DataError(f"t_s and x must be 1-D of one length, got {t.shape} and {v.shape}")
+    if order < 1 or t.size < 2 * (order + 1):
+        raise DataError(f"noise estimate of order {order} needs at least {2 * (order + 1)} "
+                        f"samples, got {t.size}")
+    if np.any(np.diff(t) <= 0.0):
+        raise DataError("sample times must be strictly increasing")
+    index = np.arange(t.size - order)[:, None] + np.arange(order + 1)[None, :]
+    tt, xx = t[index], v[index]
+    diff = tt[:, :, None] - tt[:, None, :]
+    eye = np.eye(order + 1, dtype=bool)
+    w = 1.0 / np.prod(np.where(eye, 1.0, diff), axis=2)
+    span = tt[:, -1] - tt[:, 0]
+    ok = span <= 2.0 * float(np.median(span))
+    ratio = (np.sum(w * xx, axis=1) ** 2 / np.sum(w * w, axis=1))[ok]
+    return float(np.sqrt(np.mean(ratio)))
 
 
 class RecursiveFourier:

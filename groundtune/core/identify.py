@@ -387,8 +387,13 @@ def _needs_noise(options: IdentifyOptions) -> bool:
 
 
 def _sensor_noise(record: ShortPeriodRecord) -> SensorNoise:
-    """White-noise variances of alpha, q, a_z from their spectra above Nyquist/2."""
+    """White-noise variances of alpha, q, a_z: from the samples at their own times when the
+    record carries them (``noise_var``), else from their spectra above Nyquist/2."""
     dt = record.dt_s
+    if record.noise_var is not None:
+        a_var, q_var, z_var = record.noise_var
+        return SensorNoise(alpha_var=a_var, q_var=q_var, az_var=z_var,
+                           bin_scale=dt * dt * record.t_s.size)
     return SensorNoise(
         alpha_var=white_noise_sigma(record.alpha_rad, dt) ** 2,
         q_var=white_noise_sigma(record.q_rad_s, dt) ** 2,

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.fourier import white_noise_sigma_at
 from groundtune.core.record import SIGNAL_FIELDS, ShortPeriodRecord
 from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
@@ -317,8 +318,35 @@ def extract(
         reasons.append("airspeed_m_s: no airspeed in the window and no v0_m_s given")
     if reasons or v0 is None:
         return WindowResult(window, None, tuple(reasons), dropout, worst_gap, parts)
-    record = ShortPeriodRecord(t_s=grid, v0_m_s=v0, **values)
+    noise = None if _on_grid(parts, grid) else _noise_var(parts, window, dt_s)
+    record = ShortPeriodRecord(t_s=grid, v0_m_s=v0, noise_var=noise, **values)
     return WindowResult(window, record, (), dropout, worst_gap, parts)
+
+
+def _on_grid(parts: Mapping[str, SignalSeries], grid: FloatArray, tol_s: float = 1e-3) -> bool:
+    """Every grid point of alpha, q and a_z is a sample (nothing was interpolated)."""
+    for name in ("alpha_rad", "q_rad_s", "az_g"):
+        t = parts[name].t_s
+        k = np.clip(np.searchsorted(t, grid), 1, t.size - 1)
+        nearest = np.minimum(np.abs(t[k] - grid), np.abs(t[k - 1] - grid))
+        if float(nearest.max()) > tol_s:
+            return False
+    return True
+
+
+def _noise_var(parts: Mapping[str, SignalSeries], window: Window,
+               dt_s: float) -> tuple[float, float, float] | None:
+    """Noise variances of alpha, q, a_z on the grid, from the samples at their own times."""
+    out = []
+    for name in ("alpha_rad", "q_rad_s", "az_g"):
+        s = parts[name].between(window.t0_s, window.t1_s)
+        try:
+            sigma = white_noise_sigma_at(s.t_s, s.values)
+        except DataError:
+            return None
+        mean_interval = (s.t_s[-1] - s.t_s[0]) / (s.t_s.size - 1)
+        out.append(sigma * sigma * max(1.0, mean_interval / dt_s))
+    return out[0], out[1], out[2]
 
 
 def _mean_airspeed(signals: Mapping[str, SignalSeries], window: Window) -> float | None:

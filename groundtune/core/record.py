@@ -37,6 +37,10 @@ class ShortPeriodRecord:
     eta_rad : (N,) pilot stick, expressed as the elevator command it asks for [rad].
     delta_rad : (N,) measured elevator deflection [rad].
     v0_m_s : trim true airspeed [m/s].
+    noise_var : white-noise variances of alpha, q, a_z as they enter this grid, estimated on
+        the samples at their own times before resampling (``core.maneuvers.extract``): each
+        raw sigma^2 times the mean raw interval over ``dt_s`` (the in-band noise density of the
+        samples that arrived). None: estimate on the grid itself (samples taken on it).
     """
 
     t_s: FloatArray
@@ -46,6 +50,7 @@ class ShortPeriodRecord:
     eta_rad: FloatArray
     delta_rad: FloatArray
     v0_m_s: float
+    noise_var: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t_s, dtype=np.float64)

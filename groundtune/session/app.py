@@ -55,7 +55,8 @@ _CATCH_UP_S = 5.0  # wall seconds spent at most reading a backlog before a comma
 _PATIENT_ROUNDS = 4  # parameter operations re-tried this often while the station is behind
 _BACKLOG_MESSAGES = 50  # messages waiting after a timeout that mean "behind", not "silent"
 T = TypeVar("T")
-_LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver
+_LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver, at least
+_LIVE_DUTY = 0.1  # live estimates take at most this fraction of the wall time
 _LIVE_MIN_S = 4.0  # vehicle seconds of a maneuver before the first live estimate
 
 
@@ -108,7 +109,7 @@ class LiveDriver:
         self._ack_time_s: float | None = None
         self._link_lost = False
         self._reboot = RebootDetector()
-        self._last_live = -math.inf
+        self._next_live = -math.inf
         self._outcome: ses.Outcome | None = None
         conn.add_listener(self._on_message)
 
@@ -380,10 +381,19 @@ class LiveDriver:
             self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))
 
     def _live_estimate(self, t_start: float) -> None:
-        """About once a wall second, the estimate from the maneuver's samples so far."""
-        if self.sink is None or time.monotonic() - self._last_live < _LIVE_PERIOD_S:
+        """About once a wall second, the estimate from the maneuver's samples so far; never more
+        than ``_LIVE_DUTY`` of the wall time, so that on a loaded machine it runs less often
+        instead of starving the reading of telemetry."""
+        if self.sink is None or time.monotonic() < self._next_live:
             return
-        self._last_live = time.monotonic()
+        started = time.monotonic()
+        try:
+            self._log_live_estimate(t_start)
+        finally:
+            spent = time.monotonic() - started
+            self._next_live = time.monotonic() + max(_LIVE_PERIOD_S, spent / _LIVE_DUTY)
+
+    def _log_live_estimate(self, t_start: float) -> None:
         now = self.now()
         span = now - t_start
         if span < _LIVE_MIN_S:
