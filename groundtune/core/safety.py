@@ -10,7 +10,9 @@ bug in a strategy must not reach the vehicle.
 The closed-loop prediction is structure-agnostic when the scenario declares how the gains
 enter the loop (:mod:`groundtune.core.placement`); otherwise it falls back to the linear
 prediction gamma(k) ~ gamma(k0) + S (k - k0) from a measured sensitivity, and otherwise to
-bounds and step only.
+bounds and step only. With the identified equivalent delay, the loop is also checked with the
+delay and the actuator lag in it (:mod:`groundtune.core.margins`): stable, and gain and phase
+margins at least the scenario's minimum; a refusal names the margin.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.margins import LoopMargins, loop_margins
 from groundtune.core.placement import FeedbackTerm, LinearModel, predict_loop
 from groundtune.core.tuner import MetricEstimate, Observation, Sensitivity
 from groundtune.errors import EstimateRejected, ScenarioError, UnsafeGains
@@ -57,6 +60,10 @@ class SafetyLimits:
     max_rel_sigma : an estimate whose sigma exceeds this fraction of |value| is rejected.
     min_input_rms_rad : an estimate from a window with less stick rms is rejected [rad].
     tau_range_s : plausible equivalent delay range [s].
+    min_gain_margin_db, min_phase_margin_deg : smallest margins of the loop with the identified
+        delay and the actuator lag accepted for an update [dB], [deg].
+    actuator_tau_s : the part of the equivalent delay that is a first-order actuator lag [s]
+        (0: all of it a pure delay, the conservative reading).
     """
 
     gain_names: tuple[str, ...]
@@ -68,6 +75,9 @@ class SafetyLimits:
     max_rel_sigma: float = 0.5
     min_input_rms_rad: float = 0.0
     tau_range_s: tuple[float, float] = (0.0, 0.5)
+    min_gain_margin_db: float = 6.0
+    min_phase_margin_deg: float = 45.0
+    actuator_tau_s: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.gain_names)
@@ -88,12 +98,14 @@ class SafetyVerdict:
     reasons : one sentence per failed check.
     predicted_metrics : metrics predicted at the new gains (None if not predicted).
     predicted_poles : predicted closed-loop poles [rad/s] (None if no model).
+    margins : the loop with its delay and actuator lag (None without a model and a delay).
     """
 
     ok: bool
     reasons: tuple[str, ...]
     predicted_metrics: FloatArray | None = None
     predicted_poles: NDArray[np.complex128] | None = None
+    margins: LoopMargins | None = None
 
 
 def _bounds_and_step(limits: SafetyLimits, reference: Sequence[float],
@@ -132,6 +144,24 @@ def _loop_reasons(limits: SafetyLimits, names: Sequence[str], metrics: FloatArra
     return reasons
 
 
+def _margin_reasons(limits: SafetyLimits, m: LoopMargins) -> list[str]:
+    with_delay = (f"with the {1e3 * m.delay_s:.0f} ms delay and the "
+                  f"{1e3 * m.actuator_tau_s:.0f} ms actuator lag")
+    if np.any(np.real(m.poles) >= limits.max_pole_real_rad_s):
+        worst = m.poles[int(np.argmax(np.real(m.poles)))]
+        return [f"predicted closed loop unstable {with_delay} (pole {worst:.3g} rad/s; "
+                f"need real part < {limits.max_pole_real_rad_s} rad/s), though stable without"]
+    reasons = []
+    if m.gain_margin_db < limits.min_gain_margin_db:
+        reasons.append(f"gain margin {m.gain_margin_db:.1f} dB at {m.gain_crossover_rad_s:.1f} "
+                       f"rad/s {with_delay} below the minimum {limits.min_gain_margin_db:g} dB")
+    if m.phase_margin_deg < limits.min_phase_margin_deg:
+        reasons.append(f"phase margin {m.phase_margin_deg:.1f} deg at "
+                       f"{m.phase_crossover_rad_s:.1f} rad/s {with_delay} below the minimum "
+                       f"{limits.min_phase_margin_deg:g} deg")
+    return reasons
+
+
 def check_update(
     limits: SafetyLimits,
     reference: Sequence[float],
@@ -143,6 +173,7 @@ def check_update(
     feedback: Sequence[FeedbackTerm] | None = None,
     metrics: MetricEstimate | None = None,
     sensitivity: Sensitivity | None = None,
+    delay_s: float | None = None,
 ) -> SafetyVerdict:
     """Check a gain write before it is sent.
 
@@ -155,6 +186,7 @@ def check_update(
     model, model_gains, feedback : identified model, the gains it was flown at and how the
         gains enter the loop: predict the closed loop at ``gains``.
     metrics, sensitivity : without a model, predict gamma linearly from a measured S.
+    delay_s : the identified equivalent delay [s]; with a model, the loop is checked with it.
     """
     reasons = _bounds_and_step(limits, reference, gains, step_limited)
     pred_m: FloatArray | None = None
@@ -164,6 +196,11 @@ def check_update(
         loop = predict_loop(model, feedback, model_gains, gains, names)
         pred_m, poles = loop.metrics, loop.poles
         reasons += _loop_reasons(limits, names, pred_m, poles)
+        if delay_s is not None and not reasons:
+            margins = loop_margins(model, feedback, model_gains, gains, delay_s=delay_s,
+                                   actuator_tau_s=limits.actuator_tau_s)
+            reasons += _margin_reasons(limits, margins)
+            return SafetyVerdict(not reasons, tuple(reasons), pred_m, poles, margins)
     elif metrics is not None and sensitivity is not None:
         dk = np.asarray(gains, dtype=np.float64) - np.asarray(sensitivity.gains)
         pred_m = metrics.values + sensitivity.matrix @ dk

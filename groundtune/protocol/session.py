@@ -378,6 +378,8 @@ class Session:
             feedback=cfg.tuner.feedback,
             metrics=None if obs is None else obs.metrics.select(cfg.tuner.metric_names),
             sensitivity=None if plan.proposal is None else plan.proposal.sensitivity,
+            delay_s=self._tuner.tau_hold_s if self._tuner.tau_hold_s is not None
+            else (None if obs is None else obs.tau_s),
         )
         return verdict.reasons
 

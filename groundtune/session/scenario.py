@@ -125,9 +125,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
     "safety": {
         "min_zeta": _f(0.15, 0.0, 2.0), "max_pole_real_rad_s": _f(-0.1, -100.0, 0.0),
-        "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True),
-        "min_input_rms_deg": _f(0.0, 0.0, 25.0),
+        "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True), "min_input_rms_deg": _f(0.0, 0.0, 25.0),
         "tau_min_s": _f(0.0, 0.0, 1.0), "tau_max_s": _f(0.5, 0.0, 2.0, open_lo=True),
+        "min_gain_margin_db": _f(6.0, 0.0, 40.0), "min_phase_margin_deg": _f(45.0, 0.0, 90.0),
     },
     "session": {
         "settle_s": _f(1.0, 0.0, 60.0), "write_timeout_s": _f(20.0, 0.1, 600.0),
@@ -249,7 +249,7 @@ class Scenario:
             min_zeta=s["min_zeta"], max_pole_real_rad_s=s["max_pole_real_rad_s"],
             max_rel_sigma=s["max_rel_sigma"], min_input_rms_rad=s["min_input_rms_deg"] * _DEG,
             tau_range_s=(s["tau_min_s"], s["tau_max_s"]),
-        )
+            **{k: s[k] for k in ("min_gain_margin_db", "min_phase_margin_deg")})
 
     def excitation_plan(self) -> ExcitationPlan:
         """What the session asks to fly."""

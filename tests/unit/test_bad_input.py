@@ -380,6 +380,9 @@ class _BrokenLink:
             raise OSError("[Errno 101] Network is unreachable")
         return 0
 
+    def recv(self, timeout_s: float = 0.0) -> None:
+        return None  # nothing waiting (the driver reads its backlog before a write)
+
 
 class _Journal:
     def record(self, *args: Any) -> None:
@@ -431,6 +434,9 @@ def test_a_lost_excitation_ack_does_not_start_a_second_maneuver() -> None:
         def pump(self, seconds: float) -> int:
             return 0
 
+        def recv(self, timeout_s: float = 0.0) -> None:
+            return None
+
     def marker(_name: str) -> SignalSeries:  # maneuver 2 runs once the first try was sent
         ids = [1.0, 0.0, 2.0 if sent else 0.0]
         return SignalSeries(np.array([4.0, 9.0, 10.5]), np.array(ids))
@@ -439,7 +445,7 @@ def test_a_lost_excitation_ack_does_not_start_a_second_maneuver() -> None:
     driver.conn = _Link()  # type: ignore[assignment]
     driver.tel = type("T", (), {"profile": type("P", (), {"sources": {"excitation_id": 0}}),
                                 "series": staticmethod(marker)})()
-    driver._acks = []  # no ack ever comes back
+    driver._acks, driver._ack_times = [], []  # no ack ever comes back
     plan = load_scenario(SCENARIO_DIR / "paper_baseline.toml").session_config().excitation
     assert driver._command_excitation(plan, 10.0) is None
     assert len(sent) == 1  # not sent again: the vehicle's marker shows it running
