@@ -206,11 +206,12 @@ class Session:
         ``min_wall_s`` of it passed since the deadline was armed (a stalled ground station
         reading its backlog sees vehicle time leap, not progress missing)."""
         if tick.wall_s is not None:
+            went_back = self._last_wall is not None and tick.wall_s < self._last_wall
             self._last_wall = tick.wall_s
+            if self._deadline_wall is None or went_back:  # e.g. another process's clock
+                self._deadline_wall = tick.wall_s + self.config.min_wall_s
         if self._deadline is None:
             return False
-        if tick.wall_s is not None and self._deadline_wall is None:
-            self._deadline_wall = tick.wall_s + self.config.min_wall_s
         if tick.t_s < self._deadline:
             return False
         return tick.wall_s is None or self._deadline_wall is None or \

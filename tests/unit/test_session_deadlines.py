@@ -75,3 +75,14 @@ def test_the_wall_part_restarts_with_each_new_deadline() -> None:
     assert s.handle(ses.Tick(40.0, wall_s=152.0)) == [] and s.state is ses.State.EXCITING
     (fin,) = s.handle(ses.Tick(41.0, wall_s=153.5))
     assert isinstance(fin, ses.Finish)
+
+
+def test_a_wall_clock_that_went_back_restarts_the_wall_part() -> None:
+    """A resumed session's ticks come from another process (or boot): its wall clock may be
+    behind the journal's. The wall part then counts from the new clock, it never waits for the
+    old one to be reached again."""
+    s = _exciting(min_wall_s=3.0)
+    assert s.handle(ses.Tick(10.0, wall_s=5.0)) == []  # clock now 95 s behind the journal's
+    assert s.handle(ses.Tick(40.0, wall_s=7.9)) == [] and s.state is ses.State.EXCITING
+    (fin,) = s.handle(ses.Tick(41.0, wall_s=8.1))
+    assert isinstance(fin, ses.Finish)
