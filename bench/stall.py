@@ -9,8 +9,8 @@ and counts the runs that converge. With ``--unloaded N`` it also runs N sessions
 busy processes, side by side in the same run, as the reference.
 
 Per run it reports the outcome, the reason, the maneuvers flown, the wall time, and from the
-journal the slowest gain write (vehicle seconds from WriteGains to the last ParamConfirmed) and
-how many deadline extensions the session granted for a stalled ground station.
+journal the slowest gain write (vehicle seconds from WriteGains to the last ParamConfirmed), and
+whether the pre-session gains were restored when it did not converge.
 
 Prints one JSON object, then a table. Never asserts.
 Run: ``.venv/bin/python bench/stall.py [--runs 10] [--busy 2] [--unloaded 0] [--seed S]``.
@@ -34,10 +34,10 @@ BUSY = [sys.executable, "-c", "while 1: pass"]
 
 
 def _journal_figures(path: Path) -> dict[str, Any]:
-    """The slowest write and the deadline extensions, read from a session journal."""
-    slowest, t_write, extended = 0.0, None, 0
+    """The slowest gain write (vehicle seconds to its last confirmation), from the journal."""
+    slowest, t_write = 0.0, None
     if not path.exists():
-        return {"slowest_write_vehicle_s": None, "deadline_extensions": None}
+        return {"slowest_write_vehicle_s": None}
     for line in path.read_text().splitlines():
         rec = json.loads(line)
         ev = rec.get("event") or {}
@@ -47,9 +47,7 @@ def _journal_figures(path: Path) -> dict[str, Any]:
             t_write = ev.get("t_s")
         if kind == "ParamConfirmed" and t_write is not None:
             slowest = max(slowest, float(ev["t_s"]) - float(t_write))
-        if kind == "Tick" and "Finish" not in cmds and rec.get("stalled"):
-            extended += 1
-    return {"slowest_write_vehicle_s": round(slowest, 2), "deadline_extensions": extended}
+    return {"slowest_write_vehicle_s": round(slowest, 2)}
 
 
 def run_once(seed: int | None, busy: int, out: Path) -> dict[str, Any]:
@@ -75,6 +73,7 @@ def run_once(seed: int | None, busy: int, out: Path) -> dict[str, Any]:
                    "reason": last[0] if last else "no output"}
     return {"busy": busy, "exit": proc.returncode, "converged": bool(outcome.get("converged")),
             "state": outcome.get("state"), "reason": outcome.get("reason"),
+            "restored": outcome.get("restored"),
             "excitations": outcome.get("excitations"), "wall_s": round(wall, 1),
             **_journal_figures(out / "journal.jsonl")}
 
@@ -108,11 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     }
     print(json.dumps(result, indent=2))
     print(f"\n{'run':>3} {'busy':>4} {'state':>8} {'conv':>5} {'man':>4} {'wall s':>7} "
-          f"{'write s':>8} {'ext':>4}  reason")
+          f"{'write s':>8} {'restored':>8}  reason")
     for r in rows:
         print(f"{r['run']:>3} {r['busy']:>4} {str(r['state']):>8} {str(r['converged']):>5} "
               f"{str(r['excitations']):>4} {r['wall_s']:>7} "
-              f"{str(r['slowest_write_vehicle_s']):>8} {str(r['deadline_extensions']):>4}  "
+              f"{str(r['slowest_write_vehicle_s']):>8} {str(r['restored']):>8}  "
               f"{r['reason']}")
     print(f"\nconverged under load: {result['loaded']['converged']}/{len(loaded)}"
           + (f"; without load: {result['unloaded']['converged']}/{len(free)}" if free else ""))
