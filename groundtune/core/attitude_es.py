@@ -36,7 +36,11 @@ from scipy.optimize import least_squares
 
 from groundtune.core.delay import DelayEstimate
 from groundtune.core.fourier import finite_fourier, harmonic_grid
-from groundtune.core.metrics import MetricsEstimate, unscented_transform
+from groundtune.core.metrics import (
+    MetricsEstimate,
+    unscented_transform,
+    zeta_omega_n_of_denominator,
+)
 from groundtune.errors import DataError, IdentificationError
 
 __all__ = ["AttitudeRecord", "AttitudeEsOptions", "AttitudeEsModel", "AttitudeEsIdentification",
@@ -133,15 +137,6 @@ class AttitudeEsIdentification:
     freq_hz: FloatArray
     duration_s: float
     dt_s: float
-
-
-def zeta_omega_n_of_denominator(a: FloatArray) -> FloatArray:
-    """``[zeta, omega_n]`` of ``s^2 + a[0] s + a[1]``; raises unless ``a[1] > 0``."""
-    a1, a0 = float(a[0]), float(a[1])
-    if not a0 > 0.0:
-        raise IdentificationError(f"a0 = omega_n^2 = {a0:.6g} <= 0: no oscillatory pair")
-    wn = float(np.sqrt(a0))
-    return np.array([a1 / (2.0 * wn), wn], dtype=np.float64)
 
 
 def second_order_response(s: ComplexArray, zeta: float, omega_n: float, tau_s: float,

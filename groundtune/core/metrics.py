@@ -10,6 +10,9 @@ M_eta] through A = [[L_alpha, L_q], [M_alpha, M_q]]):
 ``"pole"``
     ``[Re, Im]`` of the upper pole [rad/s]: ``Re = tr A / 2`` (for real poles, their mean),
     ``Im = sqrt(max(det A - (tr A)^2 / 4, 0))``.
+``"attitude_es"``
+    ``[zeta, omega_n]`` of the pitch-attitude command response's denominator
+    ``s^2 + a1 s + a0`` (parameters of ``core.attitude_es``, not of the short-period LOES).
 ``"settling_overshoot"``
     The 2 % settling time ``4 / (zeta omega_n) = -8 / tr A`` [s] and the step overshoot
     ``exp(-pi zeta / sqrt(1 - zeta^2))`` (0 for ``zeta >= 1``) [-] of the standard second-order
@@ -48,6 +51,7 @@ __all__ = [
     "unscented_transform",
     "estimate_metrics",
     "zeta_omega_n",
+    "zeta_omega_n_of_denominator",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -119,10 +123,21 @@ def _settling_overshoot(theta: FloatArray) -> FloatArray:
     return np.array([-8.0 / tr, overshoot], dtype=np.float64)
 
 
+def zeta_omega_n_of_denominator(theta: FloatArray) -> FloatArray:
+    """``[zeta, omega_n]`` of ``s^2 + theta[0] s + theta[1]`` (the ``attitude_es`` set, whose
+    parameters begin with ``a1 = 2 zeta omega_n, a0 = omega_n^2``; ``core.attitude_es``)."""
+    a1, a0 = float(theta[0]), float(theta[1])
+    if not a0 > 0.0:
+        raise IdentificationError(f"a0 = omega_n^2 = {a0:.6g} <= 0: no oscillatory pair")
+    wn = float(np.sqrt(a0))
+    return np.array([a1 / (2.0 * wn), wn], dtype=np.float64)
+
+
 METRIC_SETS: dict[str, tuple[tuple[str, ...], MetricMap]] = {
     "zeta_wn": (("zeta", "omega_n_rad_s"), zeta_omega_n),
     "pole": (("pole_real_rad_s", "pole_imag_rad_s"), _pole),
     "settling_overshoot": (("settling_time_s", "overshoot"), _settling_overshoot),
+    "attitude_es": (("zeta", "omega_n_rad_s"), zeta_omega_n_of_denominator),
 }
 
 

@@ -57,6 +57,14 @@ SIGNALS: dict[str, SignalInfo] = {
         SignalInfo("delta_rad", "rad", "elevator deflection, trailing edge down positive"),
         SignalInfo("airspeed_m_s", "m/s", "true (or indicated) airspeed"),
         SignalInfo("excitation_id", "-", "onboard excitation number while it plays, 0 idle"),
+        # real autopilots (groundtune.session.autopilot_link)
+        SignalInfo("theta_rad", "rad", "pitch attitude"),
+        SignalInfo("roll_rad", "rad", "roll attitude"),
+        SignalInfo("altitude_m", "m", "altitude"),
+        SignalInfo("throttle_frac", "-", "throttle, 0-1"),
+        SignalInfo("pitch_stick_us", "us", "pitch RC channel pulse as the autopilot reads it"),
+        SignalInfo("pitch_stick_x", "-", "MANUAL_CONTROL.x as the autopilot reports it "
+                   "(-1000..1000, + = nose down)"),
     )
 }
 

@@ -170,6 +170,14 @@ class StickStream:
         self._released = self.release_repeats
         return self._release(now_s)
 
+    @staticmethod
+    def release_frame(kind: StickKind, now_s: float, channel: int = 2,
+                      throttle: int = 500) -> StickFrame:
+        """A release frame outside any stream (e.g. on Ctrl-C after a stream ended)."""
+        if kind == "rc_override":
+            return StickFrame(kind, override_channels(channel, None), now_s, 0.0, True)
+        return StickFrame(kind, (0, 0, int(throttle), 0), now_s, 0.0, True)
+
     def _values(self, u: float) -> tuple[int, ...]:
         if self.kind == "rc_override":
             return override_channels(self.channel, arduplane_pwm_of_demand(u, self.params,
@@ -177,6 +185,4 @@ class StickStream:
         return (px4_x_of_demand(u, self.params), 0, self.throttle, 0)
 
     def _release(self, now_s: float) -> StickFrame:
-        if self.kind == "rc_override":
-            return StickFrame(self.kind, override_channels(self.channel, None), now_s, 0.0, True)
-        return StickFrame(self.kind, (0, 0, self.throttle, 0), now_s, 0.0, True)
+        return self.release_frame(self.kind, now_s, self.channel, self.throttle)

@@ -30,6 +30,7 @@ from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.protocol import session as ses
+from groundtune.session.autopilot_link import AUTOPILOTS, AutopilotLink
 from groundtune.session.builtin_sitl import BuiltinSitl
 from groundtune.session.journal import (
     JournalWriter,
@@ -87,8 +88,9 @@ class LiveDriver:
 
     def __init__(self, conn: Connection, params: ParamIO, tel: Telemetry, session: ses.Session,
                  journal: JournalWriter, scenario: Scenario, *, sink: Any = None,
-                 progress: Progress = print) -> None:
+                 progress: Progress = print, autopilot: AutopilotLink | None = None) -> None:
         self.conn, self.params, self.tel, self.session = conn, params, tel, session
+        self.autopilot = autopilot  # ArduPilot/PX4: modes, RC override, condition, attitude ES
         self.journal, self.scenario, self.sink, self.say = journal, scenario, sink, progress
         self._queue: list[ses.Command] = []
         self._wait_until: float | None = None
@@ -208,6 +210,8 @@ class LiveDriver:
     def _revert(self, cmd: ses.RevertGains) -> None:
         self.say(f"restoring pre-session gains ({cmd.reason})")
         self._exciting = self._streaming = None
+        if self.autopilot is not None:
+            self.autopilot.release(self.now())
         self._write(cmd)
 
     def _wait(self, cmd: ses.Wait) -> None:
@@ -228,6 +232,12 @@ class LiveDriver:
                 self.feed(ses.ExcitationRefused(self.now(), refusal))
                 return
         elif cmd.source == "gcs":
+            if self.autopilot is not None:
+                verdict = self.autopilot.condition_before()
+                if not verdict.ok:
+                    self.feed(ses.ExcitationRefused(self.now(), "flight condition not held: "
+                                                    + "; ".join(verdict.reasons)))
+                    return
             signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
         else:
@@ -267,6 +277,9 @@ class LiveDriver:
         return "no COMMAND_ACK for the excitation command"
 
     def _identify(self, cmd: ses.Identify) -> None:
+        if self.autopilot is not None:
+            self._identify_attitude(cmd)
+            return
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
         try:
             res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0)
@@ -289,6 +302,14 @@ class LiveDriver:
         rms = float(np.std(res.record.eta_rad))
         self.feed(ses.EstimateReady(self.now(), cmd.maneuver,
                                     observation_from_identification(idn, rms)))
+
+    def _identify_attitude(self, cmd: ses.Identify) -> None:
+        assert self.autopilot is not None
+        event, idn = self.autopilot.estimate_event(cmd, self.now())
+        if idn is not None:
+            self._report_identification(cmd.maneuver, idn)  # type: ignore[arg-type]
+            self.tel.forget_before(cmd.start_s - 30.0)
+        self.feed(event)
 
     def _report_identification(self, maneuver: int, idn: Identification) -> None:
         m = idn.metrics
@@ -328,6 +349,9 @@ class LiveDriver:
             self._reboot.feed(msg)
 
     def _stream_stick(self) -> None:
+        if self.autopilot is not None:
+            self.autopilot.stream(self.now(), self._streaming)
+            return
         if self._streaming is None:
             return
         signal, t0 = self._streaming
@@ -486,6 +510,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
     conn = Connection(url, tlog=run_dir / "flight.tlog", signing_key=opts.signing_key,
                       link_timeout_s=opts.link_timeout_s)
     sink = _open_sink(opts, run_dir)
+    autopilot: AutopilotLink | None = None
     try:
         vehicle = conn.wait_vehicle(timeout_s=15.0)
         progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
@@ -496,14 +521,19 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         conn.add_listener(tel.feed)
         conn.request_streams(profile.streams_hz)
         conn.pump(0.5)
+        if profile.autopilot in AUTOPILOTS:
+            autopilot = AutopilotLink(conn, params, tel, opts.scenario, progress)
+            autopilot.prepare()
         gains = tuple((n, params.read(n)) for n in opts.scenario.gain_names)
         driver = LiveDriver(conn, params, tel, session, journal, opts.scenario, sink=sink,
-                            progress=progress)
+                            progress=progress, autopilot=autopilot)
         first: ses.Event = (ses.Resume(driver.now(), gains) if resumed
                             else ses.Start(driver.now(), gains))
         outcome = driver.run(first)
         return summarize(outcome, session.tuner_state, opts.scenario.tuner_config())
     finally:
+        if autopilot is not None:
+            autopilot.restore()
         journal.close()
         if sink is not None:
             sink.close()

@@ -45,6 +45,9 @@ LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
 #: SITL gain fields fed by the start value of the gain with this parameter name.
 _SIM_GAIN_FIELDS: dict[str, str] = {"SAS_KALPHA": "k_alpha", "SAS_KQ": "k_q"}
 
+#: ``[sitl]`` keys that are text (SimConfig's autopilot personality and its starting mode).
+_SITL_TEXT_FIELDS = ("autopilot", "autopilot_mode")
+
 _REQUIRED = object()
 
 
@@ -76,8 +79,17 @@ def _c(default: Any, *choices: str, doc: str = "") -> _Key:
 #: fields (except the SAS gains, which come from the gains' start values).
 SCHEMA: dict[str, dict[str, _Key]] = {
     "scenario": {"name": _Key(str), "description": _Key(str, "")},
-    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120")},
-    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0)},
+    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120"),
+                # real autopilots (groundtune.session.autopilot_link)
+                "mode": _Key(str, "", doc="flight mode set for the session ('' = leave it)"),
+                "arming": _c("leave", "leave", "require_armed", "arm",
+                             doc="leave it alone | refuse a disarmed vehicle | may arm it")},
+    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0),
+               # the condition checked before and over each maneuver (autopilot profiles)
+               "airspeed_tol_m_s": _f(2.0, 0.0, 50.0, open_lo=True),
+               "altitude_tol_m": _f(30.0, 0.0, 5000.0, open_lo=True),
+               "max_roll_deg": _f(10.0, 0.0, 90.0, open_lo=True),
+               "condition_wait_s": _f(20.0, 0.0, 600.0)},
     "excitation": {
         "source": _c("onboard", "onboard", "gcs", "pilot"),
         "shape": _c("multisine", "multisine", "sweep", "3211", "doublet"),
@@ -276,6 +288,9 @@ class Scenario:
         for g in self.gains:
             if g.name in _SIM_GAIN_FIELDS and g.start is not None:
                 values[_SIM_GAIN_FIELDS[g.name]] = g.start
+        if values.get("autopilot", "sas") != "sas":  # a personality: gains are its parameters
+            values["autopilot_params"] = tuple((g.name, g.start) for g in self.gains
+                                               if g.start is not None)
         values.update(overrides)
         try:
             return SimConfig(**values)
@@ -478,6 +493,11 @@ def _sitl(table: Any, source: str) -> dict[str, Any]:
     _no_unknown(table, allowed, source, "[sitl]")
     out: dict[str, Any] = {}
     for name, value in table.items():
+        if name in _SITL_TEXT_FIELDS:  # the autopilot personality and its starting mode
+            if not isinstance(value, str):
+                raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a string")
+            out[name] = value
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a number")
         out[name] = float(value)
