@@ -20,7 +20,9 @@ Start: for each delay on a grid the equation above is linear in ``(a1, a0, b, c,
 error); the delay of the smallest output error is refined with all parameters by nonlinear least
 squares. The covariance is ``sigma^2 (J^T J)^-1`` from the residuals (independent bins on the
 ``1/T`` grid), and ``gamma = [zeta, omega_n]`` with ``R`` follows from ``(a1, a0)`` by the
-unscented transform of :mod:`groundtune.core.metrics` (smooth through ``zeta = 1``).
+unscented transform of :mod:`groundtune.core.metrics` (smooth through ``zeta = 1``). By default
+the output-error fit is then refined by the MIL-STD-1797A mismatch cost on the excited bins
+(:class:`AttitudeEsOptions`), the definition of the estimator-free truth.
 
 The result offers ``.metrics``, ``.delay`` and ``.loes`` (the equivalent system in state space:
 ``x = [theta, theta_dot]``) so that the tuner takes it like any identification.
@@ -43,8 +45,9 @@ from groundtune.core.metrics import (
 )
 from groundtune.errors import DataError, IdentificationError
 
-__all__ = ["AttitudeRecord", "AttitudeEsOptions", "AttitudeEsModel", "AttitudeEsIdentification",
-           "identify_attitude_es", "zeta_omega_n_of_denominator", "METRIC_NAMES",
+__all__ = ["COSTS", "PHASE_WEIGHT", "AttitudeRecord", "AttitudeEsOptions", "AttitudeEsModel",
+           "AttitudeEsIdentification", "identify_attitude_es", "zeta_omega_n_of_denominator",
+           "METRIC_NAMES",
            "PARAMETER_NAMES", "second_order_response"]
 
 FloatArray = NDArray[np.float64]
@@ -53,6 +56,9 @@ ComplexArray = NDArray[np.complex128]
 METRIC_NAMES: tuple[str, ...] = ("zeta", "omega_n_rad_s")
 PARAMETER_NAMES: tuple[str, ...] = ("a1_rad_s", "a0_rad2_s2", "b_rad2_s2", "tau_s", "e0", "e1")
 _MIN_FREQUENCIES = 8  # 6 parameters, 2 equations per bin
+COSTS = ("mismatch", "output_error")
+PHASE_WEIGHT = 0.01745
+"""Weight of the squared phase error [deg^2] against the squared gain error [dB^2] (MIL-STD)."""
 
 
 @dataclass(frozen=True)
@@ -92,17 +98,33 @@ class AttitudeRecord:
 
 @dataclass(frozen=True)
 class AttitudeEsOptions:
-    """Band [Hz], delay search range [s] and step, unscented-transform spread."""
+    """Band [Hz], delay search range [s] and step, unscented-transform spread, and the cost.
+
+    ``cost``: ``"mismatch"`` (default) refines the output-error start by the MIL-STD-1797A
+    mismatch ``(20 log10 |Y/Y_hat|)^2 + 0.01745 (phase error [deg])^2`` on the bins whose command
+    amplitude is at least ``min_input_fraction`` of the peak (the excited ones), the same
+    definition the estimator-free truth uses (``groundtune.evaluation.attitude_truth``), so that
+    the identified equivalent system and the truth differ by noise only, not by definition (a
+    second-order equivalent of a higher-order loop depends on how the fit weighs frequency).
+    ``"output_error"``: the output-error fit over all bins of the band.
+    """
 
     band_hz: tuple[float, float] = (0.1, 3.0)
     tau_max_s: float = 0.4
     tau_step_s: float = 0.005
     ut_alpha: float = 1.0
+    cost: str = "mismatch"
+    min_input_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         lo, hi = self.band_hz
         if not (0.0 < lo < hi and np.isfinite(hi)):
             raise DataError(f"band must satisfy 0 < f_min < f_max, got {self.band_hz!r} Hz")
+        if self.cost not in COSTS:
+            raise DataError(f"cost {self.cost!r}; valid: {', '.join(COSTS)}")
+        if not 0.0 < self.min_input_fraction < 1.0:
+            raise DataError(f"min_input_fraction must be in (0, 1), got "
+                            f"{self.min_input_fraction!r}")
         if not (self.tau_max_s > 0.0 and 0.0 < self.tau_step_s <= self.tau_max_s):
             raise DataError(f"need 0 < tau_step_s <= tau_max_s, got {self.tau_step_s!r}, "
                             f"{self.tau_max_s!r}")
@@ -216,7 +238,23 @@ def identify_attitude_es(record: AttitudeRecord,
         return _stack(np.asarray(y - _model(p, s, u), dtype=np.complex128))
 
     fit = least_squares(residual, p0, method="lm", x_scale="jac")
-    return _result(fit.x, fit.fun, fit.jac, freq, record, options)
+    if options.cost == "output_error":
+        return _result(fit.x, fit.fun, fit.jac, freq, record, options)
+    keep = np.abs(u) >= options.min_input_fraction * float(np.max(np.abs(u)))
+    if int(np.count_nonzero(keep)) < _MIN_FREQUENCIES:
+        raise DataError(f"only {int(np.count_nonzero(keep))} bins carry >= "
+                        f"{options.min_input_fraction:g} of the peak command amplitude; need >= "
+                        f"{_MIN_FREQUENCIES} (excite the band more evenly)")
+    sk, uk, yk = s[keep], u[keep], y[keep]
+    weight = np.sqrt(PHASE_WEIGHT)
+
+    def mismatch(p: FloatArray) -> FloatArray:
+        ratio = yk / _model(p, sk, uk)
+        return np.concatenate([20.0 * np.log10(np.abs(ratio)),
+                               weight * np.degrees(np.angle(ratio))])
+
+    fit = least_squares(mismatch, fit.x, method="lm", x_scale="jac")
+    return _result(fit.x, fit.fun, fit.jac, freq[keep], record, options)
 
 
 def _result(p: FloatArray, resid: FloatArray, jac: FloatArray, freq: FloatArray,

@@ -4,8 +4,11 @@ For a black-box pitch-attitude loop (the surrogate's ArduPlane- or PX4-style loo
 firmware flying our physics) the truth the tuner is judged by is estimator-free:
 
 1. **Measure** the frequency response on the noise-free, calm-air nonlinear simulation with the
-   named gains set: a periodic multisine on the stick (harmonics ``k / T`` of one period across
-   the band, Schroeder phases), played ``periods`` times; the first period is discarded, the
+   named gains set, in the scenario's ``[vehicle] mode``: a periodic multisine on the stick
+   (harmonics ``k / T`` of one period across the band, Schroeder phases; by default the period,
+   amplitude and frequency range of the scenario's excitation, inside its identification band,
+   so that the truth is defined on the same frequencies and at the same size of motion as the
+   maneuvers), played ``periods`` times; the first period is discarded, the
    ratio of the DFTs of theta and theta_cmd over the whole periods kept is the response at each
    excited harmonic (a least-squares linear trend removed from each signal first). The safety
    pilot is off; the autothrottle holds the speed.
@@ -85,13 +88,20 @@ def _detrend(x: FloatArray) -> FloatArray:
 
 
 def measure_attitude_truth(scenario: Scenario, gains: Mapping[str, float], *,
-                           band_hz: tuple[float, float] | None = None, period_s: float = 20.0,
-                           periods: int = 4, amplitude_deg: float = 2.0) -> AttitudeTruth:
-    """Measure and match theta/theta_cmd of the scenario's loop at ``gains`` (module doc)."""
+                           band_hz: tuple[float, float] | None = None,
+                           period_s: float | None = None, periods: int = 4,
+                           amplitude_deg: float | None = None) -> AttitudeTruth:
+    """Measure and match theta/theta_cmd of the scenario's loop at ``gains`` (module doc), in
+    the scenario's ``[vehicle] mode`` (the mode the session flies)."""
     from sitl_bridge.sim import Simulation
 
-    lo, hi = band_hz or tuple(scenario.identification["band_hz"])
-    cfg = scenario.sim_config(noise_scale=0.0, turbulence_w20_m_s=0.0, safety_pilot=False)
+    e = scenario.excitation
+    lo, hi = band_hz or (max(scenario.identification["band_hz"][0], e["f_min_hz"]),
+                         min(scenario.identification["band_hz"][1], e["f_max_hz"]))
+    period_s = float(e["duration_s"]) if period_s is None else period_s
+    amplitude_deg = float(e["amplitude_deg"]) if amplitude_deg is None else amplitude_deg
+    mode = {"autopilot_mode": scenario.vehicle["mode"]} if scenario.vehicle["mode"] else {}
+    cfg = scenario.sim_config(noise_scale=0.0, turbulence_w20_m_s=0.0, safety_pilot=False, **mode)
     if cfg.autopilot not in ("arduplane", "px4"):
         raise ScenarioError(f"{scenario.name}: [sitl] autopilot must be arduplane or px4 for "
                             f"the attitude truth, got {cfg.autopilot!r}")

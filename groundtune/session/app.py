@@ -238,7 +238,9 @@ class LiveDriver:
                     self.feed(ses.ExcitationRefused(self.now(), "flight condition not held: "
                                                     + "; ".join(verdict.reasons)))
                     return
-            signal = exc.generate(self.scenario.excitation_spec(), 0.02)
+                signal = self.autopilot.excitation_signal()
+            else:
+                signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
         else:
             self.say("  pilot: fly the maneuver now (stick activity is detected)")

@@ -11,7 +11,9 @@ vehicle profile's autopilot is ``ardupilot`` or ``px4``; it drives the sans-I/O 
   disarmed vehicle, ``arm`` may arm a disarmed one at the start; the tool never disarms), and
   sets the scenario's ``[vehicle] mode`` with MAV_CMD_DO_SET_MODE, confirmed by HEARTBEAT.
 - :meth:`stream`: plays the maneuver as RC_CHANNELS_OVERRIDE (ArduPilot, from the ground-station
-  system id) or MANUAL_CONTROL (PX4, throttle held at the measured value), paced on vehicle time.
+  system id) or MANUAL_CONTROL (PX4, throttle held at the measured value), paced on vehicle time:
+  a frame goes out as each timestamped vehicle message arrives (at most one per 20 ms of
+  vehicle time), so the pace follows the vehicle's clock, not the ground station's loop.
 - :meth:`condition_before` / :meth:`condition_during`: the flight condition before a maneuver
   (waiting up to ``[flight] condition_wait_s`` for it) and over the flown window.
 - :meth:`identify`: the maneuver's theta/theta_cmd from the *reported* stick and attitude,
@@ -22,6 +24,7 @@ vehicle profile's autopilot is ``ardupilot`` or ``px4``; it drives the sans-I/O 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -35,7 +38,7 @@ from groundtune.core.attitude_es import (
     AttitudeRecord,
     identify_attitude_es,
 )
-from groundtune.core.excitation import ExcitationSignal
+from groundtune.core.excitation import ExcitationSignal, generate
 from groundtune.core.maneuvers import Window, resample
 from groundtune.core.tuner import observation_from_identification
 from groundtune.errors import DataError, GroundtuneError, LinkError, ScenarioError
@@ -97,6 +100,7 @@ class AutopilotLink:
         self._change: ModeChange | None = None
         self._stream: StickStream | None = None
         self._stream_key: tuple[int, float] | None = None
+        self._signal: ExcitationSignal | None = None
         self.frames_sent = 0
         conn.add_listener(self._on_message)
 
@@ -112,6 +116,17 @@ class AutopilotLink:
         elif kind == "COMMAND_ACK" and int(msg.command) == MAV_CMD_DO_SET_MODE:
             if self._change is not None:
                 self._change.on_ack(int(msg.result))
+        t_ms = getattr(msg, "time_boot_ms", None)
+        if self._stream is not None and t_ms is not None:  # paced by the vehicle's own clock
+            self._tick(float(t_ms) / 1000.0)
+
+    def drain(self, limit_s: float = 5.0) -> int:
+        """Read every message already waiting (a backlog makes the newest telemetry time lag
+        the vehicle's clock, and the stick would then be paced on stale time)."""
+        end, count = time.monotonic() + limit_s, 0
+        while time.monotonic() < end and self.conn.recv(0.0) is not None:
+            count += 1
+        return count
 
     def _wait_heartbeat(self, timeout_s: float = 5.0) -> None:
         end = time.monotonic() + timeout_s
@@ -127,13 +142,22 @@ class AutopilotLink:
         names = ARDUPILOT_PARAMS if self.autopilot == "ardupilot" else PX4_PARAMS
         self.values = {n: self.params.read(n) for n in names}
         self._check_gcs_sysid()
+        self.drain()
         self._wait_heartbeat()
         self.initial_mode = self.custom_mode
         self.say(f"vehicle mode {mode_name(self.autopilot, self.custom_mode or 0)}, "
                  f"{'armed' if is_armed(self.base_mode or 0) else 'disarmed'}")
         self._apply_arming_rule()
+        # the peak-factor optimisation takes seconds: once, before the session's link checks
+        self._signal = generate(self.scenario.excitation_spec(), _STICK_PERIOD_S)
         if self.mode is not None:
             self.set_mode(self.mode)
+
+    def excitation_signal(self) -> ExcitationSignal:
+        """The scenario's excitation, generated once in :meth:`prepare`."""
+        if self._signal is None:
+            self._signal = generate(self.scenario.excitation_spec(), _STICK_PERIOD_S)
+        return self._signal
 
     def _check_gcs_sysid(self) -> None:
         if self.autopilot != "ardupilot":
@@ -208,6 +232,9 @@ class AutopilotLink:
             self._stream_key = (id(playing[0]), playing[1])
             self._stream = StickStream(self._kind(), playing[0], playing[1], self.values,
                                        period_s=_STICK_PERIOD_S, throttle=self._throttle())
+        self._tick(now_s)
+
+    def _tick(self, now_s: float) -> None:
         if self._stream is not None:
             frame = self._stream.frame(now_s)
             if frame is not None:
@@ -255,6 +282,7 @@ class AutopilotLink:
         """The condition over the last ``window_s`` of telemetry, waiting up to
         ``[flight] condition_wait_s`` (vehicle time) for it to hold."""
         wait_s = float(self.scenario.flight["condition_wait_s"])
+        self.drain()
         start = self.tel.latest_time_s or 0.0
         while True:
             now = self.tel.latest_time_s or 0.0
@@ -309,5 +337,9 @@ class AutopilotLink:
             rms = float(np.std(self.record(window).theta_cmd_rad))
         except GroundtuneError as err:
             return ses.EstimateFailed(now_s, cmd.maneuver, f"{type(err).__name__}: {err}"), None
-        return ses.EstimateReady(now_s, cmd.maneuver,
-                                 observation_from_identification(idn, rms)), idn
+        obs = observation_from_identification(idn, rms)
+        # the tuner's parameter vector: the denominator (a1, a0) that the metrics come from
+        # (the gain, delay and end terms do not enter gamma; the model_based fit pools these)
+        obs = dataclasses.replace(obs, theta=idn.loes.theta[:2].copy(),
+                                  theta_cov=idn.loes.cov[:2, :2].copy())
+        return ses.EstimateReady(now_s, cmd.maneuver, obs), idn
