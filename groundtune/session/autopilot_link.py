@@ -247,7 +247,7 @@ class AutopilotLink:
         if self._stream is not None:
             self._send(self._stream.abort(now_s))
             self._stream = None
-        elif self.autopilot == "ardupilot":
+        elif self.autopilot == "ardupilot" and self.frames_sent:
             self._send(StickStream.release_frame("rc_override", now_s))
 
     def _kind(self) -> Any:
@@ -309,19 +309,26 @@ class AutopilotLink:
             gap = float(np.max(np.diff(s.t_s)))
             if gap > _MAX_GAP_S:
                 raise DataError(f"{name} has a {gap:.2f} s gap (limit {_MAX_GAP_S} s)")
-        n = int(np.floor(window.duration_s / dt_s)) + 1
+        n = int(np.floor(window.duration_s / dt_s + 1e-9)) + 1
         grid = np.asarray(window.t0_s + dt_s * np.arange(n), dtype=np.float64)
         raw = resample(stick, grid)
         cmd = (arduplane_demand_of_pwm(raw, self.values) if self.autopilot == "ardupilot"
                else px4_demand_of_x(raw, self.values))
         return AttitudeRecord(grid, cmd, resample(theta, grid))
 
+    def excitation_span(self, window: Window) -> Window:
+        """The part of a maneuver window the excitation played in: its record harmonics are then
+        the multisine's own lines (no leakage), the frequencies the truth is defined on."""
+        e = self.scenario.excitation
+        t0 = window.t0_s + float(e["lead_s"])
+        return Window(t0, min(window.t1_s, t0 + float(e["duration_s"])), window.source)
+
     def identify(self, window: Window) -> AttitudeEsIdentification:
-        """The attitude equivalent system of one maneuver."""
+        """The attitude equivalent system of one maneuver (over its excitation span)."""
         lo, hi = self.scenario.identification["band_hz"]
         tau_max = float(self.scenario.safety["tau_max_s"])
         opts = AttitudeEsOptions(band_hz=(float(lo), float(hi)), tau_max_s=tau_max)
-        return identify_attitude_es(self.record(window), opts)
+        return identify_attitude_es(self.record(self.excitation_span(window)), opts)
 
     def estimate_event(self, cmd: ses.Identify, now_s: float
                        ) -> tuple[ses.Event, AttitudeEsIdentification | None]:
