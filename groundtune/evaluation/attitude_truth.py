@@ -4,11 +4,12 @@ For a black-box pitch-attitude loop (the surrogate's ArduPlane- or PX4-style loo
 firmware flying our physics) the truth the tuner is judged by is estimator-free:
 
 1. **Measure** the frequency response on the noise-free, calm-air nonlinear simulation with the
-   named gains set, in the scenario's ``[vehicle] mode``: a periodic multisine on the stick
-   (harmonics ``k / T`` of one period across the band, Schroeder phases; by default the period,
-   amplitude and frequency range of the scenario's excitation, inside its identification band,
-   so that the truth is defined on the same frequencies and at the same size of motion as the
-   maneuvers), played ``periods`` times; the first period is discarded, the
+   named gains set, in the scenario's ``[vehicle] mode``: the scenario's own multisine (its
+   harmonics of ``1/T``, phases, amplitude and sign as the ground station flies it: a pitch
+   demand, nose up positive) played as a periodic signal ``periods`` times. At several degrees
+   of pitch these loops are measurably nonlinear (the speed scaler and airspeed follow the
+   motion): the same multisine with another phase set or the opposite sign moves zeta by 2-3 %,
+   so the truth is defined on the very input the maneuvers fly; the first period is discarded, the
    ratio of the DFTs of theta and theta_cmd over the whole periods kept is the response at each
    excited harmonic (a least-squares linear trend removed from each signal first). The safety
    pilot is off; the autothrottle holds the speed.
@@ -24,6 +25,7 @@ ArduPlane's RC2 path (dead zone, PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG) or PX4's
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -33,11 +35,13 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from groundtune.core.attitude_es import second_order_response
+from groundtune.core.excitation import generate
 from groundtune.errors import ScenarioError
 from groundtune.protocol.stick_stream import arduplane_demand_of_pwm, px4_demand_of_x
 from groundtune.session.scenario import Scenario
 
-__all__ = ["AttitudeTruth", "measure_attitude_truth", "match_second_order", "demand_of_stick"]
+__all__ = ["AttitudeTruth", "measure_attitude_truth", "match_second_order", "demand_of_stick",
+           "stick_of_demand"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -73,12 +77,21 @@ def demand_of_stick(autopilot: str, eta_rad: FloatArray, params: Mapping[str, fl
     raise ScenarioError(f"attitude truth needs autopilot arduplane or px4, got {autopilot!r}")
 
 
-def _multisine(freq_hz: FloatArray, period_s: float, amp_rad: float, dt: float) -> FloatArray:
-    t = np.arange(0.0, period_s, dt)
-    k = np.arange(1, freq_hz.size + 1)
-    phases = -np.pi * k * (k - 1) / freq_hz.size  # Schroeder
-    u = np.sum(np.cos(2 * np.pi * freq_hz[:, None] * t[None, :] + phases[:, None]), axis=0)
-    return np.asarray(amp_rad * u / np.max(np.abs(u)), dtype=np.float64)
+def stick_of_demand(autopilot: str, demand_rad: FloatArray,
+                    params: Mapping[str, float]) -> FloatArray:
+    """The surrogate's stick eta (push +) that asks for the pitch demand (nose up +): eta =
+    -(demand / limit) x 25 deg, the limit PTCH_LIM_MAX_DEG / |PTCH_LIM_MIN_DEG| (ArduPlane) or
+    FW_MAN_P_MAX (PX4). The dead zone is ignored here: the demand actually formed is recomputed
+    from eta by :func:`demand_of_stick`."""
+    d = np.degrees(np.asarray(demand_rad, dtype=np.float64))
+    if autopilot == "arduplane":
+        limit = np.where(d >= 0, float(params["PTCH_LIM_MAX_DEG"]),
+                         abs(float(params["PTCH_LIM_MIN_DEG"])))
+        n = np.clip(d / limit, -1.0, 1.0)
+        n = -n if params.get("RC2_REVERSED", 0.0) else n
+    else:
+        n = np.clip(d / float(params["FW_MAN_P_MAX"]), -1.0, 1.0)
+    return np.asarray(-n * _STICK_FULL_RAD, dtype=np.float64)
 
 
 def _detrend(x: FloatArray) -> FloatArray:
@@ -108,10 +121,12 @@ def measure_attitude_truth(scenario: Scenario, gains: Mapping[str, float], *,
     sim = Simulation(cfg, seed=0)
     sim.set_autopilot_params(dict(gains))
     sim.advance(2.0)
-    k_lo, k_hi = max(1, math.ceil(lo * period_s - 1e-9)), math.floor(hi * period_s + 1e-9)
-    freq = np.arange(k_lo, k_hi + 1) / period_s
     dt = 1.0 / cfg.integration_rate_hz
-    one = _multisine(freq, period_s, math.radians(amplitude_deg), dt)
+    spec = dataclasses.replace(scenario.excitation_spec(), duration_s=period_s,
+                               amplitude_rad=math.radians(amplitude_deg))
+    signal = generate(spec, dt)
+    freq = np.asarray([f for f in signal.freqs_hz if lo - 1e-9 <= f <= hi + 1e-9])
+    one = stick_of_demand(cfg.autopilot, signal.u_rad[:-1], sim.autopilot_values)
     u = np.tile(one, periods)
     sim.start_input(np.arange(u.size) * dt, u)
     sim.start_recording()

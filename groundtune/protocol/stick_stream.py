@@ -3,6 +3,8 @@
 The excitation (a :mod:`groundtune.core.excitation` signal in *pitch-command* radians, positive
 nose up) is played on the vehicle's clock: :class:`StickStream` is told the vehicle time of the
 newest telemetry and answers with the frame to send, at most one per ``period_s`` of vehicle time.
+An optional periodic pre-roll (:func:`preroll_command`) plays the end of the period before its
+start, so that the identified period is flown in steady state.
 
 - **ArduPilot** (``kind = "rc_override"``): RC_CHANNELS_OVERRIDE on the pitch channel, sent from
   the ground-station system id (MAV_GCS_SYSID, 255): the channel value is the PWM that makes the
@@ -34,7 +36,8 @@ from numpy.typing import NDArray
 from groundtune.core.excitation import ExcitationSignal, sample
 from groundtune.errors import ScenarioError
 
-__all__ = ["StickFrame", "StickStream", "StickKind", "RC_IGNORE_1_8", "RC_IGNORE_9_18",
+__all__ = ["StickFrame", "StickStream", "preroll_command", "StickKind", "RC_IGNORE_1_8",
+           "RC_IGNORE_9_18",
            "RC_RELEASE_1_8", "RC_RELEASE_9_18", "override_channels", "arduplane_pwm_of_demand",
            "arduplane_demand_of_pwm", "px4_x_of_demand", "px4_demand_of_x"]
 
@@ -126,12 +129,32 @@ def px4_demand_of_x(x: FloatArray, params: Mapping[str, float]) -> FloatArray:
                       dtype=np.float64)
 
 
+def preroll_command(signal: ExcitationSignal, t_rel_s: float, preroll_s: float) -> float:
+    """The command at ``t_rel_s`` from the excitation start, with a periodic pre-roll.
+
+    A multisine of harmonics of ``1/T`` is periodic in its length ``T``: during the ``preroll_s``
+    before its start the tail of the period is played (faded in by a raised cosine over the
+    first half of the pre-roll), so that the identified period begins in steady state instead of
+    with the loop's start-up transient. Outside ``[-preroll_s, T]``: 0.
+    """
+    period = float(signal.t_s[-1])
+    if 0.0 <= t_rel_s <= period:
+        return float(sample(signal, t_rel_s))
+    if preroll_s <= 0.0 or not -preroll_s <= t_rel_s < 0.0:
+        return 0.0
+    into = t_rel_s + preroll_s
+    fade = min(1.0, into / (0.5 * preroll_s))
+    weight = 0.5 - 0.5 * math.cos(math.pi * fade)
+    return weight * float(sample(signal, t_rel_s + period))
+
+
 class StickStream:
     """Plays one excitation as stick frames on vehicle time (sans-I/O)."""
 
     def __init__(self, kind: StickKind, signal: ExcitationSignal, t0_s: float,
                  params: Mapping[str, float], *, channel: int = 2, period_s: float = 0.02,
-                 throttle: int = 500, release_repeats: int = 5) -> None:
+                 throttle: int = 500, release_repeats: int = 5,
+                 preroll_s: float = 0.0) -> None:
         if kind not in ("rc_override", "manual_control"):
             raise ScenarioError(f"stick stream kind {kind!r}; valid: rc_override, manual_control")
         if kind == "rc_override":
@@ -145,6 +168,7 @@ class StickStream:
         self.kind, self.signal, self.t0_s = kind, signal, t0_s
         self.params, self.channel, self.period_s = dict(params), channel, period_s
         self.throttle, self.release_repeats = int(throttle), release_repeats
+        self.preroll_s = float(preroll_s)
         self.end_s = t0_s + float(signal.t_s[-1])
         self._last_s = -math.inf
         self._released = 0
@@ -162,7 +186,7 @@ class StickStream:
         if now_s > self.end_s:
             self._released += 1
             return self._release(now_s)
-        u = float(sample(self.signal, max(0.0, now_s - self.t0_s)))
+        u = preroll_command(self.signal, now_s - self.t0_s, self.preroll_s)
         return StickFrame(self.kind, self._values(u), now_s, u)
 
     def abort(self, now_s: float) -> StickFrame:

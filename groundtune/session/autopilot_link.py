@@ -13,7 +13,9 @@ vehicle profile's autopilot is ``ardupilot`` or ``px4``; it drives the sans-I/O 
 - :meth:`stream`: plays the maneuver as RC_CHANNELS_OVERRIDE (ArduPilot, from the ground-station
   system id) or MANUAL_CONTROL (PX4, throttle held at the measured value), paced on vehicle time:
   a frame goes out as each timestamped vehicle message arrives (at most one per 20 ms of
-  vehicle time), so the pace follows the vehicle's clock, not the ground station's loop.
+  vehicle time), so the pace follows the vehicle's clock, not the ground station's loop. The
+  lead (less 0.5 s) plays the end of the periodic multisine, faded in, so that the identified
+  period is flown in steady state, as the truth's periodic measurement is.
 - :meth:`condition_before` / :meth:`condition_during`: the flight condition before a maneuver
   (waiting up to ``[flight] condition_wait_s`` for it) and over the flown window.
 - :meth:`identify`: the maneuver's theta/theta_cmd from the *reported* stick and attitude,
@@ -71,6 +73,7 @@ ARDUPILOT_PARAMS = ("RC2_MIN", "RC2_TRIM", "RC2_MAX", "RC2_REVERSED", "RC2_DZ",
 PX4_PARAMS = ("FW_MAN_P_MAX",)
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 _STICK_PERIOD_S = 0.02  # vehicle seconds between stick frames (50 Hz; 150x inside 3 s)
+_PREROLL_MARGIN_S = 0.5  # quiet stick at the start of the lead, before the periodic pre-roll
 _MAX_GAP_S = 0.25  # largest gap accepted in the attitude or stick series of a maneuver
 Say = Callable[[str], None]
 
@@ -230,8 +233,10 @@ class AutopilotLink:
         (signal, start time); after it, the release frames."""
         if playing is not None and self._stream_key != (id(playing[0]), playing[1]):
             self._stream_key = (id(playing[0]), playing[1])
+            preroll = max(0.0, float(self.scenario.excitation["lead_s"]) - _PREROLL_MARGIN_S)
             self._stream = StickStream(self._kind(), playing[0], playing[1], self.values,
-                                       period_s=_STICK_PERIOD_S, throttle=self._throttle())
+                                       period_s=_STICK_PERIOD_S, throttle=self._throttle(),
+                                       preroll_s=preroll)
         self._tick(now_s)
 
     def _tick(self, now_s: float) -> None:
