@@ -14,7 +14,11 @@ from dataclasses import dataclass, field
 
 from groundtune.errors import ScenarioError
 
-__all__ = ["SimConfig", "SENSOR_CHANNELS", "DEFAULT_SENSOR_SIGMA", "equivalent_delay_s"]
+__all__ = ["SimConfig", "SENSOR_CHANNELS", "DEFAULT_SENSOR_SIGMA", "equivalent_delay_s",
+           "AUTOPILOTS"]
+
+#: The autopilot personalities (:mod:`sitl_bridge.personalities`); "sas" is the paper's SAS.
+AUTOPILOTS: tuple[str, ...] = ("sas", "arduplane", "px4")
 
 _DEG = 0.017453292519943295
 _G = 9.80665
@@ -83,6 +87,11 @@ class SimConfig:
         safety_pilot_fade_s : while frozen its stick fades to zero with this time constant [s]
         (0 = hold the last value; a held correction stays in for 12 s and destabilizes the
         loop, measured).
+    autopilot : the pitch loop and MAVLink dialect: "sas" (the paper's SAS, k_alpha/k_q),
+        "arduplane" (ArduPlane-style FBWA/ACRO/MANUAL) or "px4" (PX4-style STABILIZED/MANUAL);
+        see :mod:`sitl_bridge.personalities`.
+    autopilot_mode : the starting flight mode ("" = the personality's default: FBWA, STABILIZED).
+    autopilot_params : ((name, value), ...) replacing the personality's parameter defaults.
     stop_on_departure : stop with :class:`sitl_bridge.sim.VehicleDeparted` when the airframe
         leaves its flight envelope (air from behind, |α| > 90°; airspeed below 0.2 x trim;
         non-finite state); off: fly on with the tables read at their edge (only for tests that
@@ -117,6 +126,9 @@ class SimConfig:
     safety_pilot_k_v: float = 0.01
     safety_pilot_fade_s: float = 1.0
     stop_on_departure: bool = True
+    autopilot: str = "sas"
+    autopilot_mode: str = ""
+    autopilot_params: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         positive = ("airspeed_m_s", "fcs_rate_hz", "sensor_rate_hz", "integration_rate_hz",
@@ -135,6 +147,12 @@ class SimConfig:
                      "autothrottle_energy_weight", "safety_pilot_k_v", "safety_pilot_fade_s"):
             if getattr(self, name) < 0.0:
                 raise ScenarioError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.autopilot not in AUTOPILOTS:
+            raise ScenarioError(f"SimConfig.autopilot {self.autopilot!r} unknown; valid: "
+                                + ", ".join(AUTOPILOTS))
+        if self.autopilot == "sas" and (self.autopilot_params or self.autopilot_mode):
+            raise ScenarioError("SimConfig.autopilot_params/autopilot_mode need autopilot "
+                                "'arduplane' or 'px4' (the SAS takes k_alpha, k_q)")
         for channel, _ in self.sensor_biases:
             if channel not in SENSOR_CHANNELS:
                 raise ScenarioError(f"unknown sensor bias channel {channel!r}; valid: "

@@ -17,6 +17,13 @@ Protocol decisions (see ../shared/notes/peers-and-protocol.md §6.1):
   ``SERVO2_*``): refused, value unchanged, error ``VALUE_OUT_OF_RANGE`` / ``TYPE_MISMATCH``. The
   endpoint echoes the unchanged value in every refused case whose name exists.
 
+Dialects (``policy``): ``"sitl"`` is the above. ``"ardupilot"`` (the ArduPlane-style
+personality): any finite value is accepted and C-cast into the parameter's type (integers
+rounded by ±0.01 then truncated, constrained to the type's range; no bounds, no ordering
+checks; ``param_type`` ignored), NaN/Inf refused with VALUE_OUT_OF_RANGE. ``"px4"``: the
+``param_type`` must be the parameter's own (INT32 carries the integer's bytes, see
+:func:`bytewise_encode`), no bounds checks. The table's bounds are then documentation only.
+
 Parameter files are text: one ``NAME,VALUE`` (or ``NAME VALUE`` / ``NAME<TAB>VALUE``) per line,
 ``#`` starts a comment; the format QGroundControl and MAVProxy also read.
 """
@@ -43,7 +50,14 @@ __all__ = [
     "parse_param_text",
     "format_param_text",
     "decode_param_id",
+    "POLICIES",
+    "bytewise_encode",
+    "bytewise_decode",
+    "c_cast",
 ]
+
+#: Parameter-protocol dialects of :class:`ParamServer`.
+POLICIES = ("sitl", "ardupilot", "px4")
 
 #: Maximum length of a MAVLink parameter name (param_id char[16], no NUL when 16 long).
 MAX_NAME_LEN = 16
@@ -208,6 +222,40 @@ def _to_float32(value: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
+_INT_RANGE = {ParamType.UINT8: (0, 255), ParamType.INT8: (-128, 127),
+              ParamType.UINT16: (0, 65535), ParamType.INT16: (-32768, 32767),
+              ParamType.UINT32: (0, 4294967295), ParamType.INT32: (-2147483648, 2147483647)}
+_INT_FORMAT = {ParamType.UINT8: "<B", ParamType.INT8: "<b", ParamType.UINT16: "<H",
+               ParamType.INT16: "<h", ParamType.UINT32: "<I", ParamType.INT32: "<i"}
+
+
+def bytewise_encode(value: float, ptype: ParamType) -> float:
+    """The PARAM_VALUE float field of ``value`` under bytewise encoding (PX4): an integer's
+    bytes, zero-padded to 4, read as a little-endian float32; a REAL32 as itself."""
+    if ptype not in _INT_FORMAT:
+        return _to_float32(value)
+    raw = struct.pack(_INT_FORMAT[ptype], int(value)).ljust(4, b"\x00")
+    return float(struct.unpack("<f", raw)[0])
+
+
+def bytewise_decode(wire: float, ptype: ParamType) -> float:
+    """Inverse of :func:`bytewise_encode`: the value carried by the float field ``wire``."""
+    if ptype not in _INT_FORMAT:
+        return _to_float32(wire)
+    raw = struct.pack("<f", wire)
+    size = struct.calcsize(_INT_FORMAT[ptype])
+    return float(struct.unpack(_INT_FORMAT[ptype], raw[:size])[0])
+
+
+def c_cast(value: float, ptype: ParamType) -> float:
+    """ArduPilot's set_float: integers rounded by ±0.01, truncated, constrained to the type."""
+    if ptype not in _INT_RANGE:
+        return _to_float32(value)
+    lo, hi = _INT_RANGE[ptype]
+    nudged = value + (0.01 if value >= 0 else -0.01)
+    return float(min(hi, max(lo, math.trunc(nudged))))
+
+
 def _bound(limit: float, spec: ParamSpec) -> float:
     """A bound as the wire can carry it (float32 for REAL32 parameters)."""
     return limit if spec.is_integer else _to_float32(limit)
@@ -222,6 +270,8 @@ class ParamServer:
         The rows; :data:`PARAM_TABLE` by default.
     overrides : mapping of str to float, optional
         Initial values replacing the defaults (validated like a PARAM_SET).
+    policy : str
+        The protocol dialect, one of :data:`POLICIES` (module docstring).
 
     Raises
     ------
@@ -230,7 +280,11 @@ class ParamServer:
     """
 
     def __init__(self, table: Iterable[ParamSpec] = PARAM_TABLE,
-                 overrides: Mapping[str, float] | None = None) -> None:
+                 overrides: Mapping[str, float] | None = None, *, policy: str = "sitl"
+                 ) -> None:
+        if policy not in POLICIES:
+            raise ValueError(f"unknown parameter policy {policy!r}; valid: {', '.join(POLICIES)}")
+        self.policy = policy
         self._specs: tuple[ParamSpec, ...] = tuple(table)
         self._index = {s.name: i for i, s in enumerate(self._specs)}
         for spec in self._specs:
@@ -307,9 +361,14 @@ class ParamServer:
             return SetResult(key, False, None, -1, ParamErrorCode.DOES_NOT_EXIST,
                              f"unknown parameter {key!r}")
         spec = self._specs[idx]
-        error, reason, coerced = self._check(spec, value, param_type)
-        if error is ParamErrorCode.NO_ERROR:
-            error, reason = self._check_order(spec.name, coerced)
+        if self.policy == "ardupilot":
+            error, reason, coerced = self._check_ardupilot(spec, value)
+        elif self.policy == "px4":
+            error, reason, coerced = self._check_px4(spec, value, param_type)
+        else:
+            error, reason, coerced = self._check(spec, value, param_type)
+            if error is ParamErrorCode.NO_ERROR:
+                error, reason = self._check_order(spec.name, coerced)
         if error is not ParamErrorCode.NO_ERROR:
             return SetResult(key, False, self._values[idx], idx, error, reason)
         self._values[idx] = coerced
@@ -350,6 +409,24 @@ class ParamServer:
                     f"{spec.name} = {value!r} outside [{spec.minimum:g}, {spec.maximum:g}]"
                     f" {spec.unit}".rstrip(), value)
         return ParamErrorCode.NO_ERROR, "", coerced
+
+    @staticmethod
+    def _check_ardupilot(spec: ParamSpec, value: float) -> tuple[ParamErrorCode, str, float]:
+        if not math.isfinite(value):
+            return (ParamErrorCode.VALUE_OUT_OF_RANGE, f"{spec.name} = {value!r} is not finite",
+                    value)
+        return ParamErrorCode.NO_ERROR, "", c_cast(value, spec.ptype)
+
+    @staticmethod
+    def _check_px4(spec: ParamSpec, value: float,
+                   param_type: int | None) -> tuple[ParamErrorCode, str, float]:
+        if param_type is not None and param_type != int(spec.ptype):
+            return (ParamErrorCode.TYPE_MISMATCH, f"{spec.name} is {spec.ptype.name}, got "
+                    f"param_type {param_type}", value)
+        if not math.isfinite(value) or (spec.is_integer and value != round(value)):
+            return (ParamErrorCode.TYPE_MISMATCH, f"{spec.name} = {value!r} is not a valid "
+                    f"{spec.ptype.name}", value)
+        return ParamErrorCode.NO_ERROR, "", float(value) if spec.is_integer else _to_float32(value)
 
     def _check_order(self, name: str, value: float) -> tuple[ParamErrorCode, str]:
         for group in _ORDERED:

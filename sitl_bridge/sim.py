@@ -23,7 +23,7 @@ step boundaries); otherwise pure Python.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -41,6 +41,7 @@ from sitl_bridge.model._jit import FastPlant, make_fast_plant
 from sitl_bridge.model.integration import rk4_step
 from sitl_bridge.model.plant import NO_GUST, Plant, TrimResult
 from sitl_bridge.model.ultrastick120 import UltraStick120
+from sitl_bridge.personalities import PitchAutopilot, make_autopilot
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
@@ -126,10 +127,14 @@ class Simulation:
     plant : another airframe implementing :class:`sitl_bridge.model.plant.Plant`
         (default: the calibrated Ultra Stick 120).
     fast : use the compiled path (None: whenever numba is available for this plant).
+    autopilot_params : parameter values of the selected autopilot personality
+        (``config.autopilot``), over ``config.autopilot_params``; for "sas" the names are
+        SAS_KALPHA and SAS_KQ.
     """
 
     def __init__(self, config: SimConfig | None = None, *, seed: int = 0,
-                 plant: Plant | None = None, fast: bool | None = None) -> None:
+                 plant: Plant | None = None, fast: bool | None = None,
+                 autopilot_params: Mapping[str, float] | None = None) -> None:
         config = SimConfig() if config is None else config
         self.config = config
         self.seed = seed
@@ -159,6 +164,15 @@ class Simulation:
         self._delay = TransportDelay(config.transport_delay_s, self._trim.delta_trim_rad)
         self._cmd = self._trim.delta_trim_rad
         self._gains = SasGains(config.k_alpha, config.k_q)
+        self.autopilot: PitchAutopilot | None = None
+        """The personality's pitch loop (None: the paper's SAS, flown by the simulation)."""
+        if config.autopilot != "sas":
+            self.autopilot = make_autopilot(config.autopilot, self._trim.delta_trim_rad,
+                                            1.0 / config.fcs_rate_hz,
+                                            dict(config.autopilot_params),
+                                            config.autopilot_mode or None)
+        if autopilot_params:
+            self.set_autopilot_params(autopilot_params)
         self.pilot = ScriptedPilot()
         self._autothrottle, self._hold = self._make_outer_loops()
         self._t = 0.0
@@ -189,6 +203,33 @@ class Simulation:
         if not (math.isfinite(k_alpha) and math.isfinite(k_q)):
             raise ValueError(f"SAS gains must be finite, got k_alpha={k_alpha!r}, k_q={k_q!r}")
         self._gains = SasGains(float(k_alpha), float(k_q))
+
+    def set_autopilot_params(self, values: Mapping[str, float]) -> None:
+        """Set parameters of the selected personality by name (from the next FCS update).
+
+        Raises
+        ------
+        ScenarioError
+            For a name the personality does not have (the message lists the valid ones).
+        """
+        if self.autopilot is not None:
+            self.autopilot.set_params(values)
+            return
+        from groundtune.errors import ScenarioError
+
+        unknown = set(values) - {"SAS_KALPHA", "SAS_KQ"}
+        if unknown:
+            raise ScenarioError(f"sas: unknown parameter(s) {', '.join(sorted(unknown))}; "
+                                "valid: SAS_KALPHA, SAS_KQ")
+        k_alpha, k_q = self.gains
+        self.set_gains(values.get("SAS_KALPHA", k_alpha), values.get("SAS_KQ", k_q))
+
+    @property
+    def autopilot_values(self) -> dict[str, float]:
+        """Current parameter values of the selected personality (SAS: its two gains)."""
+        if self.autopilot is not None:
+            return dict(self.autopilot.values)
+        return {"SAS_KALPHA": self._gains.k_alpha, "SAS_KQ": self._gains.k_q}
 
     def set_pilot_stick(self, eta_rad: float) -> None:
         """Hold the stick at ``eta_rad`` (as elevator command, positive = push).
@@ -393,6 +434,9 @@ class Simulation:
 
     def _fcs_tick(self, t: float) -> None:
         s = self._sample if abs(self._sample.t_s - t) <= _TOL_S else self._measure(t)
+        if self.autopilot is not None:
+            self._delay.push(t, self.autopilot.command(s, self.stick(t)))
+            return
         cmd = sas_command(self.stick(t), s.alpha_rad, s.q_rad_s, self._gains,
                           self._trim.alpha_rad, self._trim.delta_trim_rad)
         self._delay.push(t, cmd)
