@@ -29,13 +29,7 @@ from typing import Any
 
 from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer
-from sitl_bridge.server.telemetry import (
-    Frame,
-    StreamScheduler,
-    encode_stream,
-    heartbeat,
-    stream_message,
-)
+from sitl_bridge.server.telemetry import Frame, stream_message
 from sitl_bridge.server.transport import (
     Channel,
     Peer,
@@ -135,12 +129,17 @@ class SitlServer:
                  params: ParamServer | None = None) -> None:
         self.config = config
         self.sim = sim if sim is not None else make_simulation(seed=config.seed)
+        from sitl_bridge.server.dialects import vehicle_class
+
+        self.autopilot = str(getattr(getattr(self.sim, "config", None), "autopilot", "sas"))
+        cls = vehicle_class(self.autopilot)
         self.params = params if params is not None else self._initial_params()
         self.signing = Signing(config.signing_key)
-        self.scheduler = StreamScheduler(config.rates_hz)
+        loop_hz = float(getattr(getattr(self.sim, "config", None), "fcs_rate_hz", 50.0))
+        self.scheduler = cls.make_scheduler(config.rates_hz, loop_hz)
         self._vt_us = int(round(self.sim.time_s * 1e6))
-        self.vehicle = Vehicle(self.sim, self.params, self.scheduler, lambda: self._vt_us,
-                               config.params_file)
+        self.vehicle: Vehicle = cls(self.sim, self.params, self.scheduler, lambda: self._vt_us,
+                                    config.params_file)
         self.udp: UdpChannel | None = None
         if config.udp_target is not None:
             self.udp = UdpChannel(self.signing, config.udp_bind, config.udp_target)
@@ -160,6 +159,10 @@ class SitlServer:
         self.departed: str | None = None
 
     def _initial_params(self) -> ParamServer:
+        if self.autopilot != "sas":
+            from sitl_bridge.server.dialects import personality_params
+
+            return personality_params(self.sim, self.config.params_file)
         params = ParamServer()
         k_alpha, k_q = self.sim.gains
         params.update({"SAS_KALPHA": k_alpha, "SAS_KQ": k_q}, source="simulation gains")
@@ -295,7 +298,7 @@ class SitlServer:
                 except GroundtuneError as err:  # sitl_bridge.sim.VehicleDeparted: physics over
                     self._on_departure(err)
             self._vt_us = t_us
-            self.vehicle.poll_excitation_end(self._broadcast)
+            self.vehicle.poll(t_us, self._broadcast)
 
     def _on_departure(self, err: GroundtuneError) -> None:
         """The airframe left its envelope: say so once and hold it (the clock, heartbeats and
@@ -318,7 +321,7 @@ class SitlServer:
             self._vt_us / 1e6, self.params, self.vehicle.exc_running, self._boot_unix_s, {}, 0)
         chans = self._channels()
         for msg_id in msg_ids:
-            values = encode_stream(msg_id, sample, frame)
+            values = self.vehicle.encode(msg_id, sample, frame)
             for chan in chans:
                 chan.send_values(msg_id, values)
             if msg_id == 0:
@@ -326,12 +329,12 @@ class SitlServer:
 
     def _flush_misc(self) -> None:
         if time.monotonic() - self._last_hb_wall > 1.0:
-            self._broadcast(heartbeat(self.vehicle.mav))
+            self._broadcast(self.vehicle.heartbeat())
             self._last_hb_wall = time.monotonic()
         self._send_param_lists()
         while self.vehicle.one_shot:
             msg_id, reply = self.vehicle.one_shot.pop(0)
-            values = encode_stream(msg_id, self.sim.sensors(), self._frame())
+            values = self.vehicle.encode(msg_id, self.sim.sensors(), self._frame())
             reply(stream_message(msg_id, values))
         for client in self.tcp_clients:
             client.flush()

@@ -230,6 +230,7 @@ class _WireType:
 
 
 _WIRE: dict[int, _WireType] = {}
+_NEEDS_PACK: set[int] = set()
 
 
 def frame_values(msg_id: int, values: tuple[object, ...], seq: int, sys_id: int = 1,
@@ -270,10 +271,15 @@ class Channel:
 
     def send_values(self, msg_id: int, values: tuple[object, ...]) -> None:
         """Send a message given as field values (fast path when the link is unsigned)."""
-        if self._signed:
+        if self._signed or msg_id in _NEEDS_PACK:
             self.send(mavlink.mavlink_map[msg_id](*values))
             return
-        buf = frame_values(msg_id, values, self.mav.seq)
+        try:
+            buf = frame_values(msg_id, values, self.mav.seq)
+        except ValueError:  # numeric arrays (e.g. ACTUATOR_OUTPUT_STATUS): pymavlink's pack
+            _NEEDS_PACK.add(msg_id)
+            self.send(mavlink.mavlink_map[msg_id](*values))
+            return
         self.mav.seq = (self.mav.seq + 1) % 256
         self.write(buf)
 

@@ -28,7 +28,16 @@ from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer, SetResult, decode_param_id
 from sitl_bridge.server.excitation import make_spec
 from sitl_bridge.server.mapping import manual_x_to_eta
-from sitl_bridge.server.telemetry import MAX_RATE_HZ, STREAM_NAMES, StreamScheduler
+from sitl_bridge.server.telemetry import (
+    DEFAULT_RATES_HZ,
+    MAX_RATE_HZ,
+    STREAM_NAMES,
+    Frame,
+    StreamScheduler,
+    Values,
+    encode_stream,
+    heartbeat,
+)
 
 __all__ = ["Vehicle", "Outbox"]
 
@@ -59,6 +68,28 @@ class Vehicle:
         Where PREFLIGHT_STORAGE loads/saves.
     """
 
+    #: Streamable messages (SET_MESSAGE_INTERVAL, REQUEST_MESSAGE) and their default rates.
+    STREAMS: dict[int, str] = STREAM_NAMES
+    DEFAULT_RATES: dict[int, float] = DEFAULT_RATES_HZ
+    #: Message type → handler method name.
+    HANDLERS: dict[str, str] = {
+        "PARAM_REQUEST_LIST": "_param_request_list",
+        "PARAM_REQUEST_READ": "_param_request_read",
+        "PARAM_SET": "_param_set",
+        "MANUAL_CONTROL": "_manual_control",
+        "COMMAND_LONG": "_command",
+        "COMMAND_INT": "_command",
+    }
+    #: MAV_CMD → handler method name.
+    COMMANDS: dict[int, str] = {
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "_cmd_set_interval",
+        mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: "_cmd_get_interval",
+        mavlink.MAV_CMD_REQUEST_MESSAGE: "_cmd_request_message",
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: "_cmd_capabilities",
+        mavlink.MAV_CMD_PREFLIGHT_STORAGE: "_cmd_storage",
+        mavlink.MAV_CMD_USER_1: "_cmd_excitation",
+    }
+
     def __init__(self, sim: Any, params: ParamServer, scheduler: StreamScheduler,
                  clock_us: Callable[[], int], params_file: Path | None = None) -> None:
         self.sim, self.params, self.scheduler = sim, params, scheduler
@@ -72,6 +103,25 @@ class Vehicle:
         self.pending_lists: set[int] = set()
         self.one_shot: list[tuple[int, Callable[[Any], None]]] = []
         self.sync_gains_to_sim()
+
+    # --- dialect hooks (overridden by the autopilot personalities) -----------------------------
+    @classmethod
+    def make_scheduler(cls, rates_hz: dict[int, float] | None, loop_rate_hz: float
+                       ) -> StreamScheduler:
+        """The telemetry scheduler of this dialect (rates by message id; None: defaults)."""
+        return StreamScheduler(rates_hz)
+
+    def encode(self, msg_id: int, sample: Any, frame: Frame) -> Values:
+        """Field values of stream ``msg_id``."""
+        return encode_stream(msg_id, sample, frame)
+
+    def heartbeat(self) -> Any:
+        """This vehicle's HEARTBEAT."""
+        return heartbeat(self.mav)
+
+    def poll(self, now_us: int, broadcast: Callable[[Any], None]) -> None:
+        """Called after every simulation step (timeouts, end of maneuvers)."""
+        self.poll_excitation_end(broadcast)
 
     # --- helpers -----------------------------------------------------------------------------
     def sync_gains_to_sim(self) -> None:
@@ -100,9 +150,9 @@ class Vehicle:
     # --- dispatch ----------------------------------------------------------------------------
     def handle(self, msg: Any, channel_key: int, out: Outbox) -> None:
         """Act on one incoming message; answers go through ``out``."""
-        handler = _HANDLERS.get(msg.get_type())
+        handler = self.HANDLERS.get(msg.get_type())
         if handler is not None:
-            handler(self, msg, channel_key, out)
+            getattr(self, handler)(msg, channel_key, out)
 
     def _param_request_list(self, msg: Any, channel_key: int, out: Outbox) -> None:
         if self._for_us(msg.target_system, msg.target_component):
@@ -161,16 +211,16 @@ class Vehicle:
             args += [msg.param5, msg.param6, msg.param7]
         else:
             args += [float(msg.x), float(msg.y), float(msg.z)]
-        handler = _COMMANDS.get(msg.command)
+        handler = self.COMMANDS.get(msg.command)
         if handler is None:
             out[0](self._ack(msg, msg.command, mavlink.MAV_RESULT_UNSUPPORTED))
             return
-        handler(self, msg, [float(a) for a in args], out)
+        getattr(self, handler)(msg, [float(a) for a in args], out)
 
     # --- commands ----------------------------------------------------------------------------
     def _cmd_set_interval(self, msg: Any, args: list[float], out: Outbox) -> None:
         msg_id, interval = int(args[0]), args[1]
-        if msg_id not in STREAM_NAMES:
+        if msg_id not in self.STREAMS:
             out[0](self.statustext(mavlink.MAV_SEVERITY_WARNING,
                                    f"Message {msg_id} not streamable"))
             out[0](self._ack(msg, msg.command, mavlink.MAV_RESULT_DENIED))
@@ -186,7 +236,7 @@ class Vehicle:
 
     def _cmd_get_interval(self, msg: Any, args: list[float], out: Outbox) -> None:
         msg_id = int(args[0])
-        if msg_id not in STREAM_NAMES:
+        if msg_id not in self.STREAMS:
             out[0](self._ack(msg, msg.command, mavlink.MAV_RESULT_DENIED))
             return
         interval = self.scheduler.interval_us(msg_id)
@@ -203,7 +253,7 @@ class Vehicle:
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             out[0](self._ack(msg, msg.command, mavlink.MAV_RESULT_ACCEPTED))
             out[0](self.autopilot_version())
-        elif msg_id in STREAM_NAMES:
+        elif msg_id in self.STREAMS:
             out[0](self._ack(msg, msg.command, mavlink.MAV_RESULT_ACCEPTED))
             self.one_shot.append((msg_id, out[0]))
         else:
@@ -265,21 +315,3 @@ class Vehicle:
             done, self.exc_running = self.exc_running, 0
             broadcast(self.statustext(mavlink.MAV_SEVERITY_NOTICE, f"EXC END {done}"))
             broadcast(self.exc_value())
-
-
-_HANDLERS: dict[str, Callable[[Vehicle, Any, int, Outbox], None]] = {
-    "PARAM_REQUEST_LIST": Vehicle._param_request_list,
-    "PARAM_REQUEST_READ": Vehicle._param_request_read,
-    "PARAM_SET": Vehicle._param_set,
-    "MANUAL_CONTROL": Vehicle._manual_control,
-    "COMMAND_LONG": Vehicle._command,
-    "COMMAND_INT": Vehicle._command,
-}
-_COMMANDS: dict[int, Callable[[Vehicle, Any, list[float], Outbox], None]] = {
-    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: Vehicle._cmd_set_interval,
-    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: Vehicle._cmd_get_interval,
-    mavlink.MAV_CMD_REQUEST_MESSAGE: Vehicle._cmd_request_message,
-    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Vehicle._cmd_capabilities,
-    mavlink.MAV_CMD_PREFLIGHT_STORAGE: Vehicle._cmd_storage,
-    mavlink.MAV_CMD_USER_1: Vehicle._cmd_excitation,
-}
