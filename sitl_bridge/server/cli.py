@@ -73,6 +73,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the parameter table to FILE on exit")
     parser.add_argument("--standin", action="store_true",
                         help="use the fast linear stand-in plant instead of the 6-DOF model")
+    parser.add_argument("--autopilot", choices=("sas", "arduplane", "px4"), default=None,
+                        help="autopilot personality (pitch loop and MAVLink dialect); default: "
+                        "from the scenario's vehicle profile (ardupilot_plane -> arduplane, "
+                        "px4_fixedwing -> px4), else sas")
+    parser.add_argument("--autopilot-mode", default="", metavar="MODE",
+                        help="starting flight mode (arduplane: FBWA, ACRO, MANUAL; px4: "
+                        "STABILIZED, MANUAL)")
     parser.add_argument("--headless", action="store_true",
                         help="no periodic status line (for scripts and CI)")
 
@@ -119,13 +126,34 @@ def _scenario(path: Path | None) -> Any:
     return load_scenario(path)
 
 
-def _scenario_sim_config(scenario: Any) -> object | None:
-    """SimConfig of a scenario (flight condition, [sitl] section, start gains), or None."""
+#: The surrogate personality that speaks a ground-station vehicle profile's dialect.
+PROFILE_AUTOPILOT = {"ardupilot_plane": "arduplane", "px4_fixedwing": "px4"}
+
+
+def _scenario_sim_config(scenario: Any, autopilot: str | None = None,
+                         mode: str = "") -> object | None:
+    """SimConfig of a scenario (flight condition, [sitl] section, start gains), or None.
+
+    The personality is ``autopilot`` if given, else the one of the scenario's vehicle profile
+    (:data:`PROFILE_AUTOPILOT`), else the SAS; the start values of the scenario's gains that the
+    personality has become its parameter values.
+    """
+    from sitl_bridge.config import SimConfig
+    from sitl_bridge.personalities import get_personality
+
     if scenario is None:
-        return None
+        return SimConfig(autopilot=autopilot, autopilot_mode=mode) if autopilot else None
     make = getattr(scenario, "sim_config", None)
     config: object = make() if callable(make) else make
-    return config
+    profile = str(getattr(scenario, "vehicle", {}).get("profile", "sitl"))
+    chosen = autopilot or PROFILE_AUTOPILOT.get(profile, "sas")
+    if chosen == "sas" or not isinstance(config, SimConfig):
+        return config
+    names = {s.name for s in get_personality(chosen).table}
+    start = tuple((g.name, float(g.start)) for g in getattr(scenario, "gains", ())
+                  if g.name in names and g.start is not None)
+    return dataclasses.replace(config, autopilot=chosen, autopilot_mode=mode,
+                               autopilot_params=start)
 
 
 def run_server(config: ServerConfig, *, sim_config: object | None = None, standin: bool = False,
@@ -178,7 +206,8 @@ def serve_command(args: argparse.Namespace) -> int:
     if args.seed is None:
         seed = int(scenario.seeds.get("sim", 0)) if scenario is not None else 0
         config = dataclasses.replace(config, seed=seed)
-    return run_server(config, sim_config=_scenario_sim_config(scenario), standin=args.standin,
+    sim_config = _scenario_sim_config(scenario, args.autopilot, args.autopilot_mode)
+    return run_server(config, sim_config=sim_config, standin=args.standin,
                       headless=args.headless, save_params=args.save_params)
 
 

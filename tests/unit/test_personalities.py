@@ -4,6 +4,7 @@ the linkage, maneuvers and the linear models."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,3 +109,25 @@ def test_personality_linear_model_scales_to_the_elevator(autopilot: str) -> None
     assert model.d[0, 0] < 0.0
     # the loop closes on theta and q with the opposite sign
     assert model.d[0, 1] > 0.0
+
+
+def test_scenario_selects_the_personality_by_profile(tmp_path: Path) -> None:
+    from groundtune.scenario import load_scenario
+    from sitl_bridge.server.cli import _scenario_sim_config
+
+    text = (Path(__file__).parents[2] / "scenarios" / "paper_baseline.toml").read_text()
+    text = (text.replace('profile = "sitl"', 'profile = "ardupilot_plane"')
+            .replace("[gains.SAS_KALPHA]", "[gains.PTCH_RATE_P]")
+            .replace("[gains.SAS_KQ]", "[gains.PTCH2SRV_TCONST]"))
+    path = tmp_path / "ap.toml"
+    path.write_text(text)
+    config = _scenario_sim_config(load_scenario(path))
+    assert isinstance(config, SimConfig) and config.autopilot == "arduplane"
+    assert dict(config.autopilot_params) == {"PTCH_RATE_P": 0.0, "PTCH2SRV_TCONST": 0.0}
+    forced = _scenario_sim_config(load_scenario(path), "px4", "MANUAL")
+    assert isinstance(forced, SimConfig)
+    assert (forced.autopilot, forced.autopilot_mode, forced.autopilot_params) == (
+        "px4", "MANUAL", ())
+    paper = _scenario_sim_config(load_scenario(Path(__file__).parents[2] / "scenarios"
+                                               / "paper_baseline.toml"))
+    assert isinstance(paper, SimConfig) and paper.autopilot == "sas"
