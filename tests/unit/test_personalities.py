@@ -131,3 +131,24 @@ def test_scenario_selects_the_personality_by_profile(tmp_path: Path) -> None:
     paper = _scenario_sim_config(load_scenario(Path(__file__).parents[2] / "scenarios"
                                                / "paper_baseline.toml"))
     assert isinstance(paper, SimConfig) and paper.autopilot == "sas"
+
+
+def test_second_order_fit_recovers_a_known_system() -> None:
+    from sitl_bridge.personalities.response import ThetaResponse, fit_second_order
+
+    f = np.arange(2, 41) / 20.0
+    s = 2j * np.pi * f
+    h = 6.0**2 * np.exp(-0.04 * s) / (s**2 + 2 * 0.65 * 6.0 * s + 6.0**2)
+    fit = fit_second_order(ThetaResponse(f, h))
+    assert (fit.zeta, fit.omega_n_rad_s, fit.tau_s) == pytest.approx((0.65, 6.0, 0.04), rel=1e-4)
+    assert fit.mismatch < 1e-6
+
+
+def test_measured_theta_response_moves_with_the_gains() -> None:
+    from sitl_bridge.personalities.response import fit_second_order, measure_theta_response
+
+    slow = fit_second_order(measure_theta_response("arduplane", {"PTCH2SRV_TCONST": 0.7},
+                                                   period_s=10.0, periods=2))
+    fast = fit_second_order(measure_theta_response("arduplane", {"PTCH2SRV_TCONST": 0.35},
+                                                   period_s=10.0, periods=2))
+    assert fast.omega_n_rad_s > slow.omega_n_rad_s and fast.zeta < slow.zeta
