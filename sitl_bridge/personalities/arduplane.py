@@ -3,8 +3,11 @@
 Names, MAVLink types and semantics are ArduPlane 4.x's (../shared/notes/ardupilot-sitl.md).
 Bounds in the table are documentation (ArduPilot accepts any value and does not clamp). The
 defaults are ArduPilot's except the airframe rows marked "Ultra Stick 120", set for the paper's
-condition (80 ft/s, 1000 ft: EAS 24.0 m/s, trim θ 2.33°, trim elevator −3.74° = servo 1560 µs
-through the surrogate's ±400 µs = ±25° linkage), as an owner's parameter file would.
+condition (80 ft/s, 1000 ft: EAS 24.0 m/s, trim θ 2.33°), as an owner's parameter file would.
+SERVO2_TRIM stays 1500 (the linkage's neutral): the trim elevator (−3.74°, servo 1560 µs through
+the surrogate's ±400 µs = ±25° linkage) is held by the rate integrator, which starts there. A
+SERVO2_TRIM away from mid-range makes the servo gain differ above and below trim (ArduPilot
+scales by MAX−TRIM and TRIM−MIN): the loop is then not linear about trim.
 """
 
 from __future__ import annotations
@@ -105,7 +108,7 @@ _SYSTEM: tuple[ParamSpec, ...] = (
 
 ARDUPLANE_TABLE: tuple[ParamSpec, ...] = (
     _PITCH + _rc(1, 1100, 1500, 1900) + _rc(2, 1100, 1500, 1900) + _rc(3, 1100, 1100, 1900)
-    + _rc(4, 1100, 1500, 1900) + _servo(1, 1500, 4) + _servo(2, 1560, 19)
+    + _rc(4, 1100, 1500, 1900) + _servo(1, 1500, 4) + _servo(2, 1500, 19)
     + _servo(3, 1100, 70) + _servo(4, 1500, 21) + _SYSTEM)
 
 ARDUPLANE_MODES: dict[str, int] = {

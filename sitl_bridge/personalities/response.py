@@ -8,7 +8,9 @@ the transient). θ_cmd is the attitude the loop is asked to hold (FBWA: PTCH_TRI
 stick's demand; STABILIZED: FW_PSP_OFF + the stick's setpoint; both 25° at full stick in the
 Ultra Stick 120 set-up, so θ_cmd = offset − η). :func:`fit_second_order` matches
 ωn² e^{−τs} / (s² + 2ζωn s + ωn²) to it (least squares on the complex ratio) and reports the
-MIL-STD-1797A mismatch cost (20/n) Σ (ΔdB² + 0.01745 Δdeg²).
+MIL-STD-1797A mismatch cost (20/n) Σ (ΔdB² + 0.01745 Δdeg²). :func:`linear_theta_response`
+is the same ratio from the linear loop (longitudinal airframe, actuator lag, transport delay,
+ZOH, the personality's discrete controller; aliasing and the autothrottle ignored).
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from scipy.optimize import least_squares
 
 from sitl_bridge.config import SimConfig
 
-__all__ = ["ThetaResponse", "SecondOrderFit", "measure_theta_response", "fit_second_order"]
+__all__ = ["ThetaResponse", "SecondOrderFit", "measure_theta_response", "fit_second_order",
+           "linear_theta_response"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -123,3 +126,35 @@ def fit_second_order(resp: ThetaResponse) -> SecondOrderFit:
     d_deg = np.degrees(np.angle(h / resp.ratio))
     mismatch = float(20.0 / len(s) * np.sum(d_db**2 + 0.01745 * d_deg**2))
     return SecondOrderFit(zeta, wn, tau, mismatch)
+
+
+def linear_theta_response(autopilot: str, params: Mapping[str, float] | None = None, *,
+                          freqs_hz: FloatArray | None = None,
+                          config: SimConfig | None = None) -> ThetaResponse:
+    """θ/θ_cmd of the linearized loop at ``freqs_hz`` (default: 0.1–2 Hz by 0.05 Hz)."""
+    from dataclasses import replace
+
+    from sitl_bridge.model.linearization import linearize
+    from sitl_bridge.sim import Simulation
+
+    cfg = replace(config or SimConfig(), autopilot=autopilot, noise_scale=0.0)
+    sim = Simulation(cfg, autopilot_params=params)
+    if sim.autopilot is None:
+        raise ValueError("linear_theta_response needs the 'arduplane' or 'px4' personality")
+    trim = sim.trim
+    a, b = linearize(sim.plant, trim).block(("u", "w", "q", "theta"), ("elevator",))
+    ctl = sim.autopilot.linear_model(trim.airspeed_m_s, trim.altitude_m)
+    f = np.arange(2, 41) / 20.0 if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
+    t = ctl.dt_s
+    out = np.zeros(len(f), dtype=np.complex128)
+    for i, fk in enumerate(f):
+        s = 2j * math.pi * fk
+        z = np.exp(s * t)
+        g = np.linalg.solve(s * np.eye(4) - a, b[:, 0])
+        act = (np.exp(-s * cfg.transport_delay_s) / (cfg.actuator_tau_s * s + 1.0)
+               * (1.0 - np.exp(-s * t)) / (s * t))
+        g_theta, g_q = g[3] * act, g[2] * act
+        c_cmd, c_theta, c_q = (ctl.c @ np.linalg.solve(z * np.eye(ctl.a.shape[0]) - ctl.a,
+                                                       ctl.b) + ctl.d)[0]
+        out[i] = g_theta * c_cmd / (1.0 - g_theta * c_theta - g_q * c_q)
+    return ThetaResponse(f, out)

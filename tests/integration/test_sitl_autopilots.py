@@ -96,7 +96,7 @@ def test_arduplane_rc_override_in_manual_moves_servo2(ardu: tuple[UdpClient, Sit
     client.command_long(DO_SET_MODE, 1, 0)
     assert _ack(client, DO_SET_MODE).result == ACCEPTED
     ignore = [65535] * 6
-    # 1540 us on RC2 in MANUAL: norm (1540 - 1500) / 400 = 0.1 -> SERVO2 1560 + 0.1 * 340 = 1594
+    # 1540 us on RC2 in MANUAL: norm (1540 - 1500) / 400 = 0.1 -> SERVO2 1500 + 0.1 * 400 = 1540
     deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline:
         client.mav.rc_channels_override_send(1, 1, 65535, 1540, *ignore)
@@ -106,12 +106,12 @@ def test_arduplane_rc_override_in_manual_moves_servo2(ardu: tuple[UdpClient, Sit
     rc = [m for m in msgs if m.get_type() == "RC_CHANNELS"]
     servo = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"]
     assert rc and all(m.chan2_raw == 1540 for m in rc)
-    assert servo and all(m.servo2_raw == 1594 for m in servo)
+    assert servo and all(m.servo2_raw == 1540 for m in servo)
     # the override expires RC_OVERRIDE_TIME (now 1 s of vehicle time) after the last message
     released = client.wait_type("RC_CHANNELS", 3.0, lambda m: m.chan2_raw == 1500)
     assert released is not None
     assert released.time_boot_ms / 1000.0 - t_last == pytest.approx(1.0, abs=0.25)
-    assert client.wait_type("SERVO_OUTPUT_RAW", 1.0, lambda m: m.servo2_raw == 1560)
+    assert client.wait_type("SERVO_OUTPUT_RAW", 1.0, lambda m: m.servo2_raw == 1500)
 
 
 def test_arduplane_override_only_from_the_gcs_and_in_fbwa(ardu: tuple[UdpClient, SitlServer]

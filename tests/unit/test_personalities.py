@@ -64,12 +64,15 @@ def test_trimmed_start_holds(autopilot: str) -> None:
 def test_arduplane_linkage_by_hand() -> None:
     ap = make_autopilot("arduplane", math.radians(-3.74), 0.02)
     assert isinstance(ap, ArduPlanePitch)
-    # SERVO2 1100/1560/1900: norm 0.5 -> 1560 + 0.5 * 340 = 1730 us -> -(230/400) * 25 deg
-    assert ap.pwm_of_norm(0.5) == pytest.approx(1730.0)
+    # SERVO2 1100/1500/1900: norm 0.5 -> 1500 + 0.5 * 400 = 1700 us; -0.5 -> 1300 us
+    assert ap.pwm_of_norm(0.5) == pytest.approx(1700.0)
+    assert ap.pwm_of_norm(-0.5) == pytest.approx(1300.0)
+    # the trim integrator: -3.74 deg is 1500 + 3.74/25 * 400 = 1559.84 us -> norm 0.1496
+    # -> I0 = rad(0.1496 * 45) = 0.117496 (the output that holds the trim elevator)
+    assert ap.state.integrator == pytest.approx(0.117496, rel=1e-4)
+    ap.set_params({"SERVO2_TRIM": 1560})
+    assert ap.pwm_of_norm(0.5) == pytest.approx(1560.0 + 0.5 * 340.0)
     assert ap.pwm_of_norm(-0.5) == pytest.approx(1560.0 - 0.5 * 460.0)
-    # the trim integrator: -3.74 deg is 1500 + 3.74/25 * 400 = 1559.84 us ->
-    # norm (1559.84 - 1560) / 460 = -0.000348 -> I0 = rad(-0.000348 * 45) = -0.000273
-    assert ap.state.integrator == pytest.approx(math.radians(-0.16 / 460 * 45), rel=1e-3)
     ap.set_params({"SERVO2_REVERSED": 1})
     assert ap.pwm_of_norm(0.5) == pytest.approx(1560.0 - 0.5 * 460.0)
     # the stick: eta = -2.5 deg is 0.1 of full pull; RC2_DZ 30 us of 400 takes 0.075:
@@ -152,3 +155,23 @@ def test_measured_theta_response_moves_with_the_gains() -> None:
     fast = fit_second_order(measure_theta_response("arduplane", {"PTCH2SRV_TCONST": 0.35},
                                                    period_s=10.0, periods=2))
     assert fast.omega_n_rad_s > slow.omega_n_rad_s and fast.zeta < slow.zeta
+
+
+# PX4's airspeed scaling (TRIM_PITCH s^2 and the s^2 gain change with the phugoid's speed) is
+# not in the linear controller model: 2-4 % on omega_n with it on (measured), < 1 % off
+@pytest.mark.parametrize(("autopilot", "params", "rel"), [
+    ("arduplane", {}, 0.02), ("px4", {"FW_PR_P": 0.15, "FW_ARSP_SCALE_EN": 0}, 0.02),
+    ("px4", {"FW_PR_P": 0.15}, 0.06)])
+def test_linear_loop_matches_the_nonlinear_response(autopilot: str, params: dict[str, float],
+                                                    rel: float) -> None:
+    from sitl_bridge.personalities.response import (
+        fit_second_order,
+        linear_theta_response,
+        measure_theta_response,
+    )
+
+    lin = fit_second_order(linear_theta_response(autopilot, params))
+    non = fit_second_order(measure_theta_response(autopilot, params))
+    assert lin.zeta == pytest.approx(non.zeta, rel=rel)
+    assert lin.omega_n_rad_s == pytest.approx(non.omega_n_rad_s, rel=rel)
+    assert lin.tau_s == pytest.approx(non.tau_s, abs=0.01)
