@@ -115,7 +115,7 @@ def test_personality_linear_model_scales_to_the_elevator(autopilot: str) -> None
 
 
 def test_scenario_selects_the_personality_by_profile(tmp_path: Path) -> None:
-    from groundtune.scenario import load_scenario
+    from groundtune.session.scenario import load_scenario
     from sitl_bridge.server.cli import _scenario_sim_config
 
     text = (Path(__file__).parents[2] / "scenarios" / "paper_baseline.toml").read_text()
