@@ -102,15 +102,19 @@ def test_arduplane_rc_override_in_manual_moves_servo2(ardu: tuple[UdpClient, Sit
         client.mav.rc_channels_override_send(1, 1, 65535, 1540, *ignore)
         t_last = server.vehicle_time_s
         time.sleep(0.05)
+        if time.monotonic() > deadline - 0.3:
+            client.drain()  # what came before the override took hold
     msgs = client.collect(0.1)
     rc = [m for m in msgs if m.get_type() == "RC_CHANNELS"]
     servo = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"]
     assert rc and all(m.chan2_raw == 1540 for m in rc)
     assert servo and all(m.servo2_raw == 1540 for m in servo)
     # the override expires RC_OVERRIDE_TIME (now 1 s of vehicle time) after the last message
+    # (t_last is read just before the last override reaches the vehicle: the release comes
+    # 1 s after its arrival, i.e. 1 s plus the link latency after t_last)
     released = client.wait_type("RC_CHANNELS", 3.0, lambda m: m.chan2_raw == 1500)
     assert released is not None
-    assert released.time_boot_ms / 1000.0 - t_last == pytest.approx(1.0, abs=0.25)
+    assert 0.98 <= released.time_boot_ms / 1000.0 - t_last <= 1.6
     assert client.wait_type("SERVO_OUTPUT_RAW", 1.0, lambda m: m.servo2_raw == 1500)
 
 
@@ -190,16 +194,18 @@ def test_px4_heartbeat_modes_and_manual_control(px4: tuple[UdpClient, SitlServer
     assert _heartbeat(client, lambda m: m.custom_mode == 1 << 16).base_mode == 193
     client.command_long(DO_SET_MODE, 1, 2)  # ALTCTL: not flown
     assert _ack(client, DO_SET_MODE).result == DENIED
-    # MANUAL: u = -stick * FW_MAN_P_SC + TRIM_PITCH s^2; x = -100 -> stick -0.1,
-    # s = 24 / CAS (about 24.0) -> u = 0.1 + 0.15 -> PWM 1500 + 0.25 * 500 = 1625
+    # airspeed scaling off (bytewise INT32 0), so that s = 1 whatever the speed does
+    zero_bits = struct.unpack("<f", struct.pack("<i", 0))[0]
+    client.mav.param_set_send(1, 1, b"FW_ARSP_SCALE_EN", zero_bits, INT32)
+    assert client.wait_type("PARAM_VALUE", 2.0, lambda m: m.param_id == "FW_ARSP_SCALE_EN")
+    # MANUAL: u = -stick * FW_MAN_P_SC + TRIM_PITCH s^2; x = -100 -> stick -0.1, s = 1
+    # -> u = 0.1 + 0.15 -> PWM 1500 + 0.25 * 500 = 1625
     client.mav.manual_control_send(1, -100, 0, 500, 0, 0)
     time.sleep(0.05)
     client.drain()
     msgs = client.collect(0.2)
     servo = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"]
-    # (the first samples: then the airplane pitches up, slows and s^2 grows the trim term;
-    # sensed-airspeed noise moves 75 s^2 by about 1 us)
-    assert len(servo) >= 3 and all(abs(m.servo2_raw - 1625) <= 3 for m in servo[:3]), [
+    assert len(servo) >= 3 and all(m.servo2_raw == 1625 for m in servo), [
         m.servo2_raw for m in servo]
     status = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"]
     same = [a for a in status if a.time_usec == servo[0].time_usec]
@@ -215,6 +221,7 @@ def test_px4_stabilized_follows_the_stick(px4: tuple[UdpClient, SitlServer]) -> 
         time.sleep(0.04)
     peak = max(m.servo2_raw for m in _last(client, "SERVO_OUTPUT_RAW", 0.2))
     assert peak > base + 10
+    client.drain()
     theta = np.mean([m.pitch for m in _last(client, "ATTITUDE", 0.3)])
     assert np.degrees(theta - theta0) > 2.0
     client.command_long(ARM_DISARM, 0)
