@@ -363,6 +363,8 @@ class Simulation:
     def _check_envelope(self) -> None:
         reason = departure_reason(self._x, self._gust, self._trim.airspeed_m_s)
         if reason is not None:
+            if self.autopilot is not None:
+                reason += f" [{self.autopilot.name} {self.autopilot.mode}]"
             self._departed = VehicleDeparted(self._t, tuple(self._x), self.gains, reason)
             raise self._departed
 
