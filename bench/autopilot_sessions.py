@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from groundtune.errors import GroundtuneError
 from groundtune.evaluation.attitude_truth import measure_attitude_truth
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.scenario import builtin_scenario
@@ -45,7 +46,14 @@ def one_session(name: str, seed: int, speedup: float, out: Path) -> dict[str, An
     wall = time.monotonic()
     opts = TuneOptions(scenario=sc, scenario_path=_ROOT / "scenarios" / f"{name}.toml",
                        out_dir=out / f"{name}-{seed}", speedup=speedup, seed=seed)
-    summary = run_tune(opts, progress=lambda _s: None)
+    try:
+        summary = run_tune(opts, progress=lambda _s: None)
+    except GroundtuneError as err:  # a session that could not run counts as a failure
+        return {"scenario": name, "seed": seed, "converged": False, "truth_within": False,
+                "success": False, "reason": f"{type(err).__name__}: {err}", "maneuvers": 0,
+                "gains": {}, "identified": {}, "truth": {},
+                "truth_rel_error": {m.name: float("nan") for m in sc.metrics},
+                "truth_cost": float("nan"), "wall_s": time.monotonic() - wall}
     gains = dict(zip(summary.gain_names, summary.gains, strict=True))
     truth = measure_attitude_truth(sc, gains)
     values = {"zeta": truth.zeta, "omega_n_rad_s": truth.omega_n_rad_s}

@@ -153,7 +153,7 @@ def _ratio(u: FloatArray, y: FloatArray, t: FloatArray, freq: FloatArray) -> Com
 def match_second_order(freq_hz: FloatArray, response: ComplexArray,
                        gains: tuple[tuple[str, float], ...] = ()) -> AttitudeTruth:
     """Match the second-order command model to a measured response (MIL-STD mismatch cost)."""
-    s = 2j * np.pi * np.asarray(freq_hz)
+    s: ComplexArray = np.asarray(2j * np.pi * np.asarray(freq_hz), dtype=np.complex128)
     w = np.sqrt(PHASE_WEIGHT)
 
     def resid(p: FloatArray) -> FloatArray:

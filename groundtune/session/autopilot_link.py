@@ -142,6 +142,9 @@ class AutopilotLink:
     # -- start and end ------------------------------------------------------------------------
     def prepare(self) -> None:
         """Read the stick parameters, apply the arming rule, set and confirm the mode."""
+        # the peak-factor optimisation takes seconds: once, first, then the backlog is read
+        self._signal = generate(self.scenario.excitation_spec(), _STICK_PERIOD_S)
+        self.drain()
         names = ARDUPILOT_PARAMS if self.autopilot == "ardupilot" else PX4_PARAMS
         self.values = {n: self.params.read(n) for n in names}
         self._check_gcs_sysid()
@@ -151,10 +154,9 @@ class AutopilotLink:
         self.say(f"vehicle mode {mode_name(self.autopilot, self.custom_mode or 0)}, "
                  f"{'armed' if is_armed(self.base_mode or 0) else 'disarmed'}")
         self._apply_arming_rule()
-        # the peak-factor optimisation takes seconds: once, before the session's link checks
-        self._signal = generate(self.scenario.excitation_spec(), _STICK_PERIOD_S)
         if self.mode is not None:
             self.set_mode(self.mode)
+        self.drain()
 
     def excitation_signal(self) -> ExcitationSignal:
         """The scenario's excitation, generated once in :meth:`prepare`."""
