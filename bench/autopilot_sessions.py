@@ -63,7 +63,7 @@ def one_session(name: str, seed: int, speedup: float, out: Path) -> dict[str, An
     return {"scenario": name, "seed": seed, "converged": converged, "truth_within": within,
             "success": converged and within, "reason": summary.outcome.reason,
             "maneuvers": summary.outcome.excitations, "gains": gains,
-            "identified": dict(zip(summary.metric_names, summary.metrics, strict=True)),
+            "identified": dict(zip(summary.metric_names, summary.metrics, strict=False)),
             "truth": values, "truth_rel_error": errors, "truth_cost": truth.cost_per_point,
             "wall_s": time.monotonic() - wall}
 

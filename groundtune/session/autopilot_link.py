@@ -123,7 +123,7 @@ class AutopilotLink:
         if self._stream is not None and t_ms is not None:  # paced by the vehicle's own clock
             self._tick(float(t_ms) / 1000.0)
 
-    def drain(self, limit_s: float = 5.0) -> int:
+    def drain(self, limit_s: float = 1.0) -> int:
         """Read every message already waiting (a backlog makes the newest telemetry time lag
         the vehicle's clock, and the stick would then be paced on stale time)."""
         end, count = time.monotonic() + limit_s, 0
@@ -195,7 +195,7 @@ class AutopilotLink:
         if not is_armed(self.base_mode or 0):
             raise LinkError("the vehicle did not report itself armed within 5 s")
 
-    def set_mode(self, mode: FlightMode, timeout_s: float = 6.0) -> None:
+    def set_mode(self, mode: FlightMode, timeout_s: float = 15.0) -> None:
         """DO_SET_MODE until HEARTBEAT shows ``mode`` (LinkError naming it otherwise)."""
         self._change = change = ModeChange(mode, time.monotonic(), timeout_s=timeout_s)
         if self.custom_mode is not None:

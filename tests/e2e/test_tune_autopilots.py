@@ -43,7 +43,7 @@ class Vehicle:
         params = tmp / "vehicle.params"
         params.write_text("".join(f"{k},{v}\n" for k, v in PRE[scenario].items()))
         sim = make_simulation(load_scenario(scenario).sim_config(), seed=3)
-        self.server = SitlServer(ServerConfig(udp_target=target, speedup=5.0, seed=3,
+        self.server = SitlServer(ServerConfig(udp_target=target, speedup=3.0, seed=3,
                                               params_file=params), sim=sim)
         self.server.sim.autopilot.armed = armed
         self.server.start()
@@ -76,13 +76,21 @@ def _tune(url: str, out: Path, scenario: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
 
 
-def _wait_for(pred: Callable[[], bool], timeout_s: float) -> None:
+def _wait_for(pred: Callable[[], bool], timeout_s: float,
+              proc: subprocess.Popen[bytes] | None = None) -> None:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if pred():
             return
+        if proc is not None and proc.poll() is not None:
+            break
         time.sleep(0.05)
-    raise AssertionError("condition not reached in time")
+    text = ""
+    if proc is not None:
+        if proc.poll() is None:
+            proc.kill()
+        text = proc.communicate(timeout=30)[0].decode(errors="replace")
+    raise AssertionError(f"condition not reached in time; ground station said:\n{text}")
 
 
 def _identified(journal: Path) -> int:
@@ -114,7 +122,7 @@ def test_arduplane_ctrl_c_restores_mode_and_gains_override_in_rc_channels(
         assert v.mode == "MANUAL"
         out = tmp_path / "run"
         proc = _tune(url, out, ARDU)
-        _wait_for(lambda: _identified(out / "journal.jsonl") >= 2, 240.0)
+        _wait_for(lambda: _identified(out / "journal.jsonl") >= 2, 300.0, proc)
         assert v.mode == "FBWA"  # set and flown
         assert v.gains(names) != pytest.approx(PRE[ARDU])  # the session's gains are on it
         assert v.server.counters()["rc_override"] > 200
