@@ -66,7 +66,7 @@ def test_pole_and_settling_sets_match_closed_forms() -> None:
 def test_unknown_metric_set_names_the_valid_ones() -> None:
     with pytest.raises(IdentificationError, match="zeta_wn"):
         metric_function("bandwidth")
-    assert set(METRIC_SETS) == {"zeta_wn", "pole", "settling_overshoot"}
+    assert set(METRIC_SETS) == {"zeta_wn", "pole", "settling_overshoot", "attitude_es"}
 
 
 @given(seed=st.integers(0, 10_000))
