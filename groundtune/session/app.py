@@ -198,9 +198,15 @@ class LiveDriver:
             self.sink.log_gains(cmd.maneuver + 1, names, values, t_s=self.now())
 
     def _write_one(self, name: str, value: float, deadline: float) -> float:
+        stale = 0
         while True:
             try:
-                return self.params.write(name, value)
+                echoed = self.params.write(name, value)
+                # an echo of a write interrupted earlier (Ctrl-C mid-write) is not this one's
+                if math.isclose(echoed, value, rel_tol=1e-4, abs_tol=1e-6) or stale >= 3:
+                    return echoed
+                stale += 1
+                self.say(f"  {name}: echo {echoed:g} is not {value:g} (a stale write); again")
             except (ParamTimeout, LinkError) as err:
                 if time.monotonic() >= deadline:
                     raise

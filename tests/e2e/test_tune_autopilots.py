@@ -2,7 +2,8 @@
 
 The vehicle is a SITL server in this process serving the scenario's autopilot personality (so the
 test reads its true mode, arming state, parameters and RC override counters); the ground station
-is a separate ``groundtune tune --connect`` process. The vehicle starts in MANUAL with
+is a separate ``groundtune tune --connect`` process. The vehicle starts in its scenario's
+starting mode (ArduPlane ACRO, PX4 MANUAL) with
 pre-session gains that differ from the scenario's start values, so a restore is told apart from
 leaving the session's values. Every test checks that the tool never armed or disarmed.
 """
@@ -119,7 +120,7 @@ def test_arduplane_ctrl_c_restores_mode_and_gains_override_in_rc_channels(
     v, url = _vehicle(ARDU, tmp_path)
     names = tuple(PRE[ARDU])
     try:
-        assert v.mode == "MANUAL"
+        assert v.mode == "ACRO"  # the scenario's [sitl] starting mode
         out = tmp_path / "run"
         proc = _tune(url, out, ARDU)
         _wait_for(lambda: _identified(out / "journal.jsonl") >= 2, 300.0, proc)
@@ -130,11 +131,11 @@ def test_arduplane_ctrl_c_restores_mode_and_gains_override_in_rc_channels(
         proc.send_signal(signal.SIGINT)
         text = proc.communicate(timeout=90)[0].decode()
         assert proc.returncode == 1, text
-        assert v.mode == "MANUAL", text
+        assert v.mode == "ACRO", text
         assert v.gains(names) == pytest.approx(PRE[ARDU], abs=1e-6)
         assert v.armed
         assert v.server.sim.autopilot is not None
-        assert "restored and confirmed: yes" in text and "mode MANUAL confirmed" in text
+        assert "restored and confirmed: yes" in text and "mode ACRO confirmed" in text
         assert read_journal(out / "journal.jsonl").entries[-1].state == "aborted"
         messages = _tlog(out / "flight.tlog")
         _no_arming_commands(messages)
@@ -186,7 +187,7 @@ def test_require_armed_refuses_a_disarmed_vehicle_and_touches_nothing(tmp_path: 
         proc = _tune(url, tmp_path / "run", path)
         text = proc.communicate(timeout=90)[0].decode()
         assert proc.returncode != 0 and "disarmed" in text, text
-        assert not v.armed and v.mode == "MANUAL"
+        assert not v.armed and v.mode == "ACRO"
         assert v.gains(tuple(PRE[ARDU])) == pytest.approx(PRE[ARDU], abs=1e-6)
         cmds = [int(m.command) for t, _, m in _tlog(tmp_path / "run" / "flight.tlog")
                 if t == "COMMAND_LONG"]  # type: ignore[attr-defined]

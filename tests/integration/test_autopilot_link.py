@@ -90,13 +90,13 @@ def test_mode_set_confirmed_and_restored(which: str, request: pytest.FixtureRequ
     scenario, profile, target = {"ardu": ("arduplane_pitch.toml", "ardupilot_plane", "FBWA"),
                                  "px4": ("px4_pitch.toml", "px4_fixedwing", "STABILIZED")}[which]
     link = _link(server, conn, scenario, profile)
-    armed = server.sim.autopilot.armed
-    assert server.sim.autopilot.mode == "MANUAL"
+    armed, before = server.sim.autopilot.armed, server.sim.autopilot.mode
+    assert before != target  # the scenario's [sitl] starting mode (ACRO / MANUAL)
     link.prepare()
     assert server.sim.autopilot.mode == target
     assert link.mode is not None and link.mode.matches(link.custom_mode or -1)
     link.restore()
-    assert server.sim.autopilot.mode == "MANUAL"
+    assert server.sim.autopilot.mode == before
     assert server.sim.autopilot.armed == armed  # arming never touched
 
 
