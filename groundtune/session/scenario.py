@@ -104,6 +104,13 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "metric_set": _Key(str, "zeta_wn"),
         "coloured": _Key(bool, False),
         "covariance": _c("residual", "residual", "sensor"),
+        # equation_error stays the default until the frequency-response method meets the
+        # invariance target of issue #14 (bench/invariance.py); scenarios opt in by key
+        "method": _c("equation_error", "equation_error", "frequency_response",
+                     doc="equation_error (the paper's) or frequency_response (input-referenced "
+                         "responses, equivalent-system match, no vane needed)"),
+        "channels": _Key(str, "q,az",
+                         doc="outputs of the frequency-response match: q with az and/or alpha"),
     },
     "strategy": {
         "name": _c("paper", "paper", "model_based",
@@ -277,7 +284,9 @@ class Scenario:
         i = self.identification
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
-                               coloured=i["coloured"], covariance=i["covariance"])
+                               coloured=i["coloured"], covariance=i["covariance"],
+                               method=i["method"],
+                               channels=tuple(c.strip() for c in i["channels"].split(",")))
 
     def sim_config(self, **overrides: Any) -> SimConfig:
         """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""
