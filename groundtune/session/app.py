@@ -86,6 +86,8 @@ class TuneOptions:
 class LiveDriver:
     """Executes session commands over a live link and feeds back the events."""
 
+    autopilot: AutopilotLink | None = None  # ArduPilot/PX4 link (set in __init__)
+
     def __init__(self, conn: Connection, params: ParamIO, tel: Telemetry, session: ses.Session,
                  journal: JournalWriter, scenario: Scenario, *, sink: Any = None,
                  progress: Progress = print, autopilot: AutopilotLink | None = None) -> None:

@@ -196,7 +196,7 @@ def test_any_named_gains_and_any_recorded_response_can_be_measured_and_matched()
     m = match_measured(meas, BAND, SecondOrderCommand("delta"), [(1.0, 0.7, 20.0, 0.02)],
                        responses=("delta",))
     assert m.cost >= 0.0 and m.responses == ("delta",)
-    with pytest.raises(ScenarioError, match="no parameter"):
+    with pytest.raises(ScenarioError, match="unknown parameter"):
         set_named_gains(Simulation(SimConfig()), {"PTCH_RATE_P": 0.3})
     with pytest.raises(ScenarioError, match="no signal 'nope'"):
         measure_frequency_response(SimConfig(), {}, BAND, FAST, outputs=("nope",))
