@@ -27,6 +27,7 @@ from groundtune.core.safety import SafetyLimits
 from groundtune.core.tuner import TunerConfig
 from groundtune.errors import ScenarioError
 from groundtune.protocol.session import ExcitationPlan, SessionConfig
+from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_path
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
@@ -34,10 +35,9 @@ if TYPE_CHECKING:
     from sitl_bridge.config import SimConfig
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
-           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario"]
+           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path"]
 
 _DEG = math.pi / 180.0
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
@@ -325,14 +325,14 @@ class Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file.
+    """Read and validate a scenario file (or a shipped one by name: resolve_scenario_path).
 
     Raises
     ------
     ScenarioError
         If the file cannot be read or parsed, or any key is unknown, mistyped or out of range.
     """
-    p = Path(path)
+    p = resolve_scenario_path(path)
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except OSError as err:
