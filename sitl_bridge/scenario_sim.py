@@ -56,10 +56,11 @@ def gain_fields(gains: Mapping[str, float]) -> dict[str, float]:
 
 def sim_config_from_tables(flight: Mapping[str, Any], sitl: Mapping[str, Any],
                            start_gains: Mapping[str, float | None], source: str, *,
-                           autopilot: str = "sas", autopilot_mode: str = "",
+                           autopilot: str | None = None, autopilot_mode: str = "",
                            **overrides: Any) -> SimConfig:
     """The SITL set-up of a scenario: flight condition, ``[sitl]``, the gains' start values
-    (``None``: the SITL's default) as the SAS gains or, for another ``autopilot`` personality,
+    (``None``: the SITL's default) as the SAS gains or, for another ``autopilot`` personality
+    (the argument, else ``[sitl] autopilot``, else the SAS; its start mode likewise),
     as its parameter values (those it has); then ``overrides`` (SimConfig fields).
 
     Raises
@@ -68,6 +69,11 @@ def sim_config_from_tables(flight: Mapping[str, Any], sitl: Mapping[str, Any],
         For an unknown ``[sitl]`` key, a non-numeric or out-of-range value, or, with the SAS, a
         gain that is not a SAS parameter (all named with ``source``).
     """
+    sitl = dict(sitl)
+    table_autopilot = sitl.pop("autopilot", None)  # text keys: the personality, its start mode
+    table_mode = sitl.pop("autopilot_mode", None)
+    autopilot = autopilot or (str(table_autopilot) if table_autopilot else "sas")
+    autopilot_mode = autopilot_mode or (str(table_mode) if table_mode else "")
     unknown = sorted(set(sitl) - SITL_KEYS)
     if unknown:
         raise ScenarioError(f"{source}: unknown key {unknown[0]!r} in [sitl]; valid keys: "
@@ -121,7 +127,9 @@ def load_sim_setup(path: str | Path, autopilot: str | None = None,
     gains = raw.get("gains", {})
     starts = {str(n): g.get("start") for n, g in gains.items() if isinstance(g, Mapping)}
     profile = str(raw.get("vehicle", {}).get("profile", "sitl"))
-    chosen = autopilot or PROFILE_AUTOPILOT.get(profile, "sas")
+    sitl_table = raw.get("sitl", {})
+    from_table = sitl_table.get("autopilot") if isinstance(sitl_table, Mapping) else None
+    chosen = autopilot or from_table or PROFILE_AUTOPILOT.get(profile, "sas")
     config = sim_config_from_tables(raw.get("flight", {}), raw.get("sitl", {}), starts, p.name,
                                     autopilot=chosen, autopilot_mode=autopilot_mode)
     seed = raw.get("seeds", {}).get("sim", 0)

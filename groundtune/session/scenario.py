@@ -44,6 +44,9 @@ _DEG = math.pi / 180.0
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
 
+#: ``[sitl]`` keys that are text (SimConfig's autopilot personality and its starting mode).
+_SITL_TEXT_FIELDS = ("autopilot", "autopilot_mode")
+
 _REQUIRED = object()
 
 
@@ -77,8 +80,17 @@ def _c(default: Any, *choices: str, doc: str = "") -> _Key:
 #: sitl_bridge.
 SCHEMA: dict[str, dict[str, _Key]] = {
     "scenario": {"name": _Key(str), "description": _Key(str, "")},
-    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120")},
-    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0)},
+    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120"),
+                # real autopilots (groundtune.session.autopilot_link)
+                "mode": _Key(str, "", doc="flight mode set for the session ('' = leave it)"),
+                "arming": _c("leave", "leave", "require_armed", "arm",
+                             doc="leave it alone | refuse a disarmed vehicle | may arm it")},
+    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0),
+               # the condition checked before and over each maneuver (autopilot profiles)
+               "airspeed_tol_m_s": _f(2.0, 0.0, 50.0, open_lo=True),
+               "altitude_tol_m": _f(30.0, 0.0, 5000.0, open_lo=True),
+               "max_roll_deg": _f(10.0, 0.0, 90.0, open_lo=True),
+               "condition_wait_s": _f(20.0, 0.0, 600.0)},
     "excitation": {
         "source": _c("onboard", "onboard", "gcs", "pilot"),
         "shape": _c("multisine", "multisine", "sweep", "3211", "doublet"),
@@ -470,6 +482,11 @@ def _sitl(table: Any, source: str) -> dict[str, float]:
         raise ScenarioError(f"{source}: [sitl] must be a table")
     out: dict[str, float] = {}
     for name, value in table.items():
+        if name in _SITL_TEXT_FIELDS:  # the autopilot personality and its starting mode
+            if not isinstance(value, str):
+                raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a string")
+            out[name] = value
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a number")
         out[str(name)] = float(value)

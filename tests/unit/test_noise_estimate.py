@@ -19,6 +19,7 @@ from groundtune.core.fourier import white_noise_sigma, white_noise_sigma_at
 from groundtune.core.maneuvers import Window, WindowChecks, extract
 from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.config import DEFAULT_SENSOR_SIGMA
 from sitl_bridge.server import make_simulation
@@ -30,7 +31,7 @@ SEEDS = (1, 2, 3)  # three maneuvers pooled: one 13-s maneuver at 20 Hz scatters
 
 
 def _records(rate_hz: float, noise: float = 1.0) -> list:  # type: ignore[type-arg]
-    cfg = dataclasses.replace(SC.sim_config(), sensor_rate_hz=rate_hz, noise_scale=noise)
+    cfg = dataclasses.replace(sim_config(SC), sensor_rate_hz=rate_hz, noise_scale=noise)
     return [fly_maneuver(make_simulation(cfg, seed=s), SC.excitation_spec(), lead_s=1.5,
                          tail_s=1.5) for s in SEEDS]
 
