@@ -22,6 +22,7 @@ class _Params:
 def _driver(params: _Params) -> Any:
     drv = LiveDriver.__new__(LiveDriver)
     drv.params, drv.say = params, lambda _s: None  # type: ignore[assignment]
+    drv.conn = None  # patiently() reads the link only after a timeout, which these fakes never raise
     return drv
 
 
