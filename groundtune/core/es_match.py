@@ -1,0 +1,382 @@
+"""Short-period LOES and its delay by weighted frequency-response matching (equivalent system).
+
+The LOES of :mod:`groundtune.core.loes` (``theta = [L_alpha, L_q, L_eta, M_alpha, M_q, M_eta]``,
+the stick delayed by the equivalent delay ``tau``) has, with ``s = j omega`` and
+``D(s) = s^2 - (L_alpha + M_q) s + (L_alpha M_q - L_q M_alpha)``,
+
+    alpha/eta = (L_eta s + L_q M_eta - M_q L_eta) / D(s) e^{-s tau}
+    q/eta     = (M_eta s + M_alpha L_eta - L_alpha M_eta) / D(s) e^{-s tau}
+    a_z/eta   = (V0 / g) (s alpha/eta - q/eta)       [g/rad]
+
+(the output equation ``alpha_dot - q = (g / V0) Delta a_z`` of :mod:`.loes`). From q and a_z
+alone all six parameters are identifiable (a_z fixes the scale of the unmeasured alpha), so no
+vane is needed; alpha/eta is an optional third channel.
+
+**Cost** (the truth's, MIL-STD-1797A): over the channels and the excited frequencies,
+
+    J = sum_c sum_k w_k [ (20 log10 |G_hat / G|)^2 + 0.01745 (angle(G_hat / G) [deg])^2 ],
+
+``w_k`` the point's share of log-frequency (:func:`.freqresp.log_weights`), so the sum over
+the excited frequencies approximates the truth's log-spaced grid; ``weighting = "inverse_
+variance"`` multiplies ``w_k`` by the bin's inverse variance (normalised to mean 1 per
+channel), which trades that definition for efficiency at noise. ``cost`` reports
+``J / sum_k w_k`` (per point, like the truth's).
+
+**Transients.** Over a finite record ``Y_c = G_c U + T_c``, with the LOES transient
+``T_c = C_c (sI - A)^-1 (x(0) - x(T) e^{-sT})`` from its states at the record's ends. As the
+paper's end term does for equation error, ``x(0)`` and ``x(T)`` come from the *measured*
+outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha measured or, with
+no vane, from a_z through the output equation; then ``G_hat_c = (Y_c - T_c) / U``, with no
+free parameter that could absorb model mismatch. Optional free terms (fitted linearly for
+each (theta, tau) on the linearised cost, i.e. variable projection): ``"loes"`` adds
+``(b_0 + b_1 s) / D(s)`` per channel, ``"slowN"`` adds ``b_1 / s + ... + b_N / s^N`` (slow
+modes seen from the band), each also times ``e^{-sT}`` off the record harmonics. Measured on
+the SITL (bench/invariance.py), free terms absorb the LOES misfit (the cost falls far below
+the truth's) and bias zeta low, so they are off by default.
+
+**Start.** ``tau`` on a grid over ``[0, max_delay]`` (or around a given start), each with the
+linear equation-error fit of theta on the naive responses (alpha/eta synthesised from q and
+a_z when no vane is used); the best pair starts the match, which keeps ``tau`` in its window.
+
+**Covariance.** Gauss-Newton sandwich on the weighted residuals:
+``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
+in (theta, tau) and ``S`` the residuals' noise variances: a bin with circular noise of power
+``P_c`` on ``Y_c`` has ``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``. ``P_c`` is the
+white sensor noise (``noise = "sensor"``, :mod:`.freqresp`) or the output-error residual power
+``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)`` (``noise = "residual"``, which also counts the
+LOES misfit as noise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import optimize
+
+from groundtune.core.freqresp import FrequencyResponses
+from groundtune.core.loes import G0_M_S2
+from groundtune.errors import IdentificationError
+
+__all__ = [
+    "PHASE_WEIGHT",
+    "WEIGHTINGS",
+    "NOISE_MODELS",
+    "MatchOptions",
+    "MatchResult",
+    "loes_responses",
+    "match_loes",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+PHASE_WEIGHT = 0.01745  # MIL-STD-1797A: 1 deg^2 of phase weighs 0.01745 dB^2
+WEIGHTINGS: tuple[str, ...] = ("log_grid", "inverse_variance")
+NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
+_DB_PER_NEPER = 20.0 / np.log(10.0)
+_DEG_PER_RAD = 180.0 / np.pi
+_TAU_GRID_STEP_S = 0.004
+
+
+def _is_slow(term: str) -> bool:
+    return term.startswith("slow") and term[4:] in ("", "1", "2", "3", "4", "5", "6")
+
+
+@dataclass(frozen=True)
+class MatchOptions:
+    """Settings of :func:`match_loes`.
+
+    Attributes
+    ----------
+    max_delay_s : the delay search window is ``[0, max_delay_s]``.
+    tau_start_s : start the delay there (window ``+-0.1 s`` around it, inside ``[0, max]``);
+        None: a grid over the whole window.
+    weighting : ``"log_grid"`` (the truth's cost) or ``"inverse_variance"``.
+    noise : ``"residual"`` or ``"sensor"`` (see the module docstring).
+    transient : model the record's transients (see the module docstring); False gives the
+        naive ratio ``Y / U`` (a diagnostic).
+    terms : the transient terms: ``"ends"`` (measured end states), ``"loes"``, ``"slowN"``.
+    """
+
+    max_delay_s: float = 0.3
+    tau_start_s: float | None = None
+    weighting: str = "log_grid"
+    noise: str = "residual"
+    transient: bool = True
+    terms: tuple[str, ...] = ("ends",)
+
+    def __post_init__(self) -> None:
+        if self.weighting not in WEIGHTINGS:
+            raise IdentificationError(f"unknown weighting {self.weighting!r}; valid: "
+                                      f"{', '.join(WEIGHTINGS)}")
+        if self.noise not in NOISE_MODELS:
+            raise IdentificationError(f"unknown noise model {self.noise!r}; valid: "
+                                      f"{', '.join(NOISE_MODELS)}")
+        bad = [t for t in self.terms if t not in ("ends", "loes") and not _is_slow(t)]
+        if bad:
+            raise IdentificationError(f"unknown transient terms {bad}; valid: 'ends', 'loes', "
+                                      "'slowN' (N = 1..6)")
+        if not 0.0 < self.max_delay_s < 2.0:
+            raise IdentificationError(f"max_delay_s must be in (0, 2) s, got {self.max_delay_s!r}")
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """The matched LOES.
+
+    Attributes
+    ----------
+    theta : (6,) LOES parameters; tau_s : equivalent delay [s] (fitted with the LOES).
+    cov : (7, 7) covariance of ``[theta, tau]``.
+    cost : mismatch cost per point (sum over channels), the truth's measure.
+    channel_cost : (C,) the same per channel.
+    channels : the channels matched.
+    freq_hz : (M,) grid [Hz]; response : (M, C) transient-corrected G_hat; model : (M, C) G.
+    noise_power : (C,) per-bin noise power P_c used for the covariance.
+    window_s : the delay search window [s].
+    """
+
+    theta: FloatArray
+    tau_s: float
+    cov: FloatArray
+    cost: float
+    channel_cost: FloatArray
+    channels: tuple[str, ...]
+    freq_hz: FloatArray
+    response: ComplexArray
+    model: ComplexArray
+    noise_power: FloatArray
+    window_s: tuple[float, float]
+
+
+def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: float,
+                   channels: tuple[str, ...]) -> ComplexArray:
+    """(M, C) LOES frequency responses of the channels to the stick (module docstring)."""
+    la, lq, le, ma, mq, me = (float(v) for v in theta)
+    den = s * s - (la + mq) * s + (la * mq - lq * ma)
+    g_alpha = (le * s + (lq * me - mq * le)) / den
+    g_q = (me * s + (ma * le - la * me)) / den
+    table = {"alpha": g_alpha, "q": g_q, "az": (v0_m_s / G0_M_S2) * (s * g_alpha - g_q)}
+    delay = np.exp(-s * tau_s)
+    return np.asarray(np.column_stack([table[c] * delay for c in channels]), dtype=np.complex128)
+
+
+def _transient_basis(theta: FloatArray, s: ComplexArray, duration_s: float,
+                     on_harmonics: bool, terms: tuple[str, ...]) -> ComplexArray:
+    """(M, n) transient shapes of one channel (module docstring)."""
+    den = s * s - (theta[0] + theta[4]) * s + (theta[0] * theta[4] - theta[1] * theta[3])
+    shapes: list[ComplexArray] = []
+    if "loes" in terms:
+        shapes += [1.0 / den, s / den]
+    for term in terms:
+        if term.startswith("slow"):
+            order = int(term[4:] or 2)
+            shapes += [s ** (-i) for i in range(1, order + 1)]
+    if not on_harmonics:
+        end = np.exp(-s * duration_s)
+        shapes += [end * v for v in shapes]
+    return np.asarray(np.column_stack(shapes), dtype=np.complex128)
+
+
+def _loes_state(theta: FloatArray, values: dict[str, float], stick: float, v0_m_s: float
+                ) -> FloatArray:
+    """LOES state [alpha, q] from measured output values (alpha from a_z if no vane)."""
+    q = values["q"]
+    if "alpha" in values:
+        return np.array([values["alpha"], q])
+    la, lq, le = theta[0], theta[1], theta[2]
+    alpha = ((G0_M_S2 / v0_m_s) * values["az"] - (lq - 1.0) * q - le * stick) / la
+    return np.array([alpha, q])
+
+
+def _end_transient(theta: FloatArray, fr: FrequencyResponses) -> ComplexArray:
+    """(M, C) transient of the LOES from its states at the record's ends (measured values)."""
+    s = 1j * fr.omega
+    start = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
+    end = dict(zip(fr.channels, (float(v) for v in fr.end_values), strict=True))
+    x0 = _loes_state(theta, start, 0.0, fr.v0_m_s)
+    xt = _loes_state(theta, end, fr.stick_end, fr.v0_m_s)
+    la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
+    den = s * s - (la + mq) * s + (la * mq - lq * ma)
+    drive = x0[:, None] - xt[:, None] * np.exp(-s * fr.duration_s)[None, :]  # (2, M)
+    x_alpha = ((s - mq) * drive[0] + lq * drive[1]) / den
+    x_q = (ma * drive[0] + (s - la) * drive[1]) / den
+    table = {"alpha": x_alpha, "q": x_q,
+             "az": (fr.v0_m_s / G0_M_S2) * (la * x_alpha + (lq - 1.0) * x_q)}
+    return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The data of one match and the residuals of (theta, tau)."""
+
+    fr: FrequencyResponses
+    weight: FloatArray  # (M, C) cost weight of each point
+    transient: bool
+    terms: tuple[str, ...] = ("ends",)
+
+    @property
+    def s(self) -> ComplexArray:
+        return np.asarray(1j * self.fr.omega, dtype=np.complex128)
+
+    def corrected(self, p: FloatArray) -> tuple[ComplexArray, ComplexArray, int]:
+        """(G_hat, G, transient parameters per channel) at p = [theta, tau]."""
+        fr, s = self.fr, self.s
+        model = loes_responses(p[:6], float(p[6]), s, fr.v0_m_s, fr.channels)
+        if not self.transient:
+            return fr.response, model, 0
+        if "ends" in self.terms:
+            ends = _end_transient(p[:6], fr)
+            if self.terms == ("ends",):
+                return (fr.output_f - ends) / fr.input_f[:, None], model, 0
+            fr = replace(fr, output_f=fr.output_f - ends)
+        basis = _transient_basis(p[:6], s, fr.duration_s, fr.on_record_harmonics,
+                                 self.terms)
+        g_hat = np.empty_like(model)
+        for c in range(len(fr.channels)):
+            forced = model[:, c] * fr.input_f
+            g_hat[:, c] = (fr.output_f[:, c] - basis @ self._coefficients(
+                basis, forced, fr.output_f[:, c], self.weight[:, c])) / fr.input_f
+        return g_hat, model, basis.shape[1]
+
+    @staticmethod
+    def _coefficients(basis: ComplexArray, forced: ComplexArray, y: ComplexArray,
+                      weight: FloatArray) -> FloatArray:
+        """Real transient coefficients minimising the linearised weighted log cost."""
+        rel = basis / forced[:, None]
+        target = (y - forced) / forced
+        root = np.sqrt(weight)[:, None]
+        a = np.vstack([_DB_PER_NEPER * root * rel.real,
+                       np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * root * rel.imag])
+        b = np.concatenate([_DB_PER_NEPER * root[:, 0] * target.real,
+                            np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * root[:, 0] * target.imag])
+        scale = np.linalg.norm(a, axis=0)
+        scale[scale == 0.0] = 1.0
+        sol = np.linalg.lstsq(a / scale, b, rcond=1e-10)[0]
+        return np.asarray(sol / scale, dtype=np.float64)
+
+    def residuals(self, p: FloatArray) -> FloatArray:
+        """Weighted [dB; sqrt(0.01745) deg] residuals of every channel and point."""
+        g_hat, model, _ = self.corrected(p)
+        log_ratio = np.log(g_hat / model)
+        root = np.sqrt(self.weight)
+        db = _DB_PER_NEPER * log_ratio.real * root
+        ph = np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * np.angle(g_hat / model) * root
+        return np.asarray(np.concatenate([db.T.ravel(), ph.T.ravel()]), dtype=np.float64)
+
+
+def _weights(fr: FrequencyResponses, weighting: str) -> FloatArray:
+    base = np.repeat(fr.log_weight[:, None], len(fr.channels), axis=1)
+    if weighting == "log_grid":
+        return np.asarray(base, dtype=np.float64)
+    rel_var = fr.variance / np.maximum(np.abs(fr.response) ** 2, 1e-300)
+    inv = 1.0 / np.maximum(rel_var, 1e-300)
+    return np.asarray(base * inv / np.mean(inv, axis=0), dtype=np.float64)
+
+
+def _equation_error_start(fr: FrequencyResponses, tau_s: float) -> tuple[FloatArray, float]:
+    """theta by linear equation error on the naive responses at ``tau_s``, and its cost."""
+    s = 1j * fr.omega
+    g = {c: fr.response[:, i] for i, c in enumerate(fr.channels)}
+    if "alpha" in g:
+        g_alpha = g["alpha"]
+    elif "az" in g:
+        g_alpha = (g["q"] + (G0_M_S2 / fr.v0_m_s) * g["az"]) / s
+    else:
+        raise IdentificationError("the match needs a_z or alpha beside q (channels given: "
+                                  f"{', '.join(fr.channels)})")
+    x = np.column_stack([g_alpha, g["q"], np.exp(-s * tau_s)])
+    w = np.sqrt(fr.log_weight)[:, None]
+    theta, cost = [], 0.0
+    for z in (s * g_alpha, s * g["q"]):
+        scale = w[:, 0] / np.abs(z)
+        a = np.vstack([(x * scale[:, None]).real, (x * scale[:, None]).imag])
+        b = np.concatenate([(z * scale).real, (z * scale).imag])
+        sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+        theta.extend(sol)
+        cost += float(np.sum((a @ sol - b) ** 2))
+    return np.asarray(theta, dtype=np.float64), cost
+
+
+def _window(options: MatchOptions) -> tuple[float, float]:
+    if options.tau_start_s is None:
+        return 0.0, options.max_delay_s
+    lo = max(0.0, options.tau_start_s - 0.1)
+    return lo, min(options.max_delay_s, max(options.tau_start_s + 0.1, lo + 0.02))
+
+
+def _start(fr: FrequencyResponses, window: tuple[float, float]) -> FloatArray:
+    taus = np.arange(window[0], window[1] + 1e-12, _TAU_GRID_STEP_S)
+    fits = [_equation_error_start(fr, float(t)) for t in taus]
+    best = int(np.argmin([c for _, c in fits]))
+    return np.concatenate([fits[best][0], [taus[best]]])
+
+
+def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -> MatchResult:
+    """Fit the LOES and its delay to the frequency responses (see the module docstring).
+
+    Raises
+    ------
+    IdentificationError
+        No q channel or neither a_z nor alpha, too few points, the fit failed, or the delay
+        ended on the edge of its window (no interior minimum of the cost).
+    """
+    if "q" not in fr.channels:
+        raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
+    window = _window(options)
+    problem = _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms)
+    p0 = _start(fr, window)
+    lower = np.concatenate([np.full(6, -np.inf), [window[0]]])
+    upper = np.concatenate([np.full(6, np.inf), [window[1]]])
+    p0[6] = float(np.clip(p0[6], window[0] + 1e-6, window[1] - 1e-6))
+    try:
+        sol = optimize.least_squares(problem.residuals, p0, bounds=(lower, upper),
+                                     x_scale="jac", jac="3-point", xtol=1e-12, ftol=1e-12,
+                                     gtol=1e-12, max_nfev=400)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise IdentificationError(f"frequency-response match failed: {err}") from err
+    p = np.asarray(sol.x, dtype=np.float64)
+    _check_interior(p[6], window, float(np.sum(sol.fun**2)))
+    return _result(problem, p, np.asarray(sol.jac, dtype=np.float64), window, options.noise)
+
+
+def _check_interior(tau: float, window: tuple[float, float], cost: float) -> None:
+    span = window[1] - window[0]
+    if (tau - window[0] < 1e-4 * span and window[0] > 0.0) or window[1] - tau < 1e-4 * span:
+        raise IdentificationError(
+            f"the match cost J(theta, tau) = {cost:.4g} has no interior minimum in the delay "
+            f"window [{window[0]:.4g}, {window[1]:.4g}] s (tau ran to {tau:.4g} s)")
+
+
+def _result(problem: _Problem, p: FloatArray, jac: FloatArray, window: tuple[float, float],
+            noise: str) -> MatchResult:
+    fr = problem.fr
+    g_hat, model, n_lin = problem.corrected(p)
+    forced = model * fr.input_f[:, None]
+    if noise == "sensor":
+        power = fr.noise_power
+    else:
+        m, c = g_hat.shape
+        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
+        power = np.sum(np.abs((g_hat - model) * fr.input_f[:, None]) ** 2, axis=0) / dof
+    rel_var = power[None, :] / (2.0 * np.abs(forced) ** 2)  # (M, C) var of ln|.| and angle
+    var = np.concatenate([(_DB_PER_NEPER**2 * rel_var * problem.weight).T.ravel(),
+                          (PHASE_WEIGHT * _DEG_PER_RAD**2 * rel_var * problem.weight).T.ravel()])
+    cov = _sandwich(jac, var)
+    r = problem.residuals(p).reshape(2, len(fr.channels), -1)
+    total_w = float(np.sum(fr.log_weight))
+    channel_cost = np.sum(r**2, axis=(0, 2)) / total_w
+    return MatchResult(theta=p[:6].copy(), tau_s=float(p[6]), cov=cov,
+                       cost=float(np.sum(channel_cost)), channel_cost=channel_cost,
+                       channels=fr.channels, freq_hz=fr.freq_hz, response=g_hat, model=model,
+                       noise_power=np.asarray(power, dtype=np.float64), window_s=window)
+
+
+def _sandwich(jac: FloatArray, var: FloatArray) -> FloatArray:
+    """``H^-1 J^T diag(var) J H^-1`` with ``H = J^T J`` (pseudo-inverse if singular)."""
+    h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
+    middle = (jac * var[:, None]).T @ jac
+    cov = h_inv @ middle @ h_inv
+    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)

@@ -1,0 +1,262 @@
+"""Frequency responses of the short-period outputs to the stick, on the raw sample times.
+
+The outputs ``y_c`` (q [rad/s], a_z [g], and alpha [rad] when a vane exists) are referenced to
+the measured stick ``eta`` [rad]: at each frequency of the grid the finite Fourier transforms
+
+    Y_c(omega) = integral_0^T y_c(t) exp(-j omega t) dt,   U(omega) = same for eta,
+
+give the input-referenced response ``G_c = Y_c / U``. Sensor noise and gusts uncorrelated with
+the stick average out of ``Y_c / U`` instead of entering as regressors, so they do not bias it.
+
+**Samples at their own times.** Each signal comes with its own time stamps (gaps and uneven
+spacing allowed); the transform is the trapezoid rule on those raw times (a non-uniform DFT):
+``X(omega) = sum_n w_n x_n exp(-j omega (t_n - t_0))`` with ``w_n = (t_{n+1} - t_{n-1}) / 2``
+(half intervals at the ends). Nothing is resampled or interpolated onto another grid. Time is
+measured from the first stick sample ``t_0``; ``T`` is the stick record's span. Each signal
+has its start value (mean of the samples in its first :data:`TRIM_SPAN_S`) removed; any
+remaining constant is absorbed by the transient terms of :mod:`.es_match`.
+
+**Grid.** The excited frequencies: the multisine's harmonics when they are given
+(``excited_hz``), else the record harmonics ``k / T`` inside the band (independent bins for
+white noise; a sweep or a pilot's input excites them all). Frequencies must lie below the
+Nyquist frequency of the median sample interval.
+
+**The finite record.** Over a record that does not hold whole periods in steady state the ratio
+is not yet the frequency response: ``Y_c = G_c U + T_c`` with the transient ``T_c`` of the
+states at both ends (``C (sI - A)^-1 (x(0) - x(T) exp(-sT))``), and the slow phugoid adds its
+own. :mod:`.es_match` models ``T_c`` while it fits the LOES; this module only supplies the
+transforms, the naive ratio (a diagnostic) and the noise.
+
+**Variance convention.** White sensor noise of variance ``sigma_c^2`` per sample gives the
+bin noise power ``E|N_c(omega)|^2 = sigma_c^2 sum_n w_n^2`` (circular at omega != 0) and
+``var(G_c) = E|N_c|^2 / |U|^2``. ``sigma_c`` comes from the signal's spectrum above half the
+Nyquist frequency of its median step (:func:`groundtune.core.fourier.white_noise_sigma`:
+valid for noise that is white at the sample rate); :mod:`.es_match` can use the fit residuals
+instead. The Monte Carlo of ``tests/unit/test_freqresp.py`` checks the ratio's scatter.
+
+**Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
+(trapezoid in ``ln f``), so that a fit over the excited frequencies approximates the truth's
+fixed log-spaced grid over the band.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.fourier import harmonic_grid, white_noise_sigma
+from groundtune.errors import DataError
+
+__all__ = [
+    "TRIM_SPAN_S",
+    "OUTPUT_CHANNELS",
+    "Samples",
+    "FrequencyResponses",
+    "nonuniform_transform",
+    "trapezoid_weights",
+    "log_weights",
+    "excitation_grid",
+    "frequency_responses",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+TRIM_SPAN_S = 0.2  # start values are averaged over this span [s]
+OUTPUT_CHANNELS: tuple[str, ...] = ("q", "az", "alpha")
+_MIN_POINTS = 6
+
+
+@dataclass(frozen=True)
+class Samples:
+    """One signal's samples at their own (strictly increasing) times [s]."""
+
+    t_s: FloatArray
+    values: FloatArray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t_s, dtype=np.float64)
+        x = np.asarray(self.values, dtype=np.float64)
+        object.__setattr__(self, "t_s", t)
+        object.__setattr__(self, "values", x)
+        if t.ndim != 1 or t.shape != x.shape or t.size < 8:
+            raise DataError(f"samples need matching 1-D time and values (>= 8), got {t.shape}, "
+                            f"{x.shape}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+            raise DataError("samples contain NaN or infinite values")
+        if np.any(np.diff(t) <= 0.0):
+            raise DataError("sample times must be strictly increasing")
+
+
+@dataclass(frozen=True)
+class FrequencyResponses:
+    """Transforms of stick and outputs on the grid, the naive ratios and their noise.
+
+    Attributes
+    ----------
+    freq_hz : (M,) grid [Hz].
+    duration_s : T, the span of the stick record [s] (time origin: its first sample).
+    on_record_harmonics : True when the grid is ``k / T`` (then ``exp(-j omega T) = 1``).
+    channels : output names, a subset of :data:`OUTPUT_CHANNELS` in that order.
+    input_f : (M,) stick transform U [rad s].
+    output_f : (M, C) output transforms Y_c.
+    response : (M, C) naive ratio Y_c / U (transient included).
+    noise_power : (C,) per-bin white-noise power E|N_c|^2 of the output transforms.
+    noise_sigma : (C,) the per-sample white-noise sigma it comes from.
+    log_weight : (M,) share of log-frequency of each point (sums to ln(f_M / f_1)).
+    v0_m_s : trim airspeed [m/s] (the a_z output equation needs it).
+    start_values, end_values : (C,) each output at the record's start (0: the start value is
+        the trim) and end (quadratic fit over the last :data:`TRIM_SPAN_S`), trim removed.
+    stick_end : the stick at the end (same fit), trim removed [rad].
+    """
+
+    freq_hz: FloatArray
+    duration_s: float
+    on_record_harmonics: bool
+    channels: tuple[str, ...]
+    input_f: ComplexArray
+    output_f: ComplexArray
+    response: ComplexArray
+    noise_power: FloatArray
+    noise_sigma: FloatArray
+    log_weight: FloatArray
+    v0_m_s: float
+    start_values: FloatArray
+    end_values: FloatArray
+    stick_end: float
+
+    @property
+    def omega(self) -> FloatArray:
+        """Angular frequencies [rad/s]."""
+        return np.asarray(2.0 * np.pi * self.freq_hz, dtype=np.float64)
+
+    @property
+    def variance(self) -> FloatArray:
+        """(M, C) variance E|G_hat - G|^2 of the ratios from the white sensor noise."""
+        return np.asarray(self.noise_power[None, :] / np.abs(self.input_f[:, None]) ** 2)
+
+
+def trapezoid_weights(t_s: FloatArray) -> FloatArray:
+    """Trapezoid weights ``(t_{n+1} - t_{n-1}) / 2`` of raw sample times (halves at the ends)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    w = np.empty_like(t)
+    w[1:-1] = 0.5 * (t[2:] - t[:-2])
+    w[0] = 0.5 * (t[1] - t[0])
+    w[-1] = 0.5 * (t[-1] - t[-2])
+    return w
+
+
+def nonuniform_transform(t_s: FloatArray, x: FloatArray, freq_hz: FloatArray,
+                         t0_s: float) -> ComplexArray:
+    """``sum_n w_n x_n exp(-j omega (t_n - t0))`` (trapezoid rule on the raw times)."""
+    t = np.asarray(t_s, dtype=np.float64) - t0_s
+    omega = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
+    kernel = np.exp(-1j * np.outer(omega, t))
+    return np.asarray(kernel @ (trapezoid_weights(t_s) * np.asarray(x)), dtype=np.complex128)
+
+
+def log_weights(freq_hz: FloatArray) -> FloatArray:
+    """Share of log-frequency of each (ascending) grid point, trapezoid in ``ln f``."""
+    lf = np.log(np.asarray(freq_hz, dtype=np.float64))
+    if lf.size < 2:
+        return np.ones_like(lf)
+    w = np.empty_like(lf)
+    w[1:-1] = 0.5 * (lf[2:] - lf[:-2])
+    w[0] = 0.5 * (lf[1] - lf[0])
+    w[-1] = 0.5 * (lf[-1] - lf[-2])
+    return w
+
+
+def excitation_grid(duration_s: float, band_hz: tuple[float, float],
+                    excited_hz: tuple[float, ...] | None = None) -> tuple[FloatArray, bool]:
+    """The grid (see the module docstring) and whether it is the record harmonics ``k / T``."""
+    f_min, f_max = band_hz
+    if excited_hz is not None:
+        f = np.array(sorted(v for v in excited_hz if f_min - 1e-9 <= v <= f_max + 1e-9))
+        on_harmonics = bool(np.allclose(f * duration_s, np.round(f * duration_s), atol=1e-6))
+    else:
+        f = harmonic_grid(f_min, f_max, duration_s)
+        on_harmonics = True
+    if f.size < _MIN_POINTS:
+        raise DataError(
+            f"{f.size} excited frequencies in the band [{f_min:g}, {f_max:g}] Hz for a record of "
+            f"{duration_s:.3g} s; need >= {_MIN_POINTS} (a longer record or a wider band)")
+    return np.asarray(f, dtype=np.float64), on_harmonics
+
+
+def _start_value(s: Samples) -> float:
+    head = s.t_s <= s.t_s[0] + TRIM_SPAN_S
+    return float(np.mean(s.values[head]))
+
+
+def _end_value(s: Samples) -> float:
+    """The signal at its last time, from a quadratic fit over the last TRIM_SPAN_S."""
+    tail = s.t_s >= s.t_s[-1] - TRIM_SPAN_S
+    t, x = s.t_s[tail] - s.t_s[-1], s.values[tail]
+    if t.size < 4:
+        return float(x[-1])
+    return float(np.polyfit(t, x, 2)[-1])
+
+
+def _noise_sigma(s: Samples) -> float:
+    """White-noise sigma from the spectrum above half the Nyquist frequency of the median step."""
+    dt = float(np.median(np.diff(s.t_s)))
+    return white_noise_sigma(s.values, dt)
+
+
+def frequency_responses(
+    stick: Samples,
+    outputs: Mapping[str, Samples],
+    band_hz: tuple[float, float],
+    v0_m_s: float,
+    excited_hz: tuple[float, ...] | None = None,
+) -> FrequencyResponses:
+    """Transforms, naive ratios and noise of the outputs referenced to the stick.
+
+    Parameters
+    ----------
+    stick : the measured stick eta [rad] at its own times.
+    outputs : ``{"q": ..., "az": ..., "alpha": ...}`` (any subset with q or a_z), each at its
+        own times; ``az`` in g (body z, down positive).
+    band_hz : (f_min, f_max) [Hz].
+    v0_m_s : trim airspeed [m/s].
+    excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
+
+    Raises
+    ------
+    DataError
+        Unknown channel, too few frequencies, a frequency above Nyquist, no stick power.
+    """
+    unknown = [c for c in outputs if c not in OUTPUT_CHANNELS]
+    if unknown or not outputs:
+        raise DataError(f"output channels {unknown or '(none)'}; valid: "
+                        f"{', '.join(OUTPUT_CHANNELS)}")
+    channels = tuple(c for c in OUTPUT_CHANNELS if c in outputs)
+    t0 = float(stick.t_s[0])
+    duration = float(stick.t_s[-1] - t0)
+    freq, on_harmonics = excitation_grid(duration, band_hz, excited_hz)
+    for name, s in (("eta", stick), *outputs.items()):
+        nyquist = 0.5 / float(np.median(np.diff(s.t_s)))
+        if freq[-1] > nyquist:
+            raise DataError(f"band top {freq[-1]:.4g} Hz is above the Nyquist frequency "
+                            f"{nyquist:.4g} Hz of signal {name}")
+    trim = {c: _start_value(outputs[c]) for c in channels}
+    u = nonuniform_transform(stick.t_s, stick.values - _start_value(stick), freq, t0)
+    if not np.all(np.abs(u) > 0.0):
+        raise DataError("the stick has no power at some excited frequency: no excitation")
+    y = np.column_stack([
+        nonuniform_transform(outputs[c].t_s, outputs[c].values - trim[c], freq, t0)
+        for c in channels])
+    sigma = np.array([_noise_sigma(outputs[c]) for c in channels])
+    power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
+                      for i, c in enumerate(channels)])
+    return FrequencyResponses(
+        freq_hz=freq, duration_s=duration, on_record_harmonics=on_harmonics, channels=channels,
+        input_f=u, output_f=y, response=np.asarray(y / u[:, None], dtype=np.complex128),
+        noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq), v0_m_s=float(v0_m_s),
+        start_values=np.zeros(len(channels)),
+        end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
+        stick_end=_end_value(stick) - _start_value(stick))
