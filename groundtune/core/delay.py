@@ -12,9 +12,20 @@ it absorbs a stick/elevator scale mismatch and is 1 for a pure delay) and the de
 ``J(tau)`` is multimodal (each frequency contributes a term of period ``1/f``), so the search
 starts from the lag of the peak of the time-domain cross-correlation of ``delta`` with ``eta``
 (refined to a fraction of a sample by a parabola through the peak) and is a bounded scalar
-search within a quarter period of ``f_max`` around it. The standard error comes from the
+search within a quarter period of ``f_max`` around it (the *search window*). The start is
+sign-independent: the peak of ``|correlation|``, or of ``sign * correlation`` when the sign of
+the stick-to-elevator gain is declared, so a negatively correlated pair (a reversed elevator
+convention) starts at its lag, not at the edge of the lag range. Every step stays inside the
+search window: the final Gauss-Newton refinement is clipped to it, and when the bounded search
+ends on the window's edge (``J`` has no interior minimum there) the estimate is refused with
+an :class:`~groundtune.errors.IdentificationError` naming the cost, instead of returning a
+delay the data do not support. The standard error comes from the
 Gauss-Newton information of ``[K, tau]`` with the sensitivities ``[u, K du/dtau]`` and
 ``s2 = sum |r|^2 / (2M - 2)`` (see :mod:`groundtune.core.regression`).
+
+What this estimates is the **stick-to-elevator delay** (actuator and transport). The LOES
+equivalent delay of the closed-loop responses is a different quantity, fitted with the LOES by
+:mod:`groundtune.core.es_match`; :mod:`groundtune.core.identify` reports both, each by name.
 
 Finite record: ``eta(w) exp(-j w tau)`` is the transform of the delayed stick over ``[0, T]`` only
 if the stick is at trim near both ends. When the samples are given, :func:`delayed_input` uses
@@ -34,6 +45,7 @@ the paper estimates ``tau`` on the open-loop first maneuver and then holds it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +69,7 @@ ComplexArray = NDArray[np.complex128]
 
 _TAU_XATOL_S = 1e-10  # tolerance of the bounded search on tau [s]
 _EDGE_NODES = 33  # trapezoid nodes for the record-edge pieces of a delayed transform
+_EDGE_FRACTION = 1e-4  # a minimum this close (relative to the window) to its edge is refused
 
 
 @dataclass(frozen=True)
@@ -89,18 +102,23 @@ def held_delay(tau_s: float) -> DelayEstimate:
 
 
 def cross_correlation_lag(
-    eta: FloatArray, delta: FloatArray, dt_s: float, max_lag_s: float
+    eta: FloatArray, delta: FloatArray, dt_s: float, max_lag_s: float, sign: int | None = None
 ) -> float:
     """Lag in ``[0, max_lag_s]`` of the peak cross-correlation of ``delta`` with ``eta`` [s].
 
-    The signals are mean-removed; the integer-sample peak is refined by a parabola.
+    The signals are mean-removed; the integer-sample peak is refined by a parabola. The peak is
+    that of ``|correlation|`` (``sign=None``), or of ``sign * correlation`` for a declared sign
+    (+1 or -1) of the stick-to-elevator gain.
     """
+    if sign not in (None, 1, -1):
+        raise IdentificationError(f"declared correlation sign must be +1, -1 or None, got {sign!r}")
     a = np.asarray(eta, dtype=np.float64) - np.mean(eta)
     b = np.asarray(delta, dtype=np.float64) - np.mean(delta)
     corr = signal.correlate(b, a, mode="full", method="auto")
     lags = signal.correlation_lags(b.size, a.size, mode="full")
     keep = (lags >= 0) & (lags <= max(1, int(round(max_lag_s / dt_s))))
     c, lg = corr[keep], lags[keep]
+    c = np.abs(c) if sign is None else sign * c
     i = int(np.argmax(c))
     shift = 0.0
     if 0 < i < c.size - 1:
@@ -201,16 +219,28 @@ def estimate_delay(
         k = float(np.real(np.vdot(u, delta_f))) / float(np.sum(np.abs(u) ** 2))
         return float(np.sum(np.abs(delta_f - k * u) ** 2))
 
+    window = (tau_start_s - half_width, tau_start_s + half_width)
     result = optimize.minimize_scalar(
-        cost,
-        bounds=(tau_start_s - half_width, tau_start_s + half_width),
-        method="bounded",
-        options={"xatol": _TAU_XATOL_S},
+        cost, bounds=window, method="bounded", options={"xatol": _TAU_XATOL_S}
     )
     tau = float(result.x)
+    _require_interior(cost, tau, window)
     u = shifted(tau)
     rate = delayed_input_rate(u, freq_hz, tau, eta_samples, dt_s)
-    return _with_standard_error(delta_f, u, rate, tau, tau_start_s, coloured, bandwidth)
+    return _with_standard_error(delta_f, u, rate, tau, tau_start_s, coloured, bandwidth, window)
+
+
+def _require_interior(cost: Callable[[float], float], tau: float,
+                      window: tuple[float, float]) -> None:
+    """Refuse a delay on the edge of its search window (no interior minimum of J)."""
+    lo, hi = window
+    edge = _EDGE_FRACTION * (hi - lo)
+    if tau - lo < edge or hi - tau < edge:
+        raise IdentificationError(
+            f"the stick-to-elevator delay cost J(tau) = sum |delta - K eta e^(-j w tau)|^2 has "
+            f"no interior minimum in the search window [{lo:.4g}, {hi:.4g}] s (minimum on the "
+            f"edge at tau = {tau:.4g} s, J = {cost(tau):.4g}): the elevator does not follow "
+            "the stick with a delay inside the window")
 
 
 def _with_standard_error(
@@ -221,15 +251,17 @@ def _with_standard_error(
     tau_start_s: float,
     coloured: bool,
     bandwidth: int,
+    window: tuple[float, float],
 ) -> DelayEstimate:
-    """Gauss-Newton covariance of ``[K, tau]`` at the optimum (one linearised step)."""
+    """Gauss-Newton covariance of ``[K, tau]`` at the optimum (one linearised step, kept
+    inside the search window)."""
     gain = float(np.real(np.vdot(u, delta_f))) / float(np.sum(np.abs(u) ** 2))
     sens = np.column_stack([u, gain * rate])
     linear = complex_least_squares(
         sens, delta_f - gain * u + sens[:, 0] * gain, coloured=coloured, bandwidth=bandwidth
     )
     return DelayEstimate(
-        tau_s=tau + float(linear.theta[1]),
+        tau_s=float(np.clip(tau + float(linear.theta[1]), window[0], window[1])),
         se_s=float(np.sqrt(linear.cov[1, 1])),
         gain=float(linear.theta[0]),
         gain_se=float(np.sqrt(linear.cov[0, 0])),

@@ -16,6 +16,14 @@
 6. **Metrics**: gamma(theta) and R by the unscented transform (:mod:`.metrics`).
 
 Deterministic, and well defined on noise-free data (the SITL's truth oracle runs it so).
+
+That is the ``"equation_error"`` method (the paper's). ``method = "frequency_response"``
+instead identifies from the outputs referenced to the stick (:mod:`.freqresp`: q and a_z by
+default, alpha optional, so no vane is needed) and fits the LOES with its equivalent delay by
+the weighted equivalent-system match (:mod:`.es_match`, the truth's cost); the delay is then
+always fitted with the LOES (a held ``tau_s`` only starts its search), and the stick-to-
+elevator delay (:mod:`.delay`, when the elevator follows the stick) is reported beside it as
+``stick_delay``. Both methods return the same :class:`Identification`.
 """
 
 from __future__ import annotations
@@ -32,12 +40,14 @@ from groundtune.core.delay import (
     estimate_delay,
     held_delay,
 )
+from groundtune.core.es_match import WEIGHTINGS, MatchOptions, MatchResult, match_loes
 from groundtune.core.fourier import (
     finite_fourier,
     harmonic_grid,
     uniform_grid,
     white_noise_sigma,
 )
+from groundtune.core.freqresp import OUTPUT_CHANNELS, Samples, frequency_responses
 from groundtune.core.loes import (
     ALPHA_EQUATIONS,
     COVARIANCES,
@@ -60,11 +70,13 @@ __all__ = [
     "frequency_grid",
     "spectra_of",
     "MIN_FREQUENCIES",
+    "METHODS",
 ]
 
 FloatArray = NDArray[np.float64]
 
 MIN_FREQUENCIES = 8  # fewest grid points accepted (6 parameters, 2 equations)
+METHODS: tuple[str, ...] = ("equation_error", "frequency_response")
 
 
 @dataclass(frozen=True)
@@ -94,6 +106,14 @@ class IdentifyOptions:
     max_delay_s : largest lag searched by the cross-correlation start [s].
     propagate_tau : add the effect of the delay's standard error to cov(theta).
     ut_alpha, ut_beta, ut_kappa : unscented-transform parameters (see :mod:`.metrics`).
+    method : ``"equation_error"`` (default here, the paper's) or ``"frequency_response"``
+        (the scenario's default; see the module docstring).
+    channels : outputs of the frequency-response match (``"q"`` with ``"az"`` and/or
+        ``"alpha"``); q and a_z by default (no vane).
+    excited_hz : the excitation's frequencies (a multisine's harmonics) for the frequency-
+        response grid; None: the record harmonics k/T in the band.
+    weighting : ``"log_grid"`` (the truth's cost) or ``"inverse_variance"`` (see :mod:`.es_match`).
+    transient_terms : transient terms of the match (see :mod:`.es_match`).
     """
 
     band_hz: tuple[float, float] = (0.1, 2.0)
@@ -110,8 +130,23 @@ class IdentifyOptions:
     ut_alpha: float = 1.0
     ut_beta: float = 2.0
     ut_kappa: float = 0.0
+    method: str = "equation_error"
+    channels: tuple[str, ...] = ("q", "az")
+    excited_hz: tuple[float, ...] | None = None
+    weighting: str = "log_grid"
+    transient_terms: tuple[str, ...] = ("ends",)
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ScenarioError(f"unknown identification method {self.method!r}; valid: "
+                                f"{', '.join(METHODS)}")
+        bad = [c for c in self.channels if c not in OUTPUT_CHANNELS]
+        if bad or "q" not in self.channels or len(self.channels) < 2:
+            raise ScenarioError(f"channels {self.channels!r}: need q and at least one of a_z, "
+                                f"alpha; valid: {', '.join(OUTPUT_CHANNELS)}")
+        if self.weighting not in WEIGHTINGS:
+            raise ScenarioError(f"unknown weighting {self.weighting!r}; valid: "
+                                f"{', '.join(WEIGHTINGS)}")
         f_min, f_max = self.band_hz
         if not (0.0 < f_min < f_max and np.isfinite(f_max)):
             raise ScenarioError(f"band must satisfy 0 < f_min < f_max, got {self.band_hz!r} Hz")
@@ -151,6 +186,12 @@ class Identification:
     duration_s : record span T [s].
     dt_s : sample interval [s].
     options : the options used.
+    method : the method used (a key of :data:`METHODS`).
+    stick_delay : the stick-to-elevator delay, reported beside the LOES equivalent delay by
+        the frequency-response method (None when the elevator does not follow the stick with
+        a delay; with equation error ``delay`` itself is that delay).
+    match_cost : the frequency-response match's mismatch cost per point (None for equation
+        error): small means the LOES describes the aircraft over the band.
     """
 
     delay: DelayEstimate
@@ -160,6 +201,9 @@ class Identification:
     duration_s: float
     dt_s: float
     options: IdentifyOptions
+    method: str = "equation_error"
+    stick_delay: DelayEstimate | None = None
+    match_cost: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dictionary (lists and floats only)."""
@@ -185,6 +229,12 @@ class Identification:
             "duration_s": self.duration_s,
             "dt_s": self.dt_s,
             "options": asdict(self.options),
+            "method": self.method,
+            "delay_kind": ("loes_equivalent" if self.method == "frequency_response"
+                           else "stick_to_elevator"),
+            "stick_delay_s": None if self.stick_delay is None else self.stick_delay.tau_s,
+            "stick_delay_se_s": None if self.stick_delay is None else self.stick_delay.se_s,
+            "match_cost": self.match_cost,
         }
 
 
@@ -260,6 +310,8 @@ def identify(
     IdentificationError
         Singular regression, no stick power, or metrics undefined (det A <= 0).
     """
+    if options.method == "frequency_response":
+        return _identify_frequency_response(record, options)
     freq = frequency_grid(record, options)
     bandwidth = _bandwidth(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
@@ -342,3 +394,62 @@ def _bandwidth(duration_s: float, df_hz: float | None) -> int:
     if df_hz is None or df_hz * duration_s >= 0.99:
         return 0
     return int(np.ceil(2.0 / (duration_s * df_hz)))
+
+
+def _identify_frequency_response(
+    record: ShortPeriodRecord, options: IdentifyOptions
+) -> Identification:
+    """The frequency-response method (module docstring)."""
+    stick_delay = _stick_delay(record, options)
+    series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
+    t = record.t_s
+    fr = frequency_responses(
+        Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
+        options.band_hz, record.v0_m_s, options.excited_hz)
+    start = options.tau_s
+    if start is None and stick_delay is not None:
+        start = stick_delay.tau_s
+    if start is not None:
+        start = float(np.clip(start, 0.0, options.max_delay_s))
+    match = match_loes(fr, MatchOptions(
+        max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
+        noise="sensor" if options.covariance == "sensor" else "residual",
+        terms=options.transient_terms))
+    loes = _matched_loes(match)
+    metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
+                               beta=options.ut_beta, kappa=options.ut_kappa)
+    delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
+                          estimated=True, tau_start_s=float("nan") if start is None else start)
+    return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=fr.freq_hz,
+                          duration_s=record.duration_s, dt_s=record.dt_s, options=options,
+                          method="frequency_response", stick_delay=stick_delay,
+                          match_cost=match.cost)
+
+
+def _matched_loes(match: MatchResult) -> LoesEstimate:
+    """The match as a :class:`LoesEstimate` (cov(theta) marginal over the fitted delay)."""
+    from groundtune.core.loes import THETA_NAMES, a_matrix, b_matrix
+
+    a = a_matrix(match.theta)
+    err = np.abs(match.response - match.model) ** 2
+    fit = 1.0 - np.sum(err, axis=0) / np.sum(np.abs(match.response) ** 2, axis=0)
+    poles = np.linalg.eigvals(a).astype(np.complex128)
+    poles = poles[np.lexsort((-poles.real, -poles.imag))]
+    return LoesEstimate(
+        names=THETA_NAMES, theta=match.theta, cov=match.cov[:6, :6], a_matrix=a,
+        b_matrix=b_matrix(match.theta), poles=poles, tau_s=match.tau_s,
+        alpha_equation="frequency_response",
+        r_squared=(float(fit[0]), float(fit[-1])),
+        s2=(float(match.channel_cost[0]), float(match.channel_cost[-1])))
+
+
+def _stick_delay(record: ShortPeriodRecord, options: IdentifyOptions) -> DelayEstimate | None:
+    """The stick-to-elevator delay, or None when the elevator does not follow the stick."""
+    try:
+        grid_options = IdentifyOptions(band_hz=options.band_hz, max_delay_s=options.max_delay_s,
+                                       coloured=options.coloured)
+        freq = frequency_grid(record, grid_options)
+        _, stick = spectra_of(record, freq, options.trim_samples)
+        return _delay(record, grid_options, freq, stick, 0)
+    except (IdentificationError, DataError):
+        return None

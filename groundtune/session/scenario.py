@@ -92,6 +92,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "metric_set": _Key(str, "zeta_wn"),
         "coloured": _Key(bool, False),
         "covariance": _c("residual", "residual", "sensor"),
+        "method": _c("frequency_response", "frequency_response", "equation_error",
+                     doc="frequency_response (input-referenced responses, equivalent-system "
+                         "match, no vane needed) or equation_error (the paper's)"),
+        "channels": _Key(str, "q,az",
+                         doc="outputs of the frequency-response match: q with az and/or alpha"),
     },
     "strategy": {
         "name": _c("paper", "paper", "model_based",
@@ -265,7 +270,9 @@ class Scenario:
         i = self.identification
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
-                               coloured=i["coloured"], covariance=i["covariance"])
+                               coloured=i["coloured"], covariance=i["covariance"],
+                               method=i["method"],
+                               channels=tuple(c.strip() for c in i["channels"].split(",")))
 
     def sim_config(self, **overrides: Any) -> SimConfig:
         """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""
