@@ -23,7 +23,11 @@ default, alpha optional, so no vane is needed) and fits the LOES with its equiva
 the weighted equivalent-system match (:mod:`.es_match`, the truth's cost); the delay is then
 always fitted with the LOES (a held ``tau_s`` only starts its search), and the stick-to-
 elevator delay (:mod:`.delay`, when the elevator follows the stick) is reported beside it as
-``stick_delay``. Both methods return the same :class:`Identification`.
+``stick_delay``. Both methods return the same :class:`Identification`. Its covariance uses
+the white sensor noise of the outputs (``noise = "sensor"`` of :mod:`.es_match`, whatever
+``covariance`` says): by Monte Carlo (tests/unit/test_es_match.py, 120 runs) its +-2 sigma
+bands cover zeta and omega_n 93-98 % with z-score sd 1.00-1.02, where the fit-residual
+convention was optimistic (sd 1.33-1.38, coverage 86 %).
 """
 
 from __future__ import annotations
@@ -413,7 +417,7 @@ def _identify_frequency_response(
         start = float(np.clip(start, 0.0, options.max_delay_s))
     match = match_loes(fr, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="sensor" if options.covariance == "sensor" else "residual",
+        noise="sensor",
         terms=options.transient_terms))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
