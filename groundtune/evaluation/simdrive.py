@@ -22,9 +22,9 @@ state one maneuver leaves into the next. Time passed to the machine is the vehic
 The result is a frozen :class:`RunRecord`: the outcome, the final gains with their
 uncertainty, the final metrics with theirs, every intermediate estimate, and the truth oracle
 (:func:`sitl_bridge.truth.truth`) at the final gains (and, by default, at every maneuver's
-gains). The truth is the noise-free limit of the same identifier with the same options; when
-the strategy holds the delay, the truth holds the noise-free delay of maneuver 1 (the delay
-estimated from stick to elevator on a closed loop is not the equivalent delay).
+gains). The truth is the estimator-free equivalent-system match of the closed loop's q/η and
+a_z/η responses over the scenario's band (:mod:`sitl_bridge.truth`); the identifier's own
+noise-free limit is the diagnostic :mod:`groundtune.evaluation.estimator_limit`.
 
 Strategy variants (:func:`apply_strategy`) override the scenario's ``[strategy]`` and
 ``[stop]`` keys, e.g. ``"statistical"``, ``"broyden"``, ``"statistical+reuse"`` or
@@ -324,9 +324,9 @@ def truth_at(scenario: Scenario, gains: ArrayLike, tau_s: float | None
     -------
     (metrics, theta, tau_s) ; NaN metrics and empty theta if the oracle failed.
     """
-    # Still the estimator limit (issue 14: the harness is rewired to sitl_bridge.truth.truth,
-    # same call, after the frequency-response identifier lands).
-    from groundtune.evaluation.estimator_limit import estimator_limit as truth
+    # The estimator-free truth (issue 14); the identifier's own noise-free limit is the
+    # diagnostic groundtune.evaluation.estimator_limit.
+    from sitl_bridge.truth import truth
 
     values = np.asarray(gains, dtype=np.float64).reshape(-1)
     k = dict(zip(scenario.gain_names, (float(g) for g in values), strict=True))
