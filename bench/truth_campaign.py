@@ -101,7 +101,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         pm = r["per_maneuver_coverage"]
 
-        def c(name: str) -> str:
+        def c(name: str, pm: dict[str, Any] = pm) -> str:
             v = pm.get(name)
             return "n/a" if v is None else f"{100 * v['rate']:.1f}%/{v['n']}"
 

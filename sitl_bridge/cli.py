@@ -4,8 +4,8 @@ Subcommands:
 
 - ``trim [--airspeed M_S] [--altitude M] [--json]``: the straight-and-level trim (α, δe,
   throttle) and the open-loop modes (short period, phugoid, Dutch roll, roll, spiral);
-- ``truth [--scenario F] [--gains KA KQ | --gain NAME=V ...] [--band F0 F1] [--method linear|
-  nonlinear|both] [--json]``: the truth (equivalent-system match of q/η and a_z/η);
+- ``truth [--scenario F | --journal J] [--gains KA KQ | --gain NAME=V ...] [--band F0 F1]
+  [--method linear|nonlinear|both] [--json]``: the truth (equivalent-system match of q/η and a_z/η);
 - ``serve ...``: the MAVLink vehicle (``sitl_bridge.server.cli``); also what runs when no
   subcommand is given.
 """
@@ -54,11 +54,13 @@ def _truth_inputs(args: argparse.Namespace) -> tuple[SimConfig, dict[str, float]
                                                       tuple[float, float], float, str]:
     """(config, named gains, band [Hz], amplitude [rad], source) from the truth options."""
     from sitl_bridge.truth import DEFAULT_BAND_HZ
-    from sitl_bridge.truth.scenario_settings import truth_settings
+    from sitl_bridge.truth.scenario_settings import truth_settings, truth_settings_from_journal
 
     gains: dict[str, float] = {}
-    if args.scenario is not None:
-        st = truth_settings(args.scenario)
+    journal = getattr(args, "journal", None)
+    if args.scenario is not None or journal is not None:
+        st = (truth_settings(args.scenario) if args.scenario is not None
+              else truth_settings_from_journal(journal))
         cfg, band, amp, source = st.config, st.band_hz, st.amplitude_rad, st.source
         gains.update(st.start_gains)
     else:
@@ -103,7 +105,8 @@ def truth_report(args: argparse.Namespace) -> dict[str, Any]:
                          "use --method nonlinear for other loops' gains")
     ka, kq = gains.get("SAS_KALPHA", cfg.k_alpha), gains.get("SAS_KQ", cfg.k_q)
     report: dict[str, Any] = {"source": source, "gains": gains, "band_hz": list(band),
-                              "responses": list(responses), "delay": "free (matched)"}
+                              "responses": list(responses), "delay": "free (matched)",
+                              "method": f"equivalent-system match ({args.method} loop)"}
     main_match = None
     if args.method in ("linear", "both"):
         main_match = linear_truth(cfg, band, k_alpha=ka, k_q=kq, responses=responses,
@@ -154,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_condition(p_truth)
     p_truth.add_argument("--scenario", default=None,
                          help="scenario TOML: band, condition, [sitl], amplitude, start gains")
+    p_truth.add_argument("--journal", default=None, metavar="JOURNAL.jsonl",
+                         help="the scenario a session flew, from its journal header (when no "
+                         "--scenario is given)")
     p_truth.add_argument("--gains", type=float, nargs=2, default=None, metavar=("KA", "KQ"),
                          help="SAS_KALPHA [rad/rad] and SAS_KQ [s]")
     p_truth.add_argument("--gain", action="append", metavar="NAME=VALUE",

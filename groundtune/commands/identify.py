@@ -1,6 +1,9 @@
 """``groundtune identify FILE``: identify delay, short-period LOES and metrics from a CSV file.
 
-The file format is that of :mod:`groundtune.session.csvio`. Bad files (missing column, non-monotonic
+The file format is that of :mod:`groundtune.session.csvio`. The identification settings come
+from one place (:mod:`groundtune.commands._id_settings`): ``--scenario``, else the session
+journal beside the file, else the default scenario; the report's first line (the JSON's
+``settings``) names them. Bad files (missing column, non-monotonic
 time, NaN, too short for the band) raise :class:`~groundtune.errors.DataError`, which the CLI
 prints as one line with exit status 2.
 """
@@ -14,8 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from groundtune.core.identify import Identification, IdentifyOptions, identify
-from groundtune.core.metrics import METRIC_SETS
+from groundtune.commands._id_settings import (
+    add_settings_arguments,
+    describe,
+    resolve_settings,
+    settings_dict,
+)
+from groundtune.core.identify import Identification, identify
 from groundtune.session.csvio import read_record
 
 __all__ = ["register", "run_identify", "format_report"]
@@ -29,7 +37,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description="Identify the equivalent delay, the short-period LOES theta = [L_alpha, "
         "L_q, L_eta, M_alpha, M_q, M_eta] with cov(theta), and the metrics gamma with R, "
         "from a CSV file with columns t (s), alpha (rad), q (rad/s), az (g, down positive), "
-        "eta (rad), delta (rad).",
+        "eta (rad), delta (rad). The identification settings (method, band, delay, "
+        "covariance) are those of --scenario, else of the session journal beside the file, "
+        "else of the default scenario; single keys can be overridden.",
     )
     parser.add_argument("file", metavar="FILE", help="CSV record")
     parser.add_argument(
@@ -39,57 +49,25 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         metavar="M_S",
         help="trim airspeed [m/s] (default: the file's '# v0_m_s = ...' line)",
     )
-    parser.add_argument(
-        "--band",
-        type=float,
-        nargs=2,
-        default=(0.1, 2.0),
-        metavar=("FMIN", "FMAX"),
-        help="identification band [Hz] (0.1 2.0)",
-    )
+    add_settings_arguments(parser)
     parser.add_argument(
         "--df",
         type=float,
         default=None,
         metavar="HZ",
-        help="frequency step [Hz] (default: harmonics of 1/T)",
-    )
-    parser.add_argument(
-        "--tau",
-        type=float,
-        default=None,
-        metavar="S",
-        help="hold the delay at this value [s] instead of estimating it",
-    )
-    parser.add_argument(
-        "--metrics",
-        default="zeta_wn",
-        choices=sorted(METRIC_SETS),
-        help="metric set (default zeta_wn)",
+        help="frequency step [Hz] (default: the scenario's, harmonics of 1/T)",
     )
     parser.add_argument(
         "--alpha-equation",
-        default="az",
+        default=None,
         choices=("az", "alpha_dot"),
-        help="form of the alpha equation (default az)",
-    )
-    parser.add_argument(
-        "--coloured",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="coloured-residual (HC3 sandwich) covariance (default: on)",
+        help="form of the alpha equation of equation error (default az)",
     )
     parser.add_argument(
         "--eiv",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=None,
         help="errors-in-variables correction for the noise of alpha and q (default: on)",
-    )
-    parser.add_argument(
-        "--covariance",
-        default="residual",
-        choices=("residual", "sensor"),
-        help="cov(theta) from the fit residuals (default) or from the sensor noise alone",
     )
     parser.add_argument(
         "--json",
@@ -101,25 +79,26 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run_identify(args: argparse.Namespace) -> int:
-    """Run the subcommand; returns the exit status (errors propagate to the CLI)."""
+    """Run the subcommand; returns the exit status (errors propagate to the CLI).
+
+    The settings come from ``--scenario``, else the journal beside the file, else the default
+    scenario (:mod:`groundtune.commands._id_settings`); the first line of the report (the
+    ``settings`` object of the JSON) says which.
+    """
     record = read_record(args.file, args.v0)
-    options = IdentifyOptions(
-        band_hz=(float(args.band[0]), float(args.band[1])),
-        df_hz=args.df,
-        tau_s=args.tau,
-        metric_set=args.metrics,
-        alpha_equation=args.alpha_equation,
-        coloured=args.coloured,
-        eiv_correction=args.eiv,
-        covariance=args.covariance,
-    )
-    result = identify(record, options)
+    settings = resolve_settings(args, args.file)
+    delay = None
+    if settings.options.method == "equation_error" and settings.options.tau_s is None:
+        delay = "estimated (one record: nothing to hold; --tau S holds a value)"
+    result = identify(record, settings.options)
+    text = describe(settings, delay)
     if args.json:
-        payload = {"file": str(args.file), "v0_m_s": record.v0_m_s, **result.to_dict()}
+        payload = {"file": str(args.file), "v0_m_s": record.v0_m_s,
+                   "settings": settings_dict(settings, text), **result.to_dict()}
         json.dump(payload, sys.stdout)
         sys.stdout.write("\n")
     else:
-        sys.stdout.write(format_report(result) + "\n")
+        sys.stdout.write(text + "\n" + format_report(result) + "\n")
     return 0
 
 

@@ -1,15 +1,20 @@
 """``groundtune replay FILE.tlog``: identify every maneuver of a recorded flight.
 
 Reads the tlog exactly as the live link delivers messages (damage skipped and counted, with a
-warning), extracts the profile's signals on vehicle time, takes the maneuver windows given with
-``--window T0 T1`` or detects them (onboard excitation marker, else stick activity), and runs
+warning), extracts the profile's signals on vehicle time, takes the maneuver windows of the
+session journal beside the tlog, or those given with ``--window T0 T1``, or detects them
+(onboard excitation marker, else stick activity), and runs
 :func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
-τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``.
-Replay never opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the
-identified maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the
-roles and targets come from the session journal beside the tlog when there is one. ``--view``
-also streams them to a native Rerun viewer; ``--serve`` serves the recording with the web viewer
-on 127.0.0.1 until Ctrl-C (both write ``FILE.rrd`` beside the tlog unless ``--rrd`` says where).
+τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``. The
+identification settings come from one place (:mod:`groundtune.commands._id_settings`):
+``--scenario``, else the journal's scenario, else the default scenario; with the journal the
+delay each maneuver held and the trim airspeed are the session's too, so replaying a session's
+tlog reproduces the journal's estimates. Replay never opens a link and never writes anything to
+a vehicle. With ``--rrd OUT.rrd`` the identified maneuvers are also logged to a Rerun recording
+(s-plane poles, signals, θ, τ, γ); the roles and targets come from the session journal beside
+the tlog when there is one. ``--view`` also streams them to a native Rerun viewer; ``--serve``
+serves the recording with the web viewer on 127.0.0.1 until Ctrl-C (both write ``FILE.rrd``
+beside the tlog unless ``--rrd`` says where).
 """
 
 from __future__ import annotations
@@ -17,12 +22,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from groundtune.commands._id_settings import (
+    IdentificationSettings,
+    add_settings_arguments,
+    describe,
+    resolve_settings,
+    settings_dict,
+)
 from groundtune.core.identify import Identification, IdentifyOptions, identify
 from groundtune.core.maneuvers import Window, WindowResult, explicit_windows
 from groundtune.errors import DataError, GroundtuneError
@@ -31,7 +43,7 @@ from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.link.tlog import TlogReader, TlogStats
 
 __all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
-           "format_table", "to_json", "log_to_rerun"]
+           "format_table", "to_json", "log_to_rerun", "replay_with_settings", "journal_windows"]
 
 
 @dataclass(frozen=True)
@@ -100,6 +112,74 @@ def replay_tlog(
     windows = explicit_windows(spans) if spans else find_windows(tel, detect)
     outcomes = identify_windows(tel, windows, options=options, dt_s=dt_s, v0_m_s=v0_m_s)
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+def journal_windows(journal: Path) -> list[tuple[Window, float | None]]:
+    """The windows the session identified, with the delay it held for each (the journal's
+    ``Identify`` commands, in order)."""
+    from groundtune.protocol import session as ses
+    from groundtune.session.journal import read_journal
+
+    out = []
+    for entry in read_journal(journal).entries:
+        for cmd in entry.commands:
+            if isinstance(cmd, ses.Identify):
+                out.append((Window(cmd.start_s, cmd.end_s, label=f"m{cmd.maneuver + 1}",
+                                   source="journal"), cmd.tau_s))
+    return out
+
+
+def replay_with_settings(
+    path: str | Path,
+    settings: IdentificationSettings,
+    *,
+    profile: str = "sitl",
+    spans: list[tuple[float, float]] | None = None,
+    detect: str = "auto",
+    dt_s: float = 0.02,
+    v0_m_s: float | None = None,
+) -> ReplayResult:
+    """Identify the maneuvers of ``path`` exactly as the session did.
+
+    With a journal (and no explicit ``spans``): the journal's windows, each with the delay the
+    session held for it, at the scenario's trim airspeed, on the live path's extraction
+    (:func:`identify_windows`), so the estimates equal the journal's. Without one: the given or
+    detected windows; when the scenario holds the delay, maneuver 1's estimate is held for the
+    later ones, as a session would.
+    """
+    prof = load_profile(profile)
+    tel = Telemetry(prof)
+    reader = TlogReader(path)
+    for entry in reader:
+        tel.feed(entry.msg)
+    v0 = v0_m_s if v0_m_s is not None else settings.v0_m_s
+    opts = settings.options
+    if settings.journal is not None and not spans:
+        pairs = journal_windows(settings.journal)
+    else:
+        found = explicit_windows(spans) if spans else find_windows(tel, detect)
+        pairs = [(w, None) for w in found]
+    outcomes: list[ManeuverOutcome] = []
+    held: float | None = None
+    for window, tau in pairs:
+        if opts.tau_s is not None:
+            tau = opts.tau_s
+        elif settings.journal is None and settings.hold_tau:
+            tau = held
+        one = identify_windows(tel, [window], options=replace(opts, tau_s=tau), dt_s=dt_s,
+                               v0_m_s=v0)[0]
+        if held is None and one.identification is not None:
+            held = one.identification.delay.tau_s
+        outcomes.append(one)
+    return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+def _delay_text(settings: IdentificationSettings, spans: Any) -> str | None:
+    if settings.journal is not None and not spans and settings.options.tau_s is None:
+        how = ("fitted with the LOES, search started at the delay the session held"
+               if settings.options.method == "frequency_response" else "as the session held it")
+        return f"{how}, per maneuver (journal windows)"
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -228,14 +308,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    help=f"vehicle profile: {', '.join(available_profiles())} or a .toml file")
     p.add_argument("--detect", default="auto", choices=("auto", "markers", "stick"),
                    help="window detection when no --window is given (default auto)")
-    p.add_argument("--band", type=float, nargs=2, default=(0.1, 2.0), metavar=("FMIN", "FMAX"),
-                   help="identification band [Hz] (0.1 2.0)")
-    p.add_argument("--tau", type=float, default=None, metavar="S",
-                   help="hold the delay at this value [s]")
+    add_settings_arguments(p)
     p.add_argument("--dt", type=float, default=0.02, metavar="S",
                    help="resampling step [s] (0.02)")
     p.add_argument("--v0", type=float, default=None, metavar="M_S",
-                   help="trim airspeed [m/s] (default: mean airspeed in each window)")
+                   help="trim airspeed [m/s] (default: the scenario's, as the session does)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--rrd", type=Path, default=None, metavar="OUT.rrd",
                    help="also log the identified maneuvers to this Rerun recording (roles and "
@@ -254,9 +331,10 @@ def run_replay(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.is_file():
         raise DataError(f"tlog file {str(path)!r} does not exist")
-    options = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
-    result = replay_tlog(path, profile=args.profile, spans=args.window, detect=args.detect,
-                         options=options, dt_s=args.dt, v0_m_s=args.v0)
+    settings = resolve_settings(args, path)
+    text = describe(settings, _delay_text(settings, args.window))
+    result = replay_with_settings(path, settings, profile=args.profile, spans=args.window,
+                                  detect=args.detect, dt_s=args.dt, v0_m_s=args.v0)
     if result.stats.messages == 0:
         size = path.stat().st_size
         raise DataError(f"tlog {str(path)!r} holds no MAVLink message: " + (
@@ -274,8 +352,10 @@ def run_replay(args: argparse.Namespace) -> int:
         n = log_to_rerun(result, rrd, path.parent / "journal.jsonl", spawn_viewer=view)
         print(f"groundtune: {n} maneuver(s) logged to {rrd}", file=sys.stderr)
     if args.json:
-        print(json.dumps(to_json(result), indent=2))
+        print(json.dumps({"settings": settings_dict(settings, text), **to_json(result)},
+                         indent=2))
     else:
+        print(text)
         print(format_table(result))
     if serve:
         _serve_until_interrupted(rrd, args.web_port)

@@ -296,7 +296,8 @@ class LiveDriver:
         text = ", ".join(f"{n} {v:.3f}±{2 * s:.3f}" for n, v, s in zip(m.names, m.values, sig,
                                                                         strict=True))
         self.say(f"  identified: tau {idn.delay.tau_s * 1e3:.1f} ms, {text} (2σ)")
-        self.journal.note("identification", maneuver=maneuver, tau_s=idn.delay.tau_s,
+        self.journal.note("identification", maneuver=maneuver, method=idn.method,
+                          tau_s=idn.delay.tau_s,
                           tau_se_s=idn.delay.se_s, theta_names=list(idn.loes.names),
                           theta=list(map(float, idn.loes.theta)),
                           theta_cov=np.asarray(idn.loes.cov).tolist(),

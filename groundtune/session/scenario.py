@@ -34,7 +34,8 @@ if TYPE_CHECKING:
     from sitl_bridge.config import SimConfig
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
-           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario"]
+           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario",
+           "DEFAULT_SCENARIO"]
 
 _DEG = math.pi / 180.0
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
@@ -325,7 +326,12 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(raw, source=p.name)
 
 
-def builtin_scenario(name: str = "paper_baseline") -> Scenario:
+DEFAULT_SCENARIO = "paper_baseline"
+"""The scenario ``groundtune tune`` flies without arguments, and whose identification settings
+``identify`` and ``replay`` use when neither ``--scenario`` nor a journal says otherwise."""
+
+
+def builtin_scenario(name: str = DEFAULT_SCENARIO) -> Scenario:
     """A scenario shipped in ``scenarios/`` by name (without ``.toml``)."""
     path = SCENARIO_DIR / f"{name}.toml"
     if not path.is_file():

@@ -2,13 +2,16 @@
 
 Reads the scenario TOML directly (``tomllib``) so that the truth depends on no part of the
 ground station: ``[identification] band_hz``, ``[flight]``, ``[sitl]`` (SimConfig fields),
-``[excitation] amplitude_deg``, ``[gains.NAME] start`` and ``[metrics.NAME] target``. The ground
-station's own loader (``groundtune.session.scenario``) validates the full file.
+``[excitation] amplitude_deg``, ``[gains.NAME] start`` and ``[metrics.NAME] target``; or the
+same from the scenario table in a session journal's header
+(:func:`truth_settings_from_journal`). The ground station's own loader
+(``groundtune.session.scenario``) validates the full file.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -18,7 +21,8 @@ from typing import Any
 from groundtune.errors import ScenarioError
 from sitl_bridge.config import SimConfig
 
-__all__ = ["TruthSettings", "truth_settings", "SAS_CONFIG_FIELDS"]
+__all__ = ["TruthSettings", "truth_settings", "truth_settings_from_journal",
+           "truth_settings_from_raw", "SAS_CONFIG_FIELDS"]
 
 SAS_CONFIG_FIELDS: dict[str, str] = {"SAS_KALPHA": "k_alpha", "SAS_KQ": "k_q"}
 
@@ -59,6 +63,30 @@ def truth_settings(path: str | Path) -> TruthSettings:
         raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise ScenarioError(f"cannot read scenario {source!r}: {err}") from err
+    return truth_settings_from_raw(raw, source)
+
+
+def truth_settings_from_journal(path: str | Path) -> TruthSettings:
+    """The truth settings of the scenario a session flew, from its journal's header line.
+
+    The header (first line, JSON) holds the scenario's TOML table under
+    ``data.scenario.raw`` (``groundtune.session.journal``); read here as plain JSON.
+    """
+    source = str(path)
+    try:
+        with Path(path).open(encoding="utf-8") as fh:
+            header = json.loads(fh.readline())
+        scenario = header["data"]["scenario"]
+        raw, name = scenario["raw"], scenario.get("source", "?")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ScenarioError(f"cannot read the scenario from journal {source!r}: {err}") from err
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"journal {source!r}: the header's scenario is not a table")
+    return truth_settings_from_raw(raw, f"journal {source} (scenario {name})")
+
+
+def truth_settings_from_raw(raw: dict[str, Any], source: str) -> TruthSettings:
+    """The truth settings of a parsed scenario table (``source`` names it in errors)."""
     ident = _table(raw, "identification", source)
     band = ident.get("band_hz", [0.1, 2.0])
     if not (isinstance(band, list) and len(band) == 2):

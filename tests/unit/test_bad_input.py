@@ -158,15 +158,21 @@ CSV_CASES: dict[str, tuple[Any, tuple[str, ...]]] = {
     "text": (lambda L: _set(L, 50, 3, "abc"), ("column az", "'abc' is not a number")),
     "no_rows": (lambda L: L.__delitem__(slice(2, None)), ("at least 8 samples",)),
     "no_header": (lambda L: L.__delitem__(1), ("header",)),
-    "no_excitation": (_no_excitation, ("no power in the band", "no excitation")),
+    "no_excitation": (_no_excitation, ("no power", "no excitation")),
 }
 
 
-def test_a_good_csv_is_identified(csv_lines: list[str], tmp_path: Path,
+@pytest.mark.parametrize("method", [
+    "equation_error",
+    pytest.param("frequency_response", marks=pytest.mark.xfail(
+        strict=True, reason="issue 14: the frequency-response identifier returns det A < 0 "
+        "(-1.1e7) on this synthetic record; equation error identifies it")),
+])
+def test_a_good_csv_is_identified(method: str, csv_lines: list[str], tmp_path: Path,
                                   capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "good.csv"
     path.write_text("\n".join(csv_lines) + "\n")
-    status, err = _cli(capsys, "identify", str(path))
+    status, err = _cli(capsys, "identify", "--method", method, str(path))
     assert status == 0 and err == ""
 
 

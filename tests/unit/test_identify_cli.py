@@ -39,14 +39,67 @@ def test_json_output_reproduces_the_example_truth_within_two_sigma(
 
 
 def test_held_delay_option_is_used(capsys: pytest.CaptureFixture[str]) -> None:
-    status, out, _ = _run(capsys, "identify", "--json", "--tau", "0.03", str(EXAMPLE))
+    status, out, _ = _run(capsys, "identify", "--json", "--method", "equation_error",
+                          "--tau", "0.03", str(EXAMPLE))
     got = json.loads(out)
     assert status == 0 and got["tau_s"] == 0.03 and got["tau_estimated"] is False
+    text = got["settings"]["text"]
+    assert "delay held at 0.03 s" in text and "overrides" in text, text
+
+
+def test_settings_come_from_the_default_scenario_and_are_printed(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Without --scenario or a journal: the default scenario's method, band and covariance
+    (issue 14: identify once defaulted to 0.1-2 Hz, coloured on, where the scenarios say
+    0.2-2 Hz, coloured off)."""
+    from groundtune.session.scenario import DEFAULT_SCENARIO, builtin_scenario
+
+    expected = builtin_scenario(DEFAULT_SCENARIO).identify_options()
+    status, out, _ = _run(capsys, "identify", "--json", str(EXAMPLE))
+    got = json.loads(out)
+    err = got["settings"]["text"]
+    assert status == 0
+    assert got["options"]["band_hz"] == list(expected.band_hz)
+    assert got["options"]["method"] == expected.method
+    assert got["options"]["coloured"] == expected.coloured
+    assert got["settings"]["source"] == f"default scenario {DEFAULT_SCENARIO}"
+    band = f"band {expected.band_hz[0]:g}-{expected.band_hz[1]:g} Hz"
+    assert f"method {expected.method}" in err and band in err, err
+
+
+def test_scenario_option_selects_its_settings(capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = _run(capsys, "identify", "--json", "--scenario", "paper_grauer",
+                          str(EXAMPLE))
+    got = json.loads(out)
+    err = got["settings"]["text"]
+    assert status == 0 and got["method"] == "equation_error"
+    assert got["options"]["band_hz"] == [0.2, 2.0] and got["options"]["coloured"] is False
+    assert "scenario paper_grauer" in err and "method equation_error" in err, err
+
+
+def test_the_journal_beside_the_file_supplies_the_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A record beside a session journal is identified with the journal's scenario."""
+    from groundtune.session.journal import JournalWriter, journal_header
+    from groundtune.session.scenario import builtin_scenario
+
+    scenario = builtin_scenario("paper_grauer")
+    with JournalWriter(tmp_path / "journal.jsonl", journal_header(scenario)):
+        pass
+    csv = tmp_path / EXAMPLE.name
+    csv.write_text(EXAMPLE.read_text())
+    status, out, _ = _run(capsys, "identify", "--json", str(csv))
+    err = json.loads(out)["settings"]["text"]
+    assert status == 0 and json.loads(out)["method"] == "equation_error"
+    assert "journal" in err and "paper_grauer" in err, err
 
 
 def test_text_output_names_the_estimates(capsys: pytest.CaptureFixture[str]) -> None:
     status, out, _ = _run(capsys, "identify", "--band", "0.2", "2.0", str(EXAMPLE))
     assert status == 0
+    assert out.startswith("identification: method ") and "band 0.2-2 Hz" in out.splitlines()[0]
     assert "tau =" in out and "M_alpha" in out and "zeta" in out and "poles" in out
 
 

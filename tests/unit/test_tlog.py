@@ -152,7 +152,8 @@ def _replay_json(path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[dict, 
 
     from groundtune.cli import main
 
-    status = main(["replay", str(path), "--json"])
+    # the synthetic flight is generated from the equation-error LOES (the reader is under test)
+    status = main(["replay", str(path), "--json", "--method", "equation_error"])
     out = capsys.readouterr()
     assert status == 0
     return json.loads(out.out), out.err
