@@ -1,9 +1,17 @@
 """The Cramer-Rao bound on the metrics for one maneuver of a scenario at the target gains.
 
-:func:`information_bound`: output error in the frequency domain on alpha, q and a_z with the
-SITL's white sensor noise, the delay known, and the flight time it implies for a +-2 sigma band
-inside the threshold: the physical limit the strategies are compared with
-(``groundtune montecarlo``, ``bench/strategies.py``).
+:func:`information_bound`: output error in the frequency domain with the SITL's white sensor
+noise on the outputs the scenario's identifier uses (the measurement model of its method):
+
+- ``frequency_response``: the ``[identification] channels`` (q and a_z, α too when listed), the
+  delay a free parameter fitted with the LOES (as the identifier does);
+- ``equation_error``: α, q and a_z, the delay known (held, as the paper's procedure does).
+
+It also gives the flight time implied for a ±2σ band inside the threshold: the physical limit
+the strategies are compared with (``groundtune montecarlo``, ``bench/strategies.py``), and the
+denominator of the per-maneuver scatter ÷ bound of ``bench/information_bound_scatter.py``.
+Units: α [rad], q [rad/s], a_z [g] (``a_z = (V0/g)(α̇ − q)``, the kinematics of the identifier
+and of the SITL's accelerometer), each with its sensor σ in the same unit.
 """
 
 from __future__ import annotations
@@ -14,11 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.loes import G0_M_S2
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.simdrive import target_gains
 from groundtune.session.scenario import Scenario
 
-__all__ = ["InformationBound", "information_bound"]
+__all__ = ["InformationBound", "information_bound", "loes_outputs", "measurement_model",
+           "OUTPUTS"]
 
 FloatArray = NDArray[np.float64]
 
@@ -36,6 +46,9 @@ class InformationBound:
     maneuvers_needed : per metric, maneuvers so that 2 sigma / sqrt(N) <= threshold (>= 1).
     window_s : seconds of one maneuver [s]; flight_s : window_s x max(maneuvers_needed) [s].
     theta_sigma : the bound on the LOES parameters' sigma from one maneuver.
+    outputs : the measured outputs of the model (``alpha``, ``q``, ``az``).
+    delay_free : the delay is a fitted parameter (its uncertainty is in the bound).
+    method : the identification method whose measurement model this is.
     """
 
     gains: tuple[float, ...]
@@ -47,6 +60,9 @@ class InformationBound:
     window_s: float
     flight_s: float
     theta_sigma: tuple[float, ...]
+    outputs: tuple[str, ...] = ("alpha", "q", "az")
+    delay_free: bool = False
+    method: str = "equation_error"
 
 
 def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
@@ -54,27 +70,30 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
     """Cramer-Rao bound on the metrics for one maneuver at ``gains`` (default: the target gains).
 
     Output error in the frequency domain on the harmonic grid of the maneuver's record inside
-    the identification band: outputs alpha, q and a_z of the LOES ``(sI - A)^-1 B e^{-s tau}``
-    driven by the noise-free stick, with the SITL's white sensor noise (per-bin power
-    ``sigma^2 dt T``); the LOES is the oracle's at ``gains``, the delay known. Fisher
-    information ``F = sum 2 Re(J^H J) / P`` over bins and outputs; cov(theta) >= F^-1; the
-    metrics' bound by the unscented transform of the identifier.
+    the identification band: the outputs of the scenario's method (module docstring) of the
+    LOES ``(sI - A)^-1 B e^{-s tau}`` driven by the noise-free stick, with the SITL's white
+    sensor noise (per-bin power ``sigma^2 dt T``); the LOES and delay are the truth's at
+    ``gains``. Fisher information ``F = sum 2 Re(J^H J) / P`` over bins and outputs over
+    theta (and tau when the method fits it); cov(theta) >= the theta block of F^-1; the metrics'
+    bound by the unscented transform of the identifier.
 
     Raises
     ------
     ScenarioError
-        If the target gains are unknown (the oracle could not be matched to the targets).
+        If the target gains are unknown (the truth could not be matched to the targets).
     """
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
+    from groundtune.evaluation.simdrive import truth_at
 
     k = tuple(gains) if gains is not None else target_gains(scenario)
     if not k:
         raise ScenarioError(f"{scenario.name}: no gains meet the targets on the truth oracle")
-    tau = truth_delay(scenario) if scenario.strategy["hold_tau"] else None
-    metrics, theta_t, tau_t = truth_at(scenario, k, tau)
+    metrics, theta_t, tau_t = truth_at(scenario, k, None)
     theta = np.asarray(theta_t, dtype=np.float64)
-    info = _fisher(scenario, k, theta, tau_t)
-    cov: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
+    method, outputs = measurement_model(scenario)
+    delay_free = method == "frequency_response"
+    info = _fisher(scenario, k, theta, tau_t, outputs, delay_free)
+    cov_all: FloatArray = np.asarray(np.linalg.inv(info), dtype=np.float64)
+    cov = cov_all[: theta.size, : theta.size]
     from groundtune.core.metrics import estimate_metrics
 
     gam = estimate_metrics(theta, cov, scenario.identification["metric_set"])
@@ -87,23 +106,39 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
         tuple(float(x) for x in k), tuple(gam.names), tuple(float(v) for v in metrics),
         tuple(float(s) for s in sigma), tuple(float(t) for t in thr),
         tuple(float(x) for x in needed), window, float(window * np.max(np.ceil(needed))),
-        tuple(float(s) for s in np.sqrt(np.diag(cov))))
+        tuple(float(s) for s in np.sqrt(np.diag(cov))), outputs, delay_free, method)
 
 
-def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: float
-            ) -> FloatArray:
+def measurement_model(scenario: Scenario) -> tuple[str, tuple[str, ...]]:
+    """(method, measured outputs) of the scenario's identifier."""
+    ident = scenario.identification
+    method = str(ident.get("method", "equation_error"))
+    if method == "frequency_response":
+        chosen = {c.strip() for c in str(ident.get("channels", "q,az")).split(",")}
+        return method, tuple(c for c in OUTPUTS if c in chosen)
+    return method, OUTPUTS
+
+
+OUTPUTS: tuple[str, ...] = ("alpha", "q", "az")
+_SENSOR_KEYS = {"alpha": "alpha_rad", "q": "q_rad_s", "az": "az_g"}
+
+
+def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: float,
+            outputs: tuple[str, ...], delay_free: bool) -> FloatArray:
     from sitl_bridge.config import DEFAULT_SENSOR_SIGMA
 
     freq, eta_f, dt, span, v0 = _stick_spectrum(scenario, gains)
     cfg = scenario.sim_config()
-    sig = np.array([DEFAULT_SENSOR_SIGMA[c] for c in ("alpha_rad", "q_rad_s", "az_g")])
+    sig = np.array([DEFAULT_SENSOR_SIGMA[_SENSOR_KEYS[c]] for c in outputs])
     power = (sig * cfg.noise_scale) ** 2 * dt * span
     if not np.all(power > 0):
         raise ScenarioError(f"{scenario.name}: noise_scale 0 gives no information bound")
-    jac = np.stack([_d_outputs(theta, i, freq, eta_f, tau, v0) for i in range(theta.size)],
-                   axis=-1)  # (bins, outputs, params)
-    info = np.zeros((theta.size, theta.size))
-    for j in range(3):
+    params = np.append(theta, tau) if delay_free else theta
+    cols = [OUTPUTS.index(c) for c in outputs]
+    jac = np.stack([_d_outputs(params, i, freq, eta_f, v0, None if delay_free else tau)[:, cols]
+                    for i in range(params.size)], axis=-1)  # (bins, outputs, params)
+    info = np.zeros((params.size, params.size))
+    for j in range(len(outputs)):
         block = jac[:, j, :]
         info += 2.0 * np.real(block.conj().T @ block) / power[j]
     return info
@@ -127,25 +162,33 @@ def _stick_spectrum(scenario: Scenario, gains: Sequence[float]
     return freq, eta_f, rec.dt_s, rec.duration_s, rec.v0_m_s
 
 
-def _outputs(theta: FloatArray, freq: FloatArray, eta_f: NDArray[np.complex128], tau: float,
-             v0: float) -> NDArray[np.complex128]:
-    """(bins, 3) LOES alpha [rad], q [rad/s], a_z [g] spectra."""
-    g = 9.80665
+def loes_outputs(theta: FloatArray, freq: FloatArray, eta_f: NDArray[np.complex128],
+                 tau: float, v0: float) -> NDArray[np.complex128]:
+    """(bins, 3) LOES alpha [rad], q [rad/s], a_z [g] spectra for the stick spectrum ``eta_f``.
+
+    ``a_z = (V0 / g)(alpha_dot - q) = (V0 / g)(L_alpha alpha + (L_q - 1) q + L_eta u)`` in g
+    (the identifier's kinematics; divided by g once).
+    """
     la, lq, le, ma, mq, me = theta
     s = 2j * np.pi * freq
     u = eta_f * np.exp(-s * tau)
     det = (s - la) * (s - mq) - lq * ma
     alpha = ((s - mq) * le + lq * me) * u / det
     q = (ma * le + (s - la) * me) * u / det
-    az = (v0 / g) * (la * alpha + (lq - 1.0) * q + le * u) / g
+    az = (v0 / G0_M_S2) * (la * alpha + (lq - 1.0) * q + le * u)
     return np.column_stack([alpha, q, az])
 
 
-def _d_outputs(theta: FloatArray, i: int, freq: FloatArray, eta_f: NDArray[np.complex128],
-               tau: float, v0: float) -> NDArray[np.complex128]:
-    h = 1e-6 * max(1.0, abs(float(theta[i])))
-    up, dn = theta.copy(), theta.copy()
+def _d_outputs(params: FloatArray, i: int, freq: FloatArray, eta_f: NDArray[np.complex128],
+               v0: float, tau: float | None) -> NDArray[np.complex128]:
+    """Derivative of the outputs by ``params[i]`` (``params`` = theta, or theta and tau when
+    ``tau`` is None)."""
+    h = 1e-6 * max(1.0, abs(float(params[i])))
+    up, dn = params.copy(), params.copy()
     up[i] += h
     dn[i] -= h
-    diff = _outputs(up, freq, eta_f, tau, v0) - _outputs(dn, freq, eta_f, tau, v0)
-    return np.asarray(diff / (2.0 * h))
+
+    def out(p: FloatArray) -> NDArray[np.complex128]:
+        return loes_outputs(p[:6], freq, eta_f, float(p[6]) if tau is None else tau, v0)
+
+    return np.asarray((out(up) - out(dn)) / (2.0 * h))
