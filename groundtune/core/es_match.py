@@ -27,7 +27,11 @@ channel), which trades that definition for efficiency at noise. ``cost`` reports
 paper's end term does for equation error, ``x(0)`` and ``x(T)`` come from the *measured*
 outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha measured or, with
 no vane, from a_z through the output equation; then ``G_hat_c = (Y_c - T_c) / U``, with no
-free parameter that could absorb model mismatch. Optional free terms (fitted linearly for
+free parameter that could absorb model mismatch. ``"tails"`` instead fits the quiet lead and
+tail in the time domain (the LOES free response from a state at the end plus a slow
+polynomial per channel, the phugoid seen over the window), and adds the slow part's
+expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES end term; measured no better on
+the SITL than ``"ends"``, so not the default. Optional free terms (fitted linearly for
 each (theta, tau) on the linearised cost, i.e. variable projection): ``"loes"`` adds
 ``(b_0 + b_1 s) / D(s)`` per channel, ``"slowN"`` adds ``b_1 / s + ... + b_N / s^N`` (slow
 modes seen from the band), each also times ``e^{-sT}`` off the record harmonics. Measured on
@@ -36,7 +40,9 @@ the truth's) and bias zeta low, so they are off by default.
 
 **Start.** ``tau`` on a grid over ``[0, max_delay]`` (or around a given start), each with the
 linear equation-error fit of theta on the naive responses (alpha/eta synthesised from q and
-a_z when no vane is used); the best pair starts the match, which keeps ``tau`` in its window.
+a_z when no vane is used); the match runs from the best three local minima of that cost over
+``tau`` (``J`` is multimodal in ``tau``) and keeps the lowest final cost; ``tau`` stays in
+its window.
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
@@ -55,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
 
+from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
 from groundtune.core.freqresp import FrequencyResponses
 from groundtune.core.loes import G0_M_S2
 from groundtune.errors import IdentificationError
@@ -78,10 +85,7 @@ NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
 _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
-
-
-def _is_slow(term: str) -> bool:
-    return term.startswith("slow") and term[4:] in ("", "1", "2", "3", "4", "5", "6")
+_STARTS = 3  # local minima of the start cost over tau from which the match is run
 
 
 @dataclass(frozen=True)
@@ -114,7 +118,7 @@ class MatchOptions:
         if self.noise not in NOISE_MODELS:
             raise IdentificationError(f"unknown noise model {self.noise!r}; valid: "
                                       f"{', '.join(NOISE_MODELS)}")
-        bad = [t for t in self.terms if t not in ("ends", "loes") and not _is_slow(t)]
+        bad = [t for t in self.terms if t not in ("ends", "tails", "loes") and not is_slow(t)]
         if bad:
             raise IdentificationError(f"unknown transient terms {bad}; valid: 'ends', 'loes', "
                                       "'slowN' (N = 1..6)")
@@ -163,51 +167,6 @@ def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: flo
     return np.asarray(np.column_stack([table[c] * delay for c in channels]), dtype=np.complex128)
 
 
-def _transient_basis(theta: FloatArray, s: ComplexArray, duration_s: float,
-                     on_harmonics: bool, terms: tuple[str, ...]) -> ComplexArray:
-    """(M, n) transient shapes of one channel (module docstring)."""
-    den = s * s - (theta[0] + theta[4]) * s + (theta[0] * theta[4] - theta[1] * theta[3])
-    shapes: list[ComplexArray] = []
-    if "loes" in terms:
-        shapes += [1.0 / den, s / den]
-    for term in terms:
-        if term.startswith("slow"):
-            order = int(term[4:] or 2)
-            shapes += [s ** (-i) for i in range(1, order + 1)]
-    if not on_harmonics:
-        end = np.exp(-s * duration_s)
-        shapes += [end * v for v in shapes]
-    return np.asarray(np.column_stack(shapes), dtype=np.complex128)
-
-
-def _loes_state(theta: FloatArray, values: dict[str, float], stick: float, v0_m_s: float
-                ) -> FloatArray:
-    """LOES state [alpha, q] from measured output values (alpha from a_z if no vane)."""
-    q = values["q"]
-    if "alpha" in values:
-        return np.array([values["alpha"], q])
-    la, lq, le = theta[0], theta[1], theta[2]
-    alpha = ((G0_M_S2 / v0_m_s) * values["az"] - (lq - 1.0) * q - le * stick) / la
-    return np.array([alpha, q])
-
-
-def _end_transient(theta: FloatArray, fr: FrequencyResponses) -> ComplexArray:
-    """(M, C) transient of the LOES from its states at the record's ends (measured values)."""
-    s = 1j * fr.omega
-    start = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
-    end = dict(zip(fr.channels, (float(v) for v in fr.end_values), strict=True))
-    x0 = _loes_state(theta, start, 0.0, fr.v0_m_s)
-    xt = _loes_state(theta, end, fr.stick_end, fr.v0_m_s)
-    la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    drive = x0[:, None] - xt[:, None] * np.exp(-s * fr.duration_s)[None, :]  # (2, M)
-    x_alpha = ((s - mq) * drive[0] + lq * drive[1]) / den
-    x_q = (ma * drive[0] + (s - la) * drive[1]) / den
-    table = {"alpha": x_alpha, "q": x_q,
-             "az": (fr.v0_m_s / G0_M_S2) * (la * x_alpha + (lq - 1.0) * x_q)}
-    return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
-
-
 @dataclass(frozen=True)
 class _Problem:
     """The data of one match and the residuals of (theta, tau)."""
@@ -227,12 +186,18 @@ class _Problem:
         model = loes_responses(p[:6], float(p[6]), s, fr.v0_m_s, fr.channels)
         if not self.transient:
             return fr.response, model, 0
-        if "ends" in self.terms:
-            ends = _end_transient(p[:6], fr)
+        if "tails" in self.terms:
+            windows = window_transient(p[:6], fr, float(p[6]))
+            ends = windows if windows is not None else end_transient(p[:6], fr)
+            if len(self.terms) == 1:
+                return (fr.output_f - ends) / fr.input_f[:, None], model, 0
+            fr = replace(fr, output_f=fr.output_f - ends)
+        elif "ends" in self.terms:
+            ends = end_transient(p[:6], fr)
             if self.terms == ("ends",):
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
-        basis = _transient_basis(p[:6], s, fr.duration_s, fr.on_record_harmonics,
+        basis = transient_basis(p[:6], s, fr.duration_s, fr.on_record_harmonics,
                                  self.terms)
         g_hat = np.empty_like(model)
         for c in range(len(fr.channels)):
@@ -307,11 +272,30 @@ def _window(options: MatchOptions) -> tuple[float, float]:
     return lo, min(options.max_delay_s, max(options.tau_start_s + 0.1, lo + 0.02))
 
 
-def _start(fr: FrequencyResponses, window: tuple[float, float]) -> FloatArray:
+def _starts(fr: FrequencyResponses, window: tuple[float, float]) -> list[FloatArray]:
+    """The best :data:`_STARTS` local minima over tau of the equation-error start's cost."""
     taus = np.arange(window[0], window[1] + 1e-12, _TAU_GRID_STEP_S)
     fits = [_equation_error_start(fr, float(t)) for t in taus]
-    best = int(np.argmin([c for _, c in fits]))
-    return np.concatenate([fits[best][0], [taus[best]]])
+    cost = np.array([c for _, c in fits])
+    lower_left = np.concatenate([[True], cost[1:] <= cost[:-1]])
+    lower_right = np.concatenate([cost[:-1] <= cost[1:], [True]])
+    local = [int(i) for i in np.nonzero(lower_left & lower_right)[0]]
+    best = sorted(local, key=lambda i: cost[i])[:_STARTS]
+    return [np.concatenate([fits[i][0], [taus[i]]]) for i in best]
+
+
+def _solve(problem: _Problem, p0: FloatArray, window: tuple[float, float]
+           ) -> optimize.OptimizeResult:
+    lower = np.concatenate([np.full(6, -np.inf), [window[0]]])
+    upper = np.concatenate([np.full(6, np.inf), [window[1]]])
+    p0 = p0.copy()
+    p0[6] = float(np.clip(p0[6], window[0] + 1e-6, window[1] - 1e-6))
+    try:
+        return optimize.least_squares(problem.residuals, p0, bounds=(lower, upper),
+                                      x_scale="jac", jac="3-point", xtol=1e-12, ftol=1e-12,
+                                      gtol=1e-12, max_nfev=400)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise IdentificationError(f"frequency-response match failed: {err}") from err
 
 
 def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -> MatchResult:
@@ -327,16 +311,8 @@ def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -
         raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
     window = _window(options)
     problem = _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms)
-    p0 = _start(fr, window)
-    lower = np.concatenate([np.full(6, -np.inf), [window[0]]])
-    upper = np.concatenate([np.full(6, np.inf), [window[1]]])
-    p0[6] = float(np.clip(p0[6], window[0] + 1e-6, window[1] - 1e-6))
-    try:
-        sol = optimize.least_squares(problem.residuals, p0, bounds=(lower, upper),
-                                     x_scale="jac", jac="3-point", xtol=1e-12, ftol=1e-12,
-                                     gtol=1e-12, max_nfev=400)
-    except (ValueError, np.linalg.LinAlgError) as err:
-        raise IdentificationError(f"frequency-response match failed: {err}") from err
+    sols = [_solve(problem, p0, window) for p0 in _starts(fr, window)]
+    sol = min(sols, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
     p = np.asarray(sol.x, dtype=np.float64)
     _check_interior(p[6], window, float(np.sum(sol.fun**2)))
     return _result(problem, p, np.asarray(sol.jac, dtype=np.float64), window, options.noise)
