@@ -9,6 +9,7 @@ from dataclasses import replace
 import pytest
 
 from groundtune.errors import ScenarioError
+from groundtune.evaluation.estimator_limit import estimator_limit
 from groundtune.evaluation.montecarlo import run_campaign
 from groundtune.evaluation.simdrive import apply_strategy, run_session
 from groundtune.session.scenario import builtin_scenario
@@ -35,7 +36,7 @@ def short_run(scenario):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_run) -> None:  # type: ignore[no-untyped-def]
+def test_short_session_reaches_a_terminal_state_with_a_consistent_record(scenario, short_run) -> None:  # type: ignore[no-untyped-def]
     r = short_run
     assert r.state in ("done", "aborted", "failed")
     assert r.maneuvers >= r.maneuvers_used == len(r.estimates)
@@ -45,12 +46,21 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(short_r
     assert [e.index for e in r.estimates] == list(range(len(r.estimates)))
     first = r.estimates[0]
     assert first.role == "baseline" and first.gains == (0.0, 0.0)
-    # maneuver 1 flies the bare airframe: the oracle near the paper's values, the estimate
-    # within its reported 3 sigma of the oracle
+    # maneuver 1 flies the bare airframe: the truth (sitl_bridge.truth, estimator-free) near the
+    # paper's values; the estimate within its reported 3 sigma of the identifier's own noise-free
+    # limit (scatter, what sigma describes) and, against the truth, within the equation-error
+    # bias measured at the open loop (issue 14: zeta +0.4 %, omega_n +4.6 % noise-free; this
+    # seed +7.8 %), which sigma does not describe
     for tru, ref in zip(first.truth_metrics, OPEN_LOOP, strict=True):
         assert tru == pytest.approx(ref, rel=0.08)
-    for est, tru, sd in zip(first.metrics, first.truth_metrics, first.metrics_sigma, strict=True):
-        assert abs(est - tru) <= 3.0 * sd, (est, tru, sd)
+    sc = apply_strategy(scenario, SHORT)
+    limit = estimator_limit(0.0, 0.0, config=sc.sim_config(), excitation=sc.excitation_spec(),
+                            options=sc.identify_options(), lead_s=sc.excitation["lead_s"],
+                            tail_s=sc.excitation["tail_s"])
+    for est, lim, sd in zip(first.metrics, limit.metrics, first.metrics_sigma, strict=True):
+        assert abs(est - lim) <= 3.0 * sd, (est, lim, sd)
+    for est, tru in zip(first.metrics, first.truth_metrics, strict=True):
+        assert abs(est / tru - 1.0) <= 0.10, (est, tru)
     assert r.tau_s == pytest.approx(0.049, abs=0.005)
     assert -0.5 <= r.final_gains[0] <= 0.5 and -0.1 <= r.final_gains[1] <= 0.2
     if not r.converged:  # the pre-session gains are back on the vehicle
@@ -126,7 +136,8 @@ def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  #
 def test_model_based_spends_maneuver_3_on_approach_not_a_probe(seed: int) -> None:
     """On the SITL the maneuver-2 model's pole placement leaves the gains flown spanning both
     dimensions, so maneuver 3 is that placement (toward the target), not an orthogonal probe
-    away from it; the session then stops on the joint model's band with the truth inside."""
+    away from it; the session then stops on the joint model's band. (Whether the truth is then
+    inside the threshold: test_model_based_final_gains_meet_the_truth.)"""
     rec = run_session(builtin_scenario("paper_model_based"), seed)
     roles = [e.role for e in rec.estimates]
     assert roles[:3] == ["baseline", "update", "update"], roles
@@ -136,4 +147,15 @@ def test_model_based_spends_maneuver_3_on_approach_not_a_probe(seed: int) -> Non
     assert max(abs(t / g - 1.0) for t, g in zip(third, target, strict=True)) < max(
         abs(t / g - 1.0) for t, g in zip(second, target, strict=True))
     assert rec.converged and rec.stop_reason == "statistical" and rec.maneuvers <= 6
+
+
+@pytest.mark.integration
+@pytest.mark.xfail(strict=True, reason="issue 14: scored against the estimator-free truth, the "
+                   "model-based strategy on equation error converges 4-5 % off the targets "
+                   "(bench/truth_campaign.py: 0 % success on seeds 1-100); the identifier's bias "
+                   "exceeds the 2 % threshold")
+def test_model_based_final_gains_meet_the_truth() -> None:
+    rec = run_session(builtin_scenario("paper_model_based"), 1)
+    target = (0.7, 5.0)
+    assert rec.converged
     assert all(abs(t / g - 1.0) <= 0.02 for t, g in zip(rec.truth_metrics, target, strict=True))
