@@ -36,7 +36,8 @@ def short_run(scenario):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_short_session_reaches_a_terminal_state_with_a_consistent_record(scenario, short_run) -> None:  # type: ignore[no-untyped-def]
+def test_short_session_reaches_a_terminal_state_with_a_consistent_record(  # type: ignore[no-untyped-def]
+        scenario, short_run) -> None:
     r = short_run
     assert r.state in ("done", "aborted", "failed")
     assert r.maneuvers >= r.maneuvers_used == len(r.estimates)
