@@ -15,7 +15,7 @@ from typing import Any
 
 from groundtune.errors import ScenarioError
 from groundtune.session.app import TuneOptions, run_tune
-from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.session.scenario import DEFAULT_SCENARIO, SCENARIO_DIR, load_scenario
 from groundtune.session.summary import format_summary, summary_json
 
 __all__ = ["register", "run"]
@@ -23,12 +23,14 @@ __all__ = ["register", "run"]
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "tune", help="tune the gains in flight (default: built-in SITL, paper scenario)",
+        "tune", help="tune the gains in flight (default: built-in SITL, the paper's case with "
+        f"the model-based strategy, scenarios/{DEFAULT_SCENARIO}.toml)",
         description="Fly the Learn-to-Fly procedure: identify the closed-loop LOES per "
         "maneuver, perturb each gain, take Gauss-Newton steps until the metrics are within the "
         "threshold. Without --connect, a built-in SITL of the Ultra Stick 120 is started.")
-    p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / "paper_baseline.toml",
-                   help="scenario TOML (default: scenarios/paper_baseline.toml)")
+    p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / f"{DEFAULT_SCENARIO}.toml",
+                   help=f"scenario TOML (default: scenarios/{DEFAULT_SCENARIO}.toml; Grauer's "
+                   "exact procedure: scenarios/paper_baseline.toml)")
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
                    "/dev/ttyUSB0); default: start the built-in SITL")

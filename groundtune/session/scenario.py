@@ -328,8 +328,9 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(raw, source=p.name)
 
 
-DEFAULT_SCENARIO = "paper_baseline"
-"""The scenario ``groundtune tune`` flies without arguments, and whose identification settings
+DEFAULT_SCENARIO = "paper_model_based"
+"""The scenario ``groundtune tune`` flies without arguments (the product's configuration on the
+paper's case; Grauer's exact procedure is ``paper_baseline``), and whose identification settings
 ``identify`` and ``replay`` use when neither ``--scenario`` nor a journal says otherwise."""
 
 

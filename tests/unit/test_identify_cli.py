@@ -69,13 +69,13 @@ def test_settings_come_from_the_default_scenario_and_are_printed(
 
 
 def test_scenario_option_selects_its_settings(capsys: pytest.CaptureFixture[str]) -> None:
-    status, out, _ = _run(capsys, "identify", "--json", "--scenario", "paper_grauer",
+    status, out, _ = _run(capsys, "identify", "--json", "--scenario", "paper_baseline",
                           str(EXAMPLE))
     got = json.loads(out)
     err = got["settings"]["text"]
     assert status == 0 and got["method"] == "equation_error"
     assert got["options"]["band_hz"] == [0.2, 2.0] and got["options"]["coloured"] is False
-    assert "scenario paper_grauer" in err and "method equation_error" in err, err
+    assert "scenario paper_baseline" in err and "method equation_error" in err, err
 
 
 def test_the_journal_beside_the_file_supplies_the_settings(
@@ -85,7 +85,7 @@ def test_the_journal_beside_the_file_supplies_the_settings(
     from groundtune.session.journal import JournalWriter, journal_header
     from groundtune.session.scenario import builtin_scenario
 
-    scenario = builtin_scenario("paper_grauer")
+    scenario = builtin_scenario("paper_baseline")
     with JournalWriter(tmp_path / "journal.jsonl", journal_header(scenario)):
         pass
     csv = tmp_path / EXAMPLE.name
@@ -93,7 +93,7 @@ def test_the_journal_beside_the_file_supplies_the_settings(
     status, out, _ = _run(capsys, "identify", "--json", str(csv))
     err = json.loads(out)["settings"]["text"]
     assert status == 0 and json.loads(out)["method"] == "equation_error"
-    assert "journal" in err and "paper_grauer" in err, err
+    assert "journal" in err and "paper_baseline" in err, err
 
 
 def test_text_output_names_the_estimates(capsys: pytest.CaptureFixture[str]) -> None:

@@ -55,7 +55,7 @@ def test_az_response_matches_the_linearized_loop_of_the_sitl() -> None:
 
 
 def test_measurement_model_follows_the_method_and_channels() -> None:
-    assert measurement_model(builtin_scenario("paper_grauer")) == (
+    assert measurement_model(builtin_scenario("paper_baseline")) == (
         "equation_error", ("alpha", "q", "az"))
     assert measurement_model(builtin_scenario("paper_no_alpha")) == (
         "frequency_response", ("q", "az"))
@@ -65,7 +65,7 @@ def test_measurement_model_follows_the_method_and_channels() -> None:
 def test_bound_for_the_frequency_response_method() -> None:
     """q and a_z with the delay free; alpha added can only tighten it; the bound scales with the
     sensor noise."""
-    base = builtin_scenario("paper_baseline")
+    base = builtin_scenario("paper_no_alpha")
     b = information_bound(base, GAINS)
     assert b.method == "frequency_response" and b.delay_free and b.outputs == ("q", "az")
     assert all(s > 0 for s in b.sigma_one)

@@ -48,7 +48,25 @@ def test_paper_baseline_is_the_papers_case() -> None:
     sim = s.sim_config()
     assert (sim.k_alpha, sim.k_q, sim.noise_scale) == (0.0, 0.0, 1.0)
     assert s.identify_options().band_hz == (0.2, 2.0)
+    assert s.identify_options().method == "equation_error"  # Grauer's exact procedure
+    assert s.strategy["name"] == "paper"
     assert s.session_config(keep=True).keep
+
+
+def test_the_default_scenario_is_the_products_configuration_on_the_papers_case() -> None:
+    """``groundtune tune`` without arguments: the paper's case (condition, gains, targets,
+    maneuver) with the model-based strategy; Grauer's procedure stays one scenario away."""
+    from groundtune.cli import build_parser
+    from groundtune.session.scenario import DEFAULT_SCENARIO
+
+    assert DEFAULT_SCENARIO == "paper_model_based"
+    args = build_parser().parse_args(["tune"])
+    assert Path(args.scenario).name == f"{DEFAULT_SCENARIO}.toml"
+    best, paper = builtin_scenario(DEFAULT_SCENARIO), builtin_scenario("paper_baseline")
+    assert best.strategy["name"] == "model_based"
+    assert best.flight == paper.flight and best.start_gains == paper.start_gains
+    assert best.tuner_config().targets == paper.tuner_config().targets
+    assert best.excitation_plan() == paper.excitation_plan()
 
 
 @pytest.mark.parametrize("name", ["paper_baseline", "nonzero_start", "turbulence",
