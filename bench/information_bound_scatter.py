@@ -82,8 +82,9 @@ def _fly(sc: Scenario, gains: tuple[float, ...], seed: int, noise: bool = True) 
                         lead_s=exc["lead_s"], tail_s=exc["tail_s"])
 
 
-def measure(label: str, sc: Scenario, seeds: list[int]) -> dict[str, Any]:
-    gains = target_gains(sc)
+def measure(label: str, sc: Scenario, seeds: list[int], at: str = "target") -> dict[str, Any]:
+    gains = target_gains(sc) if at == "target" else tuple(
+        sc.start_gains or tuple(0.0 for _ in sc.gain_names))
     truth_metrics, _, _ = truth_at(sc, gains, None)
     bound = information_bound(sc, gains)
     opts = sc.identify_options()
@@ -149,11 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--configs", default=DEFAULT_CONFIGS)
     ap.add_argument("--runs", type=int, default=60)
     ap.add_argument("--seed0", type=int, default=1)
+    ap.add_argument("--at", default="target", choices=("target", "start"),
+                    help="gains: the truth's target gains (default) or the scenario's start gains")
     args = ap.parse_args(argv)
     seeds = list(range(args.seed0, args.seed0 + args.runs))
     rows, t0 = [], time.perf_counter()
     for label, name, over in _configs(args.configs):
-        rows.append(measure(label, _scenario(name, over), seeds))
+        rows.append(measure(label, _scenario(name, over), seeds, args.at))
         print(f"{label}: done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     print(json.dumps({"rows": rows, "wall_s": time.perf_counter() - t0},
                      default=lambda x: None if isinstance(x, float) and math.isnan(x) else x))
