@@ -7,6 +7,11 @@ noise on the outputs the scenario's identifier uses (the measurement model of it
   delay a free parameter fitted with the LOES (as the identifier does);
 - ``equation_error``: α, q and a_z, the delay known (held, as the paper's procedure does).
 
+The sensor noise of the states the SAS feeds back (α, q) also drives the airframe through the
+loop, so at nonzero gains the output noise is coloured and correlated across the outputs
+(``m = T η + (I + T K) n``, :func:`_noise_map`); the Fisher information weighs each bin by the
+inverse of that covariance.
+
 It also gives the flight time implied for a ±2σ band inside the threshold: the physical limit
 the strategies are compared with (``groundtune montecarlo``, ``bench/strategies.py``), and the
 denominator of the per-maneuver scatter ÷ bound of ``bench/information_bound_scatter.py``.
@@ -129,19 +134,38 @@ def _fisher(scenario: Scenario, gains: Sequence[float], theta: FloatArray, tau: 
 
     freq, eta_f, dt, span, v0 = _stick_spectrum(scenario, gains)
     cfg = scenario.sim_config()
-    sig = np.array([DEFAULT_SENSOR_SIGMA[_SENSOR_KEYS[c]] for c in outputs])
-    power = (sig * cfg.noise_scale) ** 2 * dt * span
-    if not np.all(power > 0):
+    sig = np.array([DEFAULT_SENSOR_SIGMA[_SENSOR_KEYS[c]] for c in OUTPUTS]) * cfg.noise_scale
+    if not np.all(sig > 0):
         raise ScenarioError(f"{scenario.name}: noise_scale 0 gives no information bound")
     params = np.append(theta, tau) if delay_free else theta
     cols = [OUTPUTS.index(c) for c in outputs]
     jac = np.stack([_d_outputs(params, i, freq, eta_f, v0, None if delay_free else tau)[:, cols]
                     for i in range(params.size)], axis=-1)  # (bins, outputs, params)
+    noise = _noise_map(scenario, gains, theta, freq, tau, v0)[:, cols, :]  # (bins, out, 3)
+    cov = np.einsum("bij,j,bkj->bik", noise, sig ** 2 * dt * span, noise.conj())
     info = np.zeros((params.size, params.size))
-    for j in range(len(outputs)):
-        block = jac[:, j, :]
-        info += 2.0 * np.real(block.conj().T @ block) / power[j]
+    for b in range(freq.size):
+        weighted = np.linalg.solve(cov[b], jac[b])
+        info += 2.0 * np.real(jac[b].conj().T @ weighted)
     return info
+
+
+def _noise_map(scenario: Scenario, gains: Sequence[float], theta: FloatArray,
+               freq: FloatArray, tau: float, v0: float) -> NDArray[np.complex128]:
+    """(bins, 3, 3): measured (alpha, q, a_z) per unit sensor noise (n_alpha, n_q, n_az).
+
+    The SAS feeds the measured states back, ``delta = eta + sum sign k (x + n_x)``, so the
+    sensor noise of the fed-back states enters where the stick does and reaches every output
+    through the closed loop ``T`` (the LOES per unit stick): ``m = T eta + (I + T K_n) n``
+    with ``K_n`` the feedback row on the noise. Without feedback this is the identity (white,
+    independent output noise).
+    """
+    per_unit = loes_outputs(theta, freq, np.ones(freq.size, dtype=np.complex128), tau, v0)
+    row = np.zeros(len(OUTPUTS))
+    feedback = scenario.tuner_config().feedback or ()
+    for term, k in zip(feedback, gains, strict=False):
+        row[term.state_index] += term.sign * float(k)  # states 0, 1 = alpha, q = OUTPUTS[:2]
+    return np.eye(len(OUTPUTS))[None, :, :] + per_unit[:, :, None] * row[None, None, :]
 
 
 def _stick_spectrum(scenario: Scenario, gains: Sequence[float]

@@ -82,3 +82,20 @@ def test_bound_for_the_frequency_response_method() -> None:
     noisy = information_bound(scenario_from_dict(raw, "noise x2"), GAINS)
     # linear in the noise up to the unscented transform's curvature
     np.testing.assert_allclose(noisy.sigma_one, 2.0 * np.asarray(b.sigma_one), rtol=0.01)
+
+
+def test_sensor_noise_fed_back_by_the_sas_reaches_every_output() -> None:
+    """At zero gains the output noise is white and independent (identity map); with the SAS
+    on, the alpha and q sensor noise enters where the stick does: column j of the map is
+    e_j + T * sign_j * k_j (T the LOES per unit stick)."""
+    from groundtune.evaluation.information_bound import _noise_map
+
+    sc, tr = _truth()
+    theta, freq = np.asarray(tr.theta), np.linspace(0.2, 2.0, 10)
+    open_map = _noise_map(sc, (0.0, 0.0), theta, freq, tr.tau_s, V0)
+    np.testing.assert_allclose(open_map, np.broadcast_to(np.eye(3), open_map.shape))
+    closed = _noise_map(sc, GAINS, theta, freq, tr.tau_s, V0)
+    per_unit = loes_outputs(theta, freq, np.ones(freq.size, dtype=complex), tr.tau_s, V0)
+    np.testing.assert_allclose(closed[:, :, 1], np.eye(3)[1] - GAINS[1] * per_unit, rtol=1e-12)
+    np.testing.assert_allclose(closed[:, :, 0], np.eye(3)[0] - GAINS[0] * per_unit, rtol=1e-12)
+    np.testing.assert_allclose(closed[:, :, 2], np.broadcast_to(np.eye(3)[2], (10, 3)))
