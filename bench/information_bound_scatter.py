@@ -15,7 +15,7 @@ then a table. Never asserts anything.
 Usage::
 
     python bench/information_bound_scatter.py [--runs 60] [--seed0 1]
-        [--configs "fr=paper_baseline,ee=paper_grauer,fr+alpha=paper_baseline:channels=q,az,alpha"]
+        [--configs "ee=paper_baseline,fr=paper_no_alpha,fr+alpha=paper_no_alpha:channels=q,az,alpha"]
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from groundtune.evaluation.simdrive import target_gains, truth_at  # noqa: E402
 from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
-DEFAULT_CONFIGS = ("fr=paper_baseline,ee=paper_grauer,"
-                   "fr+alpha=paper_baseline:channels=q,az,alpha")
+DEFAULT_CONFIGS = ("ee=paper_baseline,fr=paper_no_alpha,"
+                   "fr+alpha=paper_no_alpha:channels=q,az,alpha")
 
 
 def _configs(text: str) -> list[tuple[str, str, dict[str, str]]]:

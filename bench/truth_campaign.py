@@ -16,7 +16,7 @@ with ``--rescore DIR``). Never asserts anything.
 Usage::
 
     python bench/truth_campaign.py [--runs 100] [--seed0 1] [--workers 1] [--out-dir DIR]
-        [--configs "mb/fr=paper_model_based,paper/ee=paper_grauer,paper/fr=paper_baseline"]
+        [--configs "mb/fr=paper_model_based:identification.method=frequency_response,..."]
     python bench/truth_campaign.py --rescore DIR
 
 A configuration is ``LABEL=SCENARIO`` or ``LABEL=SCENARIO:SPEC`` (e.g.
@@ -46,9 +46,10 @@ from groundtune.evaluation.montecarlo import (  # noqa: E402
 )
 from groundtune.evaluation.simdrive import RunRecord, jsonable, record_from_dict  # noqa: E402
 
-DEFAULT_CONFIGS = ("mb/fr=paper_model_based,"
-                   "paper/ee=paper_grauer,"
-                   "paper/fr=paper_baseline")
+DEFAULT_CONFIGS = ("mb/fr=paper_model_based:identification.method=frequency_response,"
+                   "paper/ee=paper_baseline,"
+                   "paper/fr=paper_baseline:identification.method=frequency_response,"
+                   "mb/ee=paper_model_based")
 
 
 def parse_configs(text: str) -> list[tuple[str, str, str]]:
