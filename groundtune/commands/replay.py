@@ -114,18 +114,28 @@ def replay_tlog(
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
 
 
-def journal_windows(journal: Path) -> list[tuple[Window, float | None]]:
-    """The windows the session identified, with the delay it held for each (the journal's
-    ``Identify`` commands, in order)."""
+def journal_windows(journal: Path) -> list[tuple[Window, float | None, float]]:
+    """The windows the session identified, each with the delay it held and the wall-clock time
+    [s, Unix] the session issued the identification at (the journal's ``Identify`` commands, in
+    order; the time is that of the journal line, to the millisecond)."""
+    import datetime as dt
+
     from groundtune.protocol import session as ses
-    from groundtune.session.journal import read_journal
+    from groundtune.session.journal import decode
 
     out = []
-    for entry in read_journal(journal).entries:
-        for cmd in entry.commands:
+    for line in Path(journal).read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue  # a truncated last line (read_journal tells the rest)
+        if rec.get("kind") != "event":
+            continue
+        issued = dt.datetime.fromisoformat(rec["wall_utc"]).timestamp()
+        for cmd in (decode(c) for c in rec.get("commands", ())):
             if isinstance(cmd, ses.Identify):
                 out.append((Window(cmd.start_s, cmd.end_s, label=f"m{cmd.maneuver + 1}",
-                                   source="journal"), cmd.tau_s))
+                                   source="journal"), cmd.tau_s, issued))
     return out
 
 
@@ -143,35 +153,58 @@ def replay_with_settings(
 
     With a journal (and no explicit ``spans``): the journal's windows, each with the delay the
     session held for it, at the scenario's trim airspeed, on the live path's extraction
-    (:func:`identify_windows`), so the estimates equal the journal's. Without one: the given or
+    (:func:`identify_windows`), from the messages the session had received when it identified
+    the window (a message of the window that arrived later is in the tlog but was not in the
+    session's estimate), so the estimates equal the journal's. Without one: the given or
     detected windows; when the scenario holds the delay, maneuver 1's estimate is held for the
     later ones, as a session would.
     """
     prof = load_profile(profile)
     tel = Telemetry(prof)
     reader = TlogReader(path)
-    for entry in reader:
-        tel.feed(entry.msg)
     v0 = v0_m_s if v0_m_s is not None else settings.v0_m_s
     opts = settings.options
     if settings.journal is not None and not spans:
-        pairs = journal_windows(settings.journal)
-    else:
-        found = explicit_windows(spans) if spans else find_windows(tel, detect)
-        pairs = [(w, None) for w in found]
+        return _replay_as_flown(path, prof.name, tel, reader, settings, dt_s, v0)
+    for entry in reader:
+        tel.feed(entry.msg)
+    found = explicit_windows(spans) if spans else find_windows(tel, detect)
     outcomes: list[ManeuverOutcome] = []
     held: float | None = None
-    for window, tau in pairs:
-        if opts.tau_s is not None:
-            tau = opts.tau_s
-        elif settings.journal is None and settings.hold_tau:
-            tau = held
+    for window in found:
+        tau = opts.tau_s if opts.tau_s is not None else (held if settings.hold_tau else None)
         one = identify_windows(tel, [window], options=replace(opts, tau_s=tau), dt_s=dt_s,
                                v0_m_s=v0)[0]
         if held is None and one.identification is not None:
             held = one.identification.delay.tau_s
         outcomes.append(one)
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+_ISSUE_SLACK_S = 0.001  # the journal's wall clock is written to the millisecond
+
+
+def _replay_as_flown(path: str | Path, profile: str, tel: Telemetry, reader: TlogReader,
+                     settings: IdentificationSettings, dt_s: float, v0: float | None
+                     ) -> ReplayResult:
+    """Each journal window identified from the messages the session had received when it
+    identified it (tlog time <= the journal line's), with the delay it held."""
+    entries = iter(reader)
+    pending = next(entries, None)
+    outcomes: list[ManeuverOutcome] = []
+    assert settings.journal is not None
+    for window, tau, issued in journal_windows(settings.journal):
+        while pending is not None and pending.t_unix_s <= issued + _ISSUE_SLACK_S:
+            tel.feed(pending.msg)
+            pending = next(entries, None)
+        held = settings.options.tau_s if settings.options.tau_s is not None else tau
+        outcomes.extend(identify_windows(tel, [window], options=replace(settings.options,
+                                                                        tau_s=held),
+                                         dt_s=dt_s, v0_m_s=v0))
+    for entry in [pending, *entries]:  # the rest, for the stats
+        if entry is not None:
+            tel.feed(entry.msg)
+    return ReplayResult(str(path), profile, reader.stats, tuple(outcomes))
 
 
 def _delay_text(settings: IdentificationSettings, spans: Any) -> str | None:
