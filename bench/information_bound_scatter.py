@@ -15,7 +15,8 @@ then a table. Never asserts anything.
 Usage::
 
     python bench/information_bound_scatter.py [--runs 60] [--seed0 1]
-        [--configs "ee=paper_baseline,fr=paper_no_alpha,fr+alpha=paper_no_alpha:channels=q,az,alpha"]
+        [--at target|start]
+        [--configs "ee=paper_baseline,fr=paper_no_alpha,fr+alpha=paper_no_alpha:channels=..."]
 """
 
 from __future__ import annotations

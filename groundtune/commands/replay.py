@@ -1,21 +1,21 @@
 """``groundtune replay FILE``: identify every maneuver of a recorded flight.
 
 The recording is a MAVLink ``.tlog``, an ArduPilot DataFlash ``.bin`` (pymavlink's DFReader,
-profile ``ardupilot_dataflash``) or a PX4 ``.ulg`` (pyulog, profile ``px4_ulog``). Reads the tlog
-exactly as the live link delivers messages (damage skipped and counted, with a
-warning), extracts the profile's signals on vehicle time, takes the maneuver windows of the
-session journal beside the recording, or those given with ``--window T0 T1``, or detects them (onboard excitation marker, else stick activity), and runs
-:func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
-τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``. The
-identification settings come from one place (:mod:`groundtune.commands._id_settings`):
-``--scenario``, else the journal's scenario, else the default scenario; with the journal the
-delay each maneuver held and the trim airspeed are the session's too, so replaying a session's
-tlog reproduces the journal's estimates. Replay never opens a link and never writes anything to
-a vehicle. With ``--rrd OUT.rrd`` the identified maneuvers are also logged to a Rerun recording
-(s-plane poles, signals, θ, τ, γ); the roles and targets come from the session journal beside
-the tlog when there is one. ``--view`` also streams them to a native Rerun viewer; ``--serve``
-serves the recording with the web viewer on 127.0.0.1 until Ctrl-C (both write ``FILE.rrd``
-beside the tlog unless ``--rrd`` says where).
+profile ``ardupilot_dataflash``) or a PX4 ``.ulg`` (pyulog, profile ``px4_ulog``). Reads the
+tlog exactly as the live link delivers messages (damage skipped and counted, with a warning),
+extracts the profile's signals on vehicle time, takes the maneuver windows of the session
+journal beside the recording, or those given with ``--window T0 T1``, or detects them (onboard
+excitation marker, else stick activity), and runs :func:`groundtune.core.identify.identify` on
+each accepted window. Prints a table of the delay τ̂, the LOES parameters θ and the metrics γ
+with ±2σ, or one JSON document with ``--json``. The identification settings come from one place
+(:mod:`groundtune.commands._id_settings`): ``--scenario``, else the journal's scenario, else the
+default scenario; with the journal the delay each maneuver held and the trim airspeed are the
+session's too, so replaying a session's tlog reproduces the journal's estimates. Replay never
+opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the identified
+maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the roles and
+targets come from the session journal beside the tlog when there is one. ``--view`` also streams
+them to a native Rerun viewer; ``--serve`` serves the recording with the web viewer on 127.0.0.1
+until Ctrl-C (both write ``FILE.rrd`` beside the tlog unless ``--rrd`` says where).
 """
 
 from __future__ import annotations

@@ -163,7 +163,8 @@ def test_text_output_labels_every_band_as_two_sigma(capsys: pytest.CaptureFixtur
     got = json.loads(_run(capsys, "identify", "--json", str(EXAMPLE))[1])
     assert status == 0 and "+-" not in out
     lines = out.splitlines()
-    assert lines[1].startswith("tau = ") and "(2σ, estimated)" in lines[1]
+    assert lines[0].startswith("identification: method ")  # the settings used, then the report
+    assert lines[2].startswith("tau = ") and "(2σ, estimated)" in lines[2]
     zeta = next(ln for ln in lines if ln.strip().startswith("zeta ="))
     # the printed band is 2σ: twice the JSON's standard error
     assert zeta.endswith("(2σ)") and f"± {2 * got['gamma_se'][0]:.4f}" in zeta
