@@ -1,17 +1,21 @@
 """``groundtune replay FILE``: identify every maneuver of a recorded flight.
 
 The recording is a MAVLink ``.tlog``, an ArduPilot DataFlash ``.bin`` (pymavlink's DFReader,
-profile ``ardupilot_dataflash``) or a PX4 ``.ulg`` (pyulog, profile ``px4_ulog``). Reads the tlog
-exactly as the live link delivers messages (damage skipped and counted, with a
-warning), extracts the profile's signals on vehicle time, takes the maneuver windows given with
-``--window T0 T1`` or detects them (onboard excitation marker, else stick activity), and runs
-:func:`groundtune.core.identify.identify` on each accepted window. Prints a table of the delay
-τ̂, the LOES parameters θ and the metrics γ with ±2σ, or one JSON document with ``--json``.
-Replay never opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the
-identified maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the
-roles and targets come from the session journal beside the tlog when there is one. ``--view``
-also streams them to a native Rerun viewer; ``--serve`` serves the recording with the web viewer
-on 127.0.0.1 until Ctrl-C (both write ``FILE.rrd`` beside the tlog unless ``--rrd`` says where).
+profile ``ardupilot_dataflash``) or a PX4 ``.ulg`` (pyulog, profile ``px4_ulog``). Reads the
+tlog exactly as the live link delivers messages (damage skipped and counted, with a warning),
+extracts the profile's signals on vehicle time, takes the maneuver windows of the session
+journal beside the recording, or those given with ``--window T0 T1``, or detects them (onboard
+excitation marker, else stick activity), and runs :func:`groundtune.core.identify.identify` on
+each accepted window. Prints a table of the delay τ̂, the LOES parameters θ and the metrics γ
+with ±2σ, or one JSON document with ``--json``. The identification settings come from one place
+(:mod:`groundtune.commands._id_settings`): ``--scenario``, else the journal's scenario, else the
+default scenario; with the journal the delay each maneuver held and the trim airspeed are the
+session's too, so replaying a session's tlog reproduces the journal's estimates. Replay never
+opens a link and never writes anything to a vehicle. With ``--rrd OUT.rrd`` the identified
+maneuvers are also logged to a Rerun recording (s-plane poles, signals, θ, τ, γ); the roles and
+targets come from the session journal beside the tlog when there is one. ``--view`` also streams
+them to a native Rerun viewer; ``--serve`` serves the recording with the web viewer on 127.0.0.1
+until Ctrl-C (both write ``FILE.rrd`` beside the tlog unless ``--rrd`` says where).
 """
 
 from __future__ import annotations
@@ -19,12 +23,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from groundtune.commands._id_settings import (
+    IdentificationSettings,
+    add_settings_arguments,
+    describe,
+    resolve_settings,
+    settings_dict,
+)
 from groundtune.core.identify import Identification, IdentifyOptions, identify
 from groundtune.core.maneuvers import Window, WindowResult, explicit_windows
 from groundtune.errors import DataError, GroundtuneError
@@ -34,7 +45,7 @@ from groundtune.link.tlog import TlogReader, TlogStats
 
 __all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
            "open_recording", "default_profile", "LOG_KINDS",
-           "format_table", "to_json", "log_to_rerun"]
+           "format_table", "to_json", "log_to_rerun", "replay_with_settings", "journal_windows"]
 
 
 @dataclass(frozen=True)
@@ -131,6 +142,107 @@ def replay_tlog(
     windows = explicit_windows(spans) if spans else find_windows(tel, detect)
     outcomes = identify_windows(tel, windows, options=options, dt_s=dt_s, v0_m_s=v0_m_s)
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+def journal_windows(journal: Path) -> list[tuple[Window, float | None, float]]:
+    """The windows the session identified, each with the delay it held and the wall-clock time
+    [s, Unix] the session issued the identification at (the journal's ``Identify`` commands, in
+    order; the time is that of the journal line, to the millisecond)."""
+    import datetime as dt
+
+    from groundtune.protocol import session as ses
+    from groundtune.session.journal import decode
+
+    out = []
+    for line in Path(journal).read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue  # a truncated last line (read_journal tells the rest)
+        if rec.get("kind") != "event":
+            continue
+        issued = dt.datetime.fromisoformat(rec["wall_utc"]).timestamp()
+        for cmd in (decode(c) for c in rec.get("commands", ())):
+            if isinstance(cmd, ses.Identify):
+                out.append((Window(cmd.start_s, cmd.end_s, label=f"m{cmd.maneuver + 1}",
+                                   source="journal"), cmd.tau_s, issued))
+    return out
+
+
+def replay_with_settings(
+    path: str | Path,
+    settings: IdentificationSettings,
+    *,
+    profile: str | None = None,
+    spans: list[tuple[float, float]] | None = None,
+    detect: str = "auto",
+    dt_s: float = 0.02,
+    v0_m_s: float | None = None,
+) -> ReplayResult:
+    """Identify the maneuvers of ``path`` (a tlog, .bin or .ulg) exactly as the session did.
+
+    With a journal (and no explicit ``spans``): the journal's windows, each with the delay the
+    session held for it, at the scenario's trim airspeed, on the live path's extraction
+    (:func:`identify_windows`), from the messages the session had received when it identified
+    the window (a message of the window that arrived later is in the tlog but was not in the
+    session's estimate), so the estimates equal the journal's. Without one: the given or
+    detected windows; when the scenario holds the delay, maneuver 1's estimate is held for the
+    later ones, as a session would.
+    """
+    prof = load_profile(profile if profile is not None else default_profile(path))
+    tel = Telemetry(prof)
+    reader = open_recording(path, prof.system_id)
+    v0 = v0_m_s if v0_m_s is not None else settings.v0_m_s
+    opts = settings.options
+    if settings.journal is not None and not spans and isinstance(reader, TlogReader):
+        return _replay_as_flown(path, prof.name, tel, reader, settings, dt_s, v0)
+    for entry in reader:
+        tel.feed(getattr(entry, "msg", entry))
+    found = explicit_windows(spans) if spans else find_windows(tel, detect)
+    outcomes: list[ManeuverOutcome] = []
+    held: float | None = None
+    for window in found:
+        tau = opts.tau_s if opts.tau_s is not None else (held if settings.hold_tau else None)
+        one = identify_windows(tel, [window], options=replace(opts, tau_s=tau), dt_s=dt_s,
+                               v0_m_s=v0)[0]
+        if held is None and one.identification is not None:
+            held = one.identification.delay.tau_s
+        outcomes.append(one)
+    return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
+
+
+_ISSUE_SLACK_S = 0.001  # the journal's wall clock is written to the millisecond
+
+
+def _replay_as_flown(path: str | Path, profile: str, tel: Telemetry, reader: TlogReader,
+                     settings: IdentificationSettings, dt_s: float, v0: float | None
+                     ) -> ReplayResult:
+    """Each journal window identified from the messages the session had received when it
+    identified it (tlog time <= the journal line's), with the delay it held."""
+    entries = iter(reader)
+    pending = next(entries, None)
+    outcomes: list[ManeuverOutcome] = []
+    assert settings.journal is not None
+    for window, tau, issued in journal_windows(settings.journal):
+        while pending is not None and pending.t_unix_s <= issued + _ISSUE_SLACK_S:
+            tel.feed(pending.msg)
+            pending = next(entries, None)
+        held = settings.options.tau_s if settings.options.tau_s is not None else tau
+        outcomes.extend(identify_windows(tel, [window], options=replace(settings.options,
+                                                                        tau_s=held),
+                                         dt_s=dt_s, v0_m_s=v0))
+    for entry in [pending, *entries]:  # the rest, for the stats
+        if entry is not None:
+            tel.feed(entry.msg)
+    return ReplayResult(str(path), profile, reader.stats, tuple(outcomes))
+
+
+def _delay_text(settings: IdentificationSettings, spans: Any) -> str | None:
+    if settings.journal is not None and not spans and settings.options.tau_s is None:
+        how = ("fitted with the LOES, search started at the delay the session held"
+               if settings.options.method == "frequency_response" else "as the session held it")
+        return f"{how}, per maneuver (journal windows)"
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,14 +376,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    "(default: sitl for a .tlog, ardupilot_dataflash for .bin, px4_ulog for .ulg)")
     p.add_argument("--detect", default="auto", choices=("auto", "markers", "stick"),
                    help="window detection when no --window is given (default auto)")
-    p.add_argument("--band", type=float, nargs=2, default=(0.1, 2.0), metavar=("FMIN", "FMAX"),
-                   help="identification band [Hz] (0.1 2.0)")
-    p.add_argument("--tau", type=float, default=None, metavar="S",
-                   help="hold the delay at this value [s]")
+    add_settings_arguments(p)
     p.add_argument("--dt", type=float, default=0.02, metavar="S",
                    help="resampling step [s] (0.02)")
     p.add_argument("--v0", type=float, default=None, metavar="M_S",
-                   help="trim airspeed [m/s] (default: mean airspeed in each window)")
+                   help="trim airspeed [m/s] (default: the scenario's, as the session does)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--rrd", type=Path, default=None, metavar="OUT.rrd",
                    help="also log the identified maneuvers to this Rerun recording (roles and "
@@ -291,9 +400,10 @@ def run_replay(args: argparse.Namespace) -> int:
     if not path.is_file():
         kind = LOG_KINDS.get(path.suffix.lower(), ("tlog", ""))[0]
         raise DataError(f"{kind} {str(path)!r} does not exist")
-    options = IdentifyOptions(band_hz=(args.band[0], args.band[1]), tau_s=args.tau)
-    result = replay_tlog(path, profile=args.profile, spans=args.window, detect=args.detect,
-                         options=options, dt_s=args.dt, v0_m_s=args.v0)
+    settings = resolve_settings(args, path)
+    text = describe(settings, _delay_text(settings, args.window))
+    result = replay_with_settings(path, settings, profile=args.profile, spans=args.window,
+                                  detect=args.detect, dt_s=args.dt, v0_m_s=args.v0)
     if result.stats.messages == 0:
         size = path.stat().st_size
         what = "log record" if path.suffix.lower() in LOG_KINDS else "MAVLink message"
@@ -312,8 +422,10 @@ def run_replay(args: argparse.Namespace) -> int:
         n = log_to_rerun(result, rrd, path.parent / "journal.jsonl", spawn_viewer=view)
         print(f"groundtune: {n} maneuver(s) logged to {rrd}", file=sys.stderr)
     if args.json:
-        print(json.dumps(to_json(result), indent=2))
+        print(json.dumps({"settings": settings_dict(settings, text), **to_json(result)},
+                         indent=2))
     else:
+        print(text)
         print(format_table(result))
     if serve:
         _serve_until_interrupted(rrd, args.web_port)

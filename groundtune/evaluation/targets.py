@@ -3,11 +3,11 @@
 :func:`truth_at` is the one place the truth oracle (``sitl_bridge.truth.truth``) is called:
 the metrics and LOES the oracle gives at some gains, for a :class:`~groundtune.evaluation.
 variants.Variant` (its scenario, SITL set-up, excitation and identification settings, the
-variant's overrides included). Until issue 14 rewires the harness it is still the former
-oracle, the noise-free limit of the same identifier with the same options
-(:func:`groundtune.evaluation.estimator_limit.estimator_limit`); when the strategy holds the
-delay, it holds the noise-free delay of maneuver 1 (:func:`truth_hold`). Swapping in
-``sitl_bridge.truth.truth`` changes this function only.
+variant's overrides included). The truth is estimator-free (issue 14): the equivalent-system
+match of the closed loop's q/η and a_z/η responses over the scenario's band
+(:mod:`sitl_bridge.truth`), which ignores the estimator's held delay and maneuver shape; the
+identifier's own noise-free limit is the diagnostic
+:func:`groundtune.evaluation.estimator_limit.estimator_limit`.
 
 :func:`target_gains` finds, by Newton on the oracle, the gains at which it meets the targets;
 :func:`cached_target_gains` caches them per process, keyed by everything they depend on
@@ -40,9 +40,9 @@ def truth_at(setup: Variant, gains: ArrayLike, tau_s: float | None
     ScenarioError
         For a gain name the SITL does not have.
     """
-    # Still the estimator limit (issue 14: the harness is rewired to sitl_bridge.truth.truth,
-    # same call, after the frequency-response identifier lands).
-    from groundtune.evaluation.estimator_limit import estimator_limit as truth
+    # The estimator-free truth (issue 14); the identifier's own noise-free limit is the
+    # diagnostic groundtune.evaluation.estimator_limit.
+    from sitl_bridge.truth import truth
 
     scenario = setup.scenario
     values = np.asarray(gains, dtype=np.float64).reshape(-1)
