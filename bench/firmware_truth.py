@@ -61,8 +61,8 @@ from groundtune.errors import LinkError, ScenarioError
 from groundtune.evaluation.attitude_truth import match_second_order, measure_attitude_truth
 from groundtune.session.scenario import Scenario, load_scenario
 
-__all__ = ["BlackBoxTruth", "periodic_signal", "response_at_harmonics", "measure_surrogate",
-           "measure_over_link", "main"]
+__all__ = ["BlackBoxTruth", "LinkSession", "open_link", "periodic_signal",
+           "response_at_harmonics", "measure_surrogate", "measure_over_link", "main"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -152,7 +152,7 @@ def measure_surrogate(scenario: Scenario, gains: Mapping[str, float], *,
 
 
 @dataclass
-class _Session:
+class LinkSession:
     """The ground station's pieces of one MAVLink connection (profile, params, telemetry)."""
 
     conn: Any
@@ -161,8 +161,8 @@ class _Session:
     link: Any
 
 
-def _open(url: str, scenario: Scenario, say: Callable[[str], None],
-          timeout_s: float) -> _Session:
+def open_link(url: str, scenario: Scenario, say: Callable[[str], None],
+          timeout_s: float) -> LinkSession:
     from groundtune.link.connection import Connection
     from groundtune.link.params_io import ParamIO
     from groundtune.link.profiles import load_profile
@@ -183,10 +183,10 @@ def _open(url: str, scenario: Scenario, say: Callable[[str], None],
         conn.close()
         raise
     say(f"connected to {url}: {info}")
-    return _Session(conn, params, tel, link)
+    return LinkSession(conn, params, tel, link)
 
 
-def _fly_periodic(s: _Session, signal: ExcitationSignal, timeout_s: float) -> float:
+def _fly_periodic(s: LinkSession, signal: ExcitationSignal, timeout_s: float) -> float:
     """Play ``signal`` from the next vehicle second (after the pre-roll); the start time [s]."""
     s.link.drain()
     s.conn.pump(0.5)
@@ -212,7 +212,7 @@ def measure_over_link(url: str, scenario: Scenario, gains: Mapping[str, float], 
     if not 0 <= discard < periods:
         raise ScenarioError(f"need 0 <= discard < periods, got {discard!r}, {periods!r}")
     wall = time.monotonic()
-    s = _open(url, scenario, say, timeout_s=min(timeout_s, 30.0))
+    s = open_link(url, scenario, say, timeout_s=min(timeout_s, 30.0))
     before: dict[str, float] = {}
     try:
         before = {name: s.params.read(name) for name in gains}
@@ -236,7 +236,7 @@ def measure_over_link(url: str, scenario: Scenario, gains: Mapping[str, float], 
                          int(freq.size), (lo, hi), time.monotonic() - wall)
 
 
-def _restore(s: _Session, before: Mapping[str, float], say: Callable[[str], None]) -> None:
+def _restore(s: LinkSession, before: Mapping[str, float], say: Callable[[str], None]) -> None:
     try:
         s.link.release(s.tel.latest_time_s or 0.0)
         s.link.restore()
