@@ -86,7 +86,12 @@ def test_truth_over_mavlink_matches_the_loop_in_process(name: str) -> None:
     finally:
         server.stop()
         server.close()
+    print(f"{name}: in process zeta {inproc.zeta:.4f} omega_n {inproc.omega_n_rad_s:.4f}; "
+          f"over MAVLink zeta {link.zeta:.4f} omega_n {link.omega_n_rad_s:.4f}, period spread "
+          f"{link.period_spread:.3f}")
     assert link.harmonics == inproc.harmonics
     assert link.zeta == pytest.approx(inproc.zeta, rel=0.015)
     assert link.omega_n_rad_s == pytest.approx(inproc.omega_n_rad_s, rel=0.015)
-    assert link.period_spread < 0.05  # steady state, calm air, no noise
+    # the largest change between the first and last period over 57 harmonics: at ~3 Hz, where
+    # |theta/theta_cmd| is small, the stick's integer steps and 20-ms frames show (~5 %)
+    assert link.period_spread < 0.10
