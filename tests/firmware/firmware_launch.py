@@ -24,6 +24,7 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -201,3 +202,34 @@ class FirmwareRun:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+class ThrottleHolder:
+    """Holds one RC channel (default RC3, at the cruise throttle) by RC_CHANNELS_OVERRIDE
+    from the GCS system id on ArduPlane's SERIAL1 (5 Hz wall, well inside RC_OVERRIDE_TIME;
+    65535 leaves every other channel, the session's pitch stick included, untouched)."""
+
+    def __init__(self, url: str, pwm: int, channel: int = 3) -> None:
+        from pymavlink import mavutil
+
+        if not 1 <= channel <= 8:
+            raise ValueError(f"channel {channel!r}; valid: 1-8")
+        self.mav = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+        self.pwm, self.channel, self._stop = pwm, channel, threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        channels = [65535] * 8
+        channels[self.channel - 1] = self.pwm
+        while not self._stop.wait(0.2):
+            self.mav.mav.heartbeat_send(6, 8, 0, 0, 0)
+            self.mav.mav.rc_channels_override_send(1, 1, *channels)
+
+    def __enter__(self) -> ThrottleHolder:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.mav.close()

@@ -18,6 +18,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -30,6 +31,7 @@ from firmware_launch import (
     SKIP_ARDUPLANE,
     SKIP_PX4,
     FirmwareRun,
+    ThrottleHolder,
     arduplane_command,
     arduplane_defaults,
     arduplane_ports,
@@ -148,3 +150,33 @@ def test_tier_reports_skipped_with_the_reason_without_firmware() -> None:
     assert done.returncode == 0, out[-3000:]
     assert "4 skipped" in out and "passed" not in out, out[-3000:]
     assert out.count(SKIP_ARDUPLANE) == 2 and out.count(SKIP_PX4) == 2, out[-3000:]
+
+
+def test_throttle_holder_overrides_reach_the_arduplane_dialect_and_leave_other_channels(
+        ) -> None:
+    """The tier's cruise-throttle holder (an RC override from the GCS system id over TCP)
+    against the surrogate's ArduPlane dialect, which models RC2 only: on RC2 the overrides are
+    accepted (none refused); on RC3 (the tier's use) RC2 stays untouched."""
+    from groundtune.session.scenario import load_scenario
+    from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+
+    for channel, pwm in ((2, 1550), (3, 1320)):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        sim = make_simulation(load_scenario(SCENARIO).sim_config(), seed=1)
+        server = SitlServer(ServerConfig(udp_target=None, tcp=("127.0.0.1", port),
+                                         speedup=2.0), sim=sim)
+        server.start()
+        try:
+            with ThrottleHolder(f"tcp:127.0.0.1:{port}", pwm, channel=channel):
+                time.sleep(3.0)
+            c = server.counters()
+        finally:
+            server.stop()
+            server.close()
+        assert c["rc_override_refused"] == 0
+        if channel == 2:
+            assert c["rc_override"] >= 5, c  # arrived and accepted
+        else:
+            assert c["rc_override"] == 0, c  # 65535 on RC2: the pitch stick is left alone

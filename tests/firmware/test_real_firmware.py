@@ -39,6 +39,7 @@ from firmware_launch import (
     SKIP_ARDUPLANE,
     SKIP_PX4,
     FirmwareRun,
+    ThrottleHolder,
     arduplane_command,
     arduplane_defaults,
     arduplane_ports,
@@ -92,9 +93,29 @@ def arduplane(tmp_path: Path) -> Iterator[tuple[str, Scenario, Path, FirmwareRun
         run.start("firmware", arduplane_command(
             binary, instance=instance, physics_port=port, defaults=arduplane_defaults(binary),
             home_alt_m=float(sc.flight["altitude_m"]), speedup=SPEEDUP))
-        url = f"tcp:127.0.0.1:{arduplane_ports(instance)[0][1]}"
+        ports = arduplane_ports(instance)
+        url = f"tcp:127.0.0.1:{ports[0][1]}"
         _wait_link(url, sc, run)
-        yield url, sc, path, run
+        pwm = _arduplane_arm_in_fbwa(url, sc)
+        with ThrottleHolder(f"tcp:127.0.0.1:{ports[1][1]}", pwm):
+            yield url, sc, path, run
+
+
+def _arduplane_arm_in_fbwa(url: str, sc: Scenario) -> int:
+    """FBWA (holds the attitude while the session starts), armed (else the throttle stays at
+    its minimum and the airplane glides off the condition); the cruise throttle's RC3 PWM."""
+    s = open_link(url, sc, lambda _s: None, timeout_s=10.0)
+    try:
+        s.link.set_mode(flight_mode("ardupilot", "FBWA"))
+        lo, hi = s.params.read("RC3_MIN"), s.params.read("RC3_MAX")
+        pwm = int(round(lo + s.params.read("TRIM_THROTTLE") / 100.0 * (hi - lo)))
+        c = s.conn
+        c.mav.command_long_send(c.target_system, c.target_component, 400, 0,
+                                1, 2989, 0, 0, 0, 0, 0)  # arm (forced: in the air)
+        c.pump(2.0)
+        return pwm
+    finally:
+        s.conn.close()
 
 
 @pytest.fixture
@@ -121,6 +142,9 @@ def _px4_take_off(url: str, sc: Scenario, timeout_s: float = 120.0) -> None:
     runs its takeoff run and releases the airplane trimmed at the test condition."""
     s = open_link(url, sc, lambda _s: None, timeout_s=10.0)
     try:
+        # no manual-control-loss failsafe between maneuvers (the session streams MANUAL_CONTROL
+        # only while it excites)
+        s.params.write("NAV_RCL_ACT", 0.0)
         s.link.set_mode(flight_mode("px4", "STABILIZED"))
         c = s.conn
         c.mav.command_long_send(c.target_system, c.target_component, 400, 0,
