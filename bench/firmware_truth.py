@@ -289,12 +289,15 @@ def main(argv: list[str] | None = None) -> int:
     targets = {m.name: m.target for m in scenario.metrics}
     out = asdict(truth) | {"scenario": scenario.name, "targets": targets,
                            "relative_error": truth.relative_error(targets)}
-    print(json.dumps(out, indent=2, default=lambda v: None if v != v else v))
+    if math.isnan(truth.period_spread):  # in process: not measured (strict JSON has no NaN)
+        out["period_spread"] = None
+    print(json.dumps(out, indent=2))
     print(f"{'metric':<16}{'truth':>10}{'target':>10}{'error':>9}")
     for name, err in out["relative_error"].items():
         print(f"{name:<16}{getattr(truth, name):>10.4f}{targets[name]:>10.4f}{err:>+9.2%}")
+    spread = ("n/a" if math.isnan(truth.period_spread) else f"{truth.period_spread:.2%}")
     print(f"tau {truth.tau_s * 1000:.1f} ms, cost/point {truth.cost_per_point:.3g}, period "
-          f"spread {truth.period_spread:.2%}, {truth.harmonics} harmonics, "
+          f"spread {spread}, {truth.harmonics} harmonics, "
           f"{truth.wall_s:.1f} s wall ({truth.source})")
     return 0 if all(math.isfinite(v) for v in (truth.zeta, truth.omega_n_rad_s)) else 1
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -95,3 +96,18 @@ def test_truth_over_mavlink_matches_the_loop_in_process(name: str) -> None:
     # the largest change between the first and last period over 57 harmonics: at ~3 Hz, where
     # |theta/theta_cmd| is small, the stick's integer steps and 20-ms frames show (~5 %)
     assert link.period_spread < 0.10
+
+
+def test_cli_prints_json_then_a_table(capsys: pytest.CaptureFixture[str]) -> None:
+    from bench.firmware_truth import main
+
+    assert main(["--scenario", str(SCENARIO_DIR / "px4_pitch.toml"), "--surrogate",
+                 "--gain", "FW_PR_P=0.137", "--gain", "FW_P_TC=0.531", "--periods", "2"]) == 0
+    text = capsys.readouterr().out
+    out = json.loads(text[:text.index("\nmetric")])
+    assert out["gains"] == {"FW_PR_P": 0.137, "FW_P_TC": 0.531}
+    assert out["period_spread"] is None  # not measured in process
+    assert out["relative_error"]["zeta"] == pytest.approx(out["zeta"] / 0.70 - 1.0)
+    with pytest.raises(SystemExit):
+        main(["--scenario", str(SCENARIO_DIR / "px4_pitch.toml"), "--surrogate",
+              "--gain", "FW_PR_P"])
