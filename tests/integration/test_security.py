@@ -288,6 +288,9 @@ class _FakeConn:
     def add_listener(self, fn: Any) -> None:
         pass
 
+    def recv(self, timeout_s: float = 0.0) -> None:  # nothing waiting: no telemetry backlog
+        return None
+
     def pump(self, seconds: float) -> int:
         return 0
 
