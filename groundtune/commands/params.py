@@ -3,7 +3,7 @@
 - ``export --journal J``: the final gains of a finished session (the tuner's stop decision).
 - ``export --connect URL``: the vehicle's current values of the scenario's gains.
 - ``apply FILE --connect URL``: writes the file's values, each verified by its PARAM_VALUE echo,
-  behind the tuner's own guard (:func:`groundtune.session.app.write_refusal`): only the
+  behind the tuner's own guard (:func:`groundtune.session.write_guard.write_refusal`): only the
   scenario's gains, each finite and within the scenario's bounds. Every line is checked before
   the first write, so a file with one bad line writes nothing. ``--dry-run`` checks and shows
   the changes without writing.
@@ -132,7 +132,7 @@ def checked_values(path: Path, scenario: Scenario) -> dict[str, float]:
     ScenarioError
         A name that is not one of the scenario's gains, or a value outside its bounds.
     """
-    from groundtune.session.app import write_refusal
+    from groundtune.session.write_guard import write_refusal
 
     values = read_param_file(path).values
     refusal = write_refusal(ses.WriteGains(tuple(values.items()), -1), scenario, ())

@@ -6,6 +6,9 @@ Modules in data-flow order:
                     data and checked where the simulator runs)
 - ``builtin_sitl``  the built-in SITL started as a separate process (no import of sitl_bridge)
 - ``app``           the live driver: link -> core -> protocol (``groundtune tune``)
+- ``autopilot_link`` ArduPilot/PX4 modes, stick from the ground station, flight-condition checks
+- ``link_patience`` link operations that survive stalls of the ground station itself
+- ``write_guard``   the last guard before any PARAM_SET (scenario gains, bounds, exact restore)
 - ``journal``       append-only JSONL session journal; resume and replay
 - ``history``       what a journal says: the rebuilt machine's maneuvers, windows and roles
 - ``summary``       the final report of a session (text and JSON)

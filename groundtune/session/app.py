@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
@@ -40,8 +40,17 @@ from groundtune.session.journal import (
     read_journal,
     rebuild_session,
 )
+from groundtune.session.link_patience import (
+    RebootDetector,
+    backlog,
+    catch_up,
+    echoed_value,
+    patiently,
+    read_patiently,
+)
 from groundtune.session.scenario import Scenario
 from groundtune.session.summary import SessionSummary, summarize
+from groundtune.session.write_guard import write_refusal
 
 __all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDetector",
            "catch_up", "backlog", "patiently"]
@@ -52,10 +61,6 @@ _ACK_TRIES = 3
 _ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
 _ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
 _ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
-_CATCH_UP_S = 5.0  # wall seconds spent at most reading a backlog before a command
-_PATIENT_ROUNDS = 4  # parameter operations re-tried this often while the station is behind
-_BACKLOG_MESSAGES = 50  # messages waiting after a timeout that mean "behind", not "silent"
-T = TypeVar("T")
 _LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver, at least
 _LIVE_DUTY = 0.1  # live estimates take at most this fraction of the wall time
 _LIVE_MIN_S = 4.0  # vehicle seconds of a maneuver before the first live estimate
@@ -216,7 +221,7 @@ class LiveDriver:
         while True:
             try:
                 echoed = patiently(self.conn, lambda: self.params.write(name, value),
-                                   lambda: _echoed(self.params, name, value))
+                                   lambda: echoed_value(self.params, name, value))
                 # an echo of a write interrupted earlier (Ctrl-C mid-write) is not this one's
                 if math.isclose(echoed, value, rel_tol=1e-4, abs_tol=1e-6) or stale >= 3:
                     return echoed
@@ -459,120 +464,6 @@ class LiveDriver:
         return fresh[-1] if fresh else None
 
 
-def patiently(conn: Connection, op: Callable[[], T], answered: Callable[[], T | None],
-              rounds: int = _PATIENT_ROUNDS) -> T:
-    """Run a parameter operation that stalls of the ground station must not fail.
-
-    When ``op`` times out while telemetry was waiting (the ground station is behind the
-    vehicle, and the answer may be in that backlog), the backlog is read and ``answered()``
-    asked whether the answer came after all (e.g. the echo of the value written is now in the
-    parameter cache); if not, the operation is tried again, up to ``rounds`` times. A timeout
-    with nothing waiting is the vehicle's silence and is raised at once.
-    """
-    for attempt in range(rounds + 1):
-        try:
-            return op()
-        except ParamTimeout:
-            behind = backlog(conn) >= _BACKLOG_MESSAGES
-            got = answered()
-            if got is not None:
-                return got
-            if not behind or attempt == rounds:
-                raise
-    raise AssertionError("unreachable")
-
-
-def _echoed(params: ParamIO, name: str, value: float) -> float | None:
-    """The vehicle's echo of ``value`` for ``name`` if it is in the parameter cache."""
-    entry = params.cache.get(name)
-    if entry is None or not abs(entry.value - value) <= 1e-4 * abs(value) + 1e-7:
-        return None
-    return entry.value
-
-
-def _read_patiently(conn: Connection, params: ParamIO, name: str) -> float:
-    def cached() -> float | None:
-        entry = params.cache.get(name)
-        return None if entry is None else entry.value
-    return patiently(conn, lambda: params.read(name), cached)
-
-
-def backlog(conn: Connection, max_s: float = _CATCH_UP_S) -> int:
-    """Read the messages already waiting (at most ``max_s`` wall seconds); how many."""
-    end, count = time.monotonic() + max_s, 0
-    while time.monotonic() < end and conn.recv(0.0) is not None:
-        count += 1
-    return count
-
-
-def catch_up(conn: Connection, max_s: float = _CATCH_UP_S) -> bool:
-    """Read every message already waiting (at most ``max_s`` wall seconds); True when the
-    socket was emptied. A ground station that was stalled has a backlog of telemetry behind
-    which the vehicle's answers queue: a command sent after reading it goes out at the vehicle's
-    present, and its answer is not mistaken for a late one."""
-    end = time.monotonic() + max_s
-    while time.monotonic() < end:
-        if conn.recv(0.0) is None:
-            return True
-    return False
-
-
-class RebootDetector:
-    """Notices a vehicle restart: its boot clock (``time_boot_ms``) starts again from zero.
-
-    A restarted vehicle has reloaded its stored parameters, so the gains the session set may be
-    gone while the link never dropped. A restart is taken as ``run`` consecutive messages all at
-    least ``drop_s`` behind the newest boot time seen (a late or reordered packet is alone).
-    """
-
-    def __init__(self, drop_s: float = 2.0, run: int = 20) -> None:
-        self.drop_s, self.run = drop_s, run
-        self.newest_s = -math.inf
-        self._behind = 0
-        self.reason: str | None = None
-        self.reported = False
-
-    def feed(self, msg: Any) -> None:
-        """Take one vehicle message (those without ``time_boot_ms`` are ignored)."""
-        t_ms = getattr(msg, "time_boot_ms", None)
-        if t_ms is None or self.reason is not None:
-            return
-        t_s = float(t_ms) / 1000.0
-        if t_s >= self.newest_s - self.drop_s:
-            self.newest_s, self._behind = max(self.newest_s, t_s), 0
-            return
-        self._behind += 1
-        if self._behind >= self.run:
-            self.reason = f"boot time went back from {self.newest_s:.1f} s to {t_s:.1f} s"
-
-
-def write_refusal(cmd: ses.WriteGains | ses.RevertGains, scenario: Scenario,
-                  backup: ses.Gains) -> tuple[str, str] | None:
-    """The last guard before any PARAM_SET: (name, reason) of the first value refused, or None.
-
-    Whatever the optimiser or the session asks, only the scenario's gains are written: a
-    :class:`~groundtune.protocol.session.WriteGains` value must be finite and within the
-    scenario's ``[min, max]`` of that gain; a :class:`~groundtune.protocol.session.RevertGains`
-    value must be exactly the pre-session value in ``backup`` (the session's backup).
-    """
-    limits = scenario.safety_limits()
-    bounds = dict(zip(limits.gain_names, zip(limits.lower, limits.upper, strict=True),
-                      strict=True))
-    saved = dict(backup)
-    for name, value in cmd.values:
-        if name not in bounds:
-            return name, (f"parameter {name!r} is not a gain of scenario {scenario.name!r} "
-                          f"(valid: {', '.join(bounds)})")
-        lo, hi = bounds[name]
-        if isinstance(cmd, ses.RevertGains):
-            if name not in saved or not value == saved[name]:
-                return name, (f"restore of {name} = {value!r} is not the pre-session value "
-                              f"{saved.get(name)!r}")
-        elif not (math.isfinite(value) and lo <= value <= hi):
-            return name, f"{name} = {value!r} outside the scenario bounds [{lo:g}, {hi:g}]"
-    return None
-
-
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {
     ses.WriteGains: LiveDriver._write,
     ses.RevertGains: LiveDriver._revert,
@@ -587,6 +478,8 @@ _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {
 
 
 # -- setting up a run -------------------------------------------------------------------------
+
+
 def _open_sink(opts: TuneOptions, run_dir: Path) -> Any:
     if opts.rrd is None and not (opts.view or opts.serve):
         return None
@@ -643,7 +536,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         if profile.autopilot in AUTOPILOTS:
             autopilot = AutopilotLink(conn, params, tel, opts.scenario, progress)
             autopilot.prepare()
-        gains = tuple((n, _read_patiently(conn, params, n)) for n in opts.scenario.gain_names)
+        gains = tuple((n, read_patiently(conn, params, n)) for n in opts.scenario.gain_names)
         driver = LiveDriver(conn, params, tel, session, journal, opts.scenario, sink=sink,
                             progress=progress, autopilot=autopilot)
         first: ses.Event = (ses.Resume(driver.now(), gains) if resumed
