@@ -39,6 +39,7 @@ from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.identify import identify  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.information_bound import information_bound  # noqa: E402
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.evaluation.simdrive import target_gains, truth_at  # noqa: E402
 from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
@@ -79,7 +80,7 @@ def _fly(sc: Scenario, gains: tuple[float, ...], seed: int, noise: bool = True) 
     if not noise:
         over["noise_scale"] = 0.0
     exc = sc.excitation
-    return fly_maneuver(Simulation(sc.sim_config(**over), seed=seed), sc.excitation_spec(),
+    return fly_maneuver(Simulation(sim_config(sc, **over), seed=seed), sc.excitation_spec(),
                         lead_s=exc["lead_s"], tail_s=exc["tail_s"])
 
 

@@ -157,6 +157,7 @@ def test_throttle_holder_overrides_reach_the_arduplane_dialect_and_leave_other_c
     """The tier's cruise-throttle holder (an RC override from the GCS system id over TCP)
     against the surrogate's ArduPlane dialect, which models RC2 only: on RC2 the overrides are
     accepted (none refused); on RC3 (the tier's use) RC2 stays untouched."""
+    from groundtune.evaluation.sim_setup import sim_config
     from groundtune.session.scenario import load_scenario
     from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 
@@ -164,7 +165,7 @@ def test_throttle_holder_overrides_reach_the_arduplane_dialect_and_leave_other_c
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
-        sim = make_simulation(load_scenario(SCENARIO).sim_config(), seed=1)
+        sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=1)
         server = SitlServer(ServerConfig(udp_target=None, tcp=("127.0.0.1", port),
                                          speedup=2.0), sim=sim)
         server.start()

@@ -26,6 +26,7 @@ from bench.firmware_truth import (
 from groundtune.core.attitude_es import second_order_response
 from groundtune.core.excitation import ExcitationSpec, generate
 from groundtune.evaluation.attitude_truth import match_second_order
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
@@ -73,7 +74,7 @@ def test_truth_over_mavlink_matches_the_loop_in_process(name: str) -> None:
     gains = CASES[name]
     inproc = measure_surrogate(sc, gains, periods=3)
     port = free_udp_port()
-    cfg = sc.sim_config(noise_scale=0.0, turbulence_w20_m_s=0.0)
+    cfg = sim_config(sc, noise_scale=0.0, turbulence_w20_m_s=0.0)
     server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=4.0, seed=0),
                         sim=make_simulation(cfg, seed=0))
     server.start()

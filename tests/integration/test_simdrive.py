@@ -11,6 +11,7 @@ import pytest
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.estimator_limit import estimator_limit
 from groundtune.evaluation.montecarlo import run_campaign
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.evaluation.simdrive import run_session
 from groundtune.evaluation.targets import truth_at, truth_delay, truth_hold
 from groundtune.evaluation.variants import Variant, apply_strategy, variant
@@ -57,7 +58,7 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(  # typ
     for tru, ref in zip(first.truth_metrics, OPEN_LOOP, strict=True):
         assert tru == pytest.approx(ref, rel=0.08)
     sc = apply_strategy(scenario, SHORT)
-    limit = estimator_limit(0.0, 0.0, config=sc.sim_config(), excitation=sc.excitation_spec(),
+    limit = estimator_limit(0.0, 0.0, config=sim_config(sc), excitation=sc.excitation_spec(),
                             options=sc.identify_options(), lead_s=sc.excitation["lead_s"],
                             tail_s=sc.excitation["tail_s"])
     for est, lim, sd in zip(first.metrics, limit.metrics, first.metrics_sigma, strict=True):

@@ -17,6 +17,7 @@ from groundtune.evaluation.information_bound import (
     loes_outputs,
     measurement_model,
 )
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import builtin_scenario
 from sitl_bridge.truth import closed_loop_response, truth
 
@@ -26,7 +27,7 @@ GAINS = (-0.12, 0.06)
 
 def _truth():
     sc = builtin_scenario("paper_baseline")
-    return sc, truth(*GAINS, config=sc.sim_config(), options=sc.identify_options())
+    return sc, truth(*GAINS, config=sim_config(sc), options=sc.identify_options())
 
 
 def test_az_output_obeys_the_kinematics_in_g() -> None:
@@ -46,7 +47,7 @@ def test_az_response_matches_the_linearized_loop_of_the_sitl() -> None:
     freq = np.geomspace(0.3, 2.0, 12)
     model = loes_outputs(np.asarray(tr.theta), freq, np.ones(freq.size, dtype=complex),
                          tr.tau_s, V0)
-    loop = closed_loop_response(sc.sim_config(), 2.0 * np.pi * freq, ("q", "az"),
+    loop = closed_loop_response(sim_config(sc), 2.0 * np.pi * freq, ("q", "az"),
                                 k_alpha=GAINS[0], k_q=GAINS[1])
     ratio_az = np.abs(model[:, 2]) / np.abs(loop["az"])
     ratio_q = np.abs(model[:, 1]) / np.abs(loop["q"])
