@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from sitl_bridge.config import SimConfig
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
-           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path"]
+           "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path",
+           "DEFAULT_SCENARIO"]
 
 _DEG = math.pi / 180.0
 
@@ -327,7 +328,13 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(raw, source=p.name)
 
 
-def builtin_scenario(name: str = "paper_baseline") -> Scenario:
+DEFAULT_SCENARIO = "paper_model_based"
+"""The scenario ``groundtune tune`` flies without arguments (the product's configuration on the
+paper's case; Grauer's exact procedure is ``paper_baseline``), and whose identification settings
+``identify`` and ``replay`` use when neither ``--scenario`` nor a journal says otherwise."""
+
+
+def builtin_scenario(name: str = DEFAULT_SCENARIO) -> Scenario:
     """A scenario shipped in ``scenarios/`` by name (without ``.toml``)."""
     path = SCENARIO_DIR / f"{name}.toml"
     if not path.is_file():
