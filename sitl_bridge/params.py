@@ -164,6 +164,8 @@ PARAM_TABLE: tuple[ParamSpec, ...] = (
     _f("EXC_DUR", 10.0, 0.5, 120.0, "s", "onboard excitation duration"),
     _f("EXC_FMIN", 0.1, 0.01, 10.0, "Hz", "onboard excitation lowest frequency"),
     _f("EXC_FMAX", 2.0, 0.02, 25.0, "Hz", "onboard excitation highest frequency"),
+    _f("EXC_GAP", 0.0, 0.0, 30.0, "s",
+       "onboard excitation sign pair: 0 off; > 0 plays u, this gap, then -u as one maneuver"),
 )
 
 #: Pairs/triples that must stay strictly ordered (an autopilot would divide by their spans).

@@ -452,15 +452,16 @@ def fly_maneuver(sim: Simulation, spec: ExcitationSpec, *, lead_s: float = 1.0,
                  tail_s: float = 1.0) -> ShortPeriodRecord:
     """Fly one excitation in-process and return the (noisy) sensor record.
 
-    The record spans ``lead_s`` before the excitation, its duration and ``tail_s`` after, on the
-    sensor grid; signals are absolute (α, δ include trim, a_z ≈ −1 g).
+    The record spans ``lead_s`` before the excitation, its duration (both halves and the gap of a
+    sign pair: ``spec.played_s``) and ``tail_s`` after, on the sensor grid; signals are absolute
+    (α, δ include trim, a_z ≈ −1 g).
     """
     from groundtune.core.record import ShortPeriodRecord
 
     sim.start_recording()
     sim.advance(lead_s)
     sim.start_excitation(spec)
-    sim.advance(spec.duration_s + tail_s)
+    sim.advance(spec.played_s + tail_s)
     samples = sim.stop_recording()
     return ShortPeriodRecord(
         t_s=np.array([s.t_s for s in samples]),

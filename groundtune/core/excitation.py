@@ -18,6 +18,11 @@ Four shapes, all starting at zero and returning to zero at the end of ``duration
 ``doublet``
     One positive and one negative pulse of width ``t_p``, then zero.
 
+With ``sign_pair_gap_s > 0`` the maneuver is a *sign pair*: the shape ``u`` on ``[0, T]``,
+zero for the gap, then ``-u`` on ``[T + gap, 2 T + gap]`` (one maneuver of
+``played_s = 2 T + gap``). Identified as two windows pooled (:mod:`.identify_fr`), the
+airframe's even-order response, the same in both halves, cancels (issue #14).
+
 The pulse width of the step shapes is ``t_p = 1.6 / (2 pi f_c)`` with ``f_c = sqrt(f_min f_max)``
 (the usual "t_p ~ 1.6/omega" rule for a mode near the geometric band centre), shortened if
 needed so the shape fits in ``duration_s``. Amplitudes are *peak* values of the stick, expressed
@@ -67,6 +72,8 @@ class ExcitationSpec:
     amplitude_rad : peak stick amplitude, as elevator command [rad], > 0.
     duration_s : length of the signal [s], > 0.
     f_min_hz, f_max_hz : identification band [Hz], 0 < f_min < f_max.
+    sign_pair_gap_s : 0 (default) for one signal; > 0 plays ``u``, this gap [s], then ``-u``
+        (a sign pair; ``duration_s`` is then the length of each half).
     """
 
     shape: Shape
@@ -74,6 +81,19 @@ class ExcitationSpec:
     duration_s: float
     f_min_hz: float = 0.1
     f_max_hz: float = 2.0
+    sign_pair_gap_s: float = 0.0
+
+    @property
+    def paired(self) -> bool:
+        """True for a sign pair (``u``, gap, ``-u``)."""
+        return self.sign_pair_gap_s > 0.0
+
+    @property
+    def played_s(self) -> float:
+        """Length of the whole maneuver played [s]: ``T``, or ``2 T + gap`` for a pair."""
+        if self.paired:
+            return 2.0 * self.duration_s + self.sign_pair_gap_s
+        return self.duration_s
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPE_CODES:
@@ -89,6 +109,9 @@ class ExcitationSpec:
                 f"excitation band must satisfy 0 < f_min < f_max, got "
                 f"[{self.f_min_hz!r}, {self.f_max_hz!r}] Hz"
             )
+        if not (np.isfinite(self.sign_pair_gap_s) and self.sign_pair_gap_s >= 0.0):
+            raise ScenarioError(f"sign_pair_gap_s must be >= 0 s (0: no pair), got "
+                                f"{self.sign_pair_gap_s!r}")
 
 
 @dataclass(frozen=True)
@@ -97,8 +120,9 @@ class ExcitationSignal:
 
     Attributes
     ----------
-    t_s : (N,) time from the start of the excitation [s].
-    u_rad : (N,) stick, as elevator command [rad]; ``u_rad[0] == u_rad[-1] == 0``.
+    t_s : (N,) time from the start of the excitation [s], spanning ``spec.played_s``.
+    u_rad : (N,) stick, as elevator command [rad]; ``u_rad[0] == u_rad[-1] == 0``; for a sign
+        pair the first half, zeros for the gap, then the first half negated.
     spec : the specification it was made from.
     freqs_hz : component frequencies [Hz] for a multisine; ``[f_min, f_max]`` for a sweep;
         empty for the step shapes.
@@ -144,7 +168,19 @@ def generate(spec: ExcitationSpec, dt_s: float) -> ExcitationSignal:
     u = u * (spec.amplitude_rad / peak)
     u[0] = 0.0
     u[-1] = 0.0
+    if spec.paired:
+        t, u = _sign_paired(t, u, spec.sign_pair_gap_s)
     return ExcitationSignal(t_s=t, u_rad=u, spec=spec, freqs_hz=freqs)
+
+
+def _sign_paired(t: FloatArray, u: FloatArray, gap_s: float) -> tuple[FloatArray, FloatArray]:
+    """``u``, zeros for ``gap_s`` (rounded to the grid), then ``-u``, on one uniform grid."""
+    dt = float(t[1] - t[0])
+    n_gap = max(1, int(round(gap_s / dt)))
+    # u[0] == u[-1] == 0: n_gap - 1 zeros between the halves put -u[0] at T + n_gap dt
+    u_pair = np.concatenate([u, np.zeros(n_gap - 1), -u])
+    t_pair = np.arange(u_pair.size, dtype=np.float64) * dt
+    return t_pair, np.asarray(u_pair, dtype=np.float64)
 
 
 @overload

@@ -120,6 +120,10 @@ class IdentifyOptions:
         response grid; None: the record harmonics k/T in the band.
     weighting : ``"log_grid"`` (the truth's cost) or ``"inverse_variance"`` (see :mod:`.es_match`).
     transient_terms : transient terms of the match (see :mod:`.es_match`).
+    sign_pair_s : ``(excitation start in the record, half T, gap)`` [s] of a sign-paired
+        maneuver (:mod:`.sign_pair`); None for one signal. With ``frequency_response`` the
+        record is cut into the two halves' windows and pooled; equation error ignores it and
+        fits the whole record (both halves in one regression).
     """
 
     band_hz: tuple[float, float] = (0.1, 2.0)
@@ -141,6 +145,7 @@ class IdentifyOptions:
     excited_hz: tuple[float, ...] | None = None
     weighting: str = "log_grid"
     transient_terms: tuple[str, ...] = ("ends",)
+    sign_pair_s: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -160,6 +165,10 @@ class IdentifyOptions:
             raise ScenarioError(f"df_hz must be > 0 or None, got {self.df_hz!r}")
         if self.tau_s is not None and not (np.isfinite(self.tau_s) and 0.0 <= self.tau_s < 2.0):
             raise ScenarioError(f"tau_s must be in [0, 2) s or None, got {self.tau_s!r}")
+        pair = self.sign_pair_s
+        if pair is not None and not (len(pair) == 3 and pair[0] >= 0.0 and min(pair[1:]) > 0.0):
+            raise ScenarioError(f"sign_pair_s must be (start >= 0, T > 0, gap > 0) s or None, "
+                                f"got {pair!r}")
         if self.metric_set not in METRIC_SETS:
             raise ScenarioError(
                 f"unknown metric set {self.metric_set!r}; valid: {', '.join(METRIC_SETS)}"
@@ -317,9 +326,9 @@ def identify(
         Singular regression, no stick power, or metrics undefined (det A <= 0).
     """
     if options.method == "frequency_response":
-        from groundtune.core.identify_fr import identify_frequency_response
+        from groundtune.core.identify_fr import identify_frequency_response_paired
 
-        return identify_frequency_response(record, options)
+        return identify_frequency_response_paired(record, options)
     freq = frequency_grid(record, options)
     bandwidth = _bandwidth(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)

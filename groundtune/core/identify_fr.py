@@ -28,9 +28,11 @@ from groundtune.core.identify import (
 from groundtune.core.loes import THETA_NAMES, LoesEstimate, a_matrix, b_matrix
 from groundtune.core.metrics import estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
+from groundtune.core.sign_pair import split_sign_pair
 from groundtune.errors import DataError, IdentificationError
 
-__all__ = ["identify_frequency_response", "identify_frequency_response_pooled"]
+__all__ = ["identify_frequency_response", "identify_frequency_response_paired",
+           "identify_frequency_response_pooled"]
 
 
 def identify_frequency_response(
@@ -38,6 +40,16 @@ def identify_frequency_response(
 ) -> Identification:
     """The frequency-response method (module docstring)."""
     return identify_frequency_response_pooled((record,), options)
+
+
+def identify_frequency_response_paired(
+    record: ShortPeriodRecord, options: IdentifyOptions
+) -> Identification:
+    """One record, or a sign pair's two windows pooled when ``options.sign_pair_s`` is set."""
+    if options.sign_pair_s is None:
+        return identify_frequency_response(record, options)
+    return identify_frequency_response_pooled(split_sign_pair(record, options.sign_pair_s),
+                                              options)
 
 
 def identify_frequency_response_pooled(

@@ -241,6 +241,7 @@ class ExcitationPlan:
     ----------
     shape, amplitude_rad, duration_s, f_min_hz, f_max_hz : as ``core.excitation.ExcitationSpec``.
     lead_s, tail_s : recording before and after the excitation [s].
+    sign_pair_gap_s : as ``ExcitationSpec``: > 0 plays ``u``, the gap, ``-u`` (one maneuver).
     """
 
     shape: str
@@ -250,11 +251,14 @@ class ExcitationPlan:
     f_max_hz: float
     lead_s: float = 1.5
     tail_s: float = 1.5
+    sign_pair_gap_s: float = 0.0
 
     @property
     def window_s(self) -> float:
-        """Length of one maneuver's record [s]."""
-        return self.lead_s + self.duration_s + self.tail_s
+        """Length of one maneuver's record [s] (both halves of a sign pair)."""
+        played = (2.0 * self.duration_s + self.sign_pair_gap_s if self.sign_pair_gap_s > 0.0
+                  else self.duration_s)
+        return self.lead_s + played + self.tail_s
 
 
 @dataclass(frozen=True)

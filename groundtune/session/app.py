@@ -258,7 +258,7 @@ class LiveDriver:
             self.conn.mav.command_long_send(
                 self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
-                plan.f_max_hz, 0.0, 0.0)
+                plan.f_max_hz, plan.sign_pair_gap_s, 0.0)
             end = time.monotonic() + _ACK_TIMEOUT_S
             while time.monotonic() < end and not self._acks:
                 self.conn.pump(0.01)

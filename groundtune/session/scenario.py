@@ -86,6 +86,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "duration_s": _f(10.0, 0.5, 120.0),
         "f_min_hz": _f(0.1, 0.0, 25.0, open_lo=True), "f_max_hz": _f(2.0, 0.0, 25.0, open_lo=True),
         "lead_s": _f(1.5, 0.0, 30.0), "tail_s": _f(1.5, 0.0, 30.0),
+        "sign_pair_gap_s": _f(0.0, 0.0, 30.0, doc="0: off; > 0: u, this gap [s], -u as one "
+                              "maneuver, identified as two windows pooled (frequency_response)"),
     },
     "identification": {
         "band_hz": _Key(list, [0.1, 2.0], length=2),
@@ -256,7 +258,8 @@ class Scenario:
         """What the session asks to fly."""
         e = self.excitation
         return ExcitationPlan(e["shape"], e["amplitude_deg"] * _DEG, e["duration_s"],
-                              e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"])
+                              e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"],
+                              e["sign_pair_gap_s"])
 
     def excitation_spec(self) -> ExcitationSpec:
         """The excitation as ``groundtune.core.excitation.ExcitationSpec``."""
@@ -264,14 +267,16 @@ class Scenario:
 
         p = self.excitation_plan()
         return ExcitationSpec(p.shape, p.amplitude_rad, p.duration_s, p.f_min_hz,  # type: ignore[arg-type]
-                              p.f_max_hz)
+                              p.f_max_hz, p.sign_pair_gap_s)
 
     def identify_options(self, tau_s: float | None = None) -> IdentifyOptions:
         """The identification settings (``tau_s``: hold this delay)."""
         from groundtune.core.identify import IdentifyOptions
 
-        i = self.identification
-        return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
+        i, e = self.identification, self.excitation
+        pair = ((e["lead_s"], e["duration_s"], e["sign_pair_gap_s"])
+                if e["sign_pair_gap_s"] > 0.0 else None)
+        return IdentifyOptions(sign_pair_s=pair, band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
                                coloured=i["coloured"], covariance=i["covariance"],
                                method=i["method"],
@@ -509,6 +514,9 @@ def _cross_checks(sec: Mapping[str, Mapping[str, Any]], source: str) -> None:
     if e["f_min_hz"] >= e["f_max_hz"]:
         raise ScenarioError(f"{source}: [excitation] f_min_hz = {e['f_min_hz']!r} must be < "
                             f"f_max_hz = {e['f_max_hz']!r}")
+    if e["sign_pair_gap_s"] > 0.0 and e["source"] == "pilot":
+        raise ScenarioError(f"{source}: [excitation] sign_pair_gap_s needs source = onboard or "
+                            "gcs (a pilot's maneuver has no known halves to cut)")
     if i["band_hz"][0] <= 0.0:
         raise ScenarioError(f"{source}: [identification] band_hz = {i['band_hz']!r}: the lower "
                             "edge must be > 0")
