@@ -95,3 +95,34 @@ def test_excitation_defaults_come_from_the_parameters() -> None:
         assert busy is not None and busy.result == 2
         assert server.vehicle.exc_id == 1
     client.close()
+
+
+def _runs(values: list[int]) -> list[int]:
+    """Run-length compressed: each run of equal values once."""
+    return [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
+
+
+def test_onboard_excitation_with_param6_plays_the_sign_pair_as_one_maneuver() -> None:
+    client = UdpClient()
+    with serving(client, speedup=10.0, seed=3) as server:
+        assert client.wait_type("HEARTBEAT", 3.0) is not None
+        client.command_long(USER_1, 3, 2.0, 1.5, 0, 0, 1.0)  # doublet, 2 deg, 1.5 s, gap 1 s
+        ack = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        assert ack is not None and ack.result == 0
+        msgs = client.collect(0.5)
+        while server.sim.excitation_active:
+            msgs += client.collect(0.1)
+        msgs += client.collect(0.3)
+    client.close()
+    texts = [v for k, v in events(msgs) if k == "text"]
+    assert texts.count("EXC START 1") == 1 and "EXC END 1" in texts and "EXC START 2" not in texts
+    assert any("pair gap 1s" in t for t in texts)
+    on = [t for k, (t, v) in ((k, v) for k, v in events(msgs) if k == "id") if v == 1]
+    window_s = (max(on) - min(on)) / 1000.0
+    assert 4.0 - 0.11 <= window_s <= 4.0  # 1.5 + 1 + 1.5 s, one marker run
+    stick = [m.chan2_raw for m in msgs if m.get_type() == "RC_CHANNELS"]
+    levels = _runs([s for s in _runs(stick) if s in (1460, 1500, 1540)])
+    while levels and levels[0] == 1500:  # the collection starts at the ack (playing or not)
+        levels = levels[1:]
+    # +2 deg is a push (1460): the doublet (push, pull), the gap, then negated (pull, push)
+    assert levels == [1460, 1540, 1500, 1540, 1460, 1500]
