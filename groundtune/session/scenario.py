@@ -276,8 +276,9 @@ class Scenario:
         i, e = self.identification, self.excitation
         pair = ((e["lead_s"], e["duration_s"], e["sign_pair_gap_s"])
                 if e["sign_pair_gap_s"] > 0.0 else None)
-        return IdentifyOptions(sign_pair_s=pair, band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
-                               df_hz=i["df_hz"], tau_s=tau_s, metric_set=i["metric_set"],
+        return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
+                               sign_pair_s=pair, df_hz=i["df_hz"], tau_s=tau_s,
+                               metric_set=i["metric_set"],
                                coloured=i["coloured"], covariance=i["covariance"],
                                method=i["method"],
                                channels=tuple(c.strip() for c in i["channels"].split(",")))

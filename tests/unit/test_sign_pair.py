@@ -87,7 +87,8 @@ def test_identify_pools_the_pair_and_cancels_the_even_order_part() -> None:
     rec = _paired_record(0.1)
     opts = IdentifyOptions(band_hz=BAND, method="frequency_response", sign_pair_s=(1.5, 10.0, 3.0))
     paired = identify(rec, opts)
-    first_half = identify(split_sign_pair(rec, (1.5, 10.0, 3.0))[0], replace(opts, sign_pair_s=None))
+    first_half = identify(split_sign_pair(rec, (1.5, 10.0, 3.0))[0],
+                          replace(opts, sign_pair_s=None))
     truth = zeta_omega_n(THETA)
     assert np.max(np.abs(np.asarray(paired.metrics.values) / truth - 1.0)) < 5e-4
     assert np.max(np.abs(np.asarray(first_half.metrics.values) / truth - 1.0)) > 0.02
