@@ -105,8 +105,7 @@ def information_bound(scenario: Scenario, gains: Sequence[float] | None = None
     sigma = np.sqrt(np.diag(gam.cov))
     thr = np.asarray([m.threshold * abs(m.target) for m in scenario.metrics])
     needed = np.maximum((2.0 * sigma / thr) ** 2, 1.0)
-    exc = scenario.excitation
-    window = exc["lead_s"] + exc["duration_s"] + exc["tail_s"]
+    window = scenario.excitation_plan().window_s  # both halves of a sign pair
     return InformationBound(
         tuple(float(x) for x in k), tuple(gam.names), tuple(float(v) for v in metrics),
         tuple(float(s) for s in sigma), tuple(float(t) for t in thr),
