@@ -1,0 +1,71 @@
+"""End to end: a live session of ``scenarios/paper_fr_pair.toml`` (sign-paired maneuvers) over
+real MAVLink on loopback against the built-in SITL, with the excitation played onboard
+(MAV_CMD_USER_1 param6 = the gap) and streamed by the ground station (MANUAL_CONTROL). Each
+maneuver's window holds both halves (26 s), the stick the vehicle reports in the second half is
+the first half negated, and the first maneuver's estimate is within 2 % of the truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from groundtune.session.app import TuneOptions, run_tune
+from groundtune.session.journal import read_journal
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from sitl_bridge.truth import truth
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
+
+
+def _session(tmp: Path, source: str) -> tuple[Path, Path]:
+    text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
+    text = text.replace("max_maneuvers = 12", "max_maneuvers = 2")
+    text = text.replace('source = "onboard"', f'source = "{source}"')
+    path = tmp / f"pair_{source}.toml"
+    path.write_text(text, encoding="utf-8")
+    out = tmp / source
+    run_tune(TuneOptions(scenario=load_scenario(path), scenario_path=path, out_dir=out,
+                         speedup=5.0, seed=3), progress=lambda _line: None)
+    return path, out
+
+
+def _stick(tlog: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    log = mavutil.mavlink_connection(str(tlog))
+    t, v, texts = [], [], []
+    while (m := log.recv_match(type=["RC_CHANNELS", "STATUSTEXT"])) is not None:
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        else:
+            t.append(m.time_boot_ms / 1000.0)
+            v.append(m.chan2_raw - 1500.0)
+    order = np.argsort(t)
+    return np.asarray(t)[order], np.asarray(v)[order], texts
+
+
+@pytest.mark.parametrize("source", ["onboard", "gcs"])
+def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: str) -> None:
+    path, run = _session(tmp_path, source)
+    scenario = load_scenario(path)
+    journal = read_journal(run / "journal.jsonl")
+    windows = [(c.start_s, c.end_s) for e in journal.entries for c in e.commands
+               if type(c).__name__ == "Identify"]
+    assert windows, "no maneuver identified"
+    for t0, t1 in windows:
+        assert t1 - t0 == pytest.approx(26.0, abs=0.3)  # 1.5 + 10 + 3 + 10 + 1.5 s
+    t, stick, texts = _stick(run / "flight.tlog")
+    if source == "onboard":
+        assert any("pair gap 3s" in x for x in texts), texts
+    start = windows[0][0] + 1.5  # the excitation starts lead_s into the window
+    grid = np.arange(0.0, 10.0, 0.02)
+    first = np.interp(start + grid, t, stick)
+    second = np.interp(start + 13.0 + grid, t, stick)
+    assert np.std(first) > 5.0  # the stick moved (1 deg of 25 = 20 us peak)
+    assert np.corrcoef(first, second)[0, 1] < -0.9
+    notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
+    ref = truth(0.0, 0.0, config=scenario.sim_config(), excitation=scenario.excitation_spec(),
+                options=scenario.identify_options())
+    got = np.asarray(notes[0]["metrics"]) / np.array([ref.zeta, ref.omega_n]) - 1.0
+    assert np.max(np.abs(got)) < 0.02, got
