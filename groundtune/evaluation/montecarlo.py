@@ -50,7 +50,10 @@ from groundtune.evaluation.diagnosis import (
     replayed_gains,
 )
 from groundtune.evaluation.information_bound import InformationBound, information_bound
-from groundtune.evaluation.simdrive import RunRecord, apply_strategy, run_session, target_gains
+from groundtune.evaluation.run_record import RunRecord
+from groundtune.evaluation.simdrive import run_session
+from groundtune.evaluation.targets import target_gains
+from groundtune.evaluation.variants import variant
 from groundtune.session.scenario import Scenario
 
 __all__ = ["Rate", "Spread", "Coverage", "CampaignSummary", "InformationBound", "is_held",
@@ -165,16 +168,14 @@ def _task(seed: int, scenario: Scenario, strategy: str, truth_target: tuple[floa
 
 def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "paper",
                  workers: int = 1, dask_address: str | None = None,
-                 progress: IO[str] | None = None, truth_every: bool = True,
-                 retrim: bool = False,
+                 progress: IO[str] | None = None, truth_every: bool = True, retrim: bool = False,
                  on_record: Callable[[RunRecord], None] | None = None) -> tuple[RunRecord, ...]:
     """Run one in-process session per seed; return the records in seed order.
 
     Parameters
     ----------
-    scenario : the base scenario; strategy : a
-    :func:`groundtune.evaluation.simdrive.apply_strategy` spec.
-    seeds : one session per seed.
+    scenario, strategy : the base scenario and a variant spec (``evaluation.variants``).
+    seeds : one session per seed (the target gains are the variant's).
     workers : local processes (1: in this process); ignored with ``dask_address``.
     dask_address : scheduler address of a dask.distributed cluster (``tcp://127.0.0.1:8786``).
     progress : stream for the progress line (None: silent).
@@ -186,8 +187,7 @@ def run_campaign(scenario: Scenario, seeds: Sequence[int], *, strategy: str = "p
         raise ScenarioError(f"workers must be >= 1, got {workers}")
     if len(set(seeds)) != len(seeds):
         raise ScenarioError("seeds must be distinct")
-    apply_strategy(scenario, strategy)  # validate before starting workers
-    target = target_gains(scenario)
+    target = target_gains(variant(scenario, strategy))  # also validates the spec
     args = (scenario, strategy, target, truth_every, retrim)
     bar = _Progress(progress, len(seeds), f"{scenario.name} [{strategy}]")
     done: dict[int, RunRecord] = {}

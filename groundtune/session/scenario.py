@@ -6,7 +6,10 @@ perturbation, how each enters the loop), the metrics with targets and thresholds
 excitation, the identification band, the strategy and stop rule, the seeds and the safety
 limits. The schema is :data:`SCHEMA` (documented in ``scenarios/README.md``). Unknown keys,
 wrong types and out-of-range values raise :class:`~groundtune.errors.ScenarioError` naming the
-key (``[gains.SAS_KQ] max_step``) and the valid values.
+key (``[gains.SAS_KQ] max_step``) and the valid values. The ``[sitl]`` table is the
+simulator's: kept here as numbers, its keys are checked where the simulator runs
+(``groundtune.evaluation.sim_setup``, the SITL process), so that ``tune --connect`` to a real
+aircraft does not need sitl_bridge.
 
 Precedence: command-line argument > scenario file > the defaults in :data:`SCHEMA`; the CLI
 applies its overrides with :func:`dataclasses.replace` or the ``*_config`` arguments.
@@ -14,9 +17,7 @@ applies its overrides with :func:`dataclasses.replace` or the ``*_config`` argum
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,15 +25,16 @@ from typing import TYPE_CHECKING, Any
 
 from groundtune.core.placement import FeedbackTerm
 from groundtune.core.safety import SafetyLimits
-from groundtune.core.tuner import TunerConfig
+from groundtune.core.strategies.registry import STRATEGIES, strategy_config
+from groundtune.core.tuner_config import TunerConfig
 from groundtune.errors import ScenarioError
 from groundtune.protocol.session import ExcitationPlan, SessionConfig
 from groundtune.session.scenario_files import SCENARIO_DIR, resolve_scenario_path
+from groundtune.toml_file import read_toml
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
     from groundtune.core.identify import IdentifyOptions
-    from sitl_bridge.config import SimConfig
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
            "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path",
@@ -43,8 +45,8 @@ _DEG = math.pi / 180.0
 #: State order of the short-period LOES (``core.loes``): what ``feedback_state`` may name.
 LOES_STATES: dict[str, int] = {"alpha": 0, "q": 1}
 
-#: SITL gain fields fed by the start value of the gain with this parameter name.
-_SIM_GAIN_FIELDS: dict[str, str] = {"SAS_KALPHA": "k_alpha", "SAS_KQ": "k_q"}
+#: ``[sitl]`` keys that are text (SimConfig's autopilot personality and its starting mode).
+_SITL_TEXT_FIELDS = ("autopilot", "autopilot_mode")
 
 _REQUIRED = object()
 
@@ -73,12 +75,23 @@ def _c(default: Any, *choices: str, doc: str = "") -> _Key:
 
 
 #: The schema: section -> key -> rule. ``gains.<PARAM>`` and ``metrics.<name>`` are tables of
-#: :data:`GAIN_KEYS` and :data:`METRIC_KEYS`; ``sitl`` keys are ``sitl_bridge.config.SimConfig``
-#: fields (except the SAS gains, which come from the gains' start values).
+#: :data:`GAIN_KEYS` and :data:`METRIC_KEYS`. ``[sitl]`` is kept as data (numbers): its keys
+#: are the simulator's and are checked where the simulator runs
+#: (``sitl_bridge.scenario_sim.sim_config_from_tables``), so that the live path never imports
+#: sitl_bridge.
 SCHEMA: dict[str, dict[str, _Key]] = {
     "scenario": {"name": _Key(str), "description": _Key(str, "")},
-    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120")},
-    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0)},
+    "vehicle": {"profile": _Key(str, "sitl"), "airframe": _Key(str, "ultrastick120"),
+                # real autopilots (groundtune.session.autopilot_link)
+                "mode": _Key(str, "", doc="flight mode set for the session ('' = leave it)"),
+                "arming": _c("leave", "leave", "require_armed", "arm",
+                             doc="leave it alone | refuse a disarmed vehicle | may arm it")},
+    "flight": {"airspeed_m_s": _f(24.384, 1.0, 150.0), "altitude_m": _f(304.8, -400.0, 20000.0),
+               # the condition checked before and over each maneuver (autopilot profiles)
+               "airspeed_tol_m_s": _f(2.0, 0.0, 50.0, open_lo=True),
+               "altitude_tol_m": _f(30.0, 0.0, 5000.0, open_lo=True),
+               "max_roll_deg": _f(10.0, 0.0, 90.0, open_lo=True),
+               "condition_wait_s": _f(20.0, 0.0, 600.0)},
     "excitation": {
         "source": _c("onboard", "onboard", "gcs", "pilot"),
         "shape": _c("multisine", "multisine", "sweep", "3211", "doublet"),
@@ -104,16 +117,18 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                          doc="outputs of the frequency-response match: q with az and/or alpha"),
     },
     "strategy": {
-        "name": _c("paper", "paper", "model_based",
-                   doc="paper (core.tuner) or model_based (core.joint)"),
+        "name": _c("paper", *STRATEGIES,
+                   doc="a strategy of groundtune.core.strategies.registry; paper with "
+                       "[stop] rule = statistical is the statistical strategy"),
         "differences": _c("backward", "backward", "central"),
         "sensitivity_update": _c("perturb", "perturb", "broyden", "reuse"),
         "first_update": _c("pole_placement", "pole_placement", "none"),
         "hold_tau": _Key(bool, True),
         "floor_sigma": _f(4.0, 0.0, 100.0),
         "max_maneuvers": _Key(int, 12, 1, 200),
-        # model_based only (groundtune.core.joint)
-        "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True, doc="stop band half-width [sigma]"),
+        "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True,
+                         doc="stop band half-width [sigma] (statistical, model_based)"),
+        # model_based only (groundtune.core.strategies.model_based)
         "probe_scale": _f(0.5, 0.0, 10.0, open_lo=True,
                           doc="simultaneous perturbation length, max_step units"),
         "lm_damping": _f(1e-2, 0.0, 1e6, open_lo=True, doc="initial Levenberg-Marquardt damping"),
@@ -128,9 +143,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
     "safety": {
         "min_zeta": _f(0.15, 0.0, 2.0), "max_pole_real_rad_s": _f(-0.1, -100.0, 0.0),
-        "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True),
-        "min_input_rms_deg": _f(0.0, 0.0, 25.0),
+        "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True), "min_input_rms_deg": _f(0.0, 0.0, 25.0),
         "tau_min_s": _f(0.0, 0.0, 1.0), "tau_max_s": _f(0.5, 0.0, 2.0, open_lo=True),
+        "min_gain_margin_db": _f(6.0, 0.0, 40.0), "min_phase_margin_deg": _f(45.0, 0.0, 90.0),
     },
     "session": {
         "settle_s": _f(1.0, 0.0, 60.0), "write_timeout_s": _f(20.0, 0.1, 600.0),
@@ -218,7 +233,7 @@ class Scenario:
         return tuple(float(s or 0.0) for s in starts)
 
     def tuner_config(self) -> TunerConfig:
-        """The strategy as :class:`~groundtune.core.tuner.TunerConfig`."""
+        """The problem and the strategy as :class:`~groundtune.core.tuner_config.TunerConfig`."""
         g, st = self.gains, self.strategy
         feedback = None
         if all(x.feedback_state is not None for x in g):
@@ -229,19 +244,23 @@ class Scenario:
             targets=tuple(m.target for m in self.metrics),
             thresholds=tuple(m.threshold for m in self.metrics),
             lower=tuple(x.lower for x in g), upper=tuple(x.upper for x in g),
-            max_step=tuple(x.max_step for x in g), perturbation_rel=g[0].perturbation,
+            max_step=tuple(x.max_step for x in g),
             perturbation_floor=tuple(x.perturbation_floor for x in g),
             perturbation_max=tuple(x.max_step if x.perturbation_max is None
                                    else x.perturbation_max for x in g),
-            floor_sigma=st["floor_sigma"], differences=st["differences"],
-            sensitivity_update=st["sensitivity_update"], stop=self.stop_rule,  # type: ignore[arg-type]
             first_update=st["first_update"], hold_tau=st["hold_tau"],
             max_maneuvers=st["max_maneuvers"], feedback=feedback,
-            strategy=st["name"], metric_set=self.identification["metric_set"],
-            band_sigma=st["band_sigma"], probe_scale=st["probe_scale"],
-            lm_damping=st["lm_damping"], scale_prior_dof=st["scale_prior_dof"],
-            locality=st["locality"], trust_radius=st["trust_radius"],
+            strategy=strategy_config(self.strategy_name, {
+                **st, "perturbation_rel": g[0].perturbation,
+                "metric_set": self.identification["metric_set"]}),
         )
+
+    @property
+    def strategy_name(self) -> str:
+        """The registered strategy: ``[strategy] name``, ``paper`` with the statistical stop
+        rule being ``statistical``."""
+        name = str(self.strategy["name"])
+        return "statistical" if name == "paper" and self.stop_rule == "statistical" else name
 
     def safety_limits(self) -> SafetyLimits:
         """The limits as :class:`~groundtune.core.safety.SafetyLimits`."""
@@ -252,7 +271,7 @@ class Scenario:
             min_zeta=s["min_zeta"], max_pole_real_rad_s=s["max_pole_real_rad_s"],
             max_rel_sigma=s["max_rel_sigma"], min_input_rms_rad=s["min_input_rms_deg"] * _DEG,
             tau_range_s=(s["tau_min_s"], s["tau_max_s"]),
-        )
+            **{k: s[k] for k in ("min_gain_margin_db", "min_phase_margin_deg")})
 
     def excitation_plan(self) -> ExcitationPlan:
         """What the session asks to fly."""
@@ -283,21 +302,6 @@ class Scenario:
                                method=i["method"],
                                channels=tuple(c.strip() for c in i["channels"].split(",")))
 
-    def sim_config(self, **overrides: Any) -> SimConfig:
-        """The SITL set-up (flight condition, ``[sitl]``, SAS gains from the start values)."""
-        from sitl_bridge.config import SimConfig
-
-        values: dict[str, Any] = {"airspeed_m_s": self.flight["airspeed_m_s"],
-                                  "altitude_m": self.flight["altitude_m"], **self.sitl}
-        for g in self.gains:
-            if g.name in _SIM_GAIN_FIELDS and g.start is not None:
-                values[_SIM_GAIN_FIELDS[g.name]] = g.start
-        values.update(overrides)
-        try:
-            return SimConfig(**values)
-        except (TypeError, ValueError) as err:
-            raise ScenarioError(f"{self.source}: [sitl] {err}") from err
-
     def session_config(self, *, keep: bool = False, mode: str = "live",
                        start_gains: tuple[float, ...] | None = None) -> SessionConfig:
         """The whole session configuration (CLI overrides as arguments)."""
@@ -325,12 +329,7 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read or parsed, or any key is unknown, mistyped or out of range.
     """
     p = resolve_scenario_path(path)
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read scenario {p}: {err.strerror}") from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"scenario {p} is not valid TOML: {err}") from err
+    raw = read_toml(p)
     return scenario_from_dict(raw, source=p.name)
 
 
@@ -490,23 +489,20 @@ def _metrics(table: Any, metric_set: str, source: str) -> tuple[MetricSpec, ...]
     return tuple(out)
 
 
-def _sitl(table: Any, source: str) -> dict[str, Any]:
-    from sitl_bridge.config import SimConfig
-
+def _sitl(table: Any, source: str) -> dict[str, float]:
+    """The ``[sitl]`` table as numbers; its keys are checked by the simulator (module doc)."""
     if not isinstance(table, Mapping):
         raise ScenarioError(f"{source}: [sitl] must be a table")
-    allowed = {f.name for f in dataclasses.fields(SimConfig)} - set(_SIM_GAIN_FIELDS.values())
-    allowed -= {"airspeed_m_s", "altitude_m", "sensor_biases"}
-    _no_unknown(table, allowed, source, "[sitl]")
-    out: dict[str, Any] = {}
+    out: dict[str, float] = {}
     for name, value in table.items():
+        if name in _SITL_TEXT_FIELDS:  # the autopilot personality and its starting mode
+            if not isinstance(value, str):
+                raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a string")
+            out[name] = value
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{source}: [sitl] {name} = {value!r}: expected a number")
-        out[name] = float(value)
-    try:
-        SimConfig(**out)
-    except ValueError as err:
-        raise ScenarioError(f"{source}: [sitl] {err}") from err
+        out[str(name)] = float(value)
     return out
 
 

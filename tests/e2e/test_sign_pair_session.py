@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
@@ -65,7 +66,7 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     assert np.std(first) > 5.0  # the stick moved (1 deg of 25 = 20 us peak)
     assert np.corrcoef(first, second)[0, 1] < -0.9
     notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
-    ref = truth(0.0, 0.0, config=scenario.sim_config(), excitation=scenario.excitation_spec(),
+    ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=scenario.excitation_spec(),
                 options=scenario.identify_options())
     got = np.asarray(notes[0]["metrics"]) / np.array([ref.zeta, ref.omega_n]) - 1.0
     assert np.max(np.abs(got)) < 0.02, got

@@ -13,6 +13,7 @@ import pytest
 
 from groundtune.core.excitation import ExcitationSpec
 from groundtune.core.identify import identify
+from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.scenario import load_scenario
 from sitl_bridge.sim import Simulation, fly_maneuver
 from sitl_bridge.truth import truth
@@ -25,13 +26,13 @@ SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper_fr_pair.to
 
 def test_paired_sitl_record_identified_within_1_percent_of_the_truth() -> None:
     sc = load_scenario(SCENARIO)
-    cfg = replace(sc.sim_config(), noise_scale=0.0, k_alpha=PAPER_GAINS[0], k_q=PAPER_GAINS[1])
+    cfg = replace(sim_config(sc), noise_scale=0.0, k_alpha=PAPER_GAINS[0], k_q=PAPER_GAINS[1])
     spec = sc.excitation_spec()
     e = sc.excitation
     rec = fly_maneuver(Simulation(cfg, seed=0), spec, lead_s=e["lead_s"], tail_s=e["tail_s"])
     assert rec.duration_s == pytest.approx(e["lead_s"] + spec.played_s + e["tail_s"], abs=0.05)
     opts = sc.identify_options()
-    ref = truth(*PAPER_GAINS, config=sc.sim_config(), excitation=spec, options=opts)
+    ref = truth(*PAPER_GAINS, config=sim_config(sc), excitation=spec, options=opts)
     target = np.array([ref.zeta, ref.omega_n])
     paired = np.asarray(identify(rec, opts).metrics.values) / target - 1.0
     assert np.max(np.abs(paired)) < 0.01, paired

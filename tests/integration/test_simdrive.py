@@ -11,7 +11,9 @@ import pytest
 from groundtune.errors import ScenarioError
 from groundtune.evaluation.estimator_limit import estimator_limit
 from groundtune.evaluation.montecarlo import run_campaign
-from groundtune.evaluation.simdrive import apply_strategy, run_session
+from groundtune.evaluation.simdrive import run_session
+from groundtune.evaluation.targets import truth_at, truth_delay, truth_hold
+from groundtune.evaluation.variants import Variant, apply_strategy, variant
 from groundtune.session.scenario import builtin_scenario
 
 SHORT = "strategy.max_maneuvers=4"
@@ -66,8 +68,12 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(  # typ
     assert -0.5 <= r.final_gains[0] <= 0.5 and -0.1 <= r.final_gains[1] <= 0.2
     if not r.converged:  # the pre-session gains are back on the vehicle
         assert r.vehicle_gains == (0.0, 0.0)
-    assert r.success == (r.converged and all(
-        abs(t - g) <= 0.02 * g for t, g in zip(r.truth_metrics, (0.7, 5.0), strict=True)))
+    # the record's truth is the truth at its final gains, with maneuver 1's noise-free delay
+    # held as the strategy holds it (what RunRecord.success judges: test_montecarlo_summary)
+    setup = variant(scenario, SHORT)
+    assert r.truth_tau_s == truth_delay(setup) == truth_hold(setup)
+    assert r.truth_metrics == truth_at(setup, r.final_gains, truth_hold(setup))[0]
+    assert r.truth_metrics != truth_at(setup, r.final_gains, None)[0]  # the hold matters
     ka, kq = r.truth_target_gains
     assert ka < 0.0 < kq
 
@@ -119,14 +125,14 @@ def test_counterfactual_replay_reproduces_the_flown_update(scenario) -> None:  #
     import numpy as np
 
     from groundtune.evaluation.montecarlo import gn_quads, replayed_gains
-    from groundtune.evaluation.simdrive import truth_at, truth_delay
 
     rec = run_session(scenario, 5, strategy="strategy.max_maneuvers=6")
     quads = gn_quads(rec)
     assert quads, [e.role for e in rec.estimates]
-    tau = truth_delay(scenario)
+    setup = Variant(scenario)
+    tau = truth_delay(setup)
     gains = replayed_gains(scenario.tuner_config(),
-                           lambda k: np.asarray(truth_at(scenario, k, tau)[0]),
+                           lambda k: np.asarray(truth_at(setup, k, tau)[0]),
                            quads[0], 1e-3)
     assert tuple(gains["measured"]) == pytest.approx(tuple(gains["actual"]), abs=1e-9)
     assert tuple(gains["newton"]) != pytest.approx(tuple(gains["actual"]), abs=1e-6)

@@ -12,6 +12,7 @@ from _gt_synthetic_plant import (
     NoisyPlant,
     a_closed,
     config,
+    fly_session,
     gains_for,
     true_metrics,
 )
@@ -25,13 +26,15 @@ from groundtune.core.tuner import (
     Stop,
     TunerConfig,
     TunerState,
+    decide,
+    record,
+)
+from groundtune.core.tuner_steps import (
     band_within_threshold,
     broyden_update,
-    decide,
     finite_difference_sensitivity,
     gauss_newton,
     pooled_estimate,
-    record,
     within_threshold,
 )
 from groundtune.errors import IdentificationError, ScenarioError
@@ -41,13 +44,7 @@ TARGET = np.array([0.7, 5.0])
 
 def _run(cfg: TunerConfig, plant: NoisyPlant, start: tuple[float, ...] = (0.0, 0.0)
          ) -> tuple[TunerState, Stop]:
-    state = TunerState(start)
-    for _ in range(100):
-        d = decide(cfg, state)
-        if isinstance(d, Stop):
-            return state, d
-        state = record(state, d, plant.fly(d.gains))
-    raise AssertionError("the strategy never stopped")
+    return fly_session(cfg, plant, start)
 
 
 def test_paper_strategy_converges_on_a_nearly_noise_free_loop() -> None:
@@ -70,12 +67,23 @@ def test_paper_sequence_with_an_exact_model_converges_after_placement() -> None:
     assert state.history[1].plan.proposal.method == "pole_placement"
 
 
-def test_tau_is_estimated_once_then_held() -> None:
-    state, _ = _run(config(), NoisyPlant((0.001, 0.001), 0.85, seed=3))
+@pytest.mark.parametrize("strategy", ["paper", "statistical"])
+def test_tau_is_estimated_once_then_held(strategy: str) -> None:
+    # WHEN the strategy holds the delay, maneuver 1 estimates it and every later plan holds it
+    state, _ = _run(config(strategy=strategy, max_maneuvers=8),
+                    NoisyPlant((0.001, 0.001), 0.85, seed=3))
+    assert len(state.history) >= 3
     assert state.history[0].plan.tau_s is None
     assert all(r.plan.tau_s == pytest.approx(0.049) for r in state.history[1:])
-    _, d = _run(config(hold_tau=False), NoisyPlant((0.001, 0.001), 0.85, seed=3))
-    assert isinstance(d, Stop)
+
+
+@pytest.mark.parametrize("strategy", ["paper", "statistical"])
+def test_without_hold_tau_every_maneuver_estimates_the_delay(strategy: str) -> None:
+    # WHEN hold_tau is off, no plan holds a delay: every identification estimates its own
+    state, _ = _run(config(strategy=strategy, hold_tau=False, max_maneuvers=8),
+                    NoisyPlant((0.001, 0.001), 0.85, seed=3))
+    assert len(state.history) >= 3
+    assert [r.plan.tau_s for r in state.history] == [None] * len(state.history)
 
 
 def test_paper_noise_over_seeds_mostly_lands_near_the_target() -> None:
@@ -163,7 +171,7 @@ def test_perturbation_floor_is_sized_from_the_metric_uncertainty() -> None:
     s_true = predicted_sensitivity(model, FEEDBACK, k, NAMES)[:, 0]
     r = np.diag((np.array([0.025, 0.02]) * true_metrics(k)) ** 2)
     snr = abs(plan.delta) * math.sqrt(s_true @ np.linalg.inv(r) @ s_true) / math.sqrt(2.0)
-    assert snr == pytest.approx(cfg.floor_sigma, rel=1e-3)
+    assert snr == pytest.approx(cfg.strategy.floor_sigma, rel=1e-3)  # type: ignore[attr-defined]
 
 
 def test_absolute_floor_applies_without_any_sensitivity_knowledge() -> None:
@@ -212,15 +220,15 @@ def test_statistical_stop_pools_repeats_until_the_band_fits() -> None:
         state = record(state, d, obs)
     # THEN 2 sigma / sqrt(n) + 0 <= 2 % needs n = 3 maneuvers
     assert isinstance(d, Stop) and d.reason == "statistical" and len(state.history) == 3
-    assert band_within_threshold(cfg, d.metrics)  # type: ignore[arg-type]
+    assert band_within_threshold(cfg, d.metrics, 2.0)  # type: ignore[arg-type]
 
 
 def test_threshold_and_band_checks() -> None:
     cfg = config()
     on = MetricEstimate(NAMES, np.array([0.71, 5.05]), np.diag([1e-6, 1e-6]))
-    assert within_threshold(cfg, on) and band_within_threshold(cfg, on)
+    assert within_threshold(cfg, on) and band_within_threshold(cfg, on, 2.0)
     wide = MetricEstimate(NAMES, np.array([0.71, 5.05]), np.diag([0.01**2, 1e-6]))
-    assert within_threshold(cfg, wide) and not band_within_threshold(cfg, wide)
+    assert within_threshold(cfg, wide) and not band_within_threshold(cfg, wide, 2.0)
     off = MetricEstimate(NAMES, np.array([0.72, 5.0]), np.diag([1e-6, 1e-6]))
     assert not within_threshold(cfg, off)
 
