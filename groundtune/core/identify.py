@@ -48,7 +48,7 @@ from groundtune.core.identify_base import (
     spectra_of,
     stick_delay_of,
 )
-from groundtune.core.identify_fr import identify_frequency_response
+from groundtune.core.identify_fr import identify_frequency_response_paired
 from groundtune.core.loes import (
     LoesEstimate,
     SensorNoise,
@@ -98,7 +98,7 @@ def identify(
         Singular regression, no stick power, or metrics undefined (det A <= 0).
     """
     if options.method == "frequency_response":
-        return identify_frequency_response(record, options)
+        return identify_frequency_response_paired(record, options)
     freq = frequency_grid(record, options)
     bandwidth = correlated_bins(record.duration_s, options.df_hz)
     spectra, (eta_f, delta_f, eta_t, delta_t) = spectra_of(record, freq, options.trim_samples)
