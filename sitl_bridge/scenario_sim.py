@@ -111,7 +111,8 @@ def _personality_params(autopilot: str, starts: Mapping[str, float]
 
 
 def load_sim_setup(path: str | Path, autopilot: str | None = None,
-                   autopilot_mode: str = "") -> tuple[SimConfig, int]:
+                   autopilot_mode: str = "", *, with_gains: bool = True
+                   ) -> tuple[SimConfig, int]:
     """The SimConfig and the ``[seeds] sim`` seed of a scenario file (for the SITL process).
 
     The personality is ``autopilot`` if given, else the one of the scenario's vehicle profile
@@ -125,7 +126,8 @@ def load_sim_setup(path: str | Path, autopilot: str | None = None,
     p = Path(path)
     raw = read_toml(p)
     gains = raw.get("gains", {})
-    starts = {str(n): g.get("start") for n, g in gains.items() if isinstance(g, Mapping)}
+    starts = ({str(n): g.get("start") for n, g in gains.items() if isinstance(g, Mapping)}
+              if with_gains else {})  # without: the bare airframe (an external autopilot's)
     profile = str(raw.get("vehicle", {}).get("profile", "sitl"))
     sitl_table = raw.get("sitl", {})
     from_table = sitl_table.get("autopilot") if isinstance(sitl_table, Mapping) else None

@@ -32,8 +32,9 @@ def sim_config_from_args(args: argparse.Namespace) -> SimConfig:
         overrides["turbulence_w20_m_s"] = args.turbulence
     if args.scenario:
         # the simulator's reading of a scenario (sitl_bridge.scenario_sim); the firmware flies
-        # the bare airframe, so the SAS personality
-        config, _ = load_sim_setup(Path(args.scenario), autopilot="sas")
+        # the bare airframe: the SAS personality without the scenario's gains (they are the
+        # firmware's parameters)
+        config, _ = load_sim_setup(Path(args.scenario), autopilot="sas", with_gains=False)
         return dataclasses.replace(config, **overrides)
     return SimConfig(**overrides)
 
