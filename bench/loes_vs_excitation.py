@@ -20,8 +20,6 @@ from typing import Any
 
 from groundtune.evaluation.estimator_limit import estimator_limit as truth
 from groundtune.evaluation.sim_setup import sim_config
-from groundtune.evaluation.targets import truth_delay
-from groundtune.evaluation.variants import Variant
 from groundtune.session.scenario import builtin_scenario, load_scenario
 
 PAPER_TARGET_GAINS = (-0.157, 0.0679)  # truth oracle: zeta 0.700, omega_n 5.00 rad/s
@@ -48,7 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sc = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
           else builtin_scenario(args.scenario))
-    tau = truth_delay(Variant(sc))
+    # the delay the strategy holds: the estimator's noise-free maneuver-1 delay at the start
+    # gains (the estimator-free truth's own delay is another quantity)
+    exc, start = sc.excitation, sc.start_gains or (0.0, 0.0)
+    tau = truth(*start, config=sim_config(sc), excitation=sc.excitation_spec(),
+                options=sc.identify_options(None), lead_s=exc["lead_s"],
+                tail_s=exc["tail_s"]).tau_s
     rows = []
     for label, spec, lead, tail in variants(sc):
         t = truth(args.gains[0], args.gains[1], config=sim_config(sc), excitation=spec,

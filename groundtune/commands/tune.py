@@ -16,8 +16,8 @@ from typing import Any
 from groundtune.errors import DataError, ScenarioError
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.scenario import (
-    DEFAULT_SCENARIO,
     SCENARIO_DIR,
+    TUNE_SCENARIO,
     load_scenario,
     resolve_scenario_path,
 )
@@ -29,12 +29,13 @@ __all__ = ["register", "run"]
 def register(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "tune", help="tune the gains in flight (default: built-in SITL, the paper's case with "
-        f"the model-based strategy, scenarios/{DEFAULT_SCENARIO}.toml)",
+        f"the product's configuration, scenarios/{TUNE_SCENARIO}.toml)",
         description="Fly the Learn-to-Fly procedure: identify the closed-loop LOES per "
         "maneuver, perturb each gain, take Gauss-Newton steps until the metrics are within the "
         "threshold. Without --connect, a built-in SITL of the Ultra Stick 120 is started.")
-    p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / f"{DEFAULT_SCENARIO}.toml",
-                   help=f"scenario TOML, or a shipped scenario's name (default: {DEFAULT_SCENARIO};"
+    p.add_argument("--scenario", type=Path, default=SCENARIO_DIR / f"{TUNE_SCENARIO}.toml",
+                   help=f"scenario TOML, or a shipped scenario's name (default: {TUNE_SCENARIO}:"
+                   " model-based strategy, frequency-response identifier, sign-paired maneuvers;"
                    " Grauer's exact procedure: paper_baseline)")
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "

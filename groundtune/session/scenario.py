@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Scenario", "GainSpec", "MetricSpec", "SCHEMA", "LOES_STATES", "load_scenario",
            "scenario_from_dict", "SCENARIO_DIR", "builtin_scenario", "resolve_scenario_path",
-           "DEFAULT_SCENARIO"]
+           "DEFAULT_SCENARIO", "TUNE_SCENARIO"]
 
 _DEG = math.pi / 180.0
 
@@ -334,9 +334,15 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 DEFAULT_SCENARIO = "paper_model_based"
-"""The scenario ``groundtune tune`` flies without arguments (the product's configuration on the
-paper's case; Grauer's exact procedure is ``paper_baseline``), and whose identification settings
-``identify`` and ``replay`` use when neither ``--scenario`` nor a journal says otherwise."""
+"""The scenario whose identification settings ``identify`` and ``replay`` use when neither
+``--scenario`` nor a journal says otherwise (one maneuver per record: a file of unknown origin
+is not assumed to hold a sign-paired maneuver)."""
+
+TUNE_SCENARIO = "paper_fr_pair"
+"""The scenario ``groundtune tune`` flies without arguments: the product's best configuration
+on the paper's case (the model-based strategy on the frequency-response identifier, each
+maneuver flown as a sign pair; 96/100 by the estimator-free truth). Grauer's exact procedure is
+``paper_baseline``."""
 
 
 def builtin_scenario(name: str = DEFAULT_SCENARIO) -> Scenario:

@@ -74,7 +74,8 @@ def test_short_session_reaches_a_terminal_state_with_a_consistent_record(  # typ
     setup = variant(scenario, SHORT)
     assert r.truth_tau_s == truth_delay(setup) == truth_hold(setup)
     assert r.truth_metrics == truth_at(setup, r.final_gains, truth_hold(setup))[0]
-    assert r.truth_metrics != truth_at(setup, r.final_gains, None)[0]  # the hold matters
+    # the estimator-free truth does not depend on the estimator's held delay
+    assert r.truth_metrics == truth_at(setup, r.final_gains, None)[0]
     ka, kq = r.truth_target_gains
     assert ka < 0.0 < kq
 

@@ -29,7 +29,11 @@ def test_json_output_is_the_identification_of_the_file(
     status, out, _ = _run(capsys, "identify", "--json", str(EXAMPLE))
     assert status == 0
     got = json.loads(out)
-    ident = identify(read_record(EXAMPLE))
+    from groundtune.session.scenario import DEFAULT_SCENARIO, builtin_scenario
+
+    # the CLI's settings without a scenario or journal: the default scenario's (printed)
+    assert got["settings"]["source"] == f"default scenario {DEFAULT_SCENARIO}"
+    ident = identify(read_record(EXAMPLE), builtin_scenario(DEFAULT_SCENARIO).identify_options())
     assert got["theta_names"] == list(ident.loes.names)
     assert got["theta"] == pytest.approx(list(ident.loes.theta), rel=1e-12)
     assert got["theta_se"] == pytest.approx(list(np.sqrt(np.diag(ident.loes.cov))), rel=1e-12)

@@ -115,14 +115,22 @@ def test_forget_before_bounds_the_buffers() -> None:
 
 def test_a_bad_pwm_calibration_names_the_profile_signal_and_parameters(
         capsys: pytest.CaptureFixture[str]) -> None:
-    # a SITL (ArduPilot-encoded) tlog read with the PX4 profile: its bytewise decoding turns the
-    # recorded RC2_* values into nonsense, which must be one error that says where it came from
+    # A SITL (ArduPilot-encoded) tlog read with the PX4 profile: the replay refuses it with one
+    # error (the profile has no α, which the short-period windows need) ...
     from groundtune.cli import main
+    from groundtune.errors import DataError
+    from groundtune.link.profiles import load_profile
 
     tlog = Path(__file__).parents[2] / "examples" / "paper_session" / "flight.tlog"
     status = main(["replay", str(tlog), "--profile", "px4_fixedwing"])
     err = capsys.readouterr().err
-    assert status == 2
+    assert status == 2 and "px4_fixedwing" in err and "alpha" in err
+    # ... and its bytewise decoding of the recorded RC2_* values (what PX4's decoding makes of
+    # C-cast integers) is nonsense that must be one error saying where it came from
+    profile = load_profile("px4_fixedwing")
+    nonsense = {"RC2_MIN": 0.0, "RC2_TRIM": -32768.0, "RC2_MAX": 0.0}
+    with pytest.raises(DataError) as info:
+        profile.convert("eta_rad", np.array([1500.0]), nonsense)
     for word in ("profile 'px4_fixedwing'", "bytewise", "eta_rad", "RC_CHANNELS.chan2_raw",
                  "RC2_MIN = ", "RC2_TRIM = ", "RC2_MAX = "):
-        assert word in err, (word, err)
+        assert word in str(info.value), (word, str(info.value))

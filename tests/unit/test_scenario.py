@@ -57,18 +57,24 @@ def test_paper_baseline_is_the_papers_case() -> None:
 
 def test_the_default_scenario_is_the_products_configuration_on_the_papers_case() -> None:
     """``groundtune tune`` without arguments: the paper's case (condition, gains, targets,
-    maneuver) with the model-based strategy; Grauer's procedure stays one scenario away."""
+    maneuver) with the model-based strategy on the frequency-response identifier, each maneuver
+    flown as a sign pair; Grauer's procedure stays one scenario away. ``identify``/``replay``
+    default to the unpaired model-based scenario's settings (a file is not assumed paired)."""
     from groundtune.cli import build_parser
-    from groundtune.session.scenario import DEFAULT_SCENARIO
+    from groundtune.session.scenario import DEFAULT_SCENARIO, TUNE_SCENARIO
 
-    assert DEFAULT_SCENARIO == "paper_model_based"
+    assert TUNE_SCENARIO == "paper_fr_pair" and DEFAULT_SCENARIO == "paper_model_based"
     args = build_parser().parse_args(["tune"])
-    assert Path(args.scenario).name == f"{DEFAULT_SCENARIO}.toml"
-    best, paper = builtin_scenario(DEFAULT_SCENARIO), builtin_scenario("paper_baseline")
+    assert Path(args.scenario).name == f"{TUNE_SCENARIO}.toml"
+    best, paper = builtin_scenario(TUNE_SCENARIO), builtin_scenario("paper_baseline")
     assert best.strategy["name"] == "model_based"
+    assert best.identification["method"] == "frequency_response"
     assert best.flight == paper.flight and best.start_gains == paper.start_gains
     assert best.tuner_config().targets == paper.tuner_config().targets
-    assert best.excitation_plan() == paper.excitation_plan()
+    b, p = best.excitation_spec(), paper.excitation_spec()
+    assert (b.shape, b.amplitude_rad, b.duration_s) == (p.shape, p.amplitude_rad, p.duration_s)
+    assert b.sign_pair_gap_s > 0 and p.sign_pair_gap_s == 0
+    assert builtin_scenario(DEFAULT_SCENARIO).excitation_spec().sign_pair_gap_s == 0
 
 
 @pytest.mark.parametrize("name", ["paper_baseline", "nonzero_start", "turbulence",
