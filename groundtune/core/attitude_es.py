@@ -160,6 +160,11 @@ class AttitudeEsIdentification:
     duration_s: float
     dt_s: float
 
+    @property
+    def method(self) -> str:
+        """The identification method, as the journal names it."""
+        return "attitude_es"
+
 
 def second_order_response(s: ComplexArray, zeta: float, omega_n: float, tau_s: float,
                           gain: float = 1.0) -> ComplexArray:
