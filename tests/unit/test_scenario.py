@@ -78,7 +78,7 @@ def test_the_default_scenario_is_the_products_configuration_on_the_papers_case()
 
 
 @pytest.mark.parametrize("name", ["paper_baseline", "nonzero_start", "turbulence",
-                                  "target_06_6", "paper_model_based"])
+                                  "turbulence_light", "target_06_6", "paper_model_based"])
 def test_every_shipped_scenario_loads_and_builds_its_configs(name: str) -> None:
     s = builtin_scenario(name)
     assert s.name == name
