@@ -11,6 +11,7 @@ from __future__ import annotations
 __all__ = [
     "GroundtuneError",
     "ScenarioError",
+    "LinkBudgetError",
     "DataError",
     "IdentificationError",
     "EstimateRejected",
@@ -30,6 +31,10 @@ class GroundtuneError(Exception):
 
 class ScenarioError(GroundtuneError, ValueError):
     """A scenario file or setting is invalid (unknown key, wrong type, out of range)."""
+
+
+class LinkBudgetError(ScenarioError):
+    """The telemetry the identification needs does not fit the link budget."""
 
 
 class DataError(GroundtuneError, ValueError):
