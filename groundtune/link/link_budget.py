@@ -160,7 +160,8 @@ def plan_link(
     speedup: float = 1.0,
 ) -> LinkPlan:
     """The plan for ``profile`` and identification band ``band_hz`` within ``budget_bps``
-    [bit/s per wall second; ``speedup`` vehicle seconds pass per wall second]; raises :class:`LinkBudgetError` when it cannot fit, naming the budget that would."""
+    [bit/s per wall second; ``speedup`` vehicle seconds pass per wall second];
+    raises :class:`LinkBudgetError` when it cannot fit, naming the budget that would."""
     if not math.isfinite(budget_bps) or budget_bps <= 0.0:
         raise LinkBudgetError(f"link budget {budget_bps!r} bit/s: must be a positive number")
     if not 0.0 <= reserve < 1.0:
