@@ -8,7 +8,10 @@ Datagrams from the target go to the last other peer heard (the ground station); 
 to the target. Each direction has its own :class:`Faults`: drop, duplicate, corrupt (one byte
 flipped), delay (uniform in ``delay_s``), reorder (a packet held back ``reorder_s`` more, so that
 later ones overtake it) and cuts (every packet dropped during ``(start, duration)`` spans, in
-seconds since :meth:`FaultRelay.start`). All draws come from one seeded RNG per direction. The
+seconds since :meth:`FaultRelay.start`). A bandwidth limit (``bandwidth_bytes_s``) makes a
+direction behave like a radio: datagrams leave one after another at that many bytes per second
+(a bucket of ``queue_bytes``: what arrives while it is full is dropped, counted as
+``overflow``). All draws come from one seeded RNG per direction. The
 relay stops by itself after ``max_packets`` datagrams or ``max_lifetime_s``.
 """
 
@@ -39,8 +42,13 @@ class Faults:
     delay_s: tuple[float, float] = (0.0, 0.0)
     reorder_s: float = 0.05
     cuts: tuple[tuple[float, float], ...] = ()
+    bandwidth_bytes_s: float = 0.0  # 0: unlimited
+    queue_bytes: int = 2048  # bytes waiting for the air at most (with a bandwidth limit)
 
     def __post_init__(self) -> None:
+        if self.bandwidth_bytes_s < 0.0 or self.queue_bytes < 0:
+            raise ValueError(f"Faults.bandwidth_bytes_s {self.bandwidth_bytes_s!r} and "
+                             f"queue_bytes {self.queue_bytes!r} must be >= 0")
         for name in ("drop", "duplicate", "corrupt", "reorder"):
             p = getattr(self, name)
             if not 0.0 <= p <= 1.0:
@@ -62,6 +70,8 @@ class RelayStats:
     reordered: int = 0
     cut: int = 0
     no_peer: int = 0
+    overflow: int = 0  # dropped by the bandwidth limit (queue full)
+    forwarded_bytes: int = 0
 
 
 @dataclass(order=True)
@@ -108,6 +118,7 @@ class FaultRelay:
         self.peer: Address | None = None
         self._queue: list[_Pending] = []
         self._seq = 0
+        self._air_free = {"up": 0.0, "down": 0.0}  # when each direction's "radio" is free
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
@@ -185,7 +196,24 @@ class FaultRelay:
         copies = 2 if rng.random() < f.duplicate else 1
         st.duplicated += copies - 1
         for _ in range(copies):
-            self._schedule(way, self._maybe_corrupt(way, data), dest)
+            leaves = self._on_air(way, len(data))
+            if leaves is None:
+                st.overflow += 1
+                continue
+            self._schedule(way, self._maybe_corrupt(way, data), dest, leaves)
+
+    def _on_air(self, way: str, size: int) -> float | None:
+        """When a datagram of ``size`` bytes has been sent through the bandwidth limit (now
+        without one); None when the queue in front of it is full."""
+        now = time.monotonic()
+        rate = self.faults[way].bandwidth_bytes_s
+        if rate <= 0.0:
+            return now
+        start = max(now, self._air_free[way])
+        if (start - now) * rate > self.faults[way].queue_bytes:
+            return None
+        self._air_free[way] = start + size / rate
+        return self._air_free[way]
 
     def _maybe_corrupt(self, way: str, data: bytes) -> bytes:
         rng = self._rng[way]
@@ -197,14 +225,14 @@ class FaultRelay:
         buf[i] ^= 1 << rng.randrange(8)
         return bytes(buf)
 
-    def _schedule(self, way: str, data: bytes, dest: Address) -> None:
+    def _schedule(self, way: str, data: bytes, dest: Address, leaves: float) -> None:
         f, rng = self.faults[way], self._rng[way]
         delay = rng.uniform(*f.delay_s)
         if rng.random() < f.reorder:
             delay += f.reorder_s
             self.stats[way].reordered += 1
         self._seq += 1
-        heapq.heappush(self._queue, _Pending(time.monotonic() + delay, self._seq, data, dest))
+        heapq.heappush(self._queue, _Pending(leaves + delay, self._seq, data, dest))
 
     def _send_due(self, now: float) -> None:
         while self._queue and self._queue[0].due <= now:
@@ -213,5 +241,6 @@ class FaultRelay:
             try:
                 self.sock.sendto(p.data, p.dest)
                 self.stats[way].forwarded += 1
+                self.stats[way].forwarded_bytes += len(p.data)
             except OSError:
                 self.stats[way].dropped += 1
