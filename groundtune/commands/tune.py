@@ -60,6 +60,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--view", action="store_true", help="spawn the Rerun viewer")
     p.add_argument("--serve", action="store_true",
                    help="serve the Rerun web viewer on 127.0.0.1")
+    p.add_argument("--link-budget", type=float, metavar="BPS", default=None,
+                   help="telemetry bandwidth [bit/s] (e.g. 40000 for a 57600-baud radio): "
+                   "request only the messages the identification needs, at the lowest rates "
+                   "that serve the band, the others off; refused when it cannot carry them "
+                   "(default: the profile's link_budget_bps, else the profile's streams)")
     p.add_argument("--json", action="store_true", help="print the final report as JSON")
     p.set_defaults(func=run)
     return p
@@ -81,7 +86,7 @@ def _options(args: argparse.Namespace) -> TuneOptions:
     return TuneOptions(scenario=scenario, scenario_path=scenario_path, connect=args.connect,
                        out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
-                       view=args.view, serve=args.serve)
+                       view=args.view, serve=args.serve, link_budget_bps=args.link_budget)
 
 
 def check_resumable(journal_path: Path, connect: str | None) -> None:

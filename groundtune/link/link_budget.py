@@ -179,9 +179,22 @@ def plan_link(
             f"link budget {budget_bps:g} bit/s ({plan.budget_bytes_s:.0f} B/s) cannot carry the "
             f"telemetry the identification needs: {plan.bytes_per_s:.0f} B/s "
             f"({', '.join(f'{s.message} {s.rate_hz:g} Hz' for s in streams)}) plus "
-            f"{reserve:.0%} reserve; --link-budget {need_bps} would (or narrow the band, "
-            f"top {band_hz[1]:g} Hz)")
+            f"{reserve:.0%} reserve{_clock(plan)}; --link-budget {need_bps} would "
+            f"(or narrow the band, top {band_hz[1]:g} Hz{_slower(plan)})")
     return plan
+
+
+def _clock(plan: LinkPlan) -> str:
+    return f" at a {plan.speedup:g}x clock" if plan.speedup != 1.0 else ""
+
+
+def _slower(plan: LinkPlan) -> str:
+    """A clock speedup at which the budget carries the plan (SITL faster than real time)."""
+    per_vehicle_s = plan.bytes_per_s / plan.speedup
+    fits = plan.budget_bytes_s * (1.0 - plan.reserve) / per_vehicle_s
+    if plan.speedup == 1.0 or fits >= plan.speedup:
+        return ""
+    return f", or a slower clock: --speedup {math.floor(fits * 10) / 10:g}" if fits >= 0.1 else ""
 
 
 def minimum_budget_bps(plan: LinkPlan) -> int:

@@ -94,6 +94,7 @@ class VehicleProfile:
     streams_hz: Mapping[str, float] = field(default_factory=dict)
     defaults: Mapping[str, float] = field(default_factory=dict)
     limits_rad: Mapping[str, float] = field(default_factory=dict)
+    link_budget_bps: float | None = None  # default --link-budget (the vehicle's radio)
 
     def require(self, names: Iterable[str]) -> None:
         """Raise :class:`DataError` naming the first signal this vehicle cannot provide."""
@@ -169,7 +170,8 @@ def pwm_to_angle(
 # Parsing a profile from its TOML dict
 
 _PROFILE_KEYS = {"name", "description", "autopilot", "param_encoding", "system_id",
-                 "component_id", "signals", "missing", "streams", "defaults", "limits_deg"}
+                 "component_id", "signals", "missing", "streams", "defaults", "limits_deg",
+                 "link_budget_bps"}
 _SOURCE_KEYS = {"message", "field", "time", "index", "scale", "offset", "match", "pwm"}
 _PWM_KEYS = {"min", "trim", "max", "range_deg", "sign", "reversed"}
 
@@ -222,4 +224,14 @@ def profile_from_dict(d: Mapping[str, Any]) -> VehicleProfile:
         streams_hz={k: float(v) for k, v in d.get("streams", {}).items()},
         defaults={k: float(v) for k, v in d.get("defaults", {}).items()},
         limits_rad={k: math.radians(float(v)) for k, v in d.get("limits_deg", {}).items()},
+        link_budget_bps=_budget(name, d.get("link_budget_bps")),
     )
+
+
+def _budget(name: str, value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ScenarioError(f"profile {name}: link_budget_bps {value!r}: must be a positive "
+                            "number of bits per second (e.g. 40000 for a 57600-baud radio)")
+    return float(value)

@@ -40,6 +40,7 @@ from groundtune.session.journal import (
     read_journal,
     rebuild_session,
 )
+from groundtune.session.link_health import start_telemetry
 from groundtune.session.link_patience import (
     RebootDetector,
     backlog,
@@ -95,6 +96,7 @@ class TuneOptions:
     view: bool = False
     serve: bool = False
     link_timeout_s: float = 3.0
+    link_budget_bps: float | None = None  # None: the profile's default, else all its streams
 
 
 class LiveDriver:
@@ -531,7 +533,9 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
             profile.calibration_params()), lambda: None)
         tel = Telemetry(profile, calibration, system_id=vehicle.system_id)
         conn.add_listener(tel.feed)
-        conn.request_streams(profile.streams_hz)
+        start_telemetry(conn, profile, opts.scenario, progress, journal,
+                        budget_bps=opts.link_budget_bps, signed=opts.signing_key is not None,
+                        speedup=opts.speedup if opts.connect is None else 1.0)
         conn.pump(0.5)
         if profile.autopilot in AUTOPILOTS:
             autopilot = AutopilotLink(conn, params, tel, opts.scenario, progress)

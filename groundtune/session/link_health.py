@@ -1,0 +1,145 @@
+"""The live session's telemetry link: what to stream (the link budget) and whether it copes.
+
+:func:`request_telemetry` asks the vehicle for its profile's streams, or, with a link budget,
+for the plan of :func:`groundtune.link.link_budget.plan_link` (needed messages at the band's
+lowest rate, the others off), printing the plan and noting it in the journal.
+
+:class:`LinkMonitor` listens to every message and watches the MAVLink sequence numbers of each
+system/component: gaps are packets lost on the way (radio, relay, or a ground station too busy
+to empty its receive buffer). When the loss over a window of packets passes
+:data:`LOSS_WARN_FRACTION`, it says once, in the progress output and the journal, what to do.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from groundtune.errors import GroundtuneError
+from groundtune.link.connection import Connection
+from groundtune.link.link_budget import LinkPlan, format_plan, minimum_budget_bps, plan_link
+from groundtune.link.signal_map import VehicleProfile
+from groundtune.session.journal import JournalWriter
+from groundtune.session.scenario import Scenario
+
+__all__ = ["LinkMonitor", "start_telemetry", "request_telemetry", "minimum_for",
+           "LOSS_WARN_FRACTION", "LOSS_WINDOW_PACKETS"]
+
+Progress = Callable[[str], None]
+LOSS_WARN_FRACTION = 0.05
+LOSS_WINDOW_PACKETS = 500  # received + lost packets per judgement
+
+
+def start_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scenario,
+                    progress: Progress, journal: JournalWriter, *, budget_bps: float | None,
+                    speedup: float, signed: bool) -> LinkMonitor:
+    """Request the streams (by ``budget_bps``, else the profile's ``link_budget_bps``, else all
+    the profile's streams) and attach a :class:`LinkMonitor` that warns of overload."""
+    budget = budget_bps if budget_bps is not None else profile.link_budget_bps
+    request_telemetry(conn, profile, scenario, budget, speedup=speedup, signed=signed,
+                      progress=progress, journal=journal)
+    monitor = LinkMonitor(progress, journal, budgeted=budget is not None,
+                          minimum_bps=minimum_for(profile, scenario, speedup=speedup,
+                                                  signed=signed))
+    conn.add_listener(monitor.feed)
+    return monitor
+
+
+def request_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scenario,
+                      budget_bps: float | None, *, speedup: float, signed: bool,
+                      progress: Progress, journal: JournalWriter) -> LinkPlan | None:
+    """Request the streams (by the budget when one is given); the plan, or None."""
+    if budget_bps is None:
+        conn.request_streams(profile.streams_hz)
+        return None
+    plan = plan_link(profile, scenario.identify_options().band_hz, budget_bps,
+                     excitation_source=str(scenario.excitation["source"]), signed=signed,
+                     speedup=speedup)
+    progress(format_plan(plan))
+    journal.note("link_budget", budget_bps=budget_bps, bytes_per_s=plan.bytes_per_s,
+                 share=plan.share, rates_hz=plan.rates_hz())
+    conn.request_streams(plan.rates_hz())
+    return plan
+
+
+@dataclass
+class _Window:
+    received: int = 0
+    lost: int = 0
+    bytes: int = 0
+    t0: float = field(default_factory=time.monotonic)
+
+
+class LinkMonitor:
+    """Packet loss from sequence gaps per system/component (see the module doc)."""
+
+    def __init__(self, progress: Progress, journal: JournalWriter | None, *,
+                 minimum_bps: int | None = None, budgeted: bool = False,
+                 window_packets: int = LOSS_WINDOW_PACKETS) -> None:
+        self.say, self.journal = progress, journal
+        self.minimum_bps, self.budgeted = minimum_bps, budgeted
+        self.window_packets = window_packets
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._win = _Window()
+        self.received = self.lost = 0
+        self.warned: str | None = None
+
+    @property
+    def loss(self) -> float:
+        """Fraction of packets lost since the start."""
+        total = self.received + self.lost
+        return self.lost / total if total else 0.0
+
+    def feed(self, msg: Any) -> None:
+        key = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
+        seq = int(msg.get_seq())
+        last = self._last_seq.get(key)
+        self._last_seq[key] = seq
+        gap = 0 if last is None else (seq - last - 1) % 256
+        if gap > 128:  # a duplicate or reordered packet, not 128+ lost ones
+            gap = 0
+        self.received += 1
+        self.lost += gap
+        w = self._win
+        w.received, w.lost = w.received + 1, w.lost + gap
+        w.bytes += len(msg.get_msgbuf())
+        if w.received + w.lost >= self.window_packets:
+            self._judge(w)
+            self._win = _Window()
+
+    def _judge(self, w: _Window) -> None:
+        loss = w.lost / (w.received + w.lost)
+        if loss < LOSS_WARN_FRACTION or self.warned is not None:
+            return
+        carried_bps = 8.0 * w.bytes / max(1e-3, time.monotonic() - w.t0)
+        self.warned = self._advice(loss, carried_bps)
+        self.say(self.warned)
+        if self.journal is not None:
+            self.journal.note("link_overload", loss=loss, carried_bps=carried_bps,
+                              advice=self.warned)
+
+    def _advice(self, loss: float, carried_bps: float) -> str:
+        head = f"telemetry is losing {loss:.0%} of packets (MAVLink sequence gaps)"
+        suggest = int(carried_bps * 0.8 // 1000 * 1000)
+        if self.minimum_bps is not None and suggest < self.minimum_bps:
+            return (f"{head}: the link carries about {carried_bps:.0f} bit/s, less than the "
+                    f"{self.minimum_bps} bit/s the identification needs at the lowest rates; "
+                    "use a faster link or a slower clock (--speedup)")
+        if self.budgeted:
+            return f"{head}: lower the link budget, try --link-budget {max(suggest, 1000)}"
+        return (f"{head}: the link or this computer cannot carry the telemetry; try "
+                f"--link-budget {max(suggest, self.minimum_bps or 1000)}")
+
+
+def minimum_for(profile: VehicleProfile, scenario: Scenario, *, speedup: float,
+                signed: bool) -> int | None:
+    """The smallest budget [bit/s] of this identification (None: the profile cannot plan)."""
+    try:
+        plan = plan_link(profile, scenario.identify_options().band_hz, 1e12,
+                         excitation_source=str(scenario.excitation["source"]), signed=signed,
+                         speedup=speedup)
+    except GroundtuneError:  # a profile the planner cannot serve: no suggestion
+        return None
+    return minimum_budget_bps(plan)
