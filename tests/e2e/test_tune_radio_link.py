@@ -1,0 +1,100 @@
+"""A live session over a radio-like link: the SITL's telemetry through a relay limited to
+6 000 bytes/s (a 57 600-baud radio carries about 5 kB/s).
+
+With ``--link-budget 40000`` the ground station asks only for what the identification needs at
+the band's rates and the session completes; without it, the default streams overflow the link
+and the ground station says so, once, in its output and the journal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from groundtune.evaluation.sim_setup import sim_config
+from groundtune.session.builtin_sitl import free_udp_port
+from groundtune.session.journal import read_journal
+from groundtune.session.scenario import SCENARIO_DIR, load_scenario
+from groundtune.testing.relay import FaultRelay, Faults
+from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
+
+SCENARIO = SCENARIO_DIR / "paper_model_based.toml"
+RADIO_B_S = 6000.0
+SPEEDUP = 1.5  # the budget is per wall second: 1.5 vehicle seconds of telemetry per second
+
+
+@pytest.fixture
+def radio_link() -> Iterator[tuple[FaultRelay, str]]:
+    radio = Faults(bandwidth_bytes_s=RADIO_B_S)
+    relay = FaultRelay(("127.0.0.1", free_udp_port()), to_target=radio, from_target=radio)
+    sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=3)
+    server = SitlServer(ServerConfig(udp_target=relay.address, speedup=SPEEDUP, seed=3), sim=sim)
+    server.start()
+    relay.target = server.udp_address  # type: ignore[assignment]
+    relay.start()
+    try:
+        yield relay, f"udpout:{relay.address[0]}:{relay.address[1]}"
+    finally:
+        relay.stop()
+        server.stop()
+        server.close()
+
+
+def _tune(url: str, out: Path, *extra: str) -> subprocess.Popen[bytes]:
+    cmd = [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario",
+           str(SCENARIO), "--out", str(out), "--no-rrd", *extra]
+    env = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+
+
+def _notes(journal: Path, what: str) -> list[dict]:
+    out = []
+    for line in journal.read_text().splitlines():
+        obj = json.loads(line)
+        if obj.get("kind") == "note" and obj.get("what") == what:
+            out.append(obj["data"])
+    return out
+
+
+def test_session_completes_through_a_6000_byte_radio_with_a_link_budget(
+        radio_link: tuple[FaultRelay, str], tmp_path: Path) -> None:
+    relay, url = radio_link
+    proc = _tune(url, tmp_path / "run", "--link-budget", "40000")
+    text = proc.communicate(timeout=600)[0].decode()
+    journal = read_journal(tmp_path / "run" / "journal.jsonl")
+    assert journal.entries[-1].state == "done", text
+    assert "link budget 40000 bit/s" in text and "HIGHRES_IMU" in text, text
+    plan = _notes(tmp_path / "run" / "journal.jsonl", "link_budget")
+    assert plan and plan[0]["bytes_per_s"] <= 5000, plan
+    assert "losing" not in text, text
+    assert proc.returncode in (0, 1), text  # converged or not, the session ran to its end
+
+
+def test_without_a_budget_the_overloaded_link_is_reported_once(
+        radio_link: tuple[FaultRelay, str], tmp_path: Path) -> None:
+    relay, url = radio_link
+    proc = _tune(url, tmp_path / "run")
+    journal = tmp_path / "run" / "journal.jsonl"
+    end = time.monotonic() + 180.0
+    while time.monotonic() < end and proc.poll() is None:
+        if journal.exists() and _notes(journal, "link_overload"):
+            break
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    text = proc.communicate(timeout=120)[0].decode()
+    notes = _notes(journal, "link_overload")
+    assert len(notes) == 1, text
+    assert notes[0]["loss"] > 0.2, notes
+    assert text.count("telemetry is losing") == 1, text
+    assert "try --link-budget" in text, text
+    assert relay.stats["down"].overflow > 0
