@@ -78,3 +78,17 @@ def test_plan_within_budget_keeps_every_signal_or_refuses(profile, f_max, budget
         r = rates[prof.sources[name].message]
         assert r >= 5 * f_max - 1e-9 and 1 / r <= 0.4 / f_max + 1e-9
     assert not set(plan.off) & set(rates)
+
+
+def test_profile_default_budget_key_is_read_and_checked():
+    import tomllib
+    from importlib import resources
+
+    from groundtune.errors import ScenarioError
+    from groundtune.link.signal_map import profile_from_dict
+
+    data = tomllib.loads((resources.files("groundtune") / "profiles" / "sitl.toml").read_text())
+    assert profile_from_dict(data).link_budget_bps is None
+    assert profile_from_dict({**data, "link_budget_bps": 40000}).link_budget_bps == 40000.0
+    with pytest.raises(ScenarioError, match="link_budget_bps"):
+        profile_from_dict({**data, "link_budget_bps": -5})
