@@ -58,7 +58,7 @@ def _measure(rates_hz: dict[str, float], args: argparse.Namespace) -> dict[str, 
             conn.wait_vehicle(timeout_s=15.0)
             conn.request_streams(rates_hz)
             conn.pump(args.settle)
-            monitor = LinkMonitor(said.append, None, window_packets=200)
+            monitor = LinkMonitor(said.append, None, window_packets=200, grace_s=0.0)
             got = {"bytes": 0}
 
             def count(msg: Any) -> None:

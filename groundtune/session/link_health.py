@@ -6,7 +6,8 @@ lowest rate, the others off), printing the plan and noting it in the journal.
 
 :class:`LinkMonitor` listens to every message and watches the MAVLink sequence numbers of each
 system/component: gaps are packets lost on the way (radio, relay, or a ground station too busy
-to empty its receive buffer). When the loss over a window of packets passes
+to empty its receive buffer). After a grace of :data:`GRACE_S` (the streams asked for before
+drain from the link), when the loss over a window of packets passes
 :data:`LOSS_WARN_FRACTION`, it says once, in the progress output and the journal, what to do.
 """
 
@@ -30,6 +31,7 @@ __all__ = ["LinkMonitor", "start_telemetry", "request_telemetry", "minimum_for",
 Progress = Callable[[str], None]
 LOSS_WARN_FRACTION = 0.05
 LOSS_WINDOW_PACKETS = 500  # received + lost packets per judgement
+GRACE_S = 3.0  # wall seconds after the stream request not judged (the old streams drain)
 
 
 def start_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scenario,
@@ -77,10 +79,11 @@ class LinkMonitor:
 
     def __init__(self, progress: Progress, journal: JournalWriter | None, *,
                  minimum_bps: int | None = None, budgeted: bool = False,
-                 window_packets: int = LOSS_WINDOW_PACKETS) -> None:
+                 window_packets: int = LOSS_WINDOW_PACKETS, grace_s: float = GRACE_S) -> None:
         self.say, self.journal = progress, journal
         self.minimum_bps, self.budgeted = minimum_bps, budgeted
         self.window_packets = window_packets
+        self._judge_from = time.monotonic() + grace_s
         self._last_seq: dict[tuple[int, int], int] = {}
         self._win = _Window()
         self.received = self.lost = 0
@@ -105,7 +108,9 @@ class LinkMonitor:
         w = self._win
         w.received, w.lost = w.received + 1, w.lost + gap
         w.bytes += len(msg.get_msgbuf())
-        if w.received + w.lost >= self.window_packets:
+        if time.monotonic() < self._judge_from:
+            self._win = _Window()
+        elif w.received + w.lost >= self.window_packets:
             self._judge(w)
             self._win = _Window()
 

@@ -27,7 +27,7 @@ def _stream(n: int, drop: float, seed: int = 0) -> list:
 
 def _monitor(**kw):
     said: list[str] = []
-    return LinkMonitor(said.append, None, window_packets=300, **kw), said
+    return LinkMonitor(said.append, None, window_packets=300, grace_s=0.0, **kw), said
 
 
 def test_loss_is_measured_and_advised_once():
@@ -51,3 +51,11 @@ def test_budgeted_session_is_told_to_lower_the_budget():
     for msg in _stream(2000, 0.2):
         mon.feed(msg)
     assert len(said) == 1 and "lower the link budget" in said[0]
+
+
+def test_loss_during_the_grace_period_is_not_judged():
+    said: list[str] = []
+    mon = LinkMonitor(said.append, None, window_packets=300, grace_s=60.0)
+    for msg in _stream(3000, 0.35):
+        mon.feed(msg)
+    assert mon.loss > 0.3 and said == []
