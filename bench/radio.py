@@ -11,7 +11,8 @@ one run, side by side:
 For each: the planned bytes per wall second (MAVLink 2 sizes from pymavlink, an upper bound;
 HEARTBEAT, SYS_STATUS and SYSTEM_TIME at 1 Hz added), the measured bytes per wall second that
 reached the ground station (after ``--settle`` s), the packet loss from sequence gaps, and the
-relay's overflow drops (counted from the start, the settle period included). Prints one JSON object, then a table. Never asserts.
+relay's overflow drops (counted from the start, the settle period included). Prints one JSON
+object, then a table. Never asserts.
 
 Run: ``.venv/bin/python bench/radio.py [--radio 6000] [--budget 40000] [--seconds 8]
 [--speedup 1]``.
