@@ -34,10 +34,10 @@ def _serve(autopilot: str, client: UdpClient, speedup: float = 4.0) -> SitlServe
     return server
 
 
-@pytest.fixture()
-def ardu() -> Iterator[tuple[UdpClient, SitlServer]]:
+def _served(personality: str) -> Iterator[tuple[UdpClient, SitlServer]]:
+    """A SITL of ``personality`` serving a loopback client that has seen its HEARTBEAT."""
     client = UdpClient()
-    server = _serve("arduplane", client)
+    server = _serve(personality, client)
     try:
         assert client.wait_type("HEARTBEAT", 3.0) is not None
         yield client, server
@@ -45,19 +45,16 @@ def ardu() -> Iterator[tuple[UdpClient, SitlServer]]:
         server.stop()
         server.close()
         client.close()
+
+
+@pytest.fixture()
+def ardu() -> Iterator[tuple[UdpClient, SitlServer]]:
+    yield from _served("arduplane")
 
 
 @pytest.fixture()
 def px4() -> Iterator[tuple[UdpClient, SitlServer]]:
-    client = UdpClient()
-    server = _serve("px4", client)
-    try:
-        assert client.wait_type("HEARTBEAT", 3.0) is not None
-        yield client, server
-    finally:
-        server.stop()
-        server.close()
-        client.close()
+    yield from _served("px4")
 
 
 def _ack(client: UdpClient, command: int) -> Any:
