@@ -95,6 +95,7 @@ class VehicleProfile:
     defaults: Mapping[str, float] = field(default_factory=dict)
     limits_rad: Mapping[str, float] = field(default_factory=dict)
     link_budget_bps: float | None = None  # default --link-budget (the vehicle's radio)
+    actuator_tau_s: float = 0.0  # elevator first-order lag [s] (safety gate; 0 = not stated)
 
     def require(self, names: Iterable[str]) -> None:
         """Raise :class:`DataError` naming the first signal this vehicle cannot provide."""
@@ -171,7 +172,7 @@ def pwm_to_angle(
 
 _PROFILE_KEYS = {"name", "description", "autopilot", "param_encoding", "system_id",
                  "component_id", "signals", "missing", "streams", "defaults", "limits_deg",
-                 "link_budget_bps"}
+                 "link_budget_bps", "actuator_tau_s"}
 _SOURCE_KEYS = {"message", "field", "time", "index", "scale", "offset", "match", "pwm"}
 _PWM_KEYS = {"min", "trim", "max", "range_deg", "sign", "reversed"}
 
@@ -225,7 +226,15 @@ def profile_from_dict(d: Mapping[str, Any]) -> VehicleProfile:
         defaults={k: float(v) for k, v in d.get("defaults", {}).items()},
         limits_rad={k: math.radians(float(v)) for k, v in d.get("limits_deg", {}).items()},
         link_budget_bps=_budget(name, d.get("link_budget_bps")),
+        actuator_tau_s=_actuator_lag(name, d.get("actuator_tau_s", 0.0)),
     )
+
+
+def _actuator_lag(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
+        raise ScenarioError(f"profile {name}: actuator_tau_s {value!r}: must be the elevator "
+                            "actuator's first-order lag time constant in seconds, 0 to 1")
+    return float(value)
 
 
 def _budget(name: str, value: Any) -> float | None:

@@ -146,6 +146,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "max_rel_sigma": _f(0.5, 0.0, 10.0, open_lo=True), "min_input_rms_deg": _f(0.0, 0.0, 25.0),
         "tau_min_s": _f(0.0, 0.0, 1.0), "tau_max_s": _f(0.5, 0.0, 2.0, open_lo=True),
         "min_gain_margin_db": _f(6.0, 0.0, 40.0), "min_phase_margin_deg": _f(45.0, 0.0, 90.0),
+        "actuator_tau_s": _f(None, 0.0, 1.0, doc="elevator first-order lag [s] in the margin "
+                             "check; omitted: the vehicle profile's actuator_tau_s"),
     },
     "session": {
         "settle_s": _f(1.0, 0.0, 60.0), "write_timeout_s": _f(20.0, 0.1, 600.0),
@@ -270,8 +272,18 @@ class Scenario:
             upper=tuple(x.upper for x in g), max_step=tuple(x.max_step for x in g),
             min_zeta=s["min_zeta"], max_pole_real_rad_s=s["max_pole_real_rad_s"],
             max_rel_sigma=s["max_rel_sigma"], min_input_rms_rad=s["min_input_rms_deg"] * _DEG,
-            tau_range_s=(s["tau_min_s"], s["tau_max_s"]),
+            tau_range_s=(s["tau_min_s"], s["tau_max_s"]), actuator_tau_s=self.actuator_tau_s,
             **{k: s[k] for k in ("min_gain_margin_db", "min_phase_margin_deg")})
+
+    @property
+    def actuator_tau_s(self) -> float:
+        """The elevator's first-order lag [s]: ``[safety] actuator_tau_s``, else the vehicle
+        profile's ``actuator_tau_s`` (0 when the profile does not state it)."""
+        if self.safety["actuator_tau_s"] is not None:
+            return float(self.safety["actuator_tau_s"])
+        from groundtune.link.profiles import load_profile
+
+        return load_profile(str(self.vehicle["profile"])).actuator_tau_s
 
     def excitation_plan(self) -> ExcitationPlan:
         """What the session asks to fly."""
