@@ -7,8 +7,10 @@ the actuator and the transport delay before it reaches the airframe::
 
     L(s) = -f(k) (sI - A_ol)^-1 b * exp(-tau_t s) / (tau_a s + 1)
 
-with ``tau_a`` the actuator lag and ``tau_t = max(0, tau - tau_a)`` the rest of the identified
-equivalent delay ``tau`` (``tau_a = 0``: all of it a pure delay, the conservative reading).
+with ``tau_a`` the actuator lag (the vehicle profile's ``actuator_tau_s``: 20 ms for the SITL's
+elevator, ``sitl_bridge/fcs/actuator.py``) and ``tau_t = max(0, tau - tau_a)`` the rest of the
+identified equivalent delay ``tau`` (``tau_a = 0``: all of it a pure delay; an identified delay
+shorter than the lag, e.g. a noisy one, still leaves the whole lag in the loop).
 The 2-state prediction ``A_ol + b f(k)`` leaves both out, so a high-gain update that it calls
 stable can be unstable in the real loop. This module gives
 

@@ -10,9 +10,10 @@ bug in a strategy must not reach the vehicle.
 The closed-loop prediction is structure-agnostic when the scenario declares how the gains
 enter the loop (:mod:`groundtune.core.placement`); otherwise it falls back to the linear
 prediction gamma(k) ~ gamma(k0) + S (k - k0) from a measured sensitivity, and otherwise to
-bounds and step only. With the identified equivalent delay, the loop is also checked with the
-delay and the actuator lag in it (:mod:`groundtune.core.margins`): stable, and gain and phase
-margins at least the scenario's minimum; a refusal names the margin.
+bounds and step only. With the identified equivalent delay (or a stated actuator lag), the loop
+is also checked with the delay and the vehicle's actuator lag in it (:mod:`groundtune.core.
+margins`): stable, and gain and phase margins at least the scenario's minimum; a refusal names
+the margin.
 """
 
 from __future__ import annotations
@@ -62,8 +63,10 @@ class SafetyLimits:
     tau_range_s : plausible equivalent delay range [s].
     min_gain_margin_db, min_phase_margin_deg : smallest margins of the loop with the identified
         delay and the actuator lag accepted for an update [dB], [deg].
-    actuator_tau_s : the part of the equivalent delay that is a first-order actuator lag [s]
-        (0: all of it a pure delay, the conservative reading).
+    actuator_tau_s : the elevator actuator's first-order lag [s] (the vehicle profile's
+        ``actuator_tau_s``, or the scenario's ``[safety] actuator_tau_s``): the part of the
+        identified equivalent delay that is a lag, and the loop's lag when the identified delay
+        is shorter or absent (0: all of the delay a pure delay, no lag of its own).
     """
 
     gain_names: tuple[str, ...]
@@ -186,7 +189,9 @@ def check_update(
     model, model_gains, feedback : identified model, the gains it was flown at and how the
         gains enter the loop: predict the closed loop at ``gains``.
     metrics, sensitivity : without a model, predict gamma linearly from a measured S.
-    delay_s : the identified equivalent delay [s]; with a model, the loop is checked with it.
+    delay_s : the identified equivalent delay [s]; with a model, the loop is checked with it
+        and the vehicle's actuator lag ``limits.actuator_tau_s`` (the lag is the part of the
+        delay it covers; the rest is a pure delay; without a delay, the lag alone).
     """
     reasons = _bounds_and_step(limits, reference, gains, step_limited)
     pred_m: FloatArray | None = None
@@ -196,8 +201,9 @@ def check_update(
         loop = predict_loop(model, feedback, model_gains, gains, names)
         pred_m, poles = loop.metrics, loop.poles
         reasons += _loop_reasons(limits, names, pred_m, poles)
-        if delay_s is not None and not reasons:
-            margins = loop_margins(model, feedback, model_gains, gains, delay_s=delay_s,
+        if (delay_s is not None or limits.actuator_tau_s > 0.0) and not reasons:
+            margins = loop_margins(model, feedback, model_gains, gains,
+                                   delay_s=0.0 if delay_s is None else delay_s,
                                    actuator_tau_s=limits.actuator_tau_s)
             reasons += _margin_reasons(limits, margins)
             return SafetyVerdict(not reasons, tuple(reasons), pred_m, poles, margins)

@@ -278,12 +278,16 @@ class Scenario:
     @property
     def actuator_tau_s(self) -> float:
         """The elevator's first-order lag [s]: ``[safety] actuator_tau_s``, else the vehicle
-        profile's ``actuator_tau_s`` (0 when the profile does not state it)."""
+        profile's ``actuator_tau_s`` (0 when the profile does not state it or cannot be read:
+        a live session refuses an unreadable profile itself, naming it)."""
         if self.safety["actuator_tau_s"] is not None:
             return float(self.safety["actuator_tau_s"])
         from groundtune.link.profiles import load_profile
 
-        return load_profile(str(self.vehicle["profile"])).actuator_tau_s
+        try:
+            return load_profile(str(self.vehicle["profile"])).actuator_tau_s
+        except ScenarioError:
+            return 0.0
 
     def excitation_plan(self) -> ExcitationPlan:
         """What the session asks to fly."""

@@ -78,3 +78,51 @@ def test_margins_match_a_first_order_loop_worked_by_hand() -> None:
     w_180 = brentq(lambda w: np.arctan2(w, a) + w * tau - np.pi, 1.0, 500.0)
     gm = -20.0 * np.log10(k * b / np.hypot(w_180, a))
     assert m.gain_margin_db == pytest.approx(gm, abs=0.05)
+
+
+# --- the actuator lag (the vehicle profile's, or the scenario's [safety] actuator_tau_s) -------
+
+def _lagged(lag_s: float) -> SafetyLimits:
+    return SafetyLimits(WIDE.gain_names, WIDE.lower, WIDE.upper, WIDE.max_step,
+                        actuator_tau_s=lag_s)
+
+
+def test_an_update_stable_in_the_2_state_model_short_of_margin_with_the_lag_is_refused() -> None:
+    """A strong pitch-rate feedback (k_q = -1.0) with no identified delay left beyond the lag
+    (a short, noisy delay estimate): well damped in the 2-state model and with the lag
+    omitted, but a 40-ms servo lag leaves 39 deg of phase margin: refused, naming it."""
+    gains = (0.0, -1.0)
+    assert np.all(predict_loop(MODEL, TERMS, (0.0, 0.0), gains).poles.real < -5.0)
+    assert _check(gains, delay_s=0.0)[0]  # the lag omitted (the former default): passes
+    ok, reasons = _check(gains, delay_s=0.0, limits=_lagged(0.040))
+    assert not ok and len(reasons) == 1, reasons
+    assert reasons[0].startswith("phase margin 39.") and "40 ms actuator lag" in reasons[0]
+    assert "below the minimum 45 deg" in reasons[0]
+
+
+def test_the_lag_is_checked_without_an_identified_delay() -> None:
+    gains = (0.0, -1.0)
+    assert _check(gains, delay_s=None)[0]
+    ok, reasons = _check(gains, delay_s=None, limits=_lagged(0.040))
+    assert not ok and "phase margin" in reasons[0] and "0 ms delay" in reasons[0], reasons
+
+
+def test_an_update_unstable_with_the_delay_and_the_sitl_lag_is_refused_as_unstable() -> None:
+    """The SITL's loop: 49 ms identified, of which the elevator's 20-ms lag (profile sitl):
+    k_q = -0.8 is well damped in the 2-state model, unstable in the loop with both."""
+    gains = (0.0, -0.8)
+    assert np.all(predict_loop(MODEL, TERMS, (0.0, 0.0), gains).poles.real < -5.0)
+    m = loop_margins(MODEL, TERMS, (0.0, 0.0), gains, delay_s=TAU_S, actuator_tau_s=0.020)
+    assert np.max(m.poles.real) > 0.0
+    ok, reasons = _check(gains, limits=_lagged(0.020))
+    assert not ok and len(reasons) == 1, reasons
+    assert "unstable with the 29 ms delay and the 20 ms actuator lag" in reasons[0]
+
+
+def test_the_lag_is_the_part_of_the_identified_delay_it_covers() -> None:
+    """49 ms identified, 20 ms of it the SITL's lag: a 29-ms pure delay and the lag."""
+    m = loop_margins(MODEL, TERMS, (0.0, 0.0), (0.0, -0.3), delay_s=TAU_S, actuator_tau_s=0.020)
+    assert m.delay_s == pytest.approx(0.029) and m.actuator_tau_s == pytest.approx(0.020)
+    ok, reasons = _check((0.0, -0.3), limits=_lagged(0.020))
+    assert ok, reasons  # 6.8 dB / 48 deg: a lag costs less phase than a pure delay as long
+    assert not _check((0.0, -0.3))[0]  # ... and with all 49 ms a pure delay, refused
