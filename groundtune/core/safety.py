@@ -67,6 +67,9 @@ class SafetyLimits:
         ``actuator_tau_s``, or the scenario's ``[safety] actuator_tau_s``): the part of the
         identified equivalent delay that is a lag, and the loop's lag when the identified delay
         is shorter or absent (0: all of the delay a pure delay, no lag of its own).
+    identified_band_rad_s : the identification band [rad/s]; an estimate whose short-period
+        natural frequency lies below it was not identified by the data in the band (in
+        turbulence: an overdamped pair with a slow real pole, measured) and is rejected.
     """
 
     gain_names: tuple[str, ...]
@@ -81,6 +84,7 @@ class SafetyLimits:
     min_gain_margin_db: float = 6.0
     min_phase_margin_deg: float = 45.0
     actuator_tau_s: float = 0.0
+    identified_band_rad_s: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.gain_names)
@@ -246,7 +250,21 @@ def check_estimate(limits: SafetyLimits, obs: Observation) -> SafetyVerdict:
         reasons.append(f"delay {obs.tau_s:.4g} s outside {limits.tau_range_s} s")
     if obs.model is not None and not np.all(np.isfinite(obs.model.a_matrix)):
         reasons.append("identified model is not finite")
+    elif obs.model is not None and limits.identified_band_rad_s is not None:
+        reasons += _below_band(np.asarray(obs.model.a_matrix, dtype=np.float64),
+                               limits.identified_band_rad_s[0])
     return SafetyVerdict(not reasons, tuple(reasons))
+
+
+def _below_band(a: FloatArray, band_lo_rad_s: float) -> list[str]:
+    """The short period's natural frequency sqrt(det A) below the band's lower edge."""
+    det = float(np.linalg.det(a))
+    if a.shape != (2, 2) or not det > 0.0 or math.sqrt(det) >= band_lo_rad_s:
+        return []
+    poles = np.linalg.eigvals(a)
+    return [f"identified short period omega_n {math.sqrt(det):.3g} rad/s (poles "
+            f"{np.round(poles, 2)}) below the identification band (from {band_lo_rad_s:.3g} "
+            "rad/s): not identified by the maneuver (gusts?)"]
 
 
 def require_plausible(limits: SafetyLimits, obs: Observation) -> None:

@@ -273,6 +273,8 @@ class Scenario:
             min_zeta=s["min_zeta"], max_pole_real_rad_s=s["max_pole_real_rad_s"],
             max_rel_sigma=s["max_rel_sigma"], min_input_rms_rad=s["min_input_rms_deg"] * _DEG,
             tau_range_s=(s["tau_min_s"], s["tau_max_s"]), actuator_tau_s=self.actuator_tau_s,
+            identified_band_rad_s=tuple(2.0 * math.pi * float(f)  # type: ignore[arg-type]
+                                        for f in self.identification["band_hz"]),
             **{k: s[k] for k in ("min_gain_margin_db", "min_phase_margin_deg")})
 
     @property
