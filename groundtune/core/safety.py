@@ -67,8 +67,8 @@ class SafetyLimits:
         ``actuator_tau_s``, or the scenario's ``[safety] actuator_tau_s``): the part of the
         identified equivalent delay that is a lag, and the loop's lag when the identified delay
         is shorter or absent (0: all of the delay a pure delay, no lag of its own).
-    identified_band_rad_s : the identification band [rad/s]; an estimate whose short-period
-        natural frequency lies below it was not identified by the data in the band (in
+    identified_band_rad_s : the identification band [rad/s]; an estimate with a short-period
+        pole slower than its lower edge was not identified by the data in the band (in
         turbulence: an overdamped pair with a slow real pole, measured) and is rejected.
     """
 
@@ -257,13 +257,17 @@ def check_estimate(limits: SafetyLimits, obs: Observation) -> SafetyVerdict:
 
 
 def _below_band(a: FloatArray, band_lo_rad_s: float) -> list[str]:
-    """The short period's natural frequency sqrt(det A) below the band's lower edge."""
-    det = float(np.linalg.det(a))
-    if a.shape != (2, 2) or not det > 0.0 or math.sqrt(det) >= band_lo_rad_s:
+    """A short-period pole slower than the band's lower edge (for a complex pair: omega_n)."""
+    if a.shape != (2, 2):
         return []
     poles = np.linalg.eigvals(a)
-    return [f"identified short period omega_n {math.sqrt(det):.3g} rad/s (poles "
-            f"{np.round(poles, 2)}) below the identification band (from {band_lo_rad_s:.3g} "
+    slowest = float(np.min(np.abs(poles)))
+    if slowest >= band_lo_rad_s:
+        return []
+    det = float(np.linalg.det(a))
+    wn = f"omega_n {math.sqrt(det):.3g} rad/s, " if det > 0.0 else ""
+    return [f"identified short period ({wn}poles {np.round(poles, 2)}) has a pole of "
+            f"{slowest:.3g} rad/s below the identification band (from {band_lo_rad_s:.3g} "
             "rad/s): not identified by the maneuver (gusts?)"]
 
 

@@ -44,9 +44,17 @@ def _obs(model: LinearModel) -> Observation:
 def test_the_measured_outlier_is_rejected_naming_the_band() -> None:
     v = check_estimate(_limits(BAND), _obs(OUTLIER))
     assert not v.ok
-    assert any("omega_n 1.06 rad/s" in r and "below the identification band" in r
-               for r in v.reasons), v.reasons
+    assert any("omega_n 1.06 rad/s" in r and "pole of 0.366 rad/s below the identification "
+               "band" in r for r in v.reasons), v.reasons
     assert check_estimate(_limits(None), _obs(OUTLIER)).ok  # the former check took it
+
+
+def test_a_real_pole_below_the_band_is_rejected_though_omega_n_is_inside() -> None:
+    """Seed 4's maneuver 7: zeta 1.35, omega_n 1.32 rad/s (just inside), poles -0.59, -2.99."""
+    seed4 = LinearModel(np.array([[-0.396, 0.049], [-10.18, -3.177]]),
+                        np.array([-4.317, -81.184]))
+    v = check_estimate(_limits(BAND), _obs(seed4))
+    assert not v.ok and "pole of 0.5" in v.reasons[0], v.reasons
 
 
 def test_a_short_period_inside_the_band_passes() -> None:
