@@ -24,6 +24,7 @@ import numpy as np
 from groundtune.core import excitation as exc
 from groundtune.core.identify import Identification, identify
 from groundtune.core.maneuvers import Window
+from groundtune.core.mismatch import mismatch_warning
 from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
 from groundtune.errors import GroundtuneError, LinkError, LinkLost, NoVehicle, ParamTimeout
 from groundtune.link.connection import Connection
@@ -367,6 +368,10 @@ class LiveDriver:
         text = ", ".join(f"{n} {v:.3f}±{2 * s:.3f}" for n, v, s in zip(m.names, m.values, sig,
                                                                         strict=True))
         self.say(f"  identified: tau {idn.delay.tau_s * 1e3:.1f} ms, {text} (2σ)")
+        warning = mismatch_warning(idn)
+        if warning is not None:
+            self.say(f"  {warning}")
+            self.journal.note("mismatch_warning", maneuver=maneuver, match_cost=idn.match_cost)
         self.journal.note("identification", maneuver=maneuver, method=idn.method,
                           tau_s=idn.delay.tau_s,
                           tau_se_s=idn.delay.se_s, theta_names=list(idn.loes.names),
