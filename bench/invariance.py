@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 from groundtune.core.excitation import ExcitationSpec, generate  # noqa: E402
 from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
 from groundtune.core.identify_fr import identify_frequency_response_pooled  # noqa: E402
+from groundtune.core.mismatch import MISMATCH_WARN_COST  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from sitl_bridge.config import SimConfig  # noqa: E402
@@ -166,12 +167,16 @@ def run(points: list[str], variants: list[tuple[str, str, float, float, float]],
         spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, BAND[0], BAND[1])
         ref = truth(gains[0], gains[1], band_hz=BAND, excitation=spec, confirm=confirm)
         nonlinear = ref.confirmation
+        at_2deg = truth(gains[0], gains[1], band_hz=BAND, confirm=confirm,
+                        excitation=replace(spec, amplitude_rad=math.radians(2.0))).confirmation
         out["points"][point] = {  # type: ignore[index]
             "gains": gains,
             "truth_q_az": {"zeta": ref.zeta, "omega_n": ref.omega_n, "tau_s": ref.tau_s,
                            "cost": ref.match.cost},
             "nonlinear_1deg": None if nonlinear is None else {
                 "zeta": nonlinear.zeta, "omega_n": nonlinear.omega_n, "cost": nonlinear.cost},
+            "nonlinear_2deg": None if at_2deg is None else {
+                "zeta": at_2deg.zeta, "omega_n": at_2deg.omega_n, "cost": at_2deg.cost},
             "rows": [measure(gains, v, ee_tau_s) for v in variants],
             "one_maneuver_pair_1deg": one_maneuver_pair(gains),
         }
@@ -186,13 +191,23 @@ def _fmt(row: dict[str, object], key: str) -> str:
     return f"{z:6.3f} ({ez:+5.1f}%) {w:6.3f} ({ew:+5.1f}%)"  # type: ignore[str-format]
 
 
+def _cost(cost: object) -> str:
+    if cost is None:
+        return f"{'':7s}"
+    flag = "*" if float(cost) > MISMATCH_WARN_COST else " "  # type: ignore[arg-type]
+    return f"{float(cost):6.3f}{flag}"  # type: ignore[arg-type]
+
+
 def table(result: dict[str, object]) -> str:
     """The human-readable table."""
     lines = []
     for point, data in result["points"].items():  # type: ignore[attr-defined]
-        t, o = data["truth_q_az"], data["nonlinear_1deg"]
+        t, o, o2 = data["truth_q_az"], data["nonlinear_1deg"], data.get("nonlinear_2deg")
         confirmed = "" if o is None else (
             f"; nonlinear loop at 1° {o['zeta']:.4f} / {o['omega_n']:.4f} cost {o['cost']:.3f}")
+        if o2 is not None:
+            confirmed += (f", at 2° {o2['zeta']:.4f} / {o2['omega_n']:.4f} cost {o2['cost']:.3f}"
+                          f"{' (NONLINEAR)' if o2['cost'] > MISMATCH_WARN_COST else ''}")
         lines.append(f"\n{point} gains {data['gains']}: truth (q/a_z match) zeta {t['zeta']:.4f} "
                      f"omega_n {t['omega_n']:.4f} cost {t['cost']:.3f}{confirmed}")
         one = data["one_maneuver_pair_1deg"]
@@ -203,10 +218,10 @@ def table(result: dict[str, object]) -> str:
                      f"{'equation error: zeta, omega_n':38s}")
         for row in data["rows"]:
             cost, pair_cost = row.get("fr_cost"), row.get("pair_cost")
-            lines.append(f"{row['variant']:26s} {_fmt(row, 'fr')} "
-                         f"{'' if cost is None else f'{cost:6.3f}':>6s}  {_fmt(row, 'pair')} "
-                         f"{'' if pair_cost is None else f'{pair_cost:6.3f}':>6s}  "
-                         f"{_fmt(row, 'ee')}")
+            lines.append(f"{row['variant']:26s} {_fmt(row, 'fr')} {_cost(cost)}  "
+                         f"{_fmt(row, 'pair')} {_cost(pair_cost)}  {_fmt(row, 'ee')}")
+    lines.append(f"\ncost: mismatch per point over q and a_z; * above {MISMATCH_WARN_COST:g}, "
+                 "where a session warns (groundtune.core.mismatch)")
     return "\n".join(lines)
 
 

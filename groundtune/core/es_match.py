@@ -16,18 +16,24 @@ vane is needed; alpha/eta is an optional third channel.
 
     J = sum_c sum_k w_k [ (20 log10 |G_hat / G|)^2 + 0.01745 (angle(G_hat / G) [deg])^2 ],
 
-``w_k`` the point's share of log-frequency (:func:`.freqresp.log_weights`), so the sum over
-the excited frequencies approximates the truth's log-spaced grid; ``weighting = "inverse_
-variance"`` multiplies ``w_k`` by the bin's inverse variance (normalised to mean 1 per
-channel), which trades that definition for efficiency at noise. ``cost`` reports
-``J / sum_k w_k`` (per point, like the truth's).
+by default (``quadrature = "spline"``) with the residuals interpolated in ``ln f`` from the
+excited frequencies to the truth's own log-spaced grid (:func:`.freqresp.truth_grid_projection`;
+the sparse record harmonics at the band's low edge, where the phugoid's influence makes the
+LOES misfit change fastest, moved zeta by up to 1.1 % as cells), or (``"cells"``) with
+``w_k`` the point's share of log-frequency (:func:`.freqresp.log_weights`); ``weighting =
+"inverse_variance"`` (cells) multiplies ``w_k`` by the bin's inverse variance (normalised
+to mean 1 per channel), which trades that definition for efficiency at noise. ``cost``
+reports ``J`` per point (like the truth's).
 
 **Transients.** Over a finite record ``Y_c = G_c U + T_c``, with the LOES transient
 ``T_c = C_c (sI - A)^-1 (x(0) - x(T) e^{-sT})`` from its states at the record's ends. As the
 paper's end term does for equation error, ``x(0)`` and ``x(T)`` come from the *measured*
 outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha measured or, with
-no vane, from a_z through the output equation; then ``G_hat_c = (Y_c - T_c) / U``, with no
-free parameter that could absorb model mismatch. ``"tails"`` instead fits the quiet lead and
+no vane, from a_z through the output equation; the end state is split into the short
+period's and the phugoid's, whose continuation beyond the record is added
+(:func:`.es_transient.end_split`; without it the phugoid's transient moved zeta by -2 % on a
+linear sweep); then ``G_hat_c = (Y_c - T_c) / U``, with no free parameter that could absorb
+model mismatch. ``"tails"`` instead fits the quiet lead and
 tail in the time domain (the LOES free response from a state at the end plus a slow
 polynomial per channel, the phugoid seen over the window), and adds the slow part's
 expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES end term; measured no better on
@@ -71,7 +77,7 @@ from numpy.typing import NDArray
 from scipy import optimize
 
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
-from groundtune.core.freqresp import FrequencyResponses, pool_responses
+from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
 from groundtune.errors import IdentificationError
 
@@ -92,6 +98,7 @@ ComplexArray = NDArray[np.complex128]
 PHASE_WEIGHT = 0.01745  # MIL-STD-1797A: 1 deg^2 of phase weighs 0.01745 dB^2
 WEIGHTINGS: tuple[str, ...] = ("log_grid", "inverse_variance")
 NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
+QUADRATURES: tuple[str, ...] = ("cells", "spline")
 _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
@@ -112,6 +119,12 @@ class MatchOptions:
     transient : model the record's transients (see the module docstring); False gives the
         naive ratio ``Y / U`` (a diagnostic).
     terms : the transient terms: ``"ends"`` (measured end states), ``"loes"``, ``"slowN"``.
+    quadrature : how the cost over the excited frequencies approximates the truth's log grid:
+        ``"cells"`` (each point weighted by its share of log-frequency) or ``"spline"`` (the
+        residuals interpolated to the truth's grid, :func:`.freqresp.truth_grid_projection`;
+        the default; with ``"inverse_variance"`` weighting the cells are used).
+    phugoid : the end transient includes the phugoid's continuation beyond the record
+        (:func:`.es_transient.end_split`); False for an airframe without one.
     """
 
     max_delay_s: float = 0.3
@@ -120,8 +133,13 @@ class MatchOptions:
     noise: str = "residual"
     transient: bool = True
     terms: tuple[str, ...] = ("ends",)
+    quadrature: str = "spline"
+    phugoid: bool = True
 
     def __post_init__(self) -> None:
+        if self.quadrature not in QUADRATURES:
+            raise IdentificationError(f"unknown quadrature {self.quadrature!r}; valid: "
+                                      f"{', '.join(QUADRATURES)}")
         if self.weighting not in WEIGHTINGS:
             raise IdentificationError(f"unknown weighting {self.weighting!r}; valid: "
                                       f"{', '.join(WEIGHTINGS)}")
@@ -186,12 +204,15 @@ class _Problem:
     transient: bool
     terms: tuple[str, ...] = ("ends",)
     pooled: tuple[FrequencyResponses, ...] = ()  # the records behind a pooled ``fr``
+    projection: FloatArray | None = None  # (N, M) spline quadrature; None: weighted cells
+    phugoid: bool = True  # the end transient holds the phugoid's continuation
 
     def end_terms(self, theta: FloatArray) -> ComplexArray:
         """(M, C) the LOES end transient of ``fr`` (pooled like the outputs when pooled)."""
         if not self.pooled:
-            return end_transient(theta, self.fr)
-        total = sum(end_transient(theta, r) * np.conj(r.input_f)[:, None] for r in self.pooled)
+            return end_transient(theta, self.fr, self.phugoid)
+        total = sum(end_transient(theta, r, self.phugoid) * np.conj(r.input_f)[:, None]
+                    for r in self.pooled)
         return np.asarray(total / self.fr.input_f[:, None], dtype=np.complex128)
 
     @property
@@ -206,7 +227,7 @@ class _Problem:
             return fr.response, model, 0
         if "tails" in self.terms:
             windows = window_transient(p[:6], fr, float(p[6]))
-            ends = windows if windows is not None else end_transient(p[:6], fr)
+            ends = windows if windows is not None else end_transient(p[:6], fr, self.phugoid)
             if len(self.terms) == 1:
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
@@ -247,6 +268,8 @@ class _Problem:
         root = np.sqrt(self.weight)
         db = _DB_PER_NEPER * log_ratio.real * root
         ph = np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * np.angle(g_hat / model) * root
+        if self.projection is not None:
+            db, ph = self.projection @ db, self.projection @ ph
         return np.asarray(np.concatenate([db.T.ravel(), ph.T.ravel()]), dtype=np.float64)
 
 
@@ -325,8 +348,7 @@ def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -
         No q channel or neither a_z nor alpha, too few points, the fit failed, or the delay
         ended on the edge of its window (no interior minimum of the cost).
     """
-    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
-                           options.terms), options)
+    return _match(_problem(fr, options, ()), options)
 
 
 def match_loes_pooled(records: tuple[FrequencyResponses, ...],
@@ -346,9 +368,20 @@ def match_loes_pooled(records: tuple[FrequencyResponses, ...],
     if len(records) > 1 and options.transient and options.terms != ("ends",):
         raise IdentificationError(f"pooled records take the transient terms ('ends',) only, "
                                   f"got {options.terms}")
-    fr = pool_responses(records)
-    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
-                           options.terms, records if len(records) > 1 else ()), options)
+    return _match(_problem(pool_responses(records), options,
+                           records if len(records) > 1 else ()), options)
+
+
+def _problem(fr: FrequencyResponses, options: MatchOptions,
+             pooled: tuple[FrequencyResponses, ...]) -> _Problem:
+    if options.quadrature == "cells" or options.weighting != "log_grid":
+        return _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms,
+                        pooled, phugoid=options.phugoid)
+    if fr.band_hz is None:
+        raise IdentificationError("the spline quadrature needs the record's band (band_hz)")
+    return _Problem(fr, np.ones((fr.freq_hz.size, len(fr.channels))), options.transient,
+                    options.terms, pooled, truth_grid_projection(fr.freq_hz, fr.band_hz),
+                    options.phugoid)
 
 
 def _match(problem: _Problem, options: MatchOptions) -> MatchResult:
@@ -385,9 +418,12 @@ def _result(problem: _Problem, p: FloatArray, jac: FloatArray, window: tuple[flo
     rel_var = power[None, :] / (2.0 * np.abs(forced) ** 2)  # (M, C) var of ln|.| and angle
     var = np.concatenate([(_DB_PER_NEPER**2 * rel_var * problem.weight).T.ravel(),
                           (PHASE_WEIGHT * _DEG_PER_RAD**2 * rel_var * problem.weight).T.ravel()])
-    cov = _sandwich(jac, var)
+    if problem.projection is None:
+        cov, total_w = _sandwich(jac, var), float(np.sum(fr.log_weight))
+    else:
+        cov = _projected_sandwich(jac, var, problem.projection)
+        total_w = float(np.sum(problem.projection.sum(axis=1) ** 2))  # N h
     r = problem.residuals(p).reshape(2, len(fr.channels), -1)
-    total_w = float(np.sum(fr.log_weight))
     channel_cost = np.sum(r**2, axis=(0, 2)) / total_w
     return MatchResult(theta=p[:6].copy(), tau_s=float(p[6]), cov=cov,
                        cost=float(np.sum(channel_cost)), channel_cost=channel_cost,
@@ -399,5 +435,18 @@ def _sandwich(jac: FloatArray, var: FloatArray) -> FloatArray:
     """``H^-1 J^T diag(var) J H^-1`` with ``H = J^T J`` (pseudo-inverse if singular)."""
     h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
     middle = (jac * var[:, None]).T @ jac
+    cov = h_inv @ middle @ h_inv
+    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+
+
+def _projected_sandwich(jac: FloatArray, var: FloatArray, projection: FloatArray) -> FloatArray:
+    """The sandwich for residuals ``P r`` of independent point residuals ``r`` (variances
+    ``var``, in blocks of M): ``H^-1 (sum_b (P^T J_b)^T diag(var_b) (P^T J_b)) H^-1``."""
+    n, m = projection.shape
+    h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
+    middle = np.zeros((jac.shape[1], jac.shape[1]))
+    for b in range(jac.shape[0] // n):
+        pulled = projection.T @ jac[b * n:(b + 1) * n]  # (M, 7)
+        middle += (pulled * var[b * m:(b + 1) * m, None]).T @ pulled
     cov = h_inv @ middle @ h_inv
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)

@@ -5,7 +5,10 @@ Over a record ``[0, T]`` the outputs' transforms are ``Y_c = G_c U + T_c``. The 
 
 - from the measured outputs at the record's ends (:func:`end_transient`, the default ``"ends"``:
   q directly, alpha measured or, with no vane, from a_z through the output equation
-  ``alpha_dot - q = (g / V0) a_z``),
+  ``alpha_dot - q = (g / V0) a_z``), the end state split into the short period's and the
+  phugoid's (:func:`end_split`), whose continuation beyond ``T`` (a mode below the band, still
+  ringing long after the stick stops: on the SITL a linear sweep leaves ~10 % of the peak pitch
+  rate in it) is added as ``(s q_ph - w_p^2 theta_ph) / (s^2 + w_p^2)``,
 - or from time-domain fits to the quiet lead and tail (:func:`window_transient`, ``"tails"``):
   the LOES free response from a state at the window's reference time plus a slow polynomial per
   channel (the phugoid seen over the window), whose expansion ``p/s + p'/s^2 + p''/s^3`` is
@@ -24,8 +27,8 @@ from scipy.linalg import expm
 from groundtune.core.freqresp import FrequencyResponses
 from groundtune.core.loes import G0_M_S2
 
-__all__ = ["is_slow", "transient_basis", "loes_state", "end_transient", "window_transient",
-           "SLOW_POLY_TERMS"]
+__all__ = ["is_slow", "transient_basis", "loes_state", "end_split", "end_transient",
+           "phugoid_rad_s", "window_transient", "SLOW_POLY_TERMS"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -67,20 +70,61 @@ def loes_state(theta: FloatArray, values: dict[str, float], stick: float, v0_m_s
     return np.array([alpha, q])
 
 
-def end_transient(theta: FloatArray, fr: FrequencyResponses) -> ComplexArray:
-    """(M, C) transient of the LOES from its states at the record's ends (measured values)."""
+def phugoid_rad_s(v0_m_s: float) -> float:
+    """Lanchester's phugoid frequency ``sqrt(2) g / V0`` [rad/s]."""
+    return float(np.sqrt(2.0) * G0_M_S2 / v0_m_s)
+
+
+def end_split(theta: FloatArray, fr: FrequencyResponses
+              ) -> tuple[FloatArray, float, float] | None:
+    """(LOES state [alpha, q], phugoid pitch rate q_ph, pitch theta_ph) at the record's end.
+
+    The end state is the short period's plus the phugoid's, which holds alpha (``alpha_ph =
+    0``, so ``a_z,ph = -(V0 / g) q_ph``) and rotates at Lanchester's frequency ``w_p``
+    (:func:`phugoid_rad_s`): ``q_ph' = -w_p^2 theta_ph``, with ``theta_ph`` the pitch change
+    over the record (the short period returns the attitude to the phugoid's). The measured q,
+    a_z (alpha when used) and the end rate of q then fix ``alpha_sp, q_sp, q_ph`` (least
+    squares when over-determined). None without the end rate or pitch (then :func:`loes_state`
+    of the measured values alone).
+    """
+    if fr.q_end_rate is None or fr.pitch_end is None or "q" not in fr.channels:
+        return None
+    la, lq, le, ma, mq, me = (float(v) for v in theta)
+    k, eta, end = fr.v0_m_s / G0_M_S2, fr.stick_end, fr.end_values
+    w2 = phugoid_rad_s(fr.v0_m_s) ** 2
+    rows = {"q": ([0.0, 1.0, 1.0], 0.0), "alpha": ([1.0, 0.0, 0.0], 0.0),
+            "az": ([k * la, k * (lq - 1.0), -k], k * le * eta)}
+    mat = [rows[c][0] for c in fr.channels] + [[ma, mq, 0.0]]
+    rhs = [float(end[i]) - rows[c][1] for i, c in enumerate(fr.channels)]
+    rhs.append(fr.q_end_rate + w2 * fr.pitch_end - me * eta)
+    z = np.linalg.lstsq(np.array(mat), np.array(rhs), rcond=None)[0]
+    return np.array([z[0], z[1]]), float(z[2]), fr.pitch_end
+
+
+def end_transient(theta: FloatArray, fr: FrequencyResponses, phugoid: bool = True
+                  ) -> ComplexArray:
+    """(M, C) transient of the LOES from its states at the record's ends (measured values),
+    with the phugoid's continuation beyond the end (:func:`end_split`) when ``phugoid`` and it
+    is known (False: an airframe without one, e.g. a simulated 2-state LOES)."""
     s = 1j * fr.omega
     start = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
     end = dict(zip(fr.channels, (float(v) for v in fr.end_values), strict=True))
     x0 = loes_state(theta, start, 0.0, fr.v0_m_s)
-    xt = loes_state(theta, end, fr.stick_end, fr.v0_m_s)
+    split = end_split(theta, fr) if phugoid else None
+    xt = loes_state(theta, end, fr.stick_end, fr.v0_m_s) if split is None else split[0]
     la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
     den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    drive = x0[:, None] - xt[:, None] * np.exp(-s * fr.duration_s)[None, :]  # (2, M)
+    at_end = np.exp(-s * fr.duration_s)
+    drive = x0[:, None] - xt[:, None] * at_end[None, :]  # (2, M)
     x_alpha = ((s - mq) * drive[0] + lq * drive[1]) / den
     x_q = (ma * drive[0] + (s - la) * drive[1]) / den
-    table = {"alpha": x_alpha, "q": x_q,
-             "az": (fr.v0_m_s / G0_M_S2) * (la * x_alpha + (lq - 1.0) * x_q)}
+    k = fr.v0_m_s / G0_M_S2
+    table = {"alpha": x_alpha, "q": x_q, "az": k * (la * x_alpha + (lq - 1.0) * x_q)}
+    if split is not None:  # the phugoid's pitch rate beyond T: (s q_ph - w^2 theta) / (s^2 + w^2)
+        w2 = phugoid_rad_s(fr.v0_m_s) ** 2
+        q_after = (s * split[1] - w2 * split[2]) / (s * s + w2)
+        table["q"] = table["q"] - at_end * q_after
+        table["az"] = table["az"] + k * at_end * q_after
     return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
 
 

@@ -63,6 +63,7 @@ __all__ = [
     "nonuniform_transform",
     "trapezoid_weights",
     "log_weights",
+    "truth_grid_projection",
     "excitation_grid",
     "frequency_responses",
     "pool_responses",
@@ -124,6 +125,10 @@ class FrequencyResponses:
         value and last differs from its end value (by more than :data:`QUIET_FRACTION` of
         its peak excursion): the record's quiet lead and tail lie outside [s].
     quiet : per channel, ``(t - t_0, value - trim)`` of the samples in the quiet lead and tail.
+    band_hz : the band the grid was built for (None: unknown, e.g. a hand-made record).
+    q_end_rate : dq/dt at the record's end (the same fit as ``end_values``) [rad/s^2], and
+    pitch_end : ``integral_0^T (q - trim) dt``, the pitch attitude change over the record [rad]
+        (the phugoid's end state, :mod:`.es_transient`); None without a q channel.
     """
 
     freq_hz: FloatArray
@@ -142,6 +147,9 @@ class FrequencyResponses:
     stick_end: float
     stick_active_s: tuple[float, float]
     quiet: tuple[tuple[FloatArray, FloatArray], ...]
+    band_hz: tuple[float, float] | None = None
+    q_end_rate: float | None = None
+    pitch_end: float | None = None
 
     @property
     def omega(self) -> FloatArray:
@@ -204,6 +212,25 @@ def log_weights(freq_hz: FloatArray, band_hz: tuple[float, float] | None = None)
     return np.asarray(np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None))
 
 
+def truth_grid_projection(freq_hz: FloatArray, band_hz: tuple[float, float]) -> FloatArray:
+    """(TRUTH_POINTS, M) the not-a-knot cubic spline in ``ln f`` from the grid to the truth's grid.
+
+    ``P @ r`` is a smooth residual ``r`` given at the (ascending) grid points, interpolated to
+    the truth's :data:`TRUTH_POINTS` log-spaced points over the band, each scaled by the root
+    of its share of log-frequency ``h = ln(f_max / f_min) / (TRUTH_POINTS - 1)``; so
+    ``|P r|^2`` approximates the truth's cost over the band from the excited frequencies. It
+    is linear in ``r`` (a quadrature rule). Unlike the cells of :func:`log_weights` it does not
+    give the sparse record harmonics at the band's low edge, where the LOES misfit of the
+    phugoid's influence changes fastest, one cell each (noise-free, the exact response on the
+    harmonics of an 11-s record moved zeta by +1.1 % at the paper gains; this rule: < 0.1 %).
+    """
+    lf = np.log(np.asarray(freq_hz, dtype=np.float64))
+    target = np.log(np.geomspace(band_hz[0], band_hz[1], TRUTH_POINTS))
+    spline = interpolate.CubicSpline(lf, np.eye(lf.size), axis=0)
+    h = np.log(band_hz[1] / band_hz[0]) / (TRUTH_POINTS - 1)
+    return np.asarray(np.sqrt(h) * spline(target), dtype=np.float64)
+
+
 def excitation_grid(duration_s: float, band_hz: tuple[float, float],
                     excited_hz: tuple[float, ...] | None = None) -> tuple[FloatArray, bool]:
     """The grid (see the module docstring) and whether it is the record harmonics ``k / T``."""
@@ -229,11 +256,23 @@ def _start_value(s: Samples) -> float:
 
 def _end_value(s: Samples) -> float:
     """The signal at its last time, from a quadratic fit over the last TRIM_SPAN_S."""
+    return _end_fit(s)[0]
+
+
+def _end_fit(s: Samples) -> tuple[float, float]:
+    """(value, rate) at the last time from a quadratic fit over the last TRIM_SPAN_S."""
     tail = s.t_s >= s.t_s[-1] - TRIM_SPAN_S
     t, x = s.t_s[tail] - s.t_s[-1], s.values[tail]
     if t.size < 4:
-        return float(x[-1])
-    return float(np.polyfit(t, x, 2)[-1])
+        return float(x[-1]), float((x[-1] - x[-2]) / (t[-1] - t[-2]))
+    c = np.polyfit(t, x, 2)
+    return float(c[-1]), float(c[-2])
+
+
+def _pitch_change(q: Samples, trim: float, t0: float, t_end: float) -> float:
+    """``integral (q - trim) dt`` over ``[t0, t_end]`` (trapezoid on the raw samples)."""
+    keep = (q.t_s >= t0 - 1e-9) & (q.t_s <= t_end + 1e-9)
+    return float(np.trapezoid(q.values[keep] - trim, q.t_s[keep]))
 
 
 def _stick_activity(stick: Samples, t0: float) -> tuple[float, float]:
@@ -324,7 +363,11 @@ def frequency_responses(
         quiet=tuple(_quiet_samples(outputs[c], trim[c], t0, active) for c in channels),
         start_values=np.zeros(len(channels)),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
-        stick_end=_end_value(stick) - _start_value(stick))
+        stick_end=_end_value(stick) - _start_value(stick),
+        band_hz=(float(band_hz[0]), float(band_hz[1])),
+        q_end_rate=_end_fit(outputs["q"])[1] if "q" in outputs else None,
+        pitch_end=(_pitch_change(outputs["q"], trim["q"], t0, t0 + duration)
+                   if "q" in outputs else None))
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:

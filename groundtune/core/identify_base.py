@@ -94,6 +94,10 @@ class IdentifyOptions:
         response grid; None: the record harmonics k/T in the band.
     weighting : ``"log_grid"`` (the truth's cost) or ``"inverse_variance"`` (see :mod:`.es_match`).
     transient_terms : transient terms of the match (see :mod:`.es_match`).
+    quadrature : ``"cells"`` or ``"spline"``: how the match's cost over the excited
+        frequencies approximates the truth's log grid (see :class:`.es_match.MatchOptions`).
+    phugoid : the match's end transient holds the phugoid's continuation (False: an airframe
+        without one, e.g. a simulated 2-state LOES; see :func:`.es_transient.end_split`).
     sign_pair_s : ``(excitation start in the record, half T, gap)`` [s] of a sign-paired
         maneuver (:mod:`.sign_pair`); None for one signal. With ``frequency_response`` the
         record is cut into the two halves' windows and pooled; equation error ignores it and
@@ -119,6 +123,8 @@ class IdentifyOptions:
     excited_hz: tuple[float, ...] | None = None
     weighting: str = "log_grid"
     transient_terms: tuple[str, ...] = ("ends",)
+    quadrature: str = "spline"
+    phugoid: bool = True
     sign_pair_s: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:

@@ -76,7 +76,8 @@ def identify_frequency_response_pooled(
         start = float(np.clip(start, 0.0, options.max_delay_s))
     match = match_loes_pooled(frs, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="sensor", terms=options.transient_terms))
+        noise="sensor", terms=options.transient_terms,
+        quadrature=options.quadrature, phugoid=options.phugoid))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)

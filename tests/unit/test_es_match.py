@@ -20,6 +20,7 @@ from tests.shortperiod_cases import TAU_TRUE_S, closed_loop_theta
 
 THETA = closed_loop_theta(-0.05, 0.06)
 BAND = (0.2, 2.0)
+LOES = MatchOptions(phugoid=False)  # the simulated 2-state LOES has no phugoid (es_transient)
 
 
 def _record(shape: str = "multisine", tail_s: float = 0.5, dt_s: float = 0.02,
@@ -46,7 +47,7 @@ def _gamma_error(theta: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("channels", [("q", "az"), ("q", "alpha"), ("q", "az", "alpha")])
 def test_noise_free_recovers_loes_and_delay(shape: str, channels: tuple[str, ...]) -> None:
     """A short tail (transient at the end) and no vane: theta, tau, zeta, omega_n exact."""
-    match = match_loes(_responses(_record(shape), channels))
+    match = match_loes(_responses(_record(shape), channels), LOES)
     assert abs(match.tau_s - TAU_TRUE_S) < 2e-4
     assert np.max(np.abs(_gamma_error(match.theta))) < 5e-4
     np.testing.assert_allclose(match.theta, THETA, rtol=2e-3, atol=2e-3)
@@ -56,7 +57,7 @@ def test_noise_free_recovers_loes_and_delay(shape: str, channels: tuple[str, ...
 def test_multisine_harmonics_grid_recovers_too() -> None:
     rec = _record()
     spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND)
-    match = match_loes(_responses(rec, excited=tuple(multisine_frequencies(spec))))
+    match = match_loes(_responses(rec, excited=tuple(multisine_frequencies(spec))), LOES)
     assert np.max(np.abs(_gamma_error(match.theta))) < 5e-4
 
 
@@ -64,7 +65,7 @@ def test_naive_ratio_is_biased_by_the_end_transient() -> None:
     """Without the end-state term the same record gives a wrong LOES (the term matters)."""
     fr = _responses(_record(tail_s=0.3))
     naive = match_loes(fr, MatchOptions(transient=False))
-    corrected = match_loes(fr)
+    corrected = match_loes(fr, LOES)
     assert np.max(np.abs(_gamma_error(naive.theta))) > 10 * np.max(
         np.abs(_gamma_error(corrected.theta)))
 
@@ -82,7 +83,7 @@ def test_gaps_and_uneven_samples() -> None:
 
     fr = frequency_responses(thin(rec.eta_rad), {"q": thin(rec.q_rad_s), "az": thin(rec.az_g)},
                              BAND, rec.v0_m_s)
-    match = match_loes(fr)
+    match = match_loes(fr, LOES)
     assert np.max(np.abs(_gamma_error(match.theta))) < 0.01
     assert abs(match.tau_s - TAU_TRUE_S) < 2e-3
 
@@ -104,7 +105,8 @@ def test_monte_carlo_coverage_of_zeta_and_omega_n() -> None:
     runs = 120
     for _ in range(runs):
         idn = identify(add_noise(clean, NoiseLevels(), rng),
-                       IdentifyOptions(band_hz=BAND, method="frequency_response"))
+                       IdentifyOptions(band_hz=BAND, method="frequency_response",
+                                       phugoid=False))
         sd = np.sqrt(np.diag(idn.metrics.cov))
         z = (idn.metrics.values - truth) / sd
         z_scores.append(z)
@@ -118,7 +120,8 @@ def test_monte_carlo_coverage_of_zeta_and_omega_n() -> None:
 
 def test_identify_dispatch_returns_the_same_result_type() -> None:
     rec = _record()
-    idn = identify(rec, IdentifyOptions(band_hz=BAND, method="frequency_response"))
+    idn = identify(rec, IdentifyOptions(band_hz=BAND, method="frequency_response",
+                                       phugoid=False))
     assert idn.method == "frequency_response"
     assert idn.match_cost is not None and idn.match_cost < 1e-3
     assert idn.stick_delay is not None  # closed loop: not the LOES delay, reported beside it

@@ -25,6 +25,7 @@ from tests.shortperiod_cases import TAU_TRUE_S, closed_loop_theta
 
 THETA = closed_loop_theta(-0.05, 0.06)
 BAND = (0.2, 2.0)
+LOES = MatchOptions(phugoid=False)  # the simulated 2-state LOES has no phugoid (es_transient)
 EVEN_FRACTION = 0.1  # rms of the quadratic part / rms of q, as the SITL at 1° (bench)
 
 
@@ -52,8 +53,8 @@ def _error(theta: np.ndarray) -> float:
 
 def test_even_order_part_biases_one_record_and_cancels_in_the_pooled_pair() -> None:
     plus, minus = _fr(_record(1.0)), _fr(_record(-1.0))
-    single = [_error(match_loes(fr).theta) for fr in (plus, minus)]
-    pooled = _error(match_loes_pooled((plus, minus)).theta)
+    single = [_error(match_loes(fr, LOES).theta) for fr in (plus, minus)]
+    pooled = _error(match_loes_pooled((plus, minus), LOES).theta)
     assert max(single) > 0.02, single  # the quadratic part matters on one record
     assert pooled < 5e-4, pooled
 
@@ -61,11 +62,11 @@ def test_even_order_part_biases_one_record_and_cancels_in_the_pooled_pair() -> N
 def test_pool_of_one_is_the_single_record_match() -> None:
     fr = _fr(_record(1.0))
     assert pool_responses((fr,)) is fr
-    np.testing.assert_allclose(match_loes_pooled((fr,)).theta, match_loes(fr).theta)
+    np.testing.assert_allclose(match_loes_pooled((fr,), LOES).theta, match_loes(fr, LOES).theta)
 
 
 def test_pooled_identification_through_identify_options() -> None:
-    options = IdentifyOptions(band_hz=BAND, method="frequency_response")
+    options = IdentifyOptions(band_hz=BAND, method="frequency_response", phugoid=False)
     pair = (_record(1.0), _record(-1.0))
     pooled = identify_frequency_response_pooled(pair, options)
     single = identify(pair[1], options)

@@ -24,7 +24,8 @@ def identification() -> Identification:
     spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND)
     rec = simulate_loes(closed_loop_theta(-0.05, 0.06), TAU_TRUE_S, generate(spec, 0.001),
                         dt_s=0.02, lead_s=1.0, tail_s=1.0, gains=(-0.05, 0.06))
-    return identify(rec, IdentifyOptions(band_hz=BAND, method="frequency_response"))
+    return identify(rec, IdentifyOptions(band_hz=BAND, method="frequency_response",
+                                         phugoid=False))  # a 2-state LOES: no phugoid
 
 
 class _Journal:

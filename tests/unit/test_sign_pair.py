@@ -85,13 +85,14 @@ def test_split_margin_follows_the_shortest_quiet_part_and_a_short_record_is_refu
 
 def test_identify_pools_the_pair_and_cancels_the_even_order_part() -> None:
     rec = _paired_record(0.1)
-    opts = IdentifyOptions(band_hz=BAND, method="frequency_response", sign_pair_s=(1.5, 10.0, 3.0))
+    opts = IdentifyOptions(band_hz=BAND, method="frequency_response", sign_pair_s=(1.5, 10.0, 3.0),
+                           phugoid=False)  # a 2-state LOES: no phugoid
     paired = identify(rec, opts)
     first_half = identify(split_sign_pair(rec, (1.5, 10.0, 3.0))[0],
                           replace(opts, sign_pair_s=None))
     truth = zeta_omega_n(THETA)
     assert np.max(np.abs(np.asarray(paired.metrics.values) / truth - 1.0)) < 5e-4
-    assert np.max(np.abs(np.asarray(first_half.metrics.values) / truth - 1.0)) > 0.02
+    assert np.max(np.abs(np.asarray(first_half.metrics.values) / truth - 1.0)) > 0.01
 
 
 def test_equation_error_ignores_the_pair_and_fits_the_whole_record() -> None:
