@@ -1,6 +1,10 @@
 """Fast subset of bench/invariance.py: one gain point (the paper scenario's final gains), three
 maneuver variants: the 10-s multisine at 0.1° (linear range), at the scenario's 1° and at 0.5°,
-each on one record and on the sign-alternated pair (pooled)."""
+each on one record and on the sign-alternated pair (pooled); in the linear range the maneuvers
+whose transient and grid the identifier got wrong (a linear sweep: the phugoid's transient
+beyond the record, -2.7 %; lead/tail 0.5 s: the 11-s record's sparse harmonics at the band's
+low edge, +1.2 %); and the 2° row, where the identifier's and the truth's mismatch costs must
+both flag the nonlinear airframe."""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ import math
 
 import pytest
 
-from bench.invariance import GAIN_POINTS, QUICK, measure, run, table
+from bench.invariance import GAIN_POINTS, QUICK, VARIANTS, measure, run, table
 
 
 @pytest.fixture(scope="module")
@@ -85,3 +89,34 @@ def test_pair_in_one_maneuver_within_one_percent_of_the_truth() -> None:
 
     row = one_maneuver_pair(GAIN_POINTS["paper"])
     assert _within_one_percent(row, "pair"), row
+
+
+@pytest.mark.parametrize("variant", [v for v in VARIANTS if v[0] in (
+    "0.1°: sweep 10 s", "0.1°: lead/tail 0.5", "0.1°: multisine 12 s")], ids=lambda v: v[0])
+def test_linear_range_maneuvers_within_one_percent(
+        variant: tuple[str, str, float, float, float]) -> None:
+    """The airframe is linear at 0.1°: whatever the maneuver, the pair within 1 % (the single
+    record carries the trim's drift, which the pair cancels)."""
+    row = measure(GAIN_POINTS["paper"], variant, 0.0499)
+    assert _within_one_percent(row, "pair"), row
+
+
+def test_two_degrees_is_flagged_by_the_identifier_and_the_truth() -> None:
+    """At 2° (paper gains) the pair's mismatch cost and the truth's match of the nonlinear loop
+    both exceed the session's warning limit; at 1° neither does."""
+    from dataclasses import replace
+
+    from bench.invariance import BAND
+    from groundtune.core.excitation import ExcitationSpec
+    from groundtune.core.mismatch import MISMATCH_WARN_COST
+    from sitl_bridge.truth import truth
+
+    gains = GAIN_POINTS["paper"]
+    at_2 = next(v for v in VARIANTS if v[0].startswith("amplitude 2°"))
+    row = measure(gains, at_2, 0.0499)
+    assert float(row["pair_cost"]) > MISMATCH_WARN_COST, row  # type: ignore[arg-type]
+    spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND)
+    costs = [truth(*gains, band_hz=BAND, confirm=True, excitation=replace(
+        spec, amplitude_rad=math.radians(a))).confirmation.cost  # type: ignore[union-attr]
+        for a in (1.0, 2.0)]
+    assert costs[0] < MISMATCH_WARN_COST < costs[1], costs
