@@ -15,9 +15,12 @@ Equation error holds the delay at the open-loop stick-to-elevator value (the pap
 pair (the same maneuver flown with the stick sign flipped, pooled by
 :func:`groundtune.core.identify_fr.identify_frequency_response_pooled`): the airframe's
 even-order response, which on one record moves zeta by -7 % / +8 % at 1° (paper gains) and
-grows in proportion to the amplitude, cancels in the pair. Prints JSON, then a table. Usage::
+grows in proportion to the amplitude, cancels in the pair. ``--transient-aware`` runs the
+frequency-response method with the spline quadrature onto the truth's grid and the phugoid's
+continuation in the end transient (``IdentifyOptions(quadrature="spline", phugoid=True)``,
+:mod:`groundtune.core.es_transient`). Prints JSON, then a table. Usage::
 
-    python bench/invariance.py [--gains open,paper,target_06_6] [--quick]
+    python bench/invariance.py [--gains open,paper,target_06_6] [--quick] [--transient-aware]
 """
 
 from __future__ import annotations
@@ -69,6 +72,13 @@ VARIANTS = [
     ("0.1°: lead/tail 1.0", "multisine", 0.1, 10.0, 1.0),
 ]
 QUICK = [VARIANTS[8], VARIANTS[0], VARIANTS[3]]  # the linear range, the scenario's 1°, 0.5°
+TRANSIENT_AWARE: dict[str, object] = {"quadrature": "spline", "phugoid": True}
+FR_EXTRA: dict[str, object] = {}  # the frequency-response IdentifyOptions (--transient-aware)
+
+
+def _fr_options(extra: dict[str, object] | None) -> IdentifyOptions:
+    return IdentifyOptions(band_hz=BAND, method="frequency_response",
+                           **(FR_EXTRA if extra is None else extra))  # type: ignore[arg-type]
 
 
 def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0,
@@ -103,7 +113,8 @@ def window(rec: ShortPeriodRecord, t0_s: float, span_s: float) -> ShortPeriodRec
 
 
 def one_maneuver_pair(gains: tuple[float, float], amp_deg: float = 1.0, gap_s: float = 3.0,
-                      lead_tail_s: float = 1.5) -> dict[str, object]:
+                      lead_tail_s: float = 1.5, fr_extra: dict[str, object] | None = None
+                      ) -> dict[str, object]:
     """The 10-s multisine and its sign-flipped copy ``gap_s`` apart in one maneuver, cut into
     two windows (each lead + 10 s + tail, the second's lead inside the gap) and pooled."""
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
@@ -113,9 +124,8 @@ def one_maneuver_pair(gains: tuple[float, float], amp_deg: float = 1.0, gap_s: f
     halves = (window(rec, 0.0, span), window(rec, spec.duration_s + gap_s, span))
     row: dict[str, object] = {"amplitude_deg": amp_deg, "gap_s": gap_s}
     try:
-        _metrics(row, "pair", identify_frequency_response_pooled(
-            halves, IdentifyOptions(band_hz=BAND, method="frequency_response")),
-            truth(gains[0], gains[1], band_hz=BAND))
+        _metrics(row, "pair", identify_frequency_response_pooled(halves, _fr_options(fr_extra)),
+                 truth(gains[0], gains[1], band_hz=BAND))
     except GroundtuneError as err:
         row["pair_error"] = f"{type(err).__name__}: {err}"
     return row
@@ -132,7 +142,7 @@ def _metrics(row: dict[str, object], key: str, idn: object, ref: object) -> None
 
 
 def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, float],
-            ee_tau_s: float) -> dict[str, object]:
+            ee_tau_s: float, fr_extra: dict[str, object] | None = None) -> dict[str, object]:
     """One row: both methods on one noise-free maneuver, and the frequency-response method on
     the sign-alternated pair (``pair``); errors in % of the q/a_z truth."""
     name, shape, amp, dur, lt = variant
@@ -142,17 +152,16 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
     ref = truth(gains[0], gains[1], band_hz=BAND)
     row: dict[str, object] = {"variant": name, "truth_zeta": ref.zeta,
                               "truth_omega_n": ref.omega_n}
-    for method, tau in (("frequency_response", None), ("equation_error", ee_tau_s)):
-        key = "fr" if method == "frequency_response" else "ee"
+    for key, opts in (("fr", _fr_options(fr_extra)),
+                      ("ee", IdentifyOptions(band_hz=BAND, tau_s=ee_tau_s))):
         try:
-            _metrics(row, key, identify(rec, IdentifyOptions(band_hz=BAND, method=method,
-                                                             tau_s=tau)), ref)
+            _metrics(row, key, identify(rec, opts), ref)
         except GroundtuneError as err:
             row[f"{key}_error"] = f"{type(err).__name__}: {err}"
     try:
         pair = (rec, fly(cfg, spec, lt, sign=-1.0))
-        _metrics(row, "pair", identify_frequency_response_pooled(
-            pair, IdentifyOptions(band_hz=BAND, method="frequency_response")), ref)
+        _metrics(row, "pair", identify_frequency_response_pooled(pair, _fr_options(fr_extra)),
+                 ref)
     except GroundtuneError as err:
         row["pair_error"] = f"{type(err).__name__}: {err}"
     return row
@@ -161,7 +170,8 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
 def run(points: list[str], variants: list[tuple[str, str, float, float, float]],
         ee_tau_s: float, confirm: bool = True) -> dict[str, object]:
     """All rows, with the truths of each gain point."""
-    out: dict[str, object] = {"band_hz": BAND, "ee_tau_s": ee_tau_s, "points": {}}
+    out: dict[str, object] = {"band_hz": BAND, "ee_tau_s": ee_tau_s, "fr_options": FR_EXTRA,
+                              "points": {}}
     for point in points:
         gains = GAIN_POINTS[point]
         spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, BAND[0], BAND[1])
@@ -200,7 +210,7 @@ def _cost(cost: object) -> str:
 
 def table(result: dict[str, object]) -> str:
     """The human-readable table."""
-    lines = []
+    lines = [f"frequency-response options: {result.get('fr_options') or 'the defaults'}"]
     for point, data in result["points"].items():  # type: ignore[attr-defined]
         t, o, o2 = data["truth_q_az"], data["nonlinear_1deg"], data.get("nonlinear_2deg")
         confirmed = "" if o is None else (
@@ -233,7 +243,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="skip the truth's nonlinear confirmation (slow)")
     parser.add_argument("--ee-tau", type=float, default=0.0499,
                         help="delay held by equation error [s]")
+    parser.add_argument("--transient-aware", action="store_true",
+                        help="frequency response with quadrature='spline', phugoid=True")
     args = parser.parse_args(argv)
+    FR_EXTRA.clear()
+    FR_EXTRA.update(TRANSIENT_AWARE if args.transient_aware else {})
     points = [p.strip() for p in args.gains.split(",")]
     result = run(points, QUICK if args.quick else VARIANTS, args.ee_tau, not args.no_confirm)
     print(json.dumps(result, indent=1, default=float))

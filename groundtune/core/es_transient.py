@@ -5,10 +5,11 @@ Over a record ``[0, T]`` the outputs' transforms are ``Y_c = G_c U + T_c``. The 
 
 - from the measured outputs at the record's ends (:func:`end_transient`, the default ``"ends"``:
   q directly, alpha measured or, with no vane, from a_z through the output equation
-  ``alpha_dot - q = (g / V0) a_z``), the end state split into the short period's and the
-  phugoid's (:func:`end_split`), whose continuation beyond ``T`` (a mode below the band, still
-  ringing long after the stick stops: on the SITL a linear sweep leaves ~10 % of the peak pitch
-  rate in it) is added as ``(s q_ph - w_p^2 theta_ph) / (s^2 + w_p^2)``,
+  ``alpha_dot - q = (g / V0) a_z``); with ``phugoid`` the end state split into the short
+  period's and the phugoid's (:func:`end_split`), whose continuation beyond ``T`` (a mode
+  below the band, still ringing long after the stick stops: on the SITL a linear sweep leaves
+  ~10 % of the peak pitch rate in it) is added as ``(s q_ph - w_p^2 theta_ph) / (s^2 +
+  w_p^2)``,
 - or from time-domain fits to the quiet lead and tail (:func:`window_transient`, ``"tails"``):
   the LOES free response from a state at the window's reference time plus a slow polynomial per
   channel (the phugoid seen over the window), whose expansion ``p/s + p'/s^2 + p''/s^3`` is

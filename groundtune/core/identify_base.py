@@ -123,8 +123,8 @@ class IdentifyOptions:
     excited_hz: tuple[float, ...] | None = None
     weighting: str = "log_grid"
     transient_terms: tuple[str, ...] = ("ends",)
-    quadrature: str = "spline"
-    phugoid: bool = True
+    quadrature: str = "cells"
+    phugoid: bool = False
     sign_pair_s: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:

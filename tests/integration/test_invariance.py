@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from bench.invariance import GAIN_POINTS, QUICK, VARIANTS, measure, run, table
+from bench.invariance import GAIN_POINTS, QUICK, TRANSIENT_AWARE, VARIANTS, measure, run, table
 
 
 @pytest.fixture(scope="module")
@@ -95,9 +95,10 @@ def test_pair_in_one_maneuver_within_one_percent_of_the_truth() -> None:
     "0.1°: sweep 10 s", "0.1°: lead/tail 0.5", "0.1°: multisine 12 s")], ids=lambda v: v[0])
 def test_linear_range_maneuvers_within_one_percent(
         variant: tuple[str, str, float, float, float]) -> None:
-    """The airframe is linear at 0.1°: whatever the maneuver, the pair within 1 % (the single
-    record carries the trim's drift, which the pair cancels)."""
-    row = measure(GAIN_POINTS["paper"], variant, 0.0499)
+    """The airframe is linear at 0.1°: whatever the maneuver, the pair within 1 % with the
+    spline quadrature and the phugoid's end transient (the single record carries the trim's
+    drift, which the pair cancels)."""
+    row = measure(GAIN_POINTS["paper"], variant, 0.0499, TRANSIENT_AWARE)
     assert _within_one_percent(row, "pair"), row
 
 

@@ -85,7 +85,7 @@ def test_exact_response_on_the_record_grid_gives_the_truth(lead_tail_s: float) -
     fr = replace(fr, output_f=exact * fr.input_f[:, None], response=exact,
                  v0_m_s=cfg.airspeed_m_s)
     ref = truth(*PAPER_GAINS, band_hz=BAND)
-    match = match_loes(fr, MatchOptions(transient=False))
+    match = match_loes(fr, MatchOptions(transient=False, quadrature="spline"))
     err = zeta_omega_n(match.theta) / np.array([ref.zeta, ref.omega_n]) - 1.0
     assert np.max(np.abs(err)) < 2e-3, err
     assert match.cost == pytest.approx(ref.match.cost, rel=0.25)  # the truth's cost, too

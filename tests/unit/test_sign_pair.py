@@ -92,7 +92,7 @@ def test_identify_pools_the_pair_and_cancels_the_even_order_part() -> None:
                           replace(opts, sign_pair_s=None))
     truth = zeta_omega_n(THETA)
     assert np.max(np.abs(np.asarray(paired.metrics.values) / truth - 1.0)) < 5e-4
-    assert np.max(np.abs(np.asarray(first_half.metrics.values) / truth - 1.0)) > 0.01
+    assert np.max(np.abs(np.asarray(first_half.metrics.values) / truth - 1.0)) > 0.02
 
 
 def test_equation_error_ignores_the_pair_and_fits_the_whole_record() -> None:
