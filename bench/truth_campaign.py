@@ -44,7 +44,7 @@ from groundtune.evaluation.montecarlo import (  # noqa: E402
     run_campaign,
     summarize,
 )
-from groundtune.evaluation.simdrive import RunRecord, jsonable, record_from_dict  # noqa: E402
+from groundtune.evaluation.run_record import RunRecord, jsonable, record_from_dict  # noqa: E402
 
 DEFAULT_CONFIGS = ("mb/fr=paper_model_based:identification.method=frequency_response,"
                    "paper/ee=paper_baseline,"

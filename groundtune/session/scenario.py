@@ -138,6 +138,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                        doc="affine model's range, in max_step units (joint fit weighting)"),
         "trust_radius": _f(0.7, 0.0, 100.0, open_lo=True,
                            doc="largest Levenberg-Marquardt step, in max_step units"),
+        "min_support": _f(1.0, 0.0, 100.0, open_lo=True,
+                          doc="maneuvers' worth of data at the flown gains the stop needs"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

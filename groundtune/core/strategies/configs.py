@@ -104,6 +104,9 @@ class ModelBasedConfig(StrategyConfig):
     locality : distance (in max_step units) at which the affine model's error is taken equal
         to a maneuver's noise (``inf``: a global affine model).
     trust_radius : largest Levenberg-Marquardt step length, in max_step units (0.7).
+    min_support : the stop also needs this many maneuvers' worth of data at the flown gains,
+        sum_i 1 / f_i over the joint fit's locality factors (1: the latest maneuver alone may
+        stop; 2: a maneuver near it must confirm it) (1).
     """
 
     name: ClassVar[str] = "model_based"
@@ -114,9 +117,10 @@ class ModelBasedConfig(StrategyConfig):
     scale_prior_dof: float = 2.0
     locality: float = 0.7
     trust_radius: float = 0.7
+    min_support: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius"):
+        for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
             _positive(name, getattr(self, name))
         if not self.locality > 0.0:
             raise ScenarioError(f"locality must be > 0 (inf allowed), got {self.locality!r}")

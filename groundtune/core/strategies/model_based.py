@@ -27,8 +27,12 @@ gains and clipped into the bounds.
 
 **Stop.** At the gains of the latest maneuver (which was flown at the gains proposed by the
 previous decision, so it confirms them) the joint model's +-``band_sigma`` band of every
-metric lies inside its threshold: stop, report those gains, gamma(k) with its covariance and
-the probability that the true metrics are inside (Gaussian, deterministic quadrature).
+metric lies inside its threshold, the latest maneuver's own estimate is inside the threshold
+(the flown point measured, not only the model's band), and the data there are worth at least
+``min_support`` maneuvers (sum of 1 / f_i, the joint fit's locality weights: with 2 a single
+maneuver's estimate never stops the session alone, a second one near it confirms): stop,
+report those gains, gamma(k) with its covariance and the probability that the true metrics
+are inside (Gaussian, deterministic quadrature).
 Otherwise fly the next Levenberg-Marquardt gains; the budget ends it in any case.
 
 Every decision is a pure function of the history (journal resume and replay).
@@ -60,6 +64,7 @@ from groundtune.core.tuner_steps import (
     metrics_of,
     placement_proposal,
     placement_update_plan,
+    within_threshold,
 )
 from groundtune.core.tuner_types import (
     Decision,
@@ -97,14 +102,31 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
     model = joint_model_of(config, state)
     latest = hist[-1].plan.gains
     pred = predict(model, latest, config, mb.metric_set)
-    if band_within_threshold(config, pred.metrics, mb.band_sigma):
+    if band_within_threshold(config, pred.metrics, mb.band_sigma) and _confirmed(config, state):
         return _stop(config, state, model, "statistical",
                      f"the joint model's +-{mb.band_sigma:g} sigma band at the flown gains "
-                     f"is inside the threshold after {len(hist)} maneuvers")
+                     f"is inside the threshold, the maneuver flown there measures inside it "
+                     f"and {_support(config, state):.2g} maneuvers support it, after "
+                     f"{len(hist)} maneuvers")
     if len(hist) >= config.max_maneuvers:
         return _stop(config, state, model, "budget",
                      f"not converged within the budget of {config.max_maneuvers} maneuvers")
     return _update_plan(config, state, model, pred)
+
+
+def _support(config: TunerConfig, state: TunerState) -> float:
+    """Maneuvers' worth of data at the latest gains: sum_i 1 / f_i of the joint fit's
+    locality factors (a maneuver flown there counts 1, one a ``locality`` away 1/2)."""
+    flown = [r.plan.gains for r in state.history]
+    factors = locality_factors(flown, flown[-1], config.max_step, _settings(config).locality)
+    return float(np.sum(1.0 / factors))
+
+
+def _confirmed(config: TunerConfig, state: TunerState) -> bool:
+    """The flown point itself, not only the model's band: the latest maneuver's own estimate
+    inside the threshold, and at least ``min_support`` maneuvers' worth of data there."""
+    own = within_threshold(config, metrics_of(config, state.history[-1]))
+    return own and _support(config, state) >= _settings(config).min_support - 1e-9
 
 
 def _settings(config: TunerConfig) -> ModelBasedConfig:
