@@ -23,6 +23,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.delayed_placement import place_gains_delayed
 from groundtune.core.placement import place_gains
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_types import (
@@ -151,9 +152,13 @@ def broyden_update(sens: FloatArray, dk: FloatArray, dgamma: FloatArray) -> Floa
 
 
 
-def placement_proposal(config: TunerConfig, rec: ManeuverRecord) -> GainProposal | None:
+def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
+                       with_delay: bool = False) -> GainProposal | None:
     """Pole placement on the model identified in ``rec``, limited by max_step and the bounds.
 
+    ``with_delay``: the loop at the new gains with the maneuver's delay in the feedback path
+    (:func:`groundtune.core.delayed_placement.place_gains_delayed`, anchored at the identified
+    model), the delay-free placement when the maneuver has no delay or that does not converge.
     None when there is no model, no feedback structure, or no zeta / omega_n target.
 
     Raises
@@ -166,12 +171,26 @@ def placement_proposal(config: TunerConfig, rec: ManeuverRecord) -> GainProposal
     omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
     if model is None or config.feedback is None or "zeta" not in goal or omega is None:
         return None
-    placed = place_gains(model, config.feedback, rec.plan.gains, goal["zeta"], omega)
+    placed, method = _placed(config, rec, goal["zeta"], omega, with_delay)
     k0 = np.asarray(rec.plan.gains)
     nu = np.asarray(config.targets) - metrics_of(config, rec).values
     nan_cov: FloatArray = np.full((k0.size, k0.size), np.nan)
-    return limited_proposal(config, rec.plan.gains, placed - k0, "pole_placement", math.nan, nu,
+    return limited_proposal(config, rec.plan.gains, placed - k0, method, math.nan, nu,
                             nan_cov, None)
+
+
+def _placed(config: TunerConfig, rec: ManeuverRecord, zeta: float, omega: float,
+            with_delay: bool) -> tuple[FloatArray, str]:
+    model, feedback = rec.observation.model, config.feedback
+    assert model is not None and feedback is not None
+    tau = rec.observation.tau_s
+    if with_delay and tau is not None and tau > 0.0:
+        try:
+            return (place_gains_delayed(model, feedback, rec.plan.gains, zeta, omega, tau),
+                    "pole_placement_delayed")
+        except IdentificationError:
+            pass
+    return place_gains(model, feedback, rec.plan.gains, zeta, omega), "pole_placement"
 
 
 def placement_update_plan(config: TunerConfig, state: TunerState,

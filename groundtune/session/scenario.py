@@ -140,6 +140,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                            doc="largest Levenberg-Marquardt step, in max_step units"),
         "min_support": _f(1.0, 0.0, 100.0, open_lo=True,
                           doc="maneuvers' worth of data at the flown gains the stop needs"),
+        "placement_delay": _Key(bool, False,
+                                doc="pole placement with the identified delay in the loop"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

@@ -107,6 +107,9 @@ class ModelBasedConfig(StrategyConfig):
     min_support : the stop also needs this many maneuvers' worth of data at the flown gains,
         sum_i 1 / f_i over the joint fit's locality factors (1: the latest maneuver alone may
         stop; 2: a maneuver near it must confirm it) (1).
+    placement_delay : pole placement (maneuvers 2 and 3) with the identified delay in the
+        feedback path, anchored at the identified model
+        (:mod:`groundtune.core.delayed_placement`) instead of the delay-free prediction (False).
     """
 
     name: ClassVar[str] = "model_based"
@@ -118,6 +121,7 @@ class ModelBasedConfig(StrategyConfig):
     locality: float = 0.7
     trust_radius: float = 0.7
     min_support: float = 1.0
+    placement_delay: bool = False
 
     def __post_init__(self) -> None:
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):

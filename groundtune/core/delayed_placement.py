@@ -1,0 +1,108 @@
+"""Pole placement with the identified delay in the feedback path, anchored at the flown gains.
+
+:func:`groundtune.core.placement.place_gains` predicts the loop at new gains as
+``A(k0) + b (F(k) - F(k0))``: the feedback change reaches the airframe at once. In the
+aircraft it passes the same delay and actuator as the stick, so on the SITL's paper case the
+delay-free prediction from maneuver 2 ([-0.053, +0.050]) overshoots k_alpha by ~6 % (mean
+-0.138 against -0.1305 where the identifier reads the targets, 100 seeds), and a maneuver is
+spent coming back.
+
+Here the loop at new gains is :func:`groundtune.core.margins.loop_margins`' closed loop with the
+identified equivalent delay (a Pade approximant) and the actuator lag, and its short-period
+pair (the two slowest poles, ``[-(p1 + p2), p1 p2] = [2 zeta omega_n, omega_n^2]``) gives
+gamma = (zeta, omega_n). That loop re-applies the flown gains through the delay, so it does not
+reproduce the identified model at ``k0`` exactly; the prediction is anchored there, in the
+metrics the targets are set in:
+
+    gamma_pred(k) = gamma_identified(k0) + gamma_delayed(k) - gamma_delayed(k0),
+
+and the gains solve ``gamma_pred(k) = gamma_d`` by Gauss-Newton (least squares when there are
+more or fewer gains than metrics), from the delay-free solution.
+On the same 100 seeds it gives [-0.1308, +0.0603] from maneuver 2 (sd 0.007 / 0.002) and
+[-0.103, +0.056] from the open loop (delay-free: [-0.065, +0.060]; the truth's target gains
+are [-0.1254, +0.0600]).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.margins import loop_margins
+from groundtune.core.placement import FeedbackTerm, LinearModel, place_gains
+from groundtune.errors import IdentificationError
+
+__all__ = ["place_gains_delayed", "delayed_coefficients"]
+
+FloatArray = NDArray[np.float64]
+
+_ITERATIONS = 25
+_REL_STEP = 1e-6
+
+
+def delayed_coefficients(model: LinearModel, terms: Sequence[FeedbackTerm],
+                         gains_flown: Sequence[float] | FloatArray,
+                         gains: Sequence[float] | FloatArray, delay_s: float,
+                         actuator_tau_s: float = 0.0) -> FloatArray:
+    """``[2 zeta omega_n, omega_n^2]`` of the two slowest poles of the delayed loop at
+    ``gains`` (real: the sum and product of a conjugate pair or of two real poles)."""
+    poles = loop_margins(model, terms, gains_flown, gains, delay_s=delay_s,
+                         actuator_tau_s=actuator_tau_s, points=2).poles
+    slow = poles[np.argsort(np.abs(poles))[:2]]
+    return np.array([-float(np.real(np.sum(slow))), float(np.real(np.prod(slow)))])
+
+
+def _zeta_omega(c: FloatArray) -> FloatArray:
+    """``[zeta, omega_n]`` from ``[2 zeta omega_n, omega_n^2]``."""
+    if not float(c[1]) > 0.0:
+        raise IdentificationError(f"omega_n^2 = {float(c[1]):.4g} <= 0: no short period")
+    wn = float(np.sqrt(c[1]))
+    return np.array([float(c[0]) / (2.0 * wn), wn])
+
+
+def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
+                        gains_flown: Sequence[float], zeta: float, omega_n: float,
+                        delay_s: float, actuator_tau_s: float = 0.0) -> FloatArray:
+    """Gains whose delayed loop, anchored at the identified model, has ``zeta``, ``omega_n``.
+
+    Raises
+    ------
+    IdentificationError
+        If the model is not 2x2, the gains do not move the poles, or Gauss-Newton does not
+        converge (the caller may fall back to the delay-free placement).
+    """
+    k0 = np.asarray(gains_flown, dtype=np.float64)
+    a = np.asarray(model.a_matrix, dtype=np.float64)
+    if a.shape != (2, 2):
+        raise IdentificationError(f"pole placement needs a 2x2 model, got {a.shape}")
+    goal = np.array([zeta, omega_n])
+    anchor = _zeta_omega(np.array([-float(np.trace(a)), float(np.linalg.det(a))]))
+
+    def residual(k: FloatArray) -> FloatArray:
+        c = delayed_coefficients(model, terms, k0, k, delay_s, actuator_tau_s)
+        return np.asarray((_zeta_omega(c) - at_k0 + anchor - goal) / goal, dtype=np.float64)
+
+    at_k0 = _zeta_omega(delayed_coefficients(model, terms, k0, k0, delay_s, actuator_tau_s))
+    k = np.asarray(place_gains(model, terms, gains_flown, zeta, omega_n), dtype=np.float64)
+    r = residual(k)
+    for _ in range(_ITERATIONS):
+        jac = np.empty((2, k.size))
+        for i in range(k.size):
+            h = _REL_STEP * max(1.0, abs(float(k[i])))
+            e = np.zeros_like(k)
+            e[i] = h
+            jac[:, i] = (residual(k + e) - r) / h
+        if np.linalg.matrix_rank(jac) == 0:
+            raise IdentificationError("the gains do not move the delayed loop's poles")
+        step, *_ = np.linalg.lstsq(jac, -r, rcond=None)
+        k = k + step
+        r = residual(k)
+        if float(np.max(np.abs(step))) < 1e-9 * max(1.0, float(np.max(np.abs(k)))):
+            break
+    exact = k.size >= 2  # as many gains as coefficients: the residual must vanish
+    if not np.all(np.isfinite(k)) or (exact and float(np.max(np.abs(r))) > 1e-6):
+        raise IdentificationError(
+            f"delayed pole placement did not converge (residual {np.max(np.abs(r)):.3g})")
+    return k
