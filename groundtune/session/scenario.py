@@ -140,8 +140,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                            doc="largest Levenberg-Marquardt step, in max_step units"),
         "min_support": _f(1.0, 0.0, 100.0, open_lo=True,
                           doc="maneuvers' worth of data at the flown gains the stop needs"),
-        "placement_delay": _Key(bool, False,
-                                doc="pole placement with the identified delay in the loop"),
+        "placement_delay": _c("none", "none", "approach", "all",
+                              doc="pole placements with the identified delay in the loop"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},
@@ -345,7 +345,7 @@ is not assumed to hold a sign-paired maneuver)."""
 TUNE_SCENARIO = "paper_fr_pair"
 """The scenario ``groundtune tune`` flies without arguments: the product's best configuration
 on the paper's case (the model-based strategy on the frequency-response identifier, each
-maneuver flown as a sign pair; 96/100 by the estimator-free truth). Grauer's exact procedure is
+maneuver flown as a sign pair; 97/100 by the estimator-free truth). Grauer's exact procedure is
 ``paper_baseline``."""
 
 

@@ -107,9 +107,11 @@ class ModelBasedConfig(StrategyConfig):
     min_support : the stop also needs this many maneuvers' worth of data at the flown gains,
         sum_i 1 / f_i over the joint fit's locality factors (1: the latest maneuver alone may
         stop; 2: a maneuver near it must confirm it) (1).
-    placement_delay : pole placement (maneuvers 2 and 3) with the identified delay in the
-        feedback path, anchored at the identified model
-        (:mod:`groundtune.core.delayed_placement`) instead of the delay-free prediction (False).
+    placement_delay : which pole placements put the identified delay in the feedback path,
+        anchored at the identified model (:mod:`groundtune.core.delayed_placement`):
+        ``"none"`` (delay-free, the paper's), ``"approach"`` (the placements on the latest
+        model before the joint model exists, maneuver 3 on; the first update stays the
+        paper's), ``"all"`` (the first update too) (``"none"``).
     """
 
     name: ClassVar[str] = "model_based"
@@ -121,13 +123,16 @@ class ModelBasedConfig(StrategyConfig):
     locality: float = 0.7
     trust_radius: float = 0.7
     min_support: float = 1.0
-    placement_delay: bool = False
+    placement_delay: Literal["none", "approach", "all"] = "none"
 
     def __post_init__(self) -> None:
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
             _positive(name, getattr(self, name))
         if not self.locality > 0.0:
             raise ScenarioError(f"locality must be > 0 (inf allowed), got {self.locality!r}")
+        if self.placement_delay not in ("none", "approach", "all"):
+            raise ScenarioError(f"placement_delay {self.placement_delay!r}; valid: none, "
+                                "approach, all")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")

@@ -141,7 +141,7 @@ def _first_placement(config: TunerConfig, state: TunerState) -> Decision | None:
     when it has no solution and the budget is spent; None to go on with the joint design."""
     rec = state.history[0]
     try:
-        prop = placement_proposal(config, rec, _settings(config).placement_delay)
+        prop = placement_proposal(config, rec, _settings(config).placement_delay == "all")
     except IdentificationError as err:
         if len(state.history) < config.max_maneuvers:
             return None
@@ -252,7 +252,7 @@ def _approach_plan(config: TunerConfig, state: TunerState,
         return None
     rec = state.history[-1]
     try:
-        prop = placement_proposal(config, rec, _settings(config).placement_delay)
+        prop = placement_proposal(config, rec, _settings(config).placement_delay != "none")
     except IdentificationError:
         return None
     if prop is None:
