@@ -52,8 +52,10 @@ def sitl_record() -> ShortPeriodRecord:
 
 
 def test_vane_free_identification_on_the_sitl(sitl_record: ShortPeriodRecord) -> None:
-    """The alpha channel replaced by garbage changes nothing: q and a_z alone identify."""
-    opts = load_scenario(ROOT / "scenarios" / "paper_no_alpha.toml").identify_options()
+    """The alpha channel replaced by garbage changes nothing: q and a_z alone identify.
+    (The scenario's maneuvers are sign pairs; this record is one half, identified alone.)"""
+    opts = replace(load_scenario(ROOT / "scenarios" / "paper_no_alpha.toml").identify_options(),
+                   sign_pair_s=None)
     with_vane = identify(sitl_record, opts)
     garbage = replace(sitl_record, alpha_rad=np.random.default_rng(0).normal(
         size=sitl_record.t_s.size))
