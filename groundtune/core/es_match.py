@@ -163,6 +163,7 @@ class MatchResult:
     model: ComplexArray
     noise_power: FloatArray
     window_s: tuple[float, float]
+    noise_cross: ComplexArray | None = None
 
 
 def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: float,
@@ -376,28 +377,64 @@ def _result(problem: _Problem, p: FloatArray, jac: FloatArray, window: tuple[flo
     fr = problem.fr
     g_hat, model, n_lin = problem.corrected(p)
     forced = model * fr.input_f[:, None]
-    if noise == "sensor":
-        power = fr.noise_power
-    else:
-        m, c = g_hat.shape
-        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
-        power = np.sum(np.abs((g_hat - model) * fr.input_f[:, None]) ** 2, axis=0) / dof
-    rel_var = power[None, :] / (2.0 * np.abs(forced) ** 2)  # (M, C) var of ln|.| and angle
-    var = np.concatenate([(_DB_PER_NEPER**2 * rel_var * problem.weight).T.ravel(),
-                          (PHASE_WEIGHT * _DEG_PER_RAD**2 * rel_var * problem.weight).T.ravel()])
-    cov = _sandwich(jac, var)
+    cross = _noise_cross(fr, model, (g_hat - model) * fr.input_f[:, None], n_lin, noise)
+    cov = _sandwich(jac, _residual_covariance(cross, forced, problem.weight))
     r = problem.residuals(p).reshape(2, len(fr.channels), -1)
     total_w = float(np.sum(fr.log_weight))
     channel_cost = np.sum(r**2, axis=(0, 2)) / total_w
+    power = np.real(np.einsum("mcc->c", cross)) / cross.shape[0]
     return MatchResult(theta=p[:6].copy(), tau_s=float(p[6]), cov=cov,
                        cost=float(np.sum(channel_cost)), channel_cost=channel_cost,
                        channels=fr.channels, freq_hz=fr.freq_hz, response=g_hat, model=model,
-                       noise_power=np.asarray(power, dtype=np.float64), window_s=window)
+                       noise_power=np.asarray(power, dtype=np.float64), window_s=window,
+                       noise_cross=cross)
+
+
+def _noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArray, n_lin: int,
+                 noise: str) -> ComplexArray:
+    """(M, C, C) noise cross-power ``E[N_c conj(N_d)]`` of the output transforms per bin.
+
+    ``"sensor"``: ``N = n + G F`` (module docstring), ``G`` the matched LOES; ``"residual"``:
+    white, independent channels of the residuals' power.
+    """
+    m, c = resid.shape
+    if noise == "residual":
+        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
+        power = np.sum(np.abs(resid) ** 2, axis=0) / dof
+        return np.asarray(np.repeat(np.diag(power).astype(np.complex128)[None], m, axis=0))
+    cross = fr.feedback_cross if fr.feedback_cross.size == c else np.zeros(c)
+    out = (np.diag(fr.noise_power)[None, :, :]
+           + model[:, :, None] * cross[None, None, :]
+           + cross[None, :, None] * np.conj(model)[:, None, :]
+           + fr.feedback_power * model[:, :, None] * np.conj(model)[:, None, :])
+    return np.asarray(out, dtype=np.complex128)
+
+
+def _residual_covariance(cross: ComplexArray, forced: ComplexArray, weight: FloatArray
+                         ) -> FloatArray:
+    """Covariance of the weighted [dB; phase] residual vector from the bins' noise cross-power.
+
+    The relative error ``e_c = N_c / (G_c U)`` of a bin is circular: its real (log-magnitude)
+    and imaginary (phase) parts have ``cov(Re e_c, Re e_d) = cov(Im e_c, Im e_d) = Re x / 2``
+    and ``cov(Re e_c, Im e_d) = -Im x / 2``, ``x = E[e_c conj(e_d)]``; bins are independent.
+    """
+    m, c = forced.shape
+    rel = cross / (forced[:, :, None] * np.conj(forced[:, None, :]))
+    root = np.sqrt(weight)
+    scale = np.concatenate([_DB_PER_NEPER * root, np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * root],
+                           axis=1)  # (M, 2C): [dB channels, phase channels]
+    half = 0.5 * rel
+    block = np.block([[half.real, -half.imag], [half.imag, half.real]])  # (M, 2C, 2C)
+    block = block * scale[:, :, None] * scale[:, None, :]
+    full = np.zeros((2 * c * m, 2 * c * m))
+    rows = (np.arange(2 * c)[None, :] * m + np.arange(m)[:, None])  # (M, 2C) residual index
+    full[rows[:, :, None], rows[:, None, :]] = block
+    return full
 
 
 def _sandwich(jac: FloatArray, var: FloatArray) -> FloatArray:
-    """``H^-1 J^T diag(var) J H^-1`` with ``H = J^T J`` (pseudo-inverse if singular)."""
+    """``H^-1 J^T S J H^-1`` with ``H = J^T J`` and ``S`` the residuals' covariance."""
     h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
-    middle = (jac * var[:, None]).T @ jac
+    middle = jac.T @ var @ jac
     cov = h_inv @ middle @ h_inv
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)

@@ -36,6 +36,16 @@ Nyquist frequency of its median step (:func:`groundtune.core.fourier.white_noise
 valid for noise that is white at the sample rate); :mod:`.es_match` can use the fit residuals
 instead. The Monte Carlo of ``tests/unit/test_freqresp.py`` checks the ratio's scatter.
 
+**Closed loop.** A SAS that feeds the measured states back, ``delta = eta + sum_j c_j x_j^m``,
+injects their sensor noise where the stick enters: the output noise referenced to the stick is
+``N = n + G F`` with ``F = sum_j c_j n_j`` and ``G`` the closed loop per unit stick, so inside
+the band it is coloured (on q 4-6x the white power below 1 Hz at the paper's gains, measured)
+and correlated across the channels. The feedback is found from the data
+(:func:`feedback_coefficients`: the reported elevator regressed on the stick and the measured
+alpha and q); ``feedback_power = sum_j c_j^2 P_j`` and ``feedback_cross_c = c_c P_c`` for an
+output that is itself fed back, each ``P_j`` the white per-bin power of sensor ``j``.
+:mod:`.es_match` carries them through the matched LOES.
+
 **Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
 (its cell in ``ln f``, clipped to the domain the truth's equally weighted log-spaced grid
 covers), so that a fit over the excited frequencies approximates the truth's fixed grid over
@@ -46,7 +56,7 @@ domain's ends are covered (noise-free, the edge alone moved zeta by 2 %).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +76,7 @@ __all__ = [
     "excitation_grid",
     "frequency_responses",
     "pool_responses",
+    "feedback_coefficients",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -77,6 +88,8 @@ TRUTH_POINTS = 40  # the truth's log-spaced grid over the band (sitl_bridge.trut
 QUIET_FRACTION = 0.01  # stick "quiet": within this fraction of its peak excursion
 _MIN_POINTS = 6
 _SPLINE_REFINE = 4  # sub-grid points per sample interval for uneven samples
+_FEEDBACK_LAGS = 6  # FIR taps per signal in the regression of the elevator (0.12 s at 50 Hz)
+_FEEDBACK_MIN_FIT = 0.98  # R^2 below this: the elevator is not explained, no feedback model
 
 
 @dataclass(frozen=True)
@@ -124,6 +137,11 @@ class FrequencyResponses:
         value and last differs from its end value (by more than :data:`QUIET_FRACTION` of
         its peak excursion): the record's quiet lead and tail lie outside [s].
     quiet : per channel, ``(t - t_0, value - trim)`` of the samples in the quiet lead and tail.
+    feedback_power : per-bin power ``E|F|^2`` of the fed-back sensor noise ``F`` (module
+        docstring, closed loop); 0 when no feedback was found.
+    feedback_cross : (C,) ``E[N_c conj(F)]``, the output noise shared with ``F`` (a fed-back
+        sensor that is also an output channel); zeros(0) means none.
+    feedback : the feedback found, ``(state, coefficient)`` (see :func:`feedback_coefficients`).
     """
 
     freq_hz: FloatArray
@@ -142,6 +160,9 @@ class FrequencyResponses:
     stick_end: float
     stick_active_s: tuple[float, float]
     quiet: tuple[tuple[FloatArray, FloatArray], ...]
+    feedback_power: float = 0.0
+    feedback_cross: FloatArray = field(default_factory=lambda: np.zeros(0))
+    feedback: tuple[tuple[str, float], ...] = ()
 
     @property
     def omega(self) -> FloatArray:
@@ -268,6 +289,8 @@ def frequency_responses(
     v0_m_s: float,
     excited_hz: tuple[float, ...] | None = None,
     grid_hz: FloatArray | None = None,
+    elevator: Samples | None = None,
+    fed_back: Mapping[str, Samples] | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -281,6 +304,9 @@ def frequency_responses(
     excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
         The Nyquist check applies to the grid's top.
     grid_hz : use exactly this grid instead (the grid of another record of a pool).
+    elevator, fed_back : the reported elevator and the measured states a SAS may feed back
+        (``{"alpha": ..., "q": ...}``) on the stick's times, for the closed-loop noise (module
+        docstring); None: the output noise is taken as white.
 
     Raises
     ------
@@ -315,7 +341,13 @@ def frequency_responses(
     sigma = np.array([_noise_sigma(outputs[c]) for c in channels])
     power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
                       for i, c in enumerate(channels)])
+    loop = feedback_coefficients(stick, elevator, fed_back) if elevator and fed_back else {}
+    loop_power = {j: _noise_sigma(fed_back[j]) ** 2 * float(np.sum(trapezoid_weights(
+        fed_back[j].t_s) ** 2)) for j in loop} if fed_back else {}
     return FrequencyResponses(
+        feedback_power=float(sum(c * c * loop_power[j] for j, c in loop.items())),
+        feedback_cross=np.array([loop.get(c, 0.0) * loop_power.get(c, 0.0) for c in channels]),
+        feedback=tuple(loop.items()),
         freq_hz=freq, duration_s=duration, on_record_harmonics=on_harmonics, channels=channels,
         input_f=u, output_f=y, response=np.asarray(y / u[:, None], dtype=np.complex128),
         noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq, band_hz),
@@ -325,6 +357,36 @@ def frequency_responses(
         start_values=np.zeros(len(channels)),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
         stick_end=_end_value(stick) - _start_value(stick))
+
+
+def feedback_coefficients(stick: Samples, elevator: Samples, states: Mapping[str, Samples]
+                          ) -> dict[str, float]:
+    """``{state: c_j}`` of ``delta = b eta + sum_j c_j x_j^m`` (relative to the stick's ``b``).
+
+    Linear regression of the reported elevator on :data:`_FEEDBACK_LAGS` lagged samples each of
+    the stick and of the measured states (a short FIR absorbs the transport delay and the
+    actuator), each coefficient the sum of its taps over the stick's. Empty when the signals
+    do not share the stick's sample times, the stick does not move the elevator, or the fit
+    explains less than :data:`_FEEDBACK_MIN_FIT` of the elevator's variance (other loops).
+    """
+    names = [j for j in ("alpha", "q") if j in states]
+    t = stick.t_s
+    if not names or any(s.t_s.shape != t.shape or not np.allclose(s.t_s, t)
+                        for s in (elevator, *(states[j] for j in names))):
+        return {}
+    lags = _FEEDBACK_LAGS
+    signals = [stick.values, *(states[j].values for j in names)]
+    cols = [np.column_stack([x[lags - k: x.size - k] - x[0] for k in range(lags)]) for x in signals]
+    x = np.column_stack([*cols, np.ones(t.size - lags)])
+    y = elevator.values[lags:] - elevator.values[0]
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    spread = float(np.sum((y - np.mean(y)) ** 2))
+    fit = 1.0 - float(np.sum((y - x @ coef) ** 2)) / spread if spread > 0.0 else 0.0
+    stick_gain = float(np.sum(coef[:lags]))
+    if fit < _FEEDBACK_MIN_FIT or abs(stick_gain) < 0.1:
+        return {}
+    return {j: float(np.sum(coef[(i + 1) * lags: (i + 2) * lags])) / stick_gain
+            for i, j in enumerate(names)}
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:
@@ -352,4 +414,6 @@ def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponse
                    output_f=np.asarray(y_eff, dtype=np.complex128),
                    response=np.asarray(y_eff / u_eff[:, None], dtype=np.complex128),
                    noise_power=np.mean([r.noise_power for r in records], axis=0),
+                   feedback_power=float(np.mean([r.feedback_power for r in records])),
+                   feedback_cross=np.mean([r.feedback_cross for r in records], axis=0),
                    noise_sigma=np.sqrt(np.mean([r.noise_sigma**2 for r in records], axis=0)))

@@ -76,7 +76,8 @@ def identify_frequency_response_pooled(
         start = float(np.clip(start, 0.0, options.max_delay_s))
     match = match_loes_pooled(frs, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="sensor", terms=options.transient_terms))
+        noise="residual" if options.covariance == "residual" else "sensor",
+        terms=options.transient_terms))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)
@@ -99,7 +100,8 @@ def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
         out.append(frequency_responses(
             Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
             options.band_hz, record.v0_m_s, options.excited_hz,
-            grid_hz=out[0].freq_hz if out else None))
+            grid_hz=out[0].freq_hz if out else None, elevator=Samples(t, record.delta_rad),
+            fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)}))
     return tuple(out)
 
 
