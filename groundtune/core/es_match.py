@@ -55,11 +55,25 @@ its window.
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
-in (theta, tau) and ``S`` the residuals' noise variances: a bin with circular noise of power
-``P_c`` on ``Y_c`` has ``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``. ``P_c`` is the
-white sensor noise (``noise = "sensor"``, :mod:`.freqresp`) or the output-error residual power
-``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)`` (``noise = "residual"``, which also counts the
-LOES misfit as noise).
+in (theta, tau) and ``S`` the residuals' noise covariance. A bin's output noise ``N`` is
+circular with cross-power ``E[N_c conj(N_d)]``; its relative error ``N_c / (G_c U)`` gives
+the log-magnitude and phase residuals (``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``
+on the diagonal, and the channels' covariance off it; :func:`_residual_covariance`).
+
+- ``noise = "sensor"``: the sensor noise, carried through the loop: ``N = n + G F``, ``n`` the
+  outputs' white sensor noise (from the spectrum above the band), ``F`` the fed-back sensor
+  noise that enters with the stick (found from the reported elevator, :mod:`.freqresp`), ``G``
+  the matched LOES. Without feedback it is white and independent per channel. Measured at the
+  paper's gains on the SITL in calm air (bench/fr_noise.py): sigma / scatter 0.94 (zeta), 1.03
+  (omega_n); the white-only model gave 0.64 on zeta (q's noise is 4-6x white below 1 Hz there).
+  Gusts are not sensor noise: in turbulence this model is optimistic (sigma / scatter 0.4).
+- ``noise = "residual"``: white, per channel, the output-error residual power
+  ``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)``: counts everything the fit leaves, the LOES
+  misfit included (calm air sigma / scatter 2.5-3.2, so conservative there; 0.8-1.3 in
+  turbulence, where gust noise dominates the misfit).
+
+A local-polynomial (LPM) noise estimate from the residuals was tried and measured dominated by
+the misfit, which is not smooth from bin to bin near the band's bottom (2.4x on zeta).
 """
 
 from __future__ import annotations
