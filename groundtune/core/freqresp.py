@@ -90,6 +90,8 @@ _MIN_POINTS = 6
 _SPLINE_REFINE = 4  # sub-grid points per sample interval for uneven samples
 _FEEDBACK_LAGS = 6  # FIR taps per signal in the regression of the elevator (0.12 s at 50 Hz)
 _FEEDBACK_MIN_FIT = 0.98  # R^2 below this: the elevator is not explained, no feedback model
+_FEEDBACK_COHERENCE = 0.5  # the states' noise must explain this much of the elevator's above
+# half Nyquist, or the measured states (their noise with them) are not what is fed back
 
 
 @dataclass(frozen=True)
@@ -365,9 +367,13 @@ def feedback_coefficients(stick: Samples, elevator: Samples, states: Mapping[str
 
     Linear regression of the reported elevator on :data:`_FEEDBACK_LAGS` lagged samples each of
     the stick and of the measured states (a short FIR absorbs the transport delay and the
-    actuator), each coefficient the sum of its taps over the stick's. Empty when the signals
-    do not share the stick's sample times, the stick does not move the elevator, or the fit
-    explains less than :data:`_FEEDBACK_MIN_FIT` of the elevator's variance (other loops).
+    actuator), each coefficient the sum of its taps over the stick's. The loop feeds the
+    *measured* states, their sensor noise with them, only if that noise is in the elevator:
+    above half the Nyquist frequency (no signal there, only noise) the states explain at least
+    :data:`_FEEDBACK_COHERENCE` of the elevator's power. Otherwise (no feedback, an elevator
+    formed from clean or filtered states or with its own measurement noise, one the regression
+    explains less than :data:`_FEEDBACK_MIN_FIT` of, signals not on the stick's sample times)
+    the result is empty.
     """
     names = [j for j in ("alpha", "q") if j in states]
     t = stick.t_s
@@ -380,13 +386,37 @@ def feedback_coefficients(stick: Samples, elevator: Samples, states: Mapping[str
     x = np.column_stack([*cols, np.ones(t.size - lags)])
     y = elevator.values[lags:] - elevator.values[0]
     coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    stick_gain = float(np.sum(coef[:lags]))
     spread = float(np.sum((y - np.mean(y)) ** 2))
     fit = 1.0 - float(np.sum((y - x @ coef) ** 2)) / spread if spread > 0.0 else 0.0
-    stick_gain = float(np.sum(coef[:lags]))
     if fit < _FEEDBACK_MIN_FIT or abs(stick_gain) < 0.1:
         return {}
-    return {j: float(np.sum(coef[(i + 1) * lags: (i + 2) * lags])) / stick_gain
-            for i, j in enumerate(names)}
+    found = {j: float(np.sum(coef[(i + 1) * lags: (i + 2) * lags])) / stick_gain
+             for i, j in enumerate(names)}
+    fed = _noise_fed_back(elevator.values, [states[j].values for j in names])
+    return found if fed >= _FEEDBACK_COHERENCE else {}
+
+
+def _noise_fed_back(elevator: FloatArray, states: list[FloatArray]) -> float:
+    """Fraction of the elevator's power above half the Nyquist frequency that the states'
+    power there explains (multiple coherence, complex coefficients per quarter of that band
+    so that an actuator's lag and delay are absorbed): ~1 when their sensor noise is fed back,
+    ~0 for an elevator of clean or filtered states or one with its own measurement noise."""
+    n = elevator.size
+    ramp = np.arange(n) / (n - 1)
+
+    def spectrum(x: FloatArray) -> ComplexArray:
+        return np.asarray(np.fft.rfft(x - x[0] - (x[-1] - x[0]) * ramp), dtype=np.complex128)
+
+    d = spectrum(elevator)
+    xs = np.column_stack([spectrum(x) for x in states])
+    high = np.arange(d.size)[np.arange(d.size) >= d.size // 2]
+    explained = 0.0
+    for part in np.array_split(high, 4):
+        coef, *_ = np.linalg.lstsq(xs[part], d[part], rcond=None)
+        explained += float(np.sum(np.abs(xs[part] @ coef) ** 2))
+    total = float(np.sum(np.abs(d[high]) ** 2))
+    return explained / total if total > 0.0 else 0.0
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:

@@ -79,7 +79,10 @@ class IdentifyOptions:
         see :mod:`.loes` and :func:`.fourier.white_noise_sigma`).
     covariance : ``"residual"`` (default, from the fit residuals: includes what the LOES cannot
         fit) or ``"sensor"`` (propagated from the estimated white sensor noise alone: the scatter
-        over repeated maneuvers; see :mod:`.loes`).
+        over repeated maneuvers; see :mod:`.loes`). The frequency-response method honours both
+        (:mod:`.es_match`): ``"sensor"`` carries the outputs' sensor noise and the fed-back
+        sensors' noise through the identified closed loop (honest in calm air, optimistic in
+        gusts); ``"residual"`` is the residuals' white power (2.5-3x the scatter in calm air).
     trim_samples : samples averaged at the start of the record as the trim value. On the
         default 1/T grid the trim cancels exactly; on a ``df_hz`` grid a noisy trim biases the
         low-frequency bins, so average over the quiet lead there (e.g. 25 samples at 50 Hz).

@@ -104,7 +104,8 @@ def test_monte_carlo_coverage_of_zeta_and_omega_n() -> None:
     runs = 120
     for _ in range(runs):
         idn = identify(add_noise(clean, NoiseLevels(), rng),
-                       IdentifyOptions(band_hz=BAND, method="frequency_response"))
+                       IdentifyOptions(band_hz=BAND, method="frequency_response",
+                                       covariance="sensor"))
         sd = np.sqrt(np.diag(idn.metrics.cov))
         z = (idn.metrics.values - truth) / sd
         z_scores.append(z)

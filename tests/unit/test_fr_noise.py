@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from groundtune.core.excitation import ExcitationSpec, generate
 from groundtune.core.freqresp import Samples, feedback_coefficients
 from groundtune.core.identify import IdentifyOptions, identify
-from groundtune.core.loes_sim import NoiseLevels, simulate_loes
+from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
 from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.record import ShortPeriodRecord
 from tests.shortperiod_cases import TAU_TRUE_S, closed_loop_theta
@@ -82,11 +82,22 @@ def test_the_feedback_is_found_in_the_elevator_and_absent_without_it() -> None:
     found = feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.delta_rad), states)
     assert abs(found["alpha"] + GAINS[0]) < 1e-3 and abs(found["q"] + GAINS[1]) < 1e-3
     open_loop = feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.eta_rad), states)
-    assert abs(open_loop["alpha"]) < 1e-6 and abs(open_loop["q"]) < 1e-6
+    assert all(abs(c) < 1e-9 for c in open_loop.values())  # no feedback: none found
     unrelated = feedback_coefficients(Samples(t, rec.eta_rad),
                                       Samples(t, np.random.default_rng(0).standard_normal(t.size)),
                                       states)
     assert unrelated == {}  # an elevator the stick and states do not explain: no loop model
+
+
+def test_an_elevator_of_clean_states_carries_no_sensor_noise() -> None:
+    """delta formed from the noise-free states (a filtered or estimated feedback), the sensor
+    noise added to the recorded outputs only: no noise is fed back, so none is modelled."""
+    sig = generate(ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND), 0.001)
+    clean = simulate_loes(THETA, TAU_TRUE_S, sig, dt_s=DT_S, gains=GAINS)
+    rec = add_noise(clean, NoiseLevels(delta_rad=0.0), np.random.default_rng(5))
+    t = rec.t_s
+    states = {"alpha": Samples(t, rec.alpha_rad), "q": Samples(t, rec.q_rad_s)}
+    assert feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.delta_rad), states) == {}
 
 
 @settings(max_examples=25, deadline=None)
@@ -99,8 +110,9 @@ def test_feedback_coefficients_recover_any_delayed_sas(k_alpha: float, k_q: floa
     t = np.arange(600) * DT_S
     eta = np.sin(2.0 * np.pi * 0.7 * t) + 0.5 * np.sin(2.0 * np.pi * 1.3 * t + 1.0)
     alpha, q = rng.standard_normal(t.size), rng.standard_normal(t.size)
-    command = eta - k_alpha * alpha - k_q * q
+    command = eta - k_alpha * alpha - k_q * q  # white states: their noise is in the elevator
     delta = np.concatenate([np.zeros(lag), command[: t.size - lag]])
     found = feedback_coefficients(Samples(t, eta), Samples(t, delta),
                                   {"alpha": Samples(t, alpha), "q": Samples(t, q)})
-    assert abs(found["alpha"] + k_alpha) < 1e-4 and abs(found["q"] + k_q) < 1e-4
+    assert abs(found.get("alpha", 0.0) + k_alpha) < 1e-4
+    assert abs(found.get("q", 0.0) + k_q) < 1e-4
