@@ -39,8 +39,9 @@ from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.identify import identify  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.information_bound import information_bound  # noqa: E402
-from groundtune.evaluation.sim_setup import sim_config
-from groundtune.evaluation.simdrive import target_gains, truth_at  # noqa: E402
+from groundtune.evaluation.sim_setup import sim_config  # noqa: E402
+from groundtune.evaluation.targets import target_gains, truth_at  # noqa: E402
+from groundtune.evaluation.variants import Variant  # noqa: E402
 from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
@@ -85,9 +86,9 @@ def _fly(sc: Scenario, gains: tuple[float, ...], seed: int, noise: bool = True) 
 
 
 def measure(label: str, sc: Scenario, seeds: list[int], at: str = "target") -> dict[str, Any]:
-    gains = target_gains(sc) if at == "target" else tuple(
+    gains = target_gains(Variant(sc)) if at == "target" else tuple(
         sc.start_gains or tuple(0.0 for _ in sc.gain_names))
-    truth_metrics, _, _ = truth_at(sc, gains, None)
+    truth_metrics, _, _ = truth_at(Variant(sc), gains, None)
     bound = information_bound(sc, gains)
     opts = sc.identify_options()
     if opts.method == "equation_error":  # the held delay: maneuver 1's, noise-free
