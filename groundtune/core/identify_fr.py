@@ -77,7 +77,7 @@ def identify_frequency_response_pooled(
     match = match_loes_pooled(frs, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
         noise="residual" if options.covariance == "residual" else "sensor",
-        terms=options.transient_terms))
+        terms=options.transient_terms, quadrature=options.quadrature, phugoid=options.phugoid))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)
