@@ -97,6 +97,7 @@ from scipy import optimize
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
 from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
+from groundtune.core.loop_noise import closed_loop_noise
 from groundtune.errors import IdentificationError
 
 __all__ = [
@@ -462,11 +463,7 @@ def _noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArra
         power = np.sum(np.abs(resid) ** 2, axis=0) / dof
         return np.asarray(np.repeat(np.diag(power).astype(np.complex128)[None], m, axis=0))
     cross = fr.feedback_cross if fr.feedback_cross.size == c else np.zeros(c)
-    out = (np.diag(fr.noise_power)[None, :, :]
-           + model[:, :, None] * cross[None, None, :]
-           + cross[None, :, None] * np.conj(model)[:, None, :]
-           + fr.feedback_power * model[:, :, None] * np.conj(model)[:, None, :])
-    return np.asarray(out, dtype=np.complex128)
+    return closed_loop_noise(fr.noise_power, fr.feedback_power, cross, model)
 
 
 def _residual_covariance(cross: ComplexArray, forced: ComplexArray, weight: FloatArray

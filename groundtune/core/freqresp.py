@@ -41,9 +41,10 @@ injects their sensor noise where the stick enters: the output noise referenced t
 ``N = n + G F`` with ``F = sum_j c_j n_j`` and ``G`` the closed loop per unit stick, so inside
 the band it is coloured (on q 4-6x the white power below 1 Hz at the paper's gains, measured)
 and correlated across the channels. The feedback is found from the data
-(:func:`feedback_coefficients`: the reported elevator regressed on the stick and the measured
-alpha and q); ``feedback_power = sum_j c_j^2 P_j`` and ``feedback_cross_c = c_c P_c`` for an
-output that is itself fed back, each ``P_j`` the white per-bin power of sensor ``j``.
+(:func:`.loop_noise.feedback_coefficients`: the reported elevator regressed on the stick and
+the measured alpha and q); ``feedback_power = sum_j c_j^2 P_j`` and ``feedback_cross_c =
+c_c P_c`` for an output that is itself fed back, each ``P_j`` the white per-bin power of
+sensor ``j``.
 :mod:`.es_match` carries them through the matched LOES.
 
 **Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
@@ -63,6 +64,7 @@ from numpy.typing import NDArray
 from scipy import interpolate
 
 from groundtune.core.fourier import harmonic_grid, white_noise_sigma
+from groundtune.core.loop_noise import feedback_coefficients
 from groundtune.errors import DataError
 
 __all__ = [
@@ -77,7 +79,6 @@ __all__ = [
     "excitation_grid",
     "frequency_responses",
     "pool_responses",
-    "feedback_coefficients",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -89,10 +90,6 @@ TRUTH_POINTS = 40  # the truth's log-spaced grid over the band (sitl_bridge.trut
 QUIET_FRACTION = 0.01  # stick "quiet": within this fraction of its peak excursion
 _MIN_POINTS = 6
 _SPLINE_REFINE = 4  # sub-grid points per sample interval for uneven samples
-_FEEDBACK_LAGS = 6  # FIR taps per signal in the regression of the elevator (0.12 s at 50 Hz)
-_FEEDBACK_MIN_FIT = 0.98  # R^2 below this: the elevator is not explained, no feedback model
-_FEEDBACK_COHERENCE = 0.5  # the states' noise must explain this much of the elevator's above
-# half Nyquist, or the measured states (their noise with them) are not what is fed back
 
 
 @dataclass(frozen=True)
@@ -144,7 +141,7 @@ class FrequencyResponses:
         docstring, closed loop); 0 when no feedback was found.
     feedback_cross : (C,) ``E[N_c conj(F)]``, the output noise shared with ``F`` (a fed-back
         sensor that is also an output channel); zeros(0) means none.
-    feedback : the feedback found, ``(state, coefficient)`` (see :func:`feedback_coefficients`).
+    feedback : the feedback found, ``(state, coefficient)`` (:mod:`.loop_noise`).
     band_hz : the band the grid was built for (None: unknown, e.g. a hand-made record).
     q_end_rate : dq/dt at the record's end (the same fit as ``end_values``) [rad/s^2], and
     pitch_end : ``integral_0^T (q - trim) dt``, the pitch attitude change over the record [rad]
@@ -382,7 +379,7 @@ def frequency_responses(
     sigma = np.array([_noise_sigma(outputs[c]) for c in channels])
     power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
                       for i, c in enumerate(channels)])
-    loop = feedback_coefficients(stick, elevator, fed_back) if elevator and fed_back else {}
+    loop = _feedback(stick, elevator, fed_back) if elevator and fed_back else {}
     loop_power = {j: _noise_sigma(fed_back[j]) ** 2 * float(np.sum(trapezoid_weights(
         fed_back[j].t_s) ** 2)) for j in loop} if fed_back else {}
     return FrequencyResponses(
@@ -404,62 +401,16 @@ def frequency_responses(
                    if "q" in outputs else None))
 
 
-def feedback_coefficients(stick: Samples, elevator: Samples, states: Mapping[str, Samples]
-                          ) -> dict[str, float]:
-    """``{state: c_j}`` of ``delta = b eta + sum_j c_j x_j^m`` (relative to the stick's ``b``).
-
-    Linear regression of the reported elevator on :data:`_FEEDBACK_LAGS` lagged samples each of
-    the stick and of the measured states (a short FIR absorbs the transport delay and the
-    actuator), each coefficient the sum of its taps over the stick's. The loop feeds the
-    *measured* states, their sensor noise with them, only if that noise is in the elevator:
-    above half the Nyquist frequency (no signal there, only noise) the states explain at least
-    :data:`_FEEDBACK_COHERENCE` of the elevator's power. Otherwise (no feedback, an elevator
-    formed from clean or filtered states or with its own measurement noise, one the regression
-    explains less than :data:`_FEEDBACK_MIN_FIT` of, signals not on the stick's sample times)
-    the result is empty.
-    """
-    names = [j for j in ("alpha", "q") if j in states]
+def _feedback(stick: Samples, elevator: Samples, states: Mapping[str, Samples]
+              ) -> dict[str, float]:
+    """:func:`.loop_noise.feedback_coefficients` when every signal is on the stick's times."""
     t = stick.t_s
-    if not names or any(s.t_s.shape != t.shape or not np.allclose(s.t_s, t)
-                        for s in (elevator, *(states[j] for j in names))):
+    names = [j for j in ("alpha", "q") if j in states]
+    if any(s.t_s.shape != t.shape or not np.allclose(s.t_s, t)
+           for s in (elevator, *(states[j] for j in names))):
         return {}
-    lags = _FEEDBACK_LAGS
-    signals = [stick.values, *(states[j].values for j in names)]
-    cols = [np.column_stack([x[lags - k: x.size - k] - x[0] for k in range(lags)]) for x in signals]
-    x = np.column_stack([*cols, np.ones(t.size - lags)])
-    y = elevator.values[lags:] - elevator.values[0]
-    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-    stick_gain = float(np.sum(coef[:lags]))
-    spread = float(np.sum((y - np.mean(y)) ** 2))
-    fit = 1.0 - float(np.sum((y - x @ coef) ** 2)) / spread if spread > 0.0 else 0.0
-    if fit < _FEEDBACK_MIN_FIT or abs(stick_gain) < 0.1:
-        return {}
-    found = {j: float(np.sum(coef[(i + 1) * lags: (i + 2) * lags])) / stick_gain
-             for i, j in enumerate(names)}
-    fed = _noise_fed_back(elevator.values, [states[j].values for j in names])
-    return found if fed >= _FEEDBACK_COHERENCE else {}
-
-
-def _noise_fed_back(elevator: FloatArray, states: list[FloatArray]) -> float:
-    """Fraction of the elevator's power above half the Nyquist frequency that the states'
-    power there explains (multiple coherence, complex coefficients per quarter of that band
-    so that an actuator's lag and delay are absorbed): ~1 when their sensor noise is fed back,
-    ~0 for an elevator of clean or filtered states or one with its own measurement noise."""
-    n = elevator.size
-    ramp = np.arange(n) / (n - 1)
-
-    def spectrum(x: FloatArray) -> ComplexArray:
-        return np.asarray(np.fft.rfft(x - x[0] - (x[-1] - x[0]) * ramp), dtype=np.complex128)
-
-    d = spectrum(elevator)
-    xs = np.column_stack([spectrum(x) for x in states])
-    high = np.arange(d.size)[np.arange(d.size) >= d.size // 2]
-    explained = 0.0
-    for part in np.array_split(high, 4):
-        coef, *_ = np.linalg.lstsq(xs[part], d[part], rcond=None)
-        explained += float(np.sum(np.abs(xs[part] @ coef) ** 2))
-    total = float(np.sum(np.abs(d[high]) ** 2))
-    return explained / total if total > 0.0 else 0.0
+    return feedback_coefficients(stick.values, elevator.values,
+                                 {j: states[j].values for j in names})
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:

@@ -18,9 +18,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from groundtune.core.excitation import ExcitationSpec, generate
-from groundtune.core.freqresp import Samples, feedback_coefficients
 from groundtune.core.identify import IdentifyOptions, identify
 from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
+from groundtune.core.loop_noise import feedback_coefficients
 from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.record import ShortPeriodRecord
 from tests.shortperiod_cases import TAU_TRUE_S, closed_loop_theta
@@ -77,15 +77,13 @@ def test_bands_match_the_scatter_when_the_loop_colours_the_noise() -> None:
 
 def test_the_feedback_is_found_in_the_elevator_and_absent_without_it() -> None:
     rec = _closed_loop_record(np.random.default_rng(3))
-    t = rec.t_s
-    states = {"alpha": Samples(t, rec.alpha_rad), "q": Samples(t, rec.q_rad_s)}
-    found = feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.delta_rad), states)
+    states = {"alpha": rec.alpha_rad, "q": rec.q_rad_s}
+    found = feedback_coefficients(rec.eta_rad, rec.delta_rad, states)
     assert abs(found["alpha"] + GAINS[0]) < 1e-3 and abs(found["q"] + GAINS[1]) < 1e-3
-    open_loop = feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.eta_rad), states)
+    open_loop = feedback_coefficients(rec.eta_rad, rec.eta_rad, states)
     assert all(abs(c) < 1e-9 for c in open_loop.values())  # no feedback: none found
-    unrelated = feedback_coefficients(Samples(t, rec.eta_rad),
-                                      Samples(t, np.random.default_rng(0).standard_normal(t.size)),
-                                      states)
+    unrelated = feedback_coefficients(
+        rec.eta_rad, np.random.default_rng(0).standard_normal(rec.t_s.size), states)
     assert unrelated == {}  # an elevator the stick and states do not explain: no loop model
 
 
@@ -95,9 +93,8 @@ def test_an_elevator_of_clean_states_carries_no_sensor_noise() -> None:
     sig = generate(ExcitationSpec("multisine", math.radians(1.0), 10.0, *BAND), 0.001)
     clean = simulate_loes(THETA, TAU_TRUE_S, sig, dt_s=DT_S, gains=GAINS)
     rec = add_noise(clean, NoiseLevels(delta_rad=0.0), np.random.default_rng(5))
-    t = rec.t_s
-    states = {"alpha": Samples(t, rec.alpha_rad), "q": Samples(t, rec.q_rad_s)}
-    assert feedback_coefficients(Samples(t, rec.eta_rad), Samples(t, rec.delta_rad), states) == {}
+    states = {"alpha": rec.alpha_rad, "q": rec.q_rad_s}
+    assert feedback_coefficients(rec.eta_rad, rec.delta_rad, states) == {}
 
 
 @settings(max_examples=25, deadline=None)
@@ -112,7 +109,6 @@ def test_feedback_coefficients_recover_any_delayed_sas(k_alpha: float, k_q: floa
     alpha, q = rng.standard_normal(t.size), rng.standard_normal(t.size)
     command = eta - k_alpha * alpha - k_q * q  # white states: their noise is in the elevator
     delta = np.concatenate([np.zeros(lag), command[: t.size - lag]])
-    found = feedback_coefficients(Samples(t, eta), Samples(t, delta),
-                                  {"alpha": Samples(t, alpha), "q": Samples(t, q)})
+    found = feedback_coefficients(eta, delta, {"alpha": alpha, "q": q})
     assert abs(found.get("alpha", 0.0) + k_alpha) < 1e-4
     assert abs(found.get("q", 0.0) + k_q) < 1e-4
