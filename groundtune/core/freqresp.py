@@ -36,6 +36,17 @@ Nyquist frequency of its median step (:func:`groundtune.core.fourier.white_noise
 valid for noise that is white at the sample rate); :mod:`.es_match` can use the fit residuals
 instead. The Monte Carlo of ``tests/unit/test_freqresp.py`` checks the ratio's scatter.
 
+**Closed loop.** A SAS that feeds the measured states back, ``delta = eta + sum_j c_j x_j^m``,
+injects their sensor noise where the stick enters: the output noise referenced to the stick is
+``N = n + G F`` with ``F = sum_j c_j n_j`` and ``G`` the closed loop per unit stick, so inside
+the band it is coloured (on q 4-6x the white power below 1 Hz at the paper's gains, measured)
+and correlated across the channels. The feedback is found from the data
+(:func:`.loop_noise.feedback_coefficients`: the reported elevator regressed on the stick and
+the measured alpha and q); ``feedback_power = sum_j c_j^2 P_j`` and ``feedback_cross_c =
+c_c P_c`` for an output that is itself fed back, each ``P_j`` the white per-bin power of
+sensor ``j``.
+:mod:`.es_match` carries them through the matched LOES.
+
 **Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
 (its cell in ``ln f``, clipped to the domain the truth's equally weighted log-spaced grid
 covers), so that a fit over the excited frequencies approximates the truth's fixed grid over
@@ -46,13 +57,14 @@ domain's ends are covered (noise-free, the edge alone moved zeta by 2 %).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import interpolate
 
 from groundtune.core.fourier import harmonic_grid, white_noise_sigma
+from groundtune.core.loop_noise import feedback_coefficients
 from groundtune.errors import DataError
 
 __all__ = [
@@ -125,6 +137,11 @@ class FrequencyResponses:
         value and last differs from its end value (by more than :data:`QUIET_FRACTION` of
         its peak excursion): the record's quiet lead and tail lie outside [s].
     quiet : per channel, ``(t - t_0, value - trim)`` of the samples in the quiet lead and tail.
+    feedback_power : per-bin power ``E|F|^2`` of the fed-back sensor noise ``F`` (module
+        docstring, closed loop); 0 when no feedback was found.
+    feedback_cross : (C,) ``E[N_c conj(F)]``, the output noise shared with ``F`` (a fed-back
+        sensor that is also an output channel); zeros(0) means none.
+    feedback : the feedback found, ``(state, coefficient)`` (:mod:`.loop_noise`).
     band_hz : the band the grid was built for (None: unknown, e.g. a hand-made record).
     q_end_rate : dq/dt at the record's end (the same fit as ``end_values``) [rad/s^2], and
     pitch_end : ``integral_0^T (q - trim) dt``, the pitch attitude change over the record [rad]
@@ -147,6 +164,9 @@ class FrequencyResponses:
     stick_end: float
     stick_active_s: tuple[float, float]
     quiet: tuple[tuple[FloatArray, FloatArray], ...]
+    feedback_power: float = 0.0
+    feedback_cross: FloatArray = field(default_factory=lambda: np.zeros(0))
+    feedback: tuple[tuple[str, float], ...] = ()
     band_hz: tuple[float, float] | None = None
     q_end_rate: float | None = None
     pitch_end: float | None = None
@@ -307,6 +327,8 @@ def frequency_responses(
     v0_m_s: float,
     excited_hz: tuple[float, ...] | None = None,
     grid_hz: FloatArray | None = None,
+    elevator: Samples | None = None,
+    fed_back: Mapping[str, Samples] | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -320,6 +342,9 @@ def frequency_responses(
     excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
         The Nyquist check applies to the grid's top.
     grid_hz : use exactly this grid instead (the grid of another record of a pool).
+    elevator, fed_back : the reported elevator and the measured states a SAS may feed back
+        (``{"alpha": ..., "q": ...}``) on the stick's times, for the closed-loop noise (module
+        docstring); None: the output noise is taken as white.
 
     Raises
     ------
@@ -354,7 +379,13 @@ def frequency_responses(
     sigma = np.array([_noise_sigma(outputs[c]) for c in channels])
     power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
                       for i, c in enumerate(channels)])
+    loop = _feedback(stick, elevator, fed_back) if elevator and fed_back else {}
+    loop_power = {j: _noise_sigma(fed_back[j]) ** 2 * float(np.sum(trapezoid_weights(
+        fed_back[j].t_s) ** 2)) for j in loop} if fed_back else {}
     return FrequencyResponses(
+        feedback_power=float(sum(c * c * loop_power[j] for j, c in loop.items())),
+        feedback_cross=np.array([loop.get(c, 0.0) * loop_power.get(c, 0.0) for c in channels]),
+        feedback=tuple(loop.items()),
         freq_hz=freq, duration_s=duration, on_record_harmonics=on_harmonics, channels=channels,
         input_f=u, output_f=y, response=np.asarray(y / u[:, None], dtype=np.complex128),
         noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq, band_hz),
@@ -368,6 +399,18 @@ def frequency_responses(
         q_end_rate=_end_fit(outputs["q"])[1] if "q" in outputs else None,
         pitch_end=(_pitch_change(outputs["q"], trim["q"], t0, t0 + duration)
                    if "q" in outputs else None))
+
+
+def _feedback(stick: Samples, elevator: Samples, states: Mapping[str, Samples]
+              ) -> dict[str, float]:
+    """:func:`.loop_noise.feedback_coefficients` when every signal is on the stick's times."""
+    t = stick.t_s
+    names = [j for j in ("alpha", "q") if j in states]
+    if any(s.t_s.shape != t.shape or not np.allclose(s.t_s, t)
+           for s in (elevator, *(states[j] for j in names))):
+        return {}
+    return feedback_coefficients(stick.values, elevator.values,
+                                 {j: states[j].values for j in names})
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:
@@ -395,4 +438,6 @@ def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponse
                    output_f=np.asarray(y_eff, dtype=np.complex128),
                    response=np.asarray(y_eff / u_eff[:, None], dtype=np.complex128),
                    noise_power=np.mean([r.noise_power for r in records], axis=0),
+                   feedback_power=float(np.mean([r.feedback_power for r in records])),
+                   feedback_cross=np.mean([r.feedback_cross for r in records], axis=0),
                    noise_sigma=np.sqrt(np.mean([r.noise_sigma**2 for r in records], axis=0)))
