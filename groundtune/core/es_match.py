@@ -16,18 +16,28 @@ vane is needed; alpha/eta is an optional third channel.
 
     J = sum_c sum_k w_k [ (20 log10 |G_hat / G|)^2 + 0.01745 (angle(G_hat / G) [deg])^2 ],
 
-``w_k`` the point's share of log-frequency (:func:`.freqresp.log_weights`), so the sum over
-the excited frequencies approximates the truth's log-spaced grid; ``weighting = "inverse_
-variance"`` multiplies ``w_k`` by the bin's inverse variance (normalised to mean 1 per
-channel), which trades that definition for efficiency at noise. ``cost`` reports
-``J / sum_k w_k`` (per point, like the truth's).
+with ``quadrature = "spline"`` the residuals interpolated in ``ln f`` from the
+excited frequencies to the truth's own log-spaced grid (:func:`.freqresp.truth_grid_projection`;
+the sparse record harmonics at the band's low edge, where the phugoid's influence makes the
+LOES misfit change fastest, moved zeta by up to 1.1 % as cells), or (``"cells"``, the
+default) with
+``w_k`` the point's share of log-frequency (:func:`.freqresp.log_weights`); ``weighting =
+"inverse_variance"`` (cells) multiplies ``w_k`` by the bin's inverse variance (normalised
+to mean 1 per channel), which trades that definition for efficiency at noise. ``cost``
+reports ``J`` per point (like the truth's).
 
 **Transients.** Over a finite record ``Y_c = G_c U + T_c``, with the LOES transient
 ``T_c = C_c (sI - A)^-1 (x(0) - x(T) e^{-sT})`` from its states at the record's ends. As the
 paper's end term does for equation error, ``x(0)`` and ``x(T)`` come from the *measured*
 outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha measured or, with
-no vane, from a_z through the output equation; then ``G_hat_c = (Y_c - T_c) / U``, with no
-free parameter that could absorb model mismatch. ``"tails"`` instead fits the quiet lead and
+no vane, from a_z through the output equation; with ``phugoid = True`` the end state is
+split into the short period's and the phugoid's, whose continuation beyond the record is
+added (:func:`.es_transient.end_split`; without it the phugoid's transient moved zeta by -2 %
+on a linear sweep). Both are off by default: with them the paper_fr_pair campaign measured
+90/100 successes against 96 (at 1 deg the airframe's odd-order response, +0.6 % on zeta, is no
+longer offset by the estimator's own -0.6 %; the end split adds +0.25 % of noise-induced
+bias). Then ``G_hat_c = (Y_c - T_c) / U``, with no free parameter that could absorb
+model mismatch. ``"tails"`` instead fits the quiet lead and
 tail in the time domain (the LOES free response from a state at the end plus a slow
 polynomial per channel, the phugoid seen over the window), and adds the slow part's
 expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES end term; measured no better on
@@ -55,11 +65,25 @@ its window.
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
-in (theta, tau) and ``S`` the residuals' noise variances: a bin with circular noise of power
-``P_c`` on ``Y_c`` has ``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``. ``P_c`` is the
-white sensor noise (``noise = "sensor"``, :mod:`.freqresp`) or the output-error residual power
-``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)`` (``noise = "residual"``, which also counts the
-LOES misfit as noise).
+in (theta, tau) and ``S`` the residuals' noise covariance. A bin's output noise ``N`` is
+circular with cross-power ``E[N_c conj(N_d)]``; its relative error ``N_c / (G_c U)`` gives
+the log-magnitude and phase residuals (``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``
+on the diagonal, and the channels' covariance off it; :func:`_residual_covariance`).
+
+- ``noise = "sensor"``: the sensor noise, carried through the loop: ``N = n + G F``, ``n`` the
+  outputs' white sensor noise (from the spectrum above the band), ``F`` the fed-back sensor
+  noise that enters with the stick (found from the reported elevator, :mod:`.freqresp`), ``G``
+  the matched LOES. Without feedback it is white and independent per channel. Measured at the
+  paper's gains on the SITL in calm air (bench/fr_noise.py): sigma / scatter 0.94 (zeta), 1.03
+  (omega_n); the white-only model gave 0.64 on zeta (q's noise is 4-6x white below 1 Hz there).
+  Gusts are not sensor noise: in turbulence this model is optimistic (sigma / scatter 0.4).
+- ``noise = "residual"``: white, per channel, the output-error residual power
+  ``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)``: counts everything the fit leaves, the LOES
+  misfit included (calm air sigma / scatter 2.5-3.2, so conservative there; 0.8-1.3 in
+  turbulence, where gust noise dominates the misfit).
+
+A local-polynomial (LPM) noise estimate from the residuals was tried and measured dominated by
+the misfit, which is not smooth from bin to bin near the band's bottom (2.4x on zeta).
 """
 
 from __future__ import annotations
@@ -71,8 +95,9 @@ from numpy.typing import NDArray
 from scipy import optimize
 
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
-from groundtune.core.freqresp import FrequencyResponses, pool_responses
+from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
+from groundtune.core.loop_noise import closed_loop_noise
 from groundtune.errors import IdentificationError
 
 __all__ = [
@@ -92,6 +117,7 @@ ComplexArray = NDArray[np.complex128]
 PHASE_WEIGHT = 0.01745  # MIL-STD-1797A: 1 deg^2 of phase weighs 0.01745 dB^2
 WEIGHTINGS: tuple[str, ...] = ("log_grid", "inverse_variance")
 NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
+QUADRATURES: tuple[str, ...] = ("cells", "spline")
 _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
@@ -112,6 +138,15 @@ class MatchOptions:
     transient : model the record's transients (see the module docstring); False gives the
         naive ratio ``Y / U`` (a diagnostic).
     terms : the transient terms: ``"ends"`` (measured end states), ``"loes"``, ``"slowN"``.
+    quadrature : how the cost over the excited frequencies approximates the truth's log grid:
+        ``"cells"`` (each point weighted by its share of log-frequency) or ``"spline"`` (the
+        residuals interpolated to the truth's grid, :func:`.freqresp.truth_grid_projection`;
+        with ``"inverse_variance"`` weighting the cells are used).
+    phugoid : the end transient includes the phugoid's continuation beyond the record
+        (:func:`.es_transient.end_split`). ``quadrature="spline", phugoid=True`` make the
+        noise-free identifier agree with the truth within 0.5 % over every maneuver of
+        bench/invariance.py in the linear range; not the defaults yet (see the module
+        docstring).
     """
 
     max_delay_s: float = 0.3
@@ -120,8 +155,13 @@ class MatchOptions:
     noise: str = "residual"
     transient: bool = True
     terms: tuple[str, ...] = ("ends",)
+    quadrature: str = "cells"
+    phugoid: bool = False
 
     def __post_init__(self) -> None:
+        if self.quadrature not in QUADRATURES:
+            raise IdentificationError(f"unknown quadrature {self.quadrature!r}; valid: "
+                                      f"{', '.join(QUADRATURES)}")
         if self.weighting not in WEIGHTINGS:
             raise IdentificationError(f"unknown weighting {self.weighting!r}; valid: "
                                       f"{', '.join(WEIGHTINGS)}")
@@ -163,6 +203,7 @@ class MatchResult:
     model: ComplexArray
     noise_power: FloatArray
     window_s: tuple[float, float]
+    noise_cross: ComplexArray | None = None
 
 
 def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: float,
@@ -186,12 +227,15 @@ class _Problem:
     transient: bool
     terms: tuple[str, ...] = ("ends",)
     pooled: tuple[FrequencyResponses, ...] = ()  # the records behind a pooled ``fr``
+    projection: FloatArray | None = None  # (N, M) spline quadrature; None: weighted cells
+    phugoid: bool = True  # the end transient holds the phugoid's continuation
 
     def end_terms(self, theta: FloatArray) -> ComplexArray:
         """(M, C) the LOES end transient of ``fr`` (pooled like the outputs when pooled)."""
         if not self.pooled:
-            return end_transient(theta, self.fr)
-        total = sum(end_transient(theta, r) * np.conj(r.input_f)[:, None] for r in self.pooled)
+            return end_transient(theta, self.fr, self.phugoid)
+        total = sum(end_transient(theta, r, self.phugoid) * np.conj(r.input_f)[:, None]
+                    for r in self.pooled)
         return np.asarray(total / self.fr.input_f[:, None], dtype=np.complex128)
 
     @property
@@ -206,7 +250,7 @@ class _Problem:
             return fr.response, model, 0
         if "tails" in self.terms:
             windows = window_transient(p[:6], fr, float(p[6]))
-            ends = windows if windows is not None else end_transient(p[:6], fr)
+            ends = windows if windows is not None else end_transient(p[:6], fr, self.phugoid)
             if len(self.terms) == 1:
                 return (fr.output_f - ends) / fr.input_f[:, None], model, 0
             fr = replace(fr, output_f=fr.output_f - ends)
@@ -247,6 +291,8 @@ class _Problem:
         root = np.sqrt(self.weight)
         db = _DB_PER_NEPER * log_ratio.real * root
         ph = np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * np.angle(g_hat / model) * root
+        if self.projection is not None:
+            db, ph = self.projection @ db, self.projection @ ph
         return np.asarray(np.concatenate([db.T.ravel(), ph.T.ravel()]), dtype=np.float64)
 
 
@@ -325,8 +371,7 @@ def match_loes(fr: FrequencyResponses, options: MatchOptions = MatchOptions()) -
         No q channel or neither a_z nor alpha, too few points, the fit failed, or the delay
         ended on the edge of its window (no interior minimum of the cost).
     """
-    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
-                           options.terms), options)
+    return _match(_problem(fr, options, ()), options)
 
 
 def match_loes_pooled(records: tuple[FrequencyResponses, ...],
@@ -346,9 +391,20 @@ def match_loes_pooled(records: tuple[FrequencyResponses, ...],
     if len(records) > 1 and options.transient and options.terms != ("ends",):
         raise IdentificationError(f"pooled records take the transient terms ('ends',) only, "
                                   f"got {options.terms}")
-    fr = pool_responses(records)
-    return _match(_Problem(fr, _weights(fr, options.weighting), options.transient,
-                           options.terms, records if len(records) > 1 else ()), options)
+    return _match(_problem(pool_responses(records), options,
+                           records if len(records) > 1 else ()), options)
+
+
+def _problem(fr: FrequencyResponses, options: MatchOptions,
+             pooled: tuple[FrequencyResponses, ...]) -> _Problem:
+    if options.quadrature == "cells" or options.weighting != "log_grid":
+        return _Problem(fr, _weights(fr, options.weighting), options.transient, options.terms,
+                        pooled, phugoid=options.phugoid)
+    if fr.band_hz is None:
+        raise IdentificationError("the spline quadrature needs the record's band (band_hz)")
+    return _Problem(fr, np.ones((fr.freq_hz.size, len(fr.channels))), options.transient,
+                    options.terms, pooled, truth_grid_projection(fr.freq_hz, fr.band_hz),
+                    options.phugoid)
 
 
 def _match(problem: _Problem, options: MatchOptions) -> MatchResult:
@@ -376,28 +432,65 @@ def _result(problem: _Problem, p: FloatArray, jac: FloatArray, window: tuple[flo
     fr = problem.fr
     g_hat, model, n_lin = problem.corrected(p)
     forced = model * fr.input_f[:, None]
-    if noise == "sensor":
-        power = fr.noise_power
-    else:
-        m, c = g_hat.shape
-        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
-        power = np.sum(np.abs((g_hat - model) * fr.input_f[:, None]) ** 2, axis=0) / dof
-    rel_var = power[None, :] / (2.0 * np.abs(forced) ** 2)  # (M, C) var of ln|.| and angle
-    var = np.concatenate([(_DB_PER_NEPER**2 * rel_var * problem.weight).T.ravel(),
-                          (PHASE_WEIGHT * _DEG_PER_RAD**2 * rel_var * problem.weight).T.ravel()])
-    cov = _sandwich(jac, var)
+    cross = _noise_cross(fr, model, (g_hat - model) * fr.input_f[:, None], n_lin, noise)
+    points = _residual_covariance(cross, forced, problem.weight)
+    if problem.projection is None:
+        cov, total_w = _sandwich(jac, points), float(np.sum(fr.log_weight))
+    else:  # the projected residuals P r: their covariance P S P^T, blockwise
+        big = np.kron(np.eye(2 * len(fr.channels)), problem.projection)
+        cov = _sandwich(jac, big @ points @ big.T)
+        total_w = float(np.sum(problem.projection.sum(axis=1) ** 2))  # N h
     r = problem.residuals(p).reshape(2, len(fr.channels), -1)
-    total_w = float(np.sum(fr.log_weight))
     channel_cost = np.sum(r**2, axis=(0, 2)) / total_w
+    power = np.real(np.einsum("mcc->c", cross)) / cross.shape[0]
     return MatchResult(theta=p[:6].copy(), tau_s=float(p[6]), cov=cov,
                        cost=float(np.sum(channel_cost)), channel_cost=channel_cost,
                        channels=fr.channels, freq_hz=fr.freq_hz, response=g_hat, model=model,
-                       noise_power=np.asarray(power, dtype=np.float64), window_s=window)
+                       noise_power=np.asarray(power, dtype=np.float64), window_s=window,
+                       noise_cross=cross)
+
+
+def _noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArray, n_lin: int,
+                 noise: str) -> ComplexArray:
+    """(M, C, C) noise cross-power ``E[N_c conj(N_d)]`` of the output transforms per bin.
+
+    ``"sensor"``: ``N = n + G F`` (module docstring), ``G`` the matched LOES; ``"residual"``:
+    white, independent channels of the residuals' power.
+    """
+    m, c = resid.shape
+    if noise == "residual":
+        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
+        power = np.sum(np.abs(resid) ** 2, axis=0) / dof
+        return np.asarray(np.repeat(np.diag(power).astype(np.complex128)[None], m, axis=0))
+    cross = fr.feedback_cross if fr.feedback_cross.size == c else np.zeros(c)
+    return closed_loop_noise(fr.noise_power, fr.feedback_power, cross, model)
+
+
+def _residual_covariance(cross: ComplexArray, forced: ComplexArray, weight: FloatArray
+                         ) -> FloatArray:
+    """Covariance of the weighted [dB; phase] residual vector from the bins' noise cross-power.
+
+    The relative error ``e_c = N_c / (G_c U)`` of a bin is circular: its real (log-magnitude)
+    and imaginary (phase) parts have ``cov(Re e_c, Re e_d) = cov(Im e_c, Im e_d) = Re x / 2``
+    and ``cov(Re e_c, Im e_d) = -Im x / 2``, ``x = E[e_c conj(e_d)]``; bins are independent.
+    """
+    m, c = forced.shape
+    rel = cross / (forced[:, :, None] * np.conj(forced[:, None, :]))
+    root = np.sqrt(weight)
+    scale = np.concatenate([_DB_PER_NEPER * root, np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * root],
+                           axis=1)  # (M, 2C): [dB channels, phase channels]
+    half = 0.5 * rel
+    block = np.block([[half.real, -half.imag], [half.imag, half.real]])  # (M, 2C, 2C)
+    block = block * scale[:, :, None] * scale[:, None, :]
+    full = np.zeros((2 * c * m, 2 * c * m))
+    rows = (np.arange(2 * c)[None, :] * m + np.arange(m)[:, None])  # (M, 2C) residual index
+    full[rows[:, :, None], rows[:, None, :]] = block
+    return full
 
 
 def _sandwich(jac: FloatArray, var: FloatArray) -> FloatArray:
-    """``H^-1 J^T diag(var) J H^-1`` with ``H = J^T J`` (pseudo-inverse if singular)."""
+    """``H^-1 J^T S J H^-1`` with ``H = J^T J`` and ``S`` the residuals' covariance."""
     h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
-    middle = (jac * var[:, None]).T @ jac
+    middle = jac.T @ var @ jac
     cov = h_inv @ middle @ h_inv
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)

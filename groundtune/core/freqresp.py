@@ -36,6 +36,17 @@ Nyquist frequency of its median step (:func:`groundtune.core.fourier.white_noise
 valid for noise that is white at the sample rate); :mod:`.es_match` can use the fit residuals
 instead. The Monte Carlo of ``tests/unit/test_freqresp.py`` checks the ratio's scatter.
 
+**Closed loop.** A SAS that feeds the measured states back, ``delta = eta + sum_j c_j x_j^m``,
+injects their sensor noise where the stick enters: the output noise referenced to the stick is
+``N = n + G F`` with ``F = sum_j c_j n_j`` and ``G`` the closed loop per unit stick, so inside
+the band it is coloured (on q 4-6x the white power below 1 Hz at the paper's gains, measured)
+and correlated across the channels. The feedback is found from the data
+(:func:`.loop_noise.feedback_coefficients`: the reported elevator regressed on the stick and
+the measured alpha and q); ``feedback_power = sum_j c_j^2 P_j`` and ``feedback_cross_c =
+c_c P_c`` for an output that is itself fed back, each ``P_j`` the white per-bin power of
+sensor ``j``.
+:mod:`.es_match` carries them through the matched LOES.
+
 **Log-frequency weights.** ``log_weights`` gives each grid point its share of log-frequency
 (its cell in ``ln f``, clipped to the domain the truth's equally weighted log-spaced grid
 covers), so that a fit over the excited frequencies approximates the truth's fixed grid over
@@ -46,13 +57,14 @@ domain's ends are covered (noise-free, the edge alone moved zeta by 2 %).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import interpolate
 
 from groundtune.core.fourier import harmonic_grid, white_noise_sigma
+from groundtune.core.loop_noise import feedback_coefficients
 from groundtune.errors import DataError
 
 __all__ = [
@@ -63,6 +75,7 @@ __all__ = [
     "nonuniform_transform",
     "trapezoid_weights",
     "log_weights",
+    "truth_grid_projection",
     "excitation_grid",
     "frequency_responses",
     "pool_responses",
@@ -124,6 +137,15 @@ class FrequencyResponses:
         value and last differs from its end value (by more than :data:`QUIET_FRACTION` of
         its peak excursion): the record's quiet lead and tail lie outside [s].
     quiet : per channel, ``(t - t_0, value - trim)`` of the samples in the quiet lead and tail.
+    feedback_power : per-bin power ``E|F|^2`` of the fed-back sensor noise ``F`` (module
+        docstring, closed loop); 0 when no feedback was found.
+    feedback_cross : (C,) ``E[N_c conj(F)]``, the output noise shared with ``F`` (a fed-back
+        sensor that is also an output channel); zeros(0) means none.
+    feedback : the feedback found, ``(state, coefficient)`` (:mod:`.loop_noise`).
+    band_hz : the band the grid was built for (None: unknown, e.g. a hand-made record).
+    q_end_rate : dq/dt at the record's end (the same fit as ``end_values``) [rad/s^2], and
+    pitch_end : ``integral_0^T (q - trim) dt``, the pitch attitude change over the record [rad]
+        (the phugoid's end state, :mod:`.es_transient`); None without a q channel.
     """
 
     freq_hz: FloatArray
@@ -142,6 +164,12 @@ class FrequencyResponses:
     stick_end: float
     stick_active_s: tuple[float, float]
     quiet: tuple[tuple[FloatArray, FloatArray], ...]
+    feedback_power: float = 0.0
+    feedback_cross: FloatArray = field(default_factory=lambda: np.zeros(0))
+    feedback: tuple[tuple[str, float], ...] = ()
+    band_hz: tuple[float, float] | None = None
+    q_end_rate: float | None = None
+    pitch_end: float | None = None
 
     @property
     def omega(self) -> FloatArray:
@@ -204,6 +232,25 @@ def log_weights(freq_hz: FloatArray, band_hz: tuple[float, float] | None = None)
     return np.asarray(np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None))
 
 
+def truth_grid_projection(freq_hz: FloatArray, band_hz: tuple[float, float]) -> FloatArray:
+    """(TRUTH_POINTS, M) the not-a-knot cubic spline in ``ln f`` from the grid to the truth's grid.
+
+    ``P @ r`` is a smooth residual ``r`` given at the (ascending) grid points, interpolated to
+    the truth's :data:`TRUTH_POINTS` log-spaced points over the band, each scaled by the root
+    of its share of log-frequency ``h = ln(f_max / f_min) / (TRUTH_POINTS - 1)``; so
+    ``|P r|^2`` approximates the truth's cost over the band from the excited frequencies. It
+    is linear in ``r`` (a quadrature rule). Unlike the cells of :func:`log_weights` it does not
+    give the sparse record harmonics at the band's low edge, where the LOES misfit of the
+    phugoid's influence changes fastest, one cell each (noise-free, the exact response on the
+    harmonics of an 11-s record moved zeta by +1.1 % at the paper gains; this rule: < 0.1 %).
+    """
+    lf = np.log(np.asarray(freq_hz, dtype=np.float64))
+    target = np.log(np.geomspace(band_hz[0], band_hz[1], TRUTH_POINTS))
+    spline = interpolate.CubicSpline(lf, np.eye(lf.size), axis=0)
+    h = np.log(band_hz[1] / band_hz[0]) / (TRUTH_POINTS - 1)
+    return np.asarray(np.sqrt(h) * spline(target), dtype=np.float64)
+
+
 def excitation_grid(duration_s: float, band_hz: tuple[float, float],
                     excited_hz: tuple[float, ...] | None = None) -> tuple[FloatArray, bool]:
     """The grid (see the module docstring) and whether it is the record harmonics ``k / T``."""
@@ -229,11 +276,23 @@ def _start_value(s: Samples) -> float:
 
 def _end_value(s: Samples) -> float:
     """The signal at its last time, from a quadratic fit over the last TRIM_SPAN_S."""
+    return _end_fit(s)[0]
+
+
+def _end_fit(s: Samples) -> tuple[float, float]:
+    """(value, rate) at the last time from a quadratic fit over the last TRIM_SPAN_S."""
     tail = s.t_s >= s.t_s[-1] - TRIM_SPAN_S
     t, x = s.t_s[tail] - s.t_s[-1], s.values[tail]
     if t.size < 4:
-        return float(x[-1])
-    return float(np.polyfit(t, x, 2)[-1])
+        return float(x[-1]), float((x[-1] - x[-2]) / (t[-1] - t[-2]))
+    c = np.polyfit(t, x, 2)
+    return float(c[-1]), float(c[-2])
+
+
+def _pitch_change(q: Samples, trim: float, t0: float, t_end: float) -> float:
+    """``integral (q - trim) dt`` over ``[t0, t_end]`` (trapezoid on the raw samples)."""
+    keep = (q.t_s >= t0 - 1e-9) & (q.t_s <= t_end + 1e-9)
+    return float(np.trapezoid(q.values[keep] - trim, q.t_s[keep]))
 
 
 def _stick_activity(stick: Samples, t0: float) -> tuple[float, float]:
@@ -268,6 +327,8 @@ def frequency_responses(
     v0_m_s: float,
     excited_hz: tuple[float, ...] | None = None,
     grid_hz: FloatArray | None = None,
+    elevator: Samples | None = None,
+    fed_back: Mapping[str, Samples] | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -281,6 +342,9 @@ def frequency_responses(
     excited_hz : the excitation's frequencies (a multisine's harmonics) or None (see module).
         The Nyquist check applies to the grid's top.
     grid_hz : use exactly this grid instead (the grid of another record of a pool).
+    elevator, fed_back : the reported elevator and the measured states a SAS may feed back
+        (``{"alpha": ..., "q": ...}``) on the stick's times, for the closed-loop noise (module
+        docstring); None: the output noise is taken as white.
 
     Raises
     ------
@@ -315,7 +379,13 @@ def frequency_responses(
     sigma = np.array([_noise_sigma(outputs[c]) for c in channels])
     power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
                       for i, c in enumerate(channels)])
+    loop = _feedback(stick, elevator, fed_back) if elevator and fed_back else {}
+    loop_power = {j: _noise_sigma(fed_back[j]) ** 2 * float(np.sum(trapezoid_weights(
+        fed_back[j].t_s) ** 2)) for j in loop} if fed_back else {}
     return FrequencyResponses(
+        feedback_power=float(sum(c * c * loop_power[j] for j, c in loop.items())),
+        feedback_cross=np.array([loop.get(c, 0.0) * loop_power.get(c, 0.0) for c in channels]),
+        feedback=tuple(loop.items()),
         freq_hz=freq, duration_s=duration, on_record_harmonics=on_harmonics, channels=channels,
         input_f=u, output_f=y, response=np.asarray(y / u[:, None], dtype=np.complex128),
         noise_power=power, noise_sigma=sigma, log_weight=log_weights(freq, band_hz),
@@ -324,7 +394,23 @@ def frequency_responses(
         quiet=tuple(_quiet_samples(outputs[c], trim[c], t0, active) for c in channels),
         start_values=np.zeros(len(channels)),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
-        stick_end=_end_value(stick) - _start_value(stick))
+        stick_end=_end_value(stick) - _start_value(stick),
+        band_hz=(float(band_hz[0]), float(band_hz[1])),
+        q_end_rate=_end_fit(outputs["q"])[1] if "q" in outputs else None,
+        pitch_end=(_pitch_change(outputs["q"], trim["q"], t0, t0 + duration)
+                   if "q" in outputs else None))
+
+
+def _feedback(stick: Samples, elevator: Samples, states: Mapping[str, Samples]
+              ) -> dict[str, float]:
+    """:func:`.loop_noise.feedback_coefficients` when every signal is on the stick's times."""
+    t = stick.t_s
+    names = [j for j in ("alpha", "q") if j in states]
+    if any(s.t_s.shape != t.shape or not np.allclose(s.t_s, t)
+           for s in (elevator, *(states[j] for j in names))):
+        return {}
+    return feedback_coefficients(stick.values, elevator.values,
+                                 {j: states[j].values for j in names})
 
 
 def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponses:
@@ -352,4 +438,6 @@ def pool_responses(records: tuple[FrequencyResponses, ...]) -> FrequencyResponse
                    output_f=np.asarray(y_eff, dtype=np.complex128),
                    response=np.asarray(y_eff / u_eff[:, None], dtype=np.complex128),
                    noise_power=np.mean([r.noise_power for r in records], axis=0),
+                   feedback_power=float(np.mean([r.feedback_power for r in records])),
+                   feedback_cross=np.mean([r.feedback_cross for r in records], axis=0),
                    noise_sigma=np.sqrt(np.mean([r.noise_sigma**2 for r in records], axis=0)))

@@ -85,7 +85,8 @@ def test_split_margin_follows_the_shortest_quiet_part_and_a_short_record_is_refu
 
 def test_identify_pools_the_pair_and_cancels_the_even_order_part() -> None:
     rec = _paired_record(0.1)
-    opts = IdentifyOptions(band_hz=BAND, method="frequency_response", sign_pair_s=(1.5, 10.0, 3.0))
+    opts = IdentifyOptions(band_hz=BAND, method="frequency_response", sign_pair_s=(1.5, 10.0, 3.0),
+                           phugoid=False)  # a 2-state LOES: no phugoid
     paired = identify(rec, opts)
     first_half = identify(split_sign_pair(rec, (1.5, 10.0, 3.0))[0],
                           replace(opts, sign_pair_s=None))
