@@ -345,7 +345,7 @@ is not assumed to hold a sign-paired maneuver)."""
 TUNE_SCENARIO = "paper_fr_pair"
 """The scenario ``groundtune tune`` flies without arguments: the product's best configuration
 on the paper's case (the model-based strategy on the frequency-response identifier, each
-maneuver flown as a sign pair; 98/100 by the estimator-free truth). Grauer's exact procedure is
+maneuver flown as a sign pair; 97/100 by the estimator-free truth). Grauer's exact procedure is
 ``paper_baseline``."""
 
 
