@@ -67,6 +67,7 @@ def _enlarge_receive_buffer(master: Any) -> None:
         pass
 
 
+_DRAIN_BEFORE_LOSS_S = 2.0  # wall seconds of waiting telemetry read before a silence is judged
 _TCP_RETRIES = 3  # pymavlink's own retry loop, 1 s apart
 
 
@@ -262,7 +263,17 @@ class Connection:
         return age is not None and age <= self.link_timeout_s
 
     def check_link(self) -> None:
-        """Raise :class:`LinkLost` if the vehicle has been silent for ``link_timeout_s``."""
+        """Raise :class:`LinkLost` if the vehicle has been silent for ``link_timeout_s``.
+
+        A ground station that was itself stalled (a loaded machine) finds the vehicle's
+        heartbeats waiting in its receive buffer: what is waiting is read (for at most
+        ``_DRAIN_BEFORE_LOSS_S`` wall seconds) before the silence is judged.
+        """
+        if self.link_ok:
+            return
+        end = time.monotonic() + _DRAIN_BEFORE_LOSS_S
+        while not self.link_ok and time.monotonic() < end and self.recv(0.0) is not None:
+            pass
         age = self.heartbeat_age_s
         if age is None or age > self.link_timeout_s:
             what = "never heard" if age is None else f"silent for {age:.1f} s"

@@ -32,7 +32,7 @@ from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.protocol import session as ses
 from groundtune.session.autopilot_link import AUTOPILOTS, AutopilotLink
-from groundtune.session.builtin_sitl import BuiltinSitl
+from groundtune.session.builtin_sitl import BuiltinSitl, ReadReporter
 from groundtune.session.journal import (
     JournalWriter,
     config_from_header,
@@ -522,6 +522,8 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         if sink is not None:
             sink.close()
         raise
+    if opts.connect is None:
+        conn.add_listener(ReadReporter(conn))  # the built-in SITL waits for what we read
     autopilot: AutopilotLink | None = None
     try:
         vehicle = conn.wait_vehicle(timeout_s=15.0)
@@ -564,7 +566,8 @@ def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
     try:
         if opts.connect is not None:
             return _drive(opts, opts.connect, run_dir, progress)
-        progress(f"starting the built-in SITL ({opts.scenario.name}, {opts.speedup:g}x real time)")
+        progress(f"starting the built-in SITL ({opts.scenario.name}, {opts.speedup:g}x real time, "
+                 "waiting for this ground station when it falls behind)")
         try:
             with BuiltinSitl(opts.scenario_path, speedup=opts.speedup, seed=opts.seed,
                              signing_key=opts.signing_key, log_path=run_dir / "sitl.log") as sitl:

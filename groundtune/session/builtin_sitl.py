@@ -4,6 +4,14 @@
 loopback UDP port, flying the scenario's airframe and flight condition, stopped when the session
 ends. It is a separate process, as a real vehicle is, so the ground station reaches it only over
 MAVLink.
+
+Unlike a real vehicle it waits for the ground station: started with ``--wait-for-reader``
+:data:`READ_LEAD_S`, it holds its vehicle time while it is that far ahead of what the station
+reports having read (:class:`ReadReporter`, NAMED_VALUE_INT ``GT_READ``; the protocol is in
+``sitl_bridge.server.pacing``). Running at 20x real time beside a ground station that a loaded
+machine does not schedule often enough, it would otherwise overflow the station's UDP receive
+buffer and leave holes in the telemetry that refuse the maneuvers. ``--connect`` (a real
+vehicle, or a SITL started by hand) sends no read reports and nothing waits.
 """
 
 from __future__ import annotations
@@ -17,13 +25,17 @@ import threading
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import IO, BinaryIO
+from typing import IO, Any, BinaryIO
 
 from groundtune.errors import LinkError
+from groundtune.link.connection import Connection
 
-__all__ = ["BuiltinSitl", "free_udp_port"]
+__all__ = ["BuiltinSitl", "ReadReporter", "free_udp_port", "READ_LEAD_S", "READ_REPORT_NAME"]
 
-_READY_TIMEOUT_S = 60.0  # the first start compiles the airframe (numba) once per machine
+_READY_TIMEOUT_S = 180.0  # the first start compiles the airframe (numba), ~50 s on a loaded machine
+READ_LEAD_S = 1.0  # vehicle seconds the SITL may run ahead of the read reports (~300 datagrams)
+READ_REPORT_EVERY_S = 0.2  # vehicle seconds of telemetry read between two read reports
+READ_REPORT_NAME = "GT_READ"  # = sitl_bridge.server.pacing.READ_REPORT_NAME
 
 
 def free_udp_port() -> int:
@@ -55,7 +67,8 @@ class BuiltinSitl:
         self._log_path = log_path
         self._cmd = [sys.executable, "-m", "sitl_bridge", "serve",
                      "--udp", f"127.0.0.1:{self.port}", "--speedup", f"{speedup:g}",
-                     "--seed", str(seed), "--scenario", str(scenario_path), "--headless"]
+                     "--seed", str(seed), "--scenario", str(scenario_path), "--headless",
+                     "--wait-for-reader", f"{READ_LEAD_S:g}"]
         if signing_key is not None:
             self._cmd += ["--signing-key", str(signing_key)]
         self._proc: subprocess.Popen[bytes] | None = None
@@ -145,3 +158,34 @@ class BuiltinSitl:
     def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.stop()
+
+
+class ReadReporter:
+    """A connection listener that tells the built-in SITL how far the telemetry has been read.
+
+    Every :data:`READ_REPORT_EVERY_S` vehicle seconds of the vehicle's telemetry taken off the
+    socket, it sends NAMED_VALUE_INT ``GT_READ`` with ``time_boot_ms`` the newest vehicle time
+    read. A station that stops reading (stalled, or busy identifying) stops reporting, and the
+    SITL holds its clock :data:`READ_LEAD_S` ahead of the last report.
+    """
+
+    def __init__(self, conn: Connection, every_s: float = READ_REPORT_EVERY_S) -> None:
+        self.conn, self.every_s = conn, every_s
+        self.newest_ms = -1
+        self._reported_ms = -1
+        self.sent = self.failed = 0
+
+    def __call__(self, msg: Any) -> None:
+        t_ms = getattr(msg, "time_boot_ms", None)
+        if t_ms is None or msg.get_srcSystem() != self.conn.target_system:
+            return
+        self.newest_ms = max(self.newest_ms, int(t_ms))
+        if self.newest_ms - self._reported_ms < self.every_s * 1000.0:
+            return
+        self._reported_ms = self.newest_ms
+        try:
+            self.conn.send(self.conn.mav.named_value_int_encode(
+                self.newest_ms & 0xFFFFFFFF, READ_REPORT_NAME.encode("ascii"), 0))
+            self.sent += 1
+        except LinkError:  # counted; the SITL runs free after a while without reports
+            self.failed += 1

@@ -12,6 +12,7 @@ is the key (MAVProxy's ``signing setup PASSPHRASE`` convention).
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import math
 import signal
@@ -27,7 +28,7 @@ from sitl_bridge.scenario_sim import load_sim_setup
 from sitl_bridge.server.server import ServerConfig, SitlServer, make_simulation
 
 __all__ = ["register", "add_arguments", "run_server", "config_from_args", "load_signing_key",
-           "main"]
+           "main", "warm_up"]
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -82,6 +83,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autopilot-mode", default="", metavar="MODE",
                         help="starting flight mode (arduplane: FBWA, ACRO, MANUAL; px4: "
                         "STABILIZED, MANUAL)")
+    parser.add_argument("--wait-for-reader", type=float, default=None, metavar="LEAD_S",
+                        help="hold vehicle time while it is more than LEAD_S vehicle seconds "
+                        "ahead of the ground station's read reports (NAMED_VALUE_INT GT_READ; "
+                        "groundtune tune's built-in SITL; a real vehicle does not wait)")
     parser.add_argument("--headless", action="store_true",
                         help="no periodic status line (for scripts and CI)")
 
@@ -110,7 +115,7 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
     return ServerConfig(udp_target=udp, udp_bind=bind,
                         tcp=("127.0.0.1", args.tcp) if args.tcp is not None else None,
                         speedup=args.speedup, seed=args.seed or 0, signing_key=key,
-                        params_file=args.params)
+                        params_file=args.params, reader_lead_s=args.wait_for_reader)
 
 
 def _sim_setup(path: Path | None, autopilot: str | None = None,
@@ -136,6 +141,7 @@ def run_server(config: ServerConfig, *, sim_config: object | None = None, standi
         0 on a clean stop.
     """
     sim = make_simulation(sim_config, seed=config.seed, standin=standin)
+    warm_up(sim)
     server = SitlServer(config, sim=sim)
     print(server.listening_line(), flush=True)
     old = {}
@@ -153,9 +159,19 @@ def run_server(config: ServerConfig, *, sim_config: object | None = None, standi
         if save_params is not None:
             server.params.save(save_params)
         server.close()
-    print(f"sitl_bridge stopped at vehicle time {server.vehicle_time_s:.3f} s "
-          f"({server.counters()})", flush=True)
+    held = "" if server.pace is None else (
+        f", held {server.pace.held_s:.1f} s waiting for the reader "
+        f"({server.pace.reports} read reports)")
+    print(f"sitl_bridge stopped at vehicle time {server.vehicle_time_s:.3f} s after "
+          f"{server.wall_elapsed_s:.1f} s{held} ({server.counters()})", flush=True)
     return 0
+
+
+def warm_up(sim: Any) -> None:
+    """Advance a copy of ``sim`` by one step so that its compiled path (numba, compiled on the
+    first call after a fresh clone: tens of seconds on a loaded machine) is ready before the
+    endpoint says it listens: a ground station then hears the first heartbeat at once."""
+    copy.deepcopy(sim).advance(0.02)
 
 
 def _status_printer(server: SitlServer) -> threading.Event:

@@ -12,6 +12,8 @@ scaled by N; if the simulation cannot keep up it runs as fast as it can and does
 catch up), ``math.inf`` is lock-step as fast as possible (the simulation advances in 20 ms
 chunks, polls the sockets between chunks, and waits for TCP clients that fall behind).
 HEARTBEAT goes out at its vehicle-time rate and at least once per wall-clock second.
+With ``reader_lead_s`` the clock (paced or lock-step) also waits for the ground station's read
+reports (sitl_bridge.server.pacing; the built-in SITL of ``groundtune tune`` only).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from typing import Any
 
 from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer
+from sitl_bridge.server.pacing import ReaderPace
 from sitl_bridge.server.telemetry import Frame, stream_message
 from sitl_bridge.server.transport import (
     Channel,
@@ -72,6 +75,10 @@ class ServerConfig:
         Loaded at start if it exists; target of PREFLIGHT_STORAGE.
     rates_hz : dict or None
         Initial stream rates by message id (None: the defaults of telemetry.py).
+    reader_lead_s : float or None
+        Hold the vehicle clock while it is this many vehicle seconds ahead of the ground
+        station's read reports (a simulator's courtesy; a real vehicle does not wait); None:
+        never wait (sitl_bridge.server.pacing).
     """
 
     udp_target: tuple[str, int] | None = ("127.0.0.1", 14550)
@@ -82,6 +89,7 @@ class ServerConfig:
     signing_key: bytes | None = None
     params_file: Path | None = None
     rates_hz: dict[int, float] | None = field(default=None, hash=False)
+    reader_lead_s: float | None = None
 
 
 def make_simulation(sim_config: object | None = None, *, seed: int = 0,
@@ -146,12 +154,14 @@ class SitlServer:
         if config.udp_target is not None:
             self.udp = UdpChannel(self.signing, config.udp_bind, config.udp_target)
         self.listener = TcpListener(*config.tcp) if config.tcp is not None else None
+        self.pace = ReaderPace(config.reader_lead_s) if config.reader_lead_s is not None else None
         self.tcp_clients: list[TcpChannel] = []
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._boot_unix_s = time.time()
+        self._anchor = (time.monotonic(), self._vt_us)  # wall and vehicle time of the paced clock
         self._last_hb_wall = 0.0
         self._busy_s = 0.0
         self._load_permille = 0
@@ -204,6 +214,8 @@ class SitlServer:
                   f"signing={'on' if self.signing.key else 'off'}",
                   f"sim={type(self.sim).__module__}.{type(self.sim).__name__}",
                   f"autopilot={self.autopilot}"]
+        if self.pace is not None:
+            parts.append(f"wait_for_reader={self.pace.lead_us / 1e6:g}s")
         return " ".join(parts)
 
     def counters(self) -> dict[str, int]:
@@ -254,26 +266,46 @@ class SitlServer:
     def serve_forever(self) -> None:
         """Run until :meth:`stop`. Sockets stay open (call :meth:`close`)."""
         wall0 = time.monotonic()
-        anchor_wall, anchor_vt = wall0, self._vt_us
+        self._anchor = (wall0, self._vt_us)
         while not self._stop.is_set():
             turn0 = time.monotonic()
             self._read_input()
             if math.isinf(self.config.speedup):
-                if not any(c.backlogged() for c in self.tcp_clients):
-                    self._advance_to(self._vt_us + LOCKSTEP_CHUNK_US)
-                timeout = 0.0 if not any(c.backlogged() for c in self.tcp_clients) else 0.05
+                timeout = self._turn_lockstep()
             else:
-                now = time.monotonic()
-                target = anchor_vt + int((now - anchor_wall) * self.config.speedup * 1e6)
-                self._advance_to(min(target, self._vt_us + int(MAX_LAG_S * 1e6)))
-                if target - self._vt_us > MAX_LAG_S * 1e6:  # cannot keep up: re-anchor
-                    anchor_wall, anchor_vt = time.monotonic(), self._vt_us
-                due = self.scheduler.next_due_us()
-                timeout = min(0.05, max(0.0, (due - target) / 1e6 / self.config.speedup))
+                timeout = self._turn_paced()
             self._flush_misc()
             self._account(turn0)
             self._wait(timeout)
         self.wall_elapsed_s = time.monotonic() - wall0
+
+    def _held(self) -> bool:
+        """The ground station's read reports hold the clock (``reader_lead_s``)."""
+        return self.pace is not None and self.pace.held(self._vt_us)
+
+    def _reader_limit(self, target_us: int) -> int:
+        limit = self.pace.limit_us() if self.pace is not None else None
+        return target_us if limit is None else min(target_us, max(self._vt_us, limit))
+
+    def _turn_lockstep(self) -> float:
+        """One 20-ms chunk unless a TCP client or the reader is behind; the select timeout."""
+        waiting = any(c.backlogged() for c in self.tcp_clients) or self._held()
+        if not waiting:
+            self._advance_to(self._reader_limit(self._vt_us + LOCKSTEP_CHUNK_US))
+        return 0.05 if waiting else 0.0
+
+    def _turn_paced(self) -> float:
+        """Advance to the wall clock's vehicle time (at most MAX_LAG_S at once, never past the
+        reader's limit); the select timeout."""
+        anchor_wall, anchor_vt = self._anchor
+        target = anchor_vt + int((time.monotonic() - anchor_wall) * self.config.speedup * 1e6)
+        self._advance_to(self._reader_limit(min(target, self._vt_us + int(MAX_LAG_S * 1e6))))
+        if target - self._vt_us > MAX_LAG_S * 1e6:  # cannot keep up (or held): re-anchor
+            self._anchor = (time.monotonic(), self._vt_us)
+        if self._held():
+            return 0.05  # a read report (input) wakes the loop sooner
+        due = self.scheduler.next_due_us()
+        return min(0.05, max(0.0, (due - target) / 1e6 / self.config.speedup))
 
     # --- loop pieces -------------------------------------------------------------------------
     def _channels(self) -> list[Channel]:
@@ -380,6 +412,8 @@ class SitlServer:
     def _dispatch(self, peer: Peer, msgs: list[Any], chan: Channel) -> None:
         out = (chan.send, self._broadcast)
         for msg in msgs:
+            if self.pace is not None and self.pace.note(msg):
+                continue
             try:
                 self.vehicle.handle(msg, id(chan), out)
             except Exception as err:  # noqa: BLE001 - one bad message must not down the vehicle
