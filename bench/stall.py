@@ -10,7 +10,10 @@ busy processes, side by side in the same run, as the reference.
 
 Per run it reports the outcome, the reason, the maneuvers flown, the wall time, and from the
 journal the slowest gain write (vehicle seconds from WriteGains to the last ParamConfirmed), and
-whether the pre-session gains were restored when it did not converge.
+whether the pre-session gains were restored when it did not converge. From the SITL's last line
+(sitl.log): the vehicle seconds flown, the effective speedup (vehicle seconds per SITL wall
+second) and the wall seconds its clock was held waiting for the ground station to read
+(``--wait-for-reader``); and whether the ground station warned of telemetry loss.
 
 Prints one JSON object, then a table. Never asserts.
 Run: ``.venv/bin/python bench/stall.py [--runs 10] [--busy 2] [--unloaded 0] [--seed S]``.
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -50,6 +54,21 @@ def _journal_figures(path: Path) -> dict[str, Any]:
     return {"slowest_write_vehicle_s": round(slowest, 2)}
 
 
+_STOPPED = re.compile(r"stopped at vehicle time ([0-9.]+) s after ([0-9.]+) s"
+                      r"(?:, held ([0-9.]+) s)?")
+
+
+def _sitl_figures(path: Path) -> dict[str, Any]:
+    """Vehicle seconds, effective speedup and seconds held, from the SITL's stopped line."""
+    found = _STOPPED.search(path.read_text()) if path.exists() else None
+    if found is None:
+        return {"vehicle_s": None, "speedup": None, "held_s": None}
+    vehicle_s, wall_s, held = float(found[1]), float(found[2]), found[3]
+    return {"vehicle_s": round(vehicle_s, 1),
+            "speedup": round(vehicle_s / wall_s, 1) if wall_s > 0 else None,
+            "held_s": float(held) if held is not None else None}
+
+
 def run_once(seed: int | None, busy: int, out: Path) -> dict[str, Any]:
     """One quick-start session with ``busy`` spinning processes beside it."""
     spinners = [subprocess.Popen(BUSY) for _ in range(busy)]
@@ -75,7 +94,8 @@ def run_once(seed: int | None, busy: int, out: Path) -> dict[str, Any]:
             "state": outcome.get("state"), "reason": outcome.get("reason"),
             "restored": outcome.get("restored"),
             "excitations": outcome.get("excitations"), "wall_s": round(wall, 1),
-            **_journal_figures(out / "journal.jsonl")}
+            "loss_warned": "telemetry is losing" in proc.stderr,
+            **_journal_figures(out / "journal.jsonl"), **_sitl_figures(out / "sitl.log")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,12 +127,18 @@ def main(argv: list[str] | None = None) -> int:
     }
     print(json.dumps(result, indent=2))
     print(f"\n{'run':>3} {'busy':>4} {'state':>8} {'conv':>5} {'man':>4} {'wall s':>7} "
-          f"{'write s':>8} {'restored':>8}  reason")
+          f"{'veh s':>7} {'x':>5} {'held s':>7} {'loss':>5} {'write s':>8} {'restored':>8}  "
+          "reason")
     for r in rows:
         print(f"{r['run']:>3} {r['busy']:>4} {str(r['state']):>8} {str(r['converged']):>5} "
-              f"{str(r['excitations']):>4} {r['wall_s']:>7} "
+              f"{str(r['excitations']):>4} {r['wall_s']:>7} {str(r['vehicle_s']):>7} "
+              f"{str(r['speedup']):>5} {str(r['held_s']):>7} {str(r['loss_warned']):>5} "
               f"{str(r['slowest_write_vehicle_s']):>8} {str(r['restored']):>8}  "
-              f"{r['reason']}")
+              f"{str(r['reason'])[:160]}")
+    walls = sorted(r["wall_s"] for r in loaded)
+    if walls:
+        print(f"\nwall time per loaded session: median {walls[len(walls) // 2]} s, "
+              f"min {walls[0]} s, max {walls[-1]} s")
     print(f"\nconverged under load: {result['loaded']['converged']}/{len(loaded)}"
           + (f"; without load: {result['unloaded']['converged']}/{len(free)}" if free else ""))
     return 0
