@@ -32,6 +32,7 @@ from typing import Any
 from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer
 from sitl_bridge.server.pacing import ReaderPace
+from sitl_bridge.server.simulation import make_simulation
 from sitl_bridge.server.telemetry import Frame, stream_message
 from sitl_bridge.server.transport import (
     Channel,
@@ -90,35 +91,6 @@ class ServerConfig:
     params_file: Path | None = None
     rates_hz: dict[int, float] | None = field(default=None, hash=False)
     reader_lead_s: float | None = None
-
-
-def make_simulation(sim_config: object | None = None, *, seed: int = 0,
-                    standin: bool = False) -> Any:
-    """The real :class:`sitl_bridge.sim.Simulation`, or the linear stand-in when asked for.
-
-    An import error of the real simulation (a missing compiled extension, say) is raised as it
-    is: the stand-in is only ever used on purpose, and then said so on stderr.
-
-    Parameters
-    ----------
-    sim_config : SimConfig, optional
-        Passed to the simulation (SimConfig defaults when None).
-    seed : int
-        Noise seed.
-    standin : bool
-        Use the fast linear stand-in (sitl_bridge.server._standin) instead.
-    """
-    if standin:
-        from sitl_bridge.server._standin import StandinSim
-
-        print("sitl_bridge: --standin: the linear stand-in plant, not the 6-DOF model",
-              file=sys.stderr)
-        return StandinSim(sim_config, seed=seed)
-    from sitl_bridge.config import SimConfig
-    from sitl_bridge.sim import Simulation
-
-    cfg = sim_config if isinstance(sim_config, SimConfig) else SimConfig()
-    return Simulation(cfg, seed=seed)
 
 
 class SitlServer:
