@@ -571,7 +571,10 @@ def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
         try:
             with BuiltinSitl(opts.scenario_path, speedup=opts.speedup, seed=opts.seed,
                              signing_key=opts.signing_key, log_path=run_dir / "sitl.log") as sitl:
-                return _drive(opts, sitl.url, run_dir, progress)
+                summary = _drive(opts, sitl.url, run_dir, progress)
+            if (note := sitl.pacing_note()) is not None:
+                progress(note)
+            return summary
         except OSError as err:
             raise LinkError(f"built-in SITL: {err}") from err
     except NoVehicle:

@@ -17,6 +17,7 @@ vehicle, or a SITL started by hand) sends no read reports and nothing waits.
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -36,6 +37,8 @@ _READY_TIMEOUT_S = 180.0  # the first start compiles the airframe (numba), ~50 s
 READ_LEAD_S = 1.0  # vehicle seconds the SITL may run ahead of the read reports (~300 datagrams)
 READ_REPORT_EVERY_S = 0.2  # vehicle seconds of telemetry read between two read reports
 READ_REPORT_NAME = "GT_READ"  # = sitl_bridge.server.pacing.READ_REPORT_NAME
+_STOPPED = re.compile(r"stopped at vehicle time ([0-9.]+) s after ([0-9.]+) s"
+                      r"(?:, held ([0-9.]+) s)?")
 
 
 def free_udp_port() -> int:
@@ -73,6 +76,8 @@ class BuiltinSitl:
             self._cmd += ["--signing-key", str(signing_key)]
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: BinaryIO | None = None
+        self._drainer: threading.Thread | None = None
+        self.last_line = ""  # the SITL's last status line ("... stopped at vehicle time ...")
 
     def start(self) -> BuiltinSitl:
         """Start the process and wait until it says where it listens.
@@ -102,6 +107,8 @@ class BuiltinSitl:
         return self
 
     def _keep(self, line: bytes) -> None:
+        if line.strip():
+            self.last_line = line.decode("utf-8", "replace").strip()
         if self._log is not None and line:
             try:
                 self._log.write(line)
@@ -116,7 +123,8 @@ class BuiltinSitl:
             self._keep(raw)
             line = raw.decode("utf-8", "replace")
             if "listening" in line:
-                threading.Thread(target=self._drain, daemon=True).start()
+                self._drainer = threading.Thread(target=self._drain, daemon=True)
+                self._drainer.start()
                 return
             if not line and self._proc.poll() is not None:
                 break
@@ -145,12 +153,27 @@ class BuiltinSitl:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait(5.0)
+        if self._drainer is not None:
+            self._drainer.join(2.0)  # its last line: how far it flew and how long it waited
         if self._proc.stdout is not None:
             self._proc.stdout.close()
         self._proc = None
         if self._log is not None:
             self._log.close()
             self._log = None
+
+    def pacing_note(self) -> str | None:
+        """After :meth:`stop`: the vehicle seconds flown, the effective speedup and the wall
+        seconds the SITL waited for the ground station, from its last line (None if absent)."""
+        found = _STOPPED.search(self.last_line)
+        if found is None:
+            return None
+        vehicle_s, wall_s, held = float(found[1]), float(found[2]), found[3]
+        text = f"built-in SITL: {vehicle_s:.0f} s of flight in {wall_s:.0f} s"
+        if wall_s > 0:
+            text += f" ({vehicle_s / wall_s:.1f}x real time"
+            text += f", {float(held):.0f} s of it waiting for this ground station)" if held else ")"
+        return text
 
     def __enter__(self) -> BuiltinSitl:
         return self.start()

@@ -21,3 +21,7 @@ def test_sitl_log_holds_the_status_lines(tmp_path: Path) -> None:
         assert sitl.url.startswith("udpin:127.0.0.1:")
     text = log.read_text()
     assert "sitl_bridge listening" in text and "speedup=20" in text, text
+    assert "wait_for_reader=1s" in text, text  # the built-in SITL waits for the ground station
+    note = sitl.pacing_note()  # from its last line: how far it flew, how fast, how long it waited
+    assert note is not None and note.startswith("built-in SITL: ") and "x real time" in note, (
+        note, text)
