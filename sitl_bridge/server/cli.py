@@ -21,6 +21,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from groundtune.core.excitation import ExcitationSpec
 from groundtune.errors import ScenarioError
 from groundtune.signing_key import load_signing_key  # one loader: refuses a non-private file
 from sitl_bridge.config import SimConfig
@@ -168,10 +169,15 @@ def run_server(config: ServerConfig, *, sim_config: object | None = None, standi
 
 
 def warm_up(sim: Any) -> None:
-    """Advance a copy of ``sim`` by one step so that its compiled path (numba, compiled on the
-    first call after a fresh clone: tens of seconds on a loaded machine) is ready before the
-    endpoint says it listens: a ground station then hears the first heartbeat at once."""
-    copy.deepcopy(sim).advance(0.02)
+    """Play an excitation on a copy of ``sim`` for one step, so that the first call of each
+    costly path is made before the endpoint says it listens: the compiled airframe (numba,
+    compiled after a fresh clone: ~50 s on a loaded machine) and the first excitation (its
+    signal generator's first call blocked the loop, heartbeats included, for 3 s on a loaded
+    machine: a ground station took that for a lost link)."""
+    twin = copy.deepcopy(sim)
+    twin.start_excitation(ExcitationSpec(shape="multisine", amplitude_rad=0.01, duration_s=10.0,
+                                         f_min_hz=0.2, f_max_hz=2.0, sign_pair_gap_s=3.0))
+    twin.advance(0.02)
 
 
 def _status_printer(server: SitlServer) -> threading.Event:

@@ -24,6 +24,7 @@ from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+from sitl_bridge.server.cli import warm_up
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -76,6 +77,7 @@ class Observer:
 def routed(tmp_path: Path) -> Iterator[tuple[SitlServer, str, Observer]]:
     master, gcs, observer_port = free_udp_port(), free_udp_port(), free_udp_port()
     sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=8)
+    warm_up(sim)  # first calls (compiled airframe, first excitation) before the clock runs
     server = SitlServer(ServerConfig(udp_target=("127.0.0.1", master), speedup=SPEEDUP, seed=8),
                         sim=sim)
     server.start()

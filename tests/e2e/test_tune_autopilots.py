@@ -28,6 +28,7 @@ from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+from sitl_bridge.server.cli import warm_up
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
@@ -45,6 +46,7 @@ class Vehicle:
         params = tmp / "vehicle.params"
         params.write_text("".join(f"{k},{v}\n" for k, v in PRE[scenario].items()))
         sim = make_simulation(sim_config(load_scenario(scenario)), seed=3)
+        warm_up(sim)  # first calls (compiled airframe, first excitation) before the clock runs
         self.server = SitlServer(ServerConfig(udp_target=target, speedup=3.0, seed=3,
                                               params_file=params), sim=sim)
         self.server.sim.autopilot.armed = armed

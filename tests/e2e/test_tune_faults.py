@@ -25,6 +25,7 @@ from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.testing.relay import FaultRelay, Faults
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+from sitl_bridge.server.cli import warm_up
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
@@ -39,6 +40,7 @@ class Vehicle:
         params = tmp / "vehicle.params"
         params.write_text("".join(f"{k},{v}\n" for k, v in PRE_SESSION.items()))
         sim = make_simulation(sim_config(load_scenario(PAPER)), seed=5)
+        warm_up(sim)  # first calls (compiled airframe, first excitation) before the clock runs
         self.server = SitlServer(ServerConfig(udp_target=target, speedup=speedup, seed=5,
                                               params_file=params), sim=sim)
         self.server.start()

@@ -25,6 +25,7 @@ from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.testing.relay import FaultRelay, Faults
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
+from sitl_bridge.server.cli import warm_up
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
@@ -38,6 +39,7 @@ def radio_link() -> Iterator[tuple[FaultRelay, str]]:
     radio = Faults(bandwidth_bytes_s=RADIO_B_S)
     relay = FaultRelay(("127.0.0.1", free_udp_port()), to_target=radio, from_target=radio)
     sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=3)
+    warm_up(sim)  # first calls (compiled airframe, first excitation) before the clock runs
     server = SitlServer(ServerConfig(udp_target=relay.address, speedup=SPEEDUP, seed=3), sim=sim)
     server.start()
     relay.target = server.udp_address  # type: ignore[assignment]
