@@ -124,6 +124,11 @@ class FaultRelay:
         self._t0 = time.monotonic()
 
     @property
+    def started_at(self) -> float:
+        """``time.monotonic()`` at :meth:`start`: the origin of the cuts' times."""
+        return self._t0
+
+    @property
     def address(self) -> Address:
         host, port = self.sock.getsockname()[:2]
         return str(host), int(port)

@@ -104,7 +104,8 @@ def test_ctrl_c_during_a_perturbation_restores_the_pre_session_gains(
     v, url = vehicle
     out = tmp_path / "run"
     proc = _tune(url, out)
-    _wait_for(lambda: "perturbation" in _roles(out / "journal.jsonl"), 120.0)
+    # wall seconds: a loaded machine (two busy processes beside the suite) took over 120 s
+    _wait_for(lambda: "perturbation" in _roles(out / "journal.jsonl"), 600.0)
     assert v.gains() != pytest.approx(PRE_SESSION)  # the session's gains are on the vehicle
     proc.send_signal(signal.SIGINT)
     text = proc.communicate(timeout=60)[0].decode()
@@ -119,14 +120,18 @@ def test_ctrl_c_during_a_perturbation_restores_the_pre_session_gains(
 def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains_and_resumes(
         tmp_path: Path) -> None:
     port = free_udp_port()
-    both = Faults(cuts=((6.0, 6.0),))
-    relay = FaultRelay(("127.0.0.1", port), to_target=both, from_target=both, seed=2)
+    relay = FaultRelay(("127.0.0.1", port), seed=2)
     v = Vehicle(relay.address, tmp_path)
     relay.target = v.server.udp_address  # type: ignore[assignment]
     relay.start()
     try:
         proc = _tune(f"udpout:{relay.address[0]}:{relay.address[1]}", tmp_path / "run")
-        text = proc.communicate(timeout=180)[0].decode()
+        # the cut starts once the first maneuver was commanded, not at a fixed wall time (on a
+        # loaded machine the ground station was still starting, and the cut missed the session)
+        _wait_for(lambda: _started(tmp_path / "run" / "journal.jsonl"), 600.0)
+        both = Faults(cuts=((time.monotonic() - relay.started_at + 0.5, 6.0),))
+        relay.faults = {"up": both, "down": both}
+        text = proc.communicate(timeout=600)[0].decode()
         journal = read_journal(tmp_path / "run" / "journal.jsonl")
         assert any(isinstance(e.event, ses.LinkLost) for e in journal.entries), text
         assert journal.entries[-1].state == "aborted", text
