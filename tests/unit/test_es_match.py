@@ -106,7 +106,7 @@ def test_monte_carlo_coverage_of_zeta_and_omega_n() -> None:
     for _ in range(runs):
         idn = identify(add_noise(clean, NoiseLevels(), rng),
                        IdentifyOptions(band_hz=BAND, method="frequency_response",
-                                       phugoid=False))
+                                       covariance="sensor", phugoid=False))
         sd = np.sqrt(np.diag(idn.metrics.cov))
         z = (idn.metrics.values - truth) / sd
         z_scores.append(z)
