@@ -65,11 +65,25 @@ its window.
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
-in (theta, tau) and ``S`` the residuals' noise variances: a bin with circular noise of power
-``P_c`` on ``Y_c`` has ``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``. ``P_c`` is the
-white sensor noise (``noise = "sensor"``, :mod:`.freqresp`) or the output-error residual power
-``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)`` (``noise = "residual"``, which also counts the
-LOES misfit as noise).
+in (theta, tau) and ``S`` the residuals' noise covariance. A bin's output noise ``N`` is
+circular with cross-power ``E[N_c conj(N_d)]``; its relative error ``N_c / (G_c U)`` gives
+the log-magnitude and phase residuals (``var(ln |G_hat|) = var(angle) = P_c / (2 |G_c U|^2)``
+on the diagonal, and the channels' covariance off it; :func:`_residual_covariance`).
+
+- ``noise = "sensor"``: the sensor noise, carried through the loop: ``N = n + G F``, ``n`` the
+  outputs' white sensor noise (from the spectrum above the band), ``F`` the fed-back sensor
+  noise that enters with the stick (found from the reported elevator, :mod:`.freqresp`), ``G``
+  the matched LOES. Without feedback it is white and independent per channel. Measured at the
+  paper's gains on the SITL in calm air (bench/fr_noise.py): sigma / scatter 0.94 (zeta), 1.03
+  (omega_n); the white-only model gave 0.64 on zeta (q's noise is 4-6x white below 1 Hz there).
+  Gusts are not sensor noise: in turbulence this model is optimistic (sigma / scatter 0.4).
+- ``noise = "residual"``: white, per channel, the output-error residual power
+  ``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)``: counts everything the fit leaves, the LOES
+  misfit included (calm air sigma / scatter 2.5-3.2, so conservative there; 0.8-1.3 in
+  turbulence, where gust noise dominates the misfit).
+
+A local-polynomial (LPM) noise estimate from the residuals was tried and measured dominated by
+the misfit, which is not smooth from bin to bin near the band's bottom (2.4x on zeta).
 """
 
 from __future__ import annotations
@@ -83,6 +97,7 @@ from scipy import optimize
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
 from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
+from groundtune.core.loop_noise import closed_loop_noise
 from groundtune.errors import IdentificationError
 
 __all__ = [
@@ -188,6 +203,7 @@ class MatchResult:
     model: ComplexArray
     noise_power: FloatArray
     window_s: tuple[float, float]
+    noise_cross: ComplexArray | None = None
 
 
 def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: float,
@@ -416,44 +432,65 @@ def _result(problem: _Problem, p: FloatArray, jac: FloatArray, window: tuple[flo
     fr = problem.fr
     g_hat, model, n_lin = problem.corrected(p)
     forced = model * fr.input_f[:, None]
-    if noise == "sensor":
-        power = fr.noise_power
-    else:
-        m, c = g_hat.shape
-        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
-        power = np.sum(np.abs((g_hat - model) * fr.input_f[:, None]) ** 2, axis=0) / dof
-    rel_var = power[None, :] / (2.0 * np.abs(forced) ** 2)  # (M, C) var of ln|.| and angle
-    var = np.concatenate([(_DB_PER_NEPER**2 * rel_var * problem.weight).T.ravel(),
-                          (PHASE_WEIGHT * _DEG_PER_RAD**2 * rel_var * problem.weight).T.ravel()])
+    cross = _noise_cross(fr, model, (g_hat - model) * fr.input_f[:, None], n_lin, noise)
+    points = _residual_covariance(cross, forced, problem.weight)
     if problem.projection is None:
-        cov, total_w = _sandwich(jac, var), float(np.sum(fr.log_weight))
-    else:
-        cov = _projected_sandwich(jac, var, problem.projection)
+        cov, total_w = _sandwich(jac, points), float(np.sum(fr.log_weight))
+    else:  # the projected residuals P r: their covariance P S P^T, blockwise
+        big = np.kron(np.eye(2 * len(fr.channels)), problem.projection)
+        cov = _sandwich(jac, big @ points @ big.T)
         total_w = float(np.sum(problem.projection.sum(axis=1) ** 2))  # N h
     r = problem.residuals(p).reshape(2, len(fr.channels), -1)
     channel_cost = np.sum(r**2, axis=(0, 2)) / total_w
+    power = np.real(np.einsum("mcc->c", cross)) / cross.shape[0]
     return MatchResult(theta=p[:6].copy(), tau_s=float(p[6]), cov=cov,
                        cost=float(np.sum(channel_cost)), channel_cost=channel_cost,
                        channels=fr.channels, freq_hz=fr.freq_hz, response=g_hat, model=model,
-                       noise_power=np.asarray(power, dtype=np.float64), window_s=window)
+                       noise_power=np.asarray(power, dtype=np.float64), window_s=window,
+                       noise_cross=cross)
+
+
+def _noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArray, n_lin: int,
+                 noise: str) -> ComplexArray:
+    """(M, C, C) noise cross-power ``E[N_c conj(N_d)]`` of the output transforms per bin.
+
+    ``"sensor"``: ``N = n + G F`` (module docstring), ``G`` the matched LOES; ``"residual"``:
+    white, independent channels of the residuals' power.
+    """
+    m, c = resid.shape
+    if noise == "residual":
+        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
+        power = np.sum(np.abs(resid) ** 2, axis=0) / dof
+        return np.asarray(np.repeat(np.diag(power).astype(np.complex128)[None], m, axis=0))
+    cross = fr.feedback_cross if fr.feedback_cross.size == c else np.zeros(c)
+    return closed_loop_noise(fr.noise_power, fr.feedback_power, cross, model)
+
+
+def _residual_covariance(cross: ComplexArray, forced: ComplexArray, weight: FloatArray
+                         ) -> FloatArray:
+    """Covariance of the weighted [dB; phase] residual vector from the bins' noise cross-power.
+
+    The relative error ``e_c = N_c / (G_c U)`` of a bin is circular: its real (log-magnitude)
+    and imaginary (phase) parts have ``cov(Re e_c, Re e_d) = cov(Im e_c, Im e_d) = Re x / 2``
+    and ``cov(Re e_c, Im e_d) = -Im x / 2``, ``x = E[e_c conj(e_d)]``; bins are independent.
+    """
+    m, c = forced.shape
+    rel = cross / (forced[:, :, None] * np.conj(forced[:, None, :]))
+    root = np.sqrt(weight)
+    scale = np.concatenate([_DB_PER_NEPER * root, np.sqrt(PHASE_WEIGHT) * _DEG_PER_RAD * root],
+                           axis=1)  # (M, 2C): [dB channels, phase channels]
+    half = 0.5 * rel
+    block = np.block([[half.real, -half.imag], [half.imag, half.real]])  # (M, 2C, 2C)
+    block = block * scale[:, :, None] * scale[:, None, :]
+    full = np.zeros((2 * c * m, 2 * c * m))
+    rows = (np.arange(2 * c)[None, :] * m + np.arange(m)[:, None])  # (M, 2C) residual index
+    full[rows[:, :, None], rows[:, None, :]] = block
+    return full
 
 
 def _sandwich(jac: FloatArray, var: FloatArray) -> FloatArray:
-    """``H^-1 J^T diag(var) J H^-1`` with ``H = J^T J`` (pseudo-inverse if singular)."""
+    """``H^-1 J^T S J H^-1`` with ``H = J^T J`` and ``S`` the residuals' covariance."""
     h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
-    middle = (jac * var[:, None]).T @ jac
-    cov = h_inv @ middle @ h_inv
-    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
-
-
-def _projected_sandwich(jac: FloatArray, var: FloatArray, projection: FloatArray) -> FloatArray:
-    """The sandwich for residuals ``P r`` of independent point residuals ``r`` (variances
-    ``var``, in blocks of M): ``H^-1 (sum_b (P^T J_b)^T diag(var_b) (P^T J_b)) H^-1``."""
-    n, m = projection.shape
-    h_inv = np.linalg.pinv(jac.T @ jac, rcond=1e-13)
-    middle = np.zeros((jac.shape[1], jac.shape[1]))
-    for b in range(jac.shape[0] // n):
-        pulled = projection.T @ jac[b * n:(b + 1) * n]  # (M, 7)
-        middle += (pulled * var[b * m:(b + 1) * m, None]).T @ pulled
+    middle = jac.T @ var @ jac
     cov = h_inv @ middle @ h_inv
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
