@@ -1,0 +1,35 @@
+"""The turbulence scenarios are the quick start's configuration (scenarios/paper_fr_pair.toml)
+with turbulence, twice the sensor noise, a 16-maneuver budget and the margins stated; nothing
+else differs (issue 15: measure the product's best configuration in the gusts)."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_scale"),
+           ("sitl", "turbulence_w20_m_s"), ("strategy", "max_maneuvers"),
+           ("safety", "min_gain_margin_db"), ("safety", "min_phase_margin_deg")}
+
+
+def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
+    out: dict[tuple[str, ...], Any] = {}
+    for k, v in d.items():
+        out |= _flat(v, prefix + (k,)) if isinstance(v, dict) else {prefix + (k,): v}
+    return out
+
+
+@pytest.mark.parametrize(("name", "w20"), [("turbulence", 3.0), ("turbulence_light", 7.7)])
+def test_turbulence_scenario_is_the_quick_start_in_gusts(name: str, w20: float) -> None:
+    base = _flat(tomllib.loads((SCENARIOS / "paper_fr_pair.toml").read_text()))
+    got = _flat(tomllib.loads((SCENARIOS / f"{name}.toml").read_text()))
+    differ = {k for k in base.keys() | got.keys() if base.get(k) != got.get(k)}
+    assert differ <= ALLOWED, sorted(differ - ALLOWED)
+    assert got[("sitl", "turbulence_w20_m_s")] == w20 and got[("sitl", "noise_scale")] == 2.0
+    assert got[("strategy", "name")] == "model_based"
+    assert got[("identification", "method")] == "frequency_response"
+    assert got[("excitation", "sign_pair_gap_s")] > 0.0
