@@ -105,7 +105,8 @@ class Connection:
     tlog : file to record to (None: no recording).
     signing_key : key file path (see :func:`load_signing_key`); None: no signing.
     heartbeat_period_s : period of our HEARTBEAT [s].
-    link_timeout_s : vehicle heartbeat silence taken as link loss [s].
+    link_timeout_s : vehicle silence taken as link loss [s]: no message of the vehicle (a
+        heartbeat, or any other once its heartbeat has made it the target) for this long.
     """
 
     def __init__(
@@ -217,6 +218,9 @@ class Connection:
             if self.vehicle is None:
                 self.vehicle = VehicleInfo(msg.get_srcSystem(), msg.get_srcComponent(),
                                            msg.type, msg.autopilot)
+        elif self.vehicle is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == (
+                self.vehicle.system_id, self.vehicle.component_id):
+            self._last_hb_in = time.monotonic()  # heard: on a lossy radio, any message counts
         for fn in list(self._listeners):
             fn(msg)
 
@@ -253,7 +257,7 @@ class Connection:
 
     @property
     def heartbeat_age_s(self) -> float | None:
-        """Seconds since the last vehicle heartbeat (None before the first)."""
+        """Seconds since the vehicle was last heard (None before its first heartbeat)."""
         return None if self._last_hb_in is None else time.monotonic() - self._last_hb_in
 
     @property

@@ -5,7 +5,8 @@ streams easily send 13 kB/s. :func:`plan_link` asks only for the messages that c
 the identification needs (by the vehicle profile's signal map), each at the lowest rate that
 serves the identification band, and turns every other stream of the profile off:
 
-* band signals (the short-period record: alpha, q, a_z, stick, elevator) at the larger of
+* band signals (the short-period record: alpha, q, a_z, stick, elevator; alpha only when the
+  identification reads it, see :func:`unused_signals`) at the larger of
   ``oversample`` x the band's top frequency and the rate whose sample interval is the window
   check's longest accepted gap (``max_gap_periods`` periods of that frequency), rounded up to a
   rate of :data:`RATE_LADDER_HZ`;
@@ -30,8 +31,8 @@ from groundtune.link._mav import mavlink
 from groundtune.link.signal_map import VehicleProfile
 
 __all__ = ["RATE_LADDER_HZ", "MARKER_RATE_HZ", "AIRSPEED_RATE_HZ", "StreamPlan", "LinkPlan",
-           "message_bytes", "minimum_budget_bps", "needed_signals", "band_rate_hz", "plan_link",
-           "format_plan"]
+           "message_bytes", "minimum_budget_bps", "needed_signals", "unused_signals",
+           "band_rate_hz", "plan_link", "format_plan"]
 
 MAVLINK2_HEADER_BYTES = 10
 MAVLINK2_CRC_BYTES = 2
@@ -99,15 +100,26 @@ def message_bytes(name: str, *, signed: bool = False) -> int:
     return MAVLINK2_HEADER_BYTES + payload + MAVLINK2_CRC_BYTES + extra
 
 
-def needed_signals(profile: VehicleProfile, excitation_source: str = "onboard") -> dict[str, str]:
+def unused_signals(method: str, channels: Iterable[str]) -> tuple[str, ...]:
+    """Record signals an identification never reads: alpha for the frequency-response method
+    without an ``alpha`` channel (it matches q/eta and a_z/eta; the delay comes from eta and
+    delta). The ground station neither streams nor checks them (a vehicle without a vane)."""
+    if method == "frequency_response" and "alpha" not in tuple(channels):
+        return ("alpha_rad",)
+    return ()
+
+
+def needed_signals(profile: VehicleProfile, excitation_source: str = "onboard",
+                   unused: Iterable[str] = ()) -> dict[str, str]:
     """Signal -> role (``band``, ``marker`` or ``airspeed``) the identification needs.
 
-    Every method builds the short-period record first (:data:`SIGNAL_FIELDS`, all of them, the
-    frequency-response method too, whose channels are a subset of its outputs), so all five are
-    band signals; the marker only when the excitation is onboard and the profile has it.
+    Every method builds the short-period record first (:data:`SIGNAL_FIELDS`), so those are
+    band signals, less ``unused`` (:func:`unused_signals`); the marker only when the excitation
+    is onboard and the profile has it.
     """
-    profile.require(SIGNAL_FIELDS)
-    roles = {name: "band" for name in SIGNAL_FIELDS}
+    skip = set(unused)
+    profile.require([n for n in SIGNAL_FIELDS if n not in skip])
+    roles = {name: "band" for name in SIGNAL_FIELDS if name not in skip}
     if excitation_source == "onboard" and "excitation_id" in profile.sources:
         roles["excitation_id"] = "marker"
     if "airspeed_m_s" in profile.sources:
@@ -158,16 +170,18 @@ def plan_link(
     reserve: float = DEFAULT_RESERVE,
     extra_off: Iterable[str] = (),
     speedup: float = 1.0,
+    unused: Iterable[str] = (),
 ) -> LinkPlan:
     """The plan for ``profile`` and identification band ``band_hz`` within ``budget_bps``
-    [bit/s per wall second; ``speedup`` vehicle seconds pass per wall second];
-    raises :class:`LinkBudgetError` when it cannot fit, naming the budget that would."""
+    [bit/s per wall second; ``speedup`` vehicle seconds pass per wall second], without the
+    record signals in ``unused`` (:func:`unused_signals`); raises :class:`LinkBudgetError`
+    when it cannot fit, naming the budget that would."""
     if not math.isfinite(budget_bps) or budget_bps <= 0.0:
         raise LinkBudgetError(f"link budget {budget_bps!r} bit/s: must be a positive number")
     if not 0.0 <= reserve < 1.0:
         raise ScenarioError(f"link budget reserve {reserve!r}: must be in [0, 1)")
     band = band_rate_hz(band_hz[1], oversample=oversample, max_gap_periods=max_gap_periods)
-    streams = _streams(profile, needed_signals(profile, excitation_source), band, signed)
+    streams = _streams(profile, needed_signals(profile, excitation_source, unused), band, signed)
     used = {s.message for s in streams}
     off = tuple(sorted((set(profile.streams_hz) | set(extra_off)) - used))
     if not speedup > 0.0:

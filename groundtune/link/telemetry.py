@@ -11,7 +11,7 @@ sorted, and exact duplicates (same vehicle time) are kept once.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -185,14 +185,21 @@ def extract_window(
     v0_m_s: float | None = None,
     checks: WindowChecks | None = None,
     band_hz: tuple[float, float] | None = None,
+    unused: Collection[str] = (),
 ) -> WindowResult:
     """The window's checked record (see :func:`groundtune.core.maneuvers.extract`); the
     saturation limits default to the profile's, and with ``band_hz`` (the identification band)
-    the window is judged by the information that arrived for that band. Raises DataError if the
-    profile lacks a signal the record needs, naming it."""
+    the window is judged by the information that arrived for that band. Record signals in
+    ``unused`` (the identification never reads them, :func:`groundtune.link.link_budget.
+    unused_signals`) are neither needed nor checked: the record holds zeros for them, at the
+    times of ``q_rad_s``. Raises DataError if the profile lacks a signal the record needs,
+    naming it."""
     prof = tel.profile
-    prof.require(SIGNAL_FIELDS)
+    prof.require([n for n in SIGNAL_FIELDS if n not in unused])
     chk = checks if checks is not None else WindowChecks(limits_rad=prof.limits_rad,
                                                          band_hz=band_hz)
-    signals = {name: tel.series(name) for name in prof.sources}
+    signals = {name: tel.series(name) for name in prof.sources if name not in unused}
+    for name in unused:
+        q = signals["q_rad_s"]
+        signals[name] = SignalSeries(q.t_s, np.zeros_like(q.values))
     return extract(window, signals, dt_s=dt_s, v0_m_s=v0_m_s, checks=chk, missing=prof.missing)

@@ -40,7 +40,7 @@ from groundtune.session.journal import (
     read_journal,
     rebuild_session,
 )
-from groundtune.session.link_health import start_telemetry
+from groundtune.session.link_health import scenario_unused_signals, start_telemetry
 from groundtune.session.link_patience import (
     RebootDetector,
     backlog,
@@ -58,7 +58,9 @@ __all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDete
 
 Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
-_ACK_TRIES = 3
+_ACK_TRIES = 8  # a radio losing 20 % each way answers 64 % of the tries; one 3-s cut spans 3
+PARAM_TRIES = 10  # PARAM_SET / PARAM_REQUEST_READ sent this often, 1 s apart (ParamIO's default 4)
+LINK_TIMEOUT_S = 5.0  # vehicle silence taken as link loss: a 3-s radio dropout is not one
 _ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
 _ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
 _ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
@@ -95,7 +97,7 @@ class TuneOptions:
     rrd: Path | None = None
     view: bool = False
     serve: bool = False
-    link_timeout_s: float = 3.0
+    link_timeout_s: float = LINK_TIMEOUT_S
     link_budget_bps: float | None = None  # None: the profile's default, else all its streams
 
 
@@ -332,7 +334,8 @@ class LiveDriver:
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
         try:
             res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0,
-                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz)
+                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz,
+                                 unused=scenario_unused_signals(self.scenario))
         except GroundtuneError as err:  # e.g. a signal the profile lacks: no estimate, no raise
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return
@@ -445,7 +448,8 @@ class LiveDriver:
         f_lo, f_hi = opts.band_hz
         opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
         try:
-            res = extract_window(self.tel, Window(t_start, now))
+            res = extract_window(self.tel, Window(t_start, now),
+                                 unused=scenario_unused_signals(self.scenario))
             if res.record is not None:
                 self.sink.log_live_estimate(now, identify(res.record, opts))
         except GroundtuneError:
@@ -528,7 +532,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         catch_up(conn)
         progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
                  f"journal {jpath}")
-        params = ParamIO(conn, profile.param_encoding)
+        params = ParamIO(conn, profile.param_encoding, tries=PARAM_TRIES)
         calibration = patiently(conn, lambda: params.read_calibration(
             profile.calibration_params()), lambda: None)
         tel = Telemetry(profile, calibration, system_id=vehicle.system_id)

@@ -20,12 +20,19 @@ from typing import Any
 
 from groundtune.errors import GroundtuneError
 from groundtune.link.connection import Connection
-from groundtune.link.link_budget import LinkPlan, format_plan, minimum_budget_bps, plan_link
+from groundtune.link.link_budget import (
+    LinkPlan,
+    format_plan,
+    minimum_budget_bps,
+    plan_link,
+    unused_signals,
+)
 from groundtune.link.signal_map import VehicleProfile
 from groundtune.session.journal import JournalWriter
 from groundtune.session.scenario import Scenario
 
 __all__ = ["LinkMonitor", "start_telemetry", "request_telemetry", "minimum_for",
+           "scenario_unused_signals",
            "LOSS_WARN_FRACTION", "LOSS_WINDOW_PACKETS"]
 
 Progress = Callable[[str], None]
@@ -56,9 +63,7 @@ def request_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scena
     if budget_bps is None:
         conn.request_streams(profile.streams_hz)
         return None
-    plan = plan_link(profile, scenario.identify_options().band_hz, budget_bps,
-                     excitation_source=str(scenario.excitation["source"]), signed=signed,
-                     speedup=speedup)
+    plan = _plan(profile, scenario, budget_bps, speedup=speedup, signed=signed)
     progress(format_plan(plan))
     journal.note("link_budget", budget_bps=budget_bps, bytes_per_s=plan.bytes_per_s,
                  share=plan.share, rates_hz=plan.rates_hz())
@@ -142,9 +147,20 @@ def minimum_for(profile: VehicleProfile, scenario: Scenario, *, speedup: float,
                 signed: bool) -> int | None:
     """The smallest budget [bit/s] of this identification (None: the profile cannot plan)."""
     try:
-        plan = plan_link(profile, scenario.identify_options().band_hz, 1e12,
-                         excitation_source=str(scenario.excitation["source"]), signed=signed,
-                         speedup=speedup)
+        plan = _plan(profile, scenario, 1e12, speedup=speedup, signed=signed)
     except GroundtuneError:  # a profile the planner cannot serve: no suggestion
         return None
     return minimum_budget_bps(plan)
+
+
+def scenario_unused_signals(scenario: Scenario) -> tuple[str, ...]:
+    """Record signals the scenario's identification never reads (not streamed, not checked)."""
+    opts = scenario.identify_options()
+    return unused_signals(opts.method, opts.channels)
+
+
+def _plan(profile: VehicleProfile, scenario: Scenario, budget_bps: float, *, speedup: float,
+          signed: bool) -> LinkPlan:
+    return plan_link(profile, scenario.identify_options().band_hz, budget_bps,
+                     excitation_source=str(scenario.excitation["source"]), signed=signed,
+                     speedup=speedup, unused=scenario_unused_signals(scenario))
