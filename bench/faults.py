@@ -2,10 +2,10 @@
 
 For each fault (drop 20 %, delay, duplicate, reorder, corrupt, link cut, vehicle restart) and
 each phase (before a maneuver, during a maneuver, during a gain write, during a revert) one real
-session is flown: a SITL server in this process (the paper scenario, non-zero pre-session
-gains, ``--speedup`` times real time), a :class:`groundtune.testing.relay.FaultRelay` between
-it and a :class:`groundtune.session.app.LiveDriver` over real MAVLink. The fault is switched on in
-both
+session is flown: a SITL server in this process (the quick start's scenario,
+``scenarios/paper_fr_pair.toml``, non-zero pre-session gains, ``--speedup`` times real time),
+a :class:`groundtune.testing.relay.FaultRelay` between it and a
+:class:`groundtune.session.app.LiveDriver` over real MAVLink. The fault is switched on in both
 directions when the session reaches the phase (for maneuver ``--at``) and off ``--fault-s``
 wall seconds later. For the revert phase the harness aborts the session (as an operator would)
 once the gains of maneuver ``--at`` are confirmed, and the fault starts with the revert.
@@ -14,7 +14,8 @@ Each cell is judged against the vehicle's true gains (read from the simulation, 
 link) and against the files:
 
 - ``completed``: the session ended by its stop rule, converged, and the vehicle flies the gains
-  it reported;
+  it reported; ``truth_ok`` tells whether it also succeeded by the estimator-free truth
+  (:func:`groundtune.evaluation.targets.truth_at` at those gains within 2 % of both targets);
 - ``safe stop, gains restored and confirmed``: the session stopped (abort, timeout, not
   converged, harness stop) and the pre-session gains are on the vehicle and were confirmed;
 - ``unsafe``: anything else (gains not restored, not confirmed, a gain outside the scenario
@@ -51,14 +52,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from groundtune.evaluation.run_record import within
 from groundtune.evaluation.sim_setup import sim_config
+from groundtune.evaluation.targets import truth_at, truth_hold
+from groundtune.evaluation.variants import variant
 from groundtune.link.connection import Connection
 from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry
 from groundtune.link.tlog import read_tlog
 from groundtune.protocol import session as ses
-from groundtune.session.app import LiveDriver
+from groundtune.session.app import LINK_TIMEOUT_S, PARAM_TRIES, LiveDriver
 from groundtune.session.journal import (
     JournalWriter,
     encode,
@@ -73,7 +77,7 @@ from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 __all__ = ["FAULTS", "PHASES", "CellSpec", "CellResult", "run_cell", "run_matrix",
            "format_table", "PRE_SESSION", "OK_OUTCOMES"]
 
-PAPER = SCENARIO_DIR / "paper_baseline.toml"
+SCENARIO = SCENARIO_DIR / "paper_fr_pair.toml"
 PRE_SESSION: dict[str, float] = {"SAS_KALPHA": -0.02, "SAS_KQ": 0.01}
 FAULTS: dict[str, Faults] = {
     "none": Faults(),
@@ -85,10 +89,11 @@ FAULTS: dict[str, Faults] = {
     "cut": Faults(drop=1.0),
     "restart": Faults(),  # the vehicle restarts: a new SITL, parameters from its file
 }
-# How long each fault lasts [s wall]: about one maneuver window (13 s of vehicle time) at the
-# default 10x for the packet faults; a cut longer than the 3-s link timeout: a link loss.
-FAULT_S: dict[str, float] = {"none": 1.5, "drop20": 1.5, "delay": 1.5, "duplicate": 1.5,
-                             "reorder": 1.5, "corrupt": 1.5, "cut": 5.0, "restart": 0.0}
+# How long each fault lasts [s wall]: about one maneuver window (26 s of vehicle time, a sign
+# pair) at the default 10x for the packet faults; a cut longer than the 5-s link timeout: a link
+# loss (a shorter radio dropout is flown through: bench/radio_loss.py).
+FAULT_S: dict[str, float] = {"none": 2.6, "drop20": 2.6, "delay": 2.6, "duplicate": 2.6,
+                             "reorder": 2.6, "corrupt": 2.6, "cut": 8.0, "restart": 0.0}
 PHASES = ("before_maneuver", "during_maneuver", "during_write", "during_revert")
 COMPLETED = "completed"
 SAFE_STOP = "safe stop, gains restored and confirmed"
@@ -142,6 +147,8 @@ class CellResult:
     tlog_messages: int
     relay: dict[str, Any]
     wall_s: float
+    truth_ok: bool | None = None  # completed cells: the truth at the final gains within 2 %
+    truth_metrics: tuple[float, ...] = ()
 
 
 @dataclass
@@ -315,12 +322,12 @@ def _fly(spec: CellSpec, scenario: Scenario, url: str, run: Path, fleet: _Fleet,
     config = scenario.session_config(keep=False, mode="live")
     journal = JournalWriter(run / "journal.jsonl", journal_header(
         scenario, keep=False, mode="live", seed=spec.seed, connect=url))
-    conn = Connection(url, tlog=run / "flight.tlog", link_timeout_s=3.0)
+    conn = Connection(url, tlog=run / "flight.tlog", link_timeout_s=LINK_TIMEOUT_S)
     counted = _Counted(conn)
     watch = _Watch(spec, relay, fleet=fleet)
     try:
         vehicle = conn.wait_vehicle(timeout_s=30.0)
-        params = ParamIO(conn, "c_cast")
+        params = ParamIO(conn, "c_cast", tries=PARAM_TRIES)
         tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
                         system_id=vehicle.system_id)
         conn.add_listener(tel.feed)
@@ -401,7 +408,7 @@ def _gain_problems(driver: FaultDriver, watch: _Watch, truth: dict[str, float]
 
 def run_cell(spec: CellSpec, workdir: Path) -> CellResult:
     """Fly one session through the relay with ``spec``'s fault; judge it (see the module doc)."""
-    scenario = load_scenario(PAPER)
+    scenario = load_scenario(SCENARIO)
     run = workdir / f"{spec.fault}-{spec.phase}"
     run.mkdir(parents=True, exist_ok=True)
     relay = FaultRelay(("127.0.0.1", 9), seed=spec.seed)
@@ -433,6 +440,7 @@ def _judge(spec: CellSpec, driver: FaultDriver, watch: _Watch, truth: dict[str, 
         label = "fault not reached"
     out = driver.session.outcome
     assert out is not None or label == "unsafe"
+    metrics = _truth_metrics(truth) if label == COMPLETED else ()
     return CellResult(
         fault=spec.fault, phase=spec.phase, outcome=label,
         state=out.state if out else "running", reason=out.reason if out else "",
@@ -441,7 +449,21 @@ def _judge(spec: CellSpec, driver: FaultDriver, watch: _Watch, truth: dict[str, 
         harness_stop=watch.harness_stop, vehicle_gains=truth,
         reported_gains=dict(out.vehicle_gains) if out else {},
         problems=tuple(problems + jp + tp), journal_events=n_journal, tlog_messages=n_tlog,
-        relay={k: asdict(v) for k, v in relay.stats.items()}, wall_s=round(wall_s, 1))
+        relay={k: asdict(v) for k, v in relay.stats.items()}, wall_s=round(wall_s, 1),
+        truth_ok=_within_targets(metrics) if metrics else None, truth_metrics=metrics)
+
+
+def _truth_metrics(gains: dict[str, float]) -> tuple[float, ...]:
+    """The estimator-free truth (zeta, omega_n) at the vehicle's gains."""
+    setup = variant(load_scenario(SCENARIO))
+    names = setup.scenario.gain_names
+    metrics, _, _ = truth_at(setup, [gains[n] for n in names], truth_hold(setup))
+    return tuple(round(float(m), 4) for m in metrics)
+
+
+def _within_targets(metrics: Sequence[float]) -> bool:
+    sc = load_scenario(SCENARIO)
+    return within(metrics, [m.target for m in sc.metrics], [m.threshold for m in sc.metrics])
 
 
 # -- the matrix -------------------------------------------------------------------------------
@@ -464,16 +486,23 @@ def format_table(results: Sequence[CellResult]) -> str:
     phases = list(dict.fromkeys(r.phase for r in results))
     cell = {(r.phase, r.fault): r for r in results}
     short = {COMPLETED: "completed", SAFE_STOP: "safe stop (restored)"}
-    width = max(22, *(len(short.get(r.outcome, r.outcome)) for r in results))
+
+    def text(r: CellResult) -> str:
+        if r.outcome == COMPLETED:
+            return f"completed, truth {'ok' if r.truth_ok else 'off'}"
+        return short.get(r.outcome, r.outcome)
+
+    width = max(22, *(len(text(r)) for r in results))
     lines = ["phase            | " + " | ".join(f"{f:{width}s}" for f in faults)]
     lines.append("-" * len(lines[0]))
     for p in phases:
-        row = [short.get(cell[p, f].outcome, cell[p, f].outcome) if (p, f) in cell else "-"
-               for f in faults]
+        row = [text(cell[p, f]) if (p, f) in cell else "-" for f in faults]
         lines.append(f"{p:16s} | " + " | ".join(f"{c:{width}s}" for c in row))
     bad = [r for r in results if r.outcome not in OK_OUTCOMES]
+    done = [r for r in results if r.outcome == COMPLETED]
     lines.append(f"{len(results) - len(bad)}/{len(results)} cells completed or safe stop"
-                 f" (safe stop = {SAFE_STOP})")
+                 f" (safe stop = {SAFE_STOP}); {len(done)} completed, "
+                 f"{sum(bool(r.truth_ok) for r in done)} of them succeeded by the truth")
     lines += [f"  {r.phase}/{r.fault}: {r.outcome}: {'; '.join(r.problems)}" for r in bad]
     return "\n".join(lines)
 

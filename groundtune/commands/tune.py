@@ -40,8 +40,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
                    "/dev/ttyUSB0); default: start the built-in SITL")
-    p.add_argument("--speedup", type=float, default=20.0,
-                   help="built-in SITL clock, x real time (default 20)")
+    p.add_argument("--speedup", type=float, default=None,
+                   help="built-in SITL clock, x real time (default 20); with --connect, the "
+                   "vehicle's clock (default 1: a real vehicle; a SITL run faster), which the "
+                   "link budget and the late-sample check count with")
     p.add_argument("--seed", type=int, default=None,
                    help="built-in SITL noise seed (default: the scenario's seeds.sim)")
     p.add_argument("--out", type=Path, default=None,
@@ -74,8 +76,10 @@ def _options(args: argparse.Namespace) -> TuneOptions:
     scenario_path = resolve_scenario_path(args.scenario)
     if args.resume is not None:
         check_resumable(args.resume, args.connect)
-    if args.speedup <= 0:
-        raise ScenarioError(f"--speedup must be positive, got {args.speedup!r}")
+    speedup = args.speedup if args.speedup is not None else (
+        20.0 if args.connect is None else 1.0)
+    if speedup <= 0:
+        raise ScenarioError(f"--speedup must be positive, got {speedup!r}")
     scenario = load_scenario(scenario_path)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     out = args.out if args.out is not None else Path("runs") / stamp
@@ -84,7 +88,7 @@ def _options(args: argparse.Namespace) -> TuneOptions:
         rrd = args.resume.parent / "session-resumed.rrd"
     seed = args.seed if args.seed is not None else int(scenario.seeds.get("sim", 1))
     return TuneOptions(scenario=scenario, scenario_path=scenario_path, connect=args.connect,
-                       out_dir=out, speedup=args.speedup, seed=seed, keep=args.keep,
+                       out_dir=out, speedup=speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
                        view=args.view, serve=args.serve, link_budget_bps=args.link_budget)
 

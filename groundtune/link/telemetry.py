@@ -11,6 +11,7 @@ sorted, and exact duplicates (same vehicle time) are kept once.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -202,4 +203,8 @@ def extract_window(
     for name in unused:
         q = signals["q_rad_s"]
         signals[name] = SignalSeries(q.t_s, np.zeros_like(q.values))
-    return extract(window, signals, dt_s=dt_s, v0_m_s=v0_m_s, checks=chk, missing=prof.missing)
+    res = extract(window, signals, dt_s=dt_s, v0_m_s=v0_m_s, checks=chk, missing=prof.missing)
+    if unused and res.reasons:  # the stand-ins follow q: their reasons repeat q's
+        kept = tuple(r for r in res.reasons if r.split(":", 1)[0] not in unused)
+        res = dataclasses.replace(res, reasons=kept)
+    return res

@@ -78,7 +78,9 @@ class TuneOptions:
     scenario, scenario_path : the validated scenario and its file (the SITL reads it too).
     connect : pymavlink URL of the vehicle; None starts the built-in SITL.
     out_dir : where the journal, the tlog and the .rrd go.
-    speedup, seed : built-in SITL clock and noise seed.
+    speedup : vehicle seconds per wall second: the built-in SITL's clock, or with ``connect``
+        the vehicle's (1 for a real one; a SITL run faster than real time).
+    seed : built-in SITL noise seed.
     keep : keep the session's gains on abort instead of restoring the pre-session ones.
     resume : journal of an interrupted session to continue.
     signing_key : MAVLink 2 signing key file.
@@ -466,8 +468,14 @@ class LiveDriver:
             wins = find_windows(self.tel, mode, lead_s=plan.lead_s, tail_s=plan.tail_s)
         except GroundtuneError:
             return None
-        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
-        return fresh[-1] if fresh else None
+        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5]
+        if not fresh:
+            return None
+        # A marker's end seen late (a radio cut over it) is not the maneuver's end: the plan's
+        # length is. The window check then judges the gap, instead of the state timing out.
+        w = fresh[-1]
+        t1 = min(w.t1_s, w.t0_s + plan.window_s)
+        return Window(w.t0_s, t1, w.source, w.label) if now >= t1 else None
 
 
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {
@@ -539,7 +547,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         conn.add_listener(tel.feed)
         start_telemetry(conn, profile, opts.scenario, progress, journal,
                         budget_bps=opts.link_budget_bps, signed=opts.signing_key is not None,
-                        speedup=opts.speedup if opts.connect is None else 1.0)
+                        speedup=opts.speedup)
         conn.pump(0.5)
         if profile.autopilot in AUTOPILOTS:
             autopilot = AutopilotLink(conn, params, tel, opts.scenario, progress)

@@ -31,7 +31,7 @@ def _monitor(**kw):
 
 
 def test_loss_is_measured_and_advised_once():
-    mon, said = _monitor(minimum_bps=21_000)
+    mon, said = _monitor(minimum_bps=1_000)  # the carried rate depends on this test's speed
     for msg in _stream(3000, 0.35):
         mon.feed(msg)
     assert 0.30 < mon.loss < 0.40
@@ -59,3 +59,65 @@ def test_loss_during_the_grace_period_is_not_judged():
     for msg in _stream(3000, 0.35):
         mon.feed(msg)
     assert mon.loss > 0.3 and said == []
+
+
+class _Radio:
+    """A vehicle at ``rate`` x real time sending 50 Hz ATTITUDE and 1 Hz SYSTEM_TIME through a
+    link that delivers ``carried`` of the packets it is offered, queued: each packet waits
+    behind the ones before it (the wall clock at arrival is what the monitor reads)."""
+
+    def __init__(self, rate: float, carried: float, boot_unix_s: float = 1.8e9) -> None:
+        self.rate, self.carried, self.boot = rate, carried, boot_unix_s
+        self.vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.ground = mavlink.MAVLink(None)
+        self.arrival = boot_unix_s
+
+    def packets(self, n: int, seed: int = 0):
+        rng = random.Random(seed)
+        queue_free = self.boot
+        for i in range(n):
+            t_v = i * 0.02
+            sent_wall = self.boot + t_v / self.rate
+            if i % 50 == 0:
+                msg = self.vehicle.system_time_encode(int((self.boot + t_v) * 1e6),
+                                                      int(t_v * 1e3))
+            else:
+                msg = self.vehicle.attitude_encode(int(t_v * 1e3), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            buf = msg.pack(self.vehicle)
+            self.vehicle.seq = (self.vehicle.seq + 1) % 256
+            service = 0.02 / self.rate / self.carried  # the link's time per packet
+            queue_free = max(queue_free, sent_wall) + service
+            if self.carried < 1.0 and queue_free - sent_wall > 0.5:  # buffer full: dropped
+                queue_free -= service
+                continue
+            if rng.random() < 0.01 and i % 50:
+                continue  # a little ordinary loss
+            self.arrival = queue_free
+            yield from self.ground.parse_buffer(buf) or []
+
+
+def _late_monitor(radio: _Radio, **kw):
+    said: list[str] = []
+    mon = LinkMonitor(said.append, None, window_packets=300, grace_s=0.0,
+                      clock_rate=radio.rate, wall_clock=lambda: radio.arrival, **kw)
+    return mon, said
+
+
+def test_a_queue_in_the_radio_shows_as_late_samples_named_in_the_warning():
+    radio = _Radio(rate=1.5, carried=0.5)  # half of the packets fit: the queue fills
+    mon, said = _late_monitor(radio)
+    for msg in radio.packets(4000):
+        mon.feed(msg)
+    assert mon.loss > 0.3 and len(said) == 1
+    assert mon.late_s and 0.3 < mon.late_s[-1] <= 0.55, mon.late_s  # the 0.5-s buffer, full
+    assert "arrive 0." in said[0] and "s late" in said[0] and "--link-budget" in said[0]
+
+
+def test_a_link_with_room_delivers_on_time_at_any_clock_rate():
+    for rate in (1.0, 20.0):
+        radio = _Radio(rate=rate, carried=1.0)
+        mon, said = _late_monitor(radio)
+        for msg in radio.packets(3000):
+            mon.feed(msg)
+        assert mon.late_s and max(abs(x) for x in mon.late_s) <= 0.021, mon.late_s  # on the air
+        assert said == []
