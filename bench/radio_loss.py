@@ -84,9 +84,9 @@ class SeedResult:
     wall_s: float
 
 
-def _tune(url: str, out: Path) -> subprocess.CompletedProcess[bytes]:
+def _tune(url: str, out: Path, speedup: float) -> subprocess.CompletedProcess[bytes]:
     cmd = [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario",
-           str(SCENARIO), "--out", str(out), "--no-rrd", "--json"]
+           str(SCENARIO), "--out", str(out), "--no-rrd", "--json", "--speedup", f"{speedup:g}"]
     env = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
     return subprocess.run(cmd, capture_output=True, env=env, timeout=1800, check=False)
 
@@ -126,7 +126,7 @@ def run_seed(seed: int, radio: Radio, speedup: float, work: Path) -> SeedResult:
     t0 = time.monotonic()
     run = work / f"seed{seed}"
     try:
-        proc = _tune(f"udpout:{relay.address[0]}:{relay.address[1]}", run)
+        proc = _tune(f"udpout:{relay.address[0]}:{relay.address[1]}", run, speedup)
         if run.exists():
             (run / "tune.out").write_bytes(proc.stderr)  # the progress lines
         k_alpha, k_q = (float(g) for g in server.sim.gains)

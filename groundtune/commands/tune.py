@@ -23,7 +23,9 @@ from groundtune.session.scenario import (
 )
 from groundtune.session.summary import format_summary, summary_json
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "BUILTIN_SPEEDUP"]
+
+BUILTIN_SPEEDUP = 20.0  # the built-in SITL's clock without --speedup [x real time]
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -41,7 +43,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    help="vehicle link, pymavlink syntax (udpin:127.0.0.1:14550, tcp:host:port, "
                    "/dev/ttyUSB0); default: start the built-in SITL")
     p.add_argument("--speedup", type=float, default=None,
-                   help="built-in SITL clock, x real time (default 20); with --connect, the "
+                   help=f"built-in SITL clock, x real time (default {BUILTIN_SPEEDUP:g}); with "
+                   "--connect, the "
                    "vehicle's clock (default 1: a real vehicle; a SITL run faster), which the "
                    "link budget and the late-sample check count with")
     p.add_argument("--seed", type=int, default=None,
@@ -77,7 +80,7 @@ def _options(args: argparse.Namespace) -> TuneOptions:
     if args.resume is not None:
         check_resumable(args.resume, args.connect)
     speedup = args.speedup if args.speedup is not None else (
-        20.0 if args.connect is None else 1.0)
+        BUILTIN_SPEEDUP if args.connect is None else 1.0)
     if speedup <= 0:
         raise ScenarioError(f"--speedup must be positive, got {speedup!r}")
     scenario = load_scenario(scenario_path)

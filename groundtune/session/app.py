@@ -40,7 +40,11 @@ from groundtune.session.journal import (
     read_journal,
     rebuild_session,
 )
-from groundtune.session.link_health import scenario_unused_signals, start_telemetry
+from groundtune.session.link_health import (
+    check_link_budget,
+    scenario_unused_signals,
+    start_telemetry,
+)
 from groundtune.session.link_patience import (
     RebootDetector,
     backlog,
@@ -571,6 +575,9 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
 def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
     """Run one tuning session (against the built-in SITL when ``opts.connect`` is None)."""
     run_dir = opts.out_dir if opts.resume is None else opts.resume.parent
+    check_link_budget(load_profile(str(opts.scenario.vehicle.get("profile", "sitl"))),
+                      opts.scenario, opts.link_budget_bps, speedup=opts.speedup,
+                      signed=opts.signing_key is not None)  # refused: no run folder
     fresh = opts.resume is None and not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:

@@ -39,7 +39,7 @@ from groundtune.session.journal import JournalWriter
 from groundtune.session.scenario import Scenario
 
 __all__ = ["LinkMonitor", "start_telemetry", "request_telemetry", "minimum_for",
-           "scenario_unused_signals",
+           "scenario_unused_signals", "check_link_budget",
            "LOSS_WARN_FRACTION", "LOSS_WINDOW_PACKETS"]
 
 Progress = Callable[[str], None]
@@ -63,6 +63,15 @@ def start_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scenari
                                                   signed=signed))
     conn.add_listener(monitor.feed)
     return monitor
+
+
+def check_link_budget(profile: VehicleProfile, scenario: Scenario, budget_bps: float | None, *,
+                      speedup: float, signed: bool) -> None:
+    """Refuse a budget (given, else the profile's) that cannot carry the plan, before anything
+    is connected or written: the plan needs no vehicle. Raises LinkBudgetError."""
+    budget = budget_bps if budget_bps is not None else profile.link_budget_bps
+    if budget is not None:
+        _plan(profile, scenario, budget, speedup=speedup, signed=signed)
 
 
 def request_telemetry(conn: Connection, profile: VehicleProfile, scenario: Scenario,

@@ -2,8 +2,10 @@
 6 000 bytes/s (a 57 600-baud radio carries about 5 kB/s).
 
 With ``--link-budget 40000`` the ground station asks only for what the identification needs at
-the band's rates and the session completes; without it, the default streams overflow the link
-and the ground station says so, once, in its output and the journal.
+the band's rates (the quick start's q and a_z identification: no vane stream) and the session
+completes and succeeds by the estimator-free truth at the gains the vehicle flies; without it,
+the default streams overflow the link and the ground station says so, once, in its output and
+the journal: the loss, the samples arriving late (the radio's queue), and what to do.
 """
 
 from __future__ import annotations
@@ -19,7 +21,10 @@ from pathlib import Path
 
 import pytest
 
+from groundtune.evaluation.run_record import within
 from groundtune.evaluation.sim_setup import sim_config
+from groundtune.evaluation.targets import truth_at, truth_hold
+from groundtune.evaluation.variants import variant
 from groundtune.session.builtin_sitl import free_udp_port
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
@@ -28,13 +33,13 @@ from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
-SCENARIO = SCENARIO_DIR / "paper_model_based.toml"
+SCENARIO = SCENARIO_DIR / "paper_fr_pair.toml"
 RADIO_B_S = 6000.0
 SPEEDUP = 1.5  # the budget is per wall second: 1.5 vehicle seconds of telemetry per second
 
 
 @pytest.fixture
-def radio_link() -> Iterator[tuple[FaultRelay, str]]:
+def radio_link() -> Iterator[tuple[FaultRelay, str, SitlServer]]:
     radio = Faults(bandwidth_bytes_s=RADIO_B_S)
     relay = FaultRelay(("127.0.0.1", free_udp_port()), to_target=radio, from_target=radio)
     sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=3)
@@ -43,7 +48,7 @@ def radio_link() -> Iterator[tuple[FaultRelay, str]]:
     relay.target = server.udp_address  # type: ignore[assignment]
     relay.start()
     try:
-        yield relay, f"udpout:{relay.address[0]}:{relay.address[1]}"
+        yield relay, f"udpout:{relay.address[0]}:{relay.address[1]}", server
     finally:
         relay.stop()
         server.stop()
@@ -52,7 +57,7 @@ def radio_link() -> Iterator[tuple[FaultRelay, str]]:
 
 def _tune(url: str, out: Path, *extra: str) -> subprocess.Popen[bytes]:
     cmd = [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario",
-           str(SCENARIO), "--out", str(out), "--no-rrd", *extra]
+           str(SCENARIO), "--out", str(out), "--no-rrd", "--speedup", f"{SPEEDUP:g}", *extra]
     env = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
 
@@ -66,23 +71,35 @@ def _notes(journal: Path, what: str) -> list[dict]:
     return out
 
 
+def _succeeded_by_the_truth(server: SitlServer) -> tuple[bool, tuple[float, ...]]:
+    setup = variant(load_scenario(SCENARIO))
+    metrics, _, _ = truth_at(setup, tuple(server.sim.gains), truth_hold(setup))
+    sc = setup.scenario
+    return within(metrics, [m.target for m in sc.metrics],
+                  [m.threshold for m in sc.metrics]), metrics
+
+
 def test_session_completes_through_a_6000_byte_radio_with_a_link_budget(
-        radio_link: tuple[FaultRelay, str], tmp_path: Path) -> None:
-    relay, url = radio_link
+        radio_link: tuple[FaultRelay, str, SitlServer], tmp_path: Path) -> None:
+    relay, url, server = radio_link
     proc = _tune(url, tmp_path / "run", "--link-budget", "40000")
-    text = proc.communicate(timeout=600)[0].decode()
+    text = proc.communicate(timeout=900)[0].decode()
     journal = read_journal(tmp_path / "run" / "journal.jsonl")
     assert journal.entries[-1].state == "done", text
-    assert "link budget 40000 bit/s" in text and "HIGHRES_IMU" in text, text
+    assert "link budget 40000 bit/s" in text and "ATTITUDE" in text, text
+    assert "off: AOA_SSA" in text, text  # q and a_z only: no vane stream
     plan = _notes(tmp_path / "run" / "journal.jsonl", "link_budget")
-    assert plan and plan[0]["bytes_per_s"] <= 5000, plan
+    assert plan and plan[0]["bytes_per_s"] <= 5000 * 0.9, plan
+    assert plan[0]["rates_hz"]["AOA_SSA"] == 0.0, plan
     assert "losing" not in text, text
-    assert proc.returncode in (0, 1), text  # converged or not, the session ran to its end
+    assert proc.returncode == 0, text  # converged
+    ok, metrics = _succeeded_by_the_truth(server)
+    assert ok, (metrics, text)
 
 
 def test_without_a_budget_the_overloaded_link_is_reported_once(
-        radio_link: tuple[FaultRelay, str], tmp_path: Path) -> None:
-    relay, url = radio_link
+        radio_link: tuple[FaultRelay, str, SitlServer], tmp_path: Path) -> None:
+    relay, url, _ = radio_link
     proc = _tune(url, tmp_path / "run")
     journal = tmp_path / "run" / "journal.jsonl"
     end = time.monotonic() + 180.0
@@ -95,6 +112,9 @@ def test_without_a_budget_the_overloaded_link_is_reported_once(
     notes = _notes(journal, "link_overload")
     assert len(notes) == 1, text
     assert notes[0]["loss"] > 0.2, notes
+    # the relay's 2048-B queue at 6000 B/s holds 0.34 s: every sample comes that much late
+    assert notes[0]["late_s"] is not None and notes[0]["late_s"] > 0.2, notes
     assert text.count("telemetry is losing") == 1, text
+    assert "s late (a queue building up" in text, text
     assert "try --link-budget" in text, text
     assert relay.stats["down"].overflow > 0

@@ -31,7 +31,10 @@ def test_example_session_readme_names_the_seed_its_journal_was_flown_with() -> N
 
 def test_readme_states_both_speedup_defaults() -> None:
     sitl_default = _default("sitl", dest="speedup")
-    tune_default = _default("tune", dest="speedup")
+    from groundtune.commands.tune import BUILTIN_SPEEDUP
+
+    assert _default("tune", dest="speedup") is None  # resolved by --connect: 20 or 1
+    tune_default = BUILTIN_SPEEDUP
     row = next(ln for ln in README.splitlines() if ln.startswith("| `groundtune sitl` |"))
     assert f"default {sitl_default:g} = real time" in row
     assert f"built-in SITL at {tune_default:g}" in row
