@@ -261,6 +261,14 @@ class LiveDriver:
         t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
             refusal = self._command_excitation(plan, t_sent)
+            if refusal is not None and self._marker_on() and not self._marker_started(t_sent):
+                # denied as "running": an earlier maneuver (whose window a radio cut spoiled)
+                # is still being flown; once it ended, the command is sent again
+                self.say(f"  {refusal}: the vehicle still flies an earlier maneuver; waiting "
+                         "for its end")
+                if self._await_marker_off(self.now() + plan.window_s):
+                    t_sent = self.now()
+                    refusal = self._command_excitation(plan, t_sent)
             if refusal is not None and self._marker_started(t_sent):
                 self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
                          "maneuver running (an earlier try got through): continuing")
@@ -476,10 +484,30 @@ class LiveDriver:
         if not fresh:
             return None
         # A marker's end seen late (a radio cut over it) is not the maneuver's end: the plan's
-        # length is. The window check then judges the gap, instead of the state timing out.
+        # length is. The window check then judges the gap, instead of the state timing out. A
+        # marker still on at its newest sample has not ended (its samples after a cut may
+        # not have come yet): the plan's length only.
         w = fresh[-1]
-        t1 = min(w.t1_s, w.t0_s + plan.window_s)
+        running = mode == "markers" and self._marker_on()
+        t1 = w.t0_s + plan.window_s if running else min(w.t1_s, w.t0_s + plan.window_s)
         return Window(w.t0_s, t1, w.source, w.label) if now >= t1 else None
+
+    def _await_marker_off(self, until_s: float, max_wall_s: float = 120.0) -> bool:
+        """Read telemetry until the marker is off (True), vehicle time ``until_s`` or
+        ``max_wall_s`` (False)."""
+        end = time.monotonic() + max_wall_s
+        while self._marker_on():
+            if self.now() >= until_s or time.monotonic() >= end:
+                return False
+            self.conn.pump(0.05)
+        return True
+
+    def _marker_on(self) -> bool:
+        """The excitation marker's newest sample shows a maneuver running."""
+        if "excitation_id" not in self.tel.profile.sources:
+            return False
+        marker = self.tel.series("excitation_id").values
+        return bool(marker.size) and float(marker[-1]) != 0.0
 
 
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {

@@ -125,16 +125,11 @@ class LinkMonitor:
 
     def feed(self, msg: Any) -> None:
         key = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
-        seq = int(msg.get_seq())
-        last = self._last_seq.get(key)
-        self._last_seq[key] = seq
-        gap = 0 if last is None else (seq - last - 1) % 256
-        if gap > 128:  # a duplicate or reordered packet, not 128+ lost ones
-            gap = 0
+        gap = self._gap(key, int(msg.get_seq()))
         self.received += 1
-        self.lost += gap
+        self.lost = max(0, self.lost + gap)
         w = self._win
-        w.received, w.lost = w.received + 1, w.lost + gap
+        w.received, w.lost = w.received + 1, max(0, w.lost + gap)
         w.bytes += len(msg.get_msgbuf())
         self._time(msg, w)
         if time.monotonic() < self._judge_from:
@@ -142,6 +137,17 @@ class LinkMonitor:
         elif w.received + w.lost >= self.window_packets:
             self._judge(w)
             self._win = _Window()
+
+    def _gap(self, key: tuple[int, int], seq: int) -> int:
+        """Packets lost before this one (-1: a late packet counted lost before, now come)."""
+        last = self._last_seq.get(key)
+        ahead = 1 if last is None else (seq - last) % 256
+        if ahead == 0:  # a duplicate
+            return 0
+        if ahead > 128:  # behind the newest: reordered (or a late duplicate), not 128+ lost
+            return -1
+        self._last_seq[key] = seq
+        return ahead - 1
 
     def _time(self, msg: Any, w: _Window) -> None:
         """The vehicle's boot time on the wall clock (SYSTEM_TIME), and each stamped message's

@@ -121,3 +121,26 @@ def test_a_link_with_room_delivers_on_time_at_any_clock_rate():
             mon.feed(msg)
         assert mon.late_s and max(abs(x) for x in mon.late_s) <= 0.021, mon.late_s  # on the air
         assert said == []
+
+
+def _reordered(packets: list, share: float, hold: int, seed: int = 1) -> list:
+    """``share`` of the packets held back ``hold`` places (later ones overtake them)."""
+    rng = random.Random(seed)
+    out = list(packets)
+    for i in range(len(out) - hold - 1, 0, -1):
+        if rng.random() < share:
+            out.insert(i + hold, out.pop(i))
+    return out
+
+
+def test_reordered_packets_are_not_counted_as_lost():
+    """A packet overtaken by 60 others (a relay holding 10 % back 50 ms at 1 200 packets/s)
+    is late, not a gap of 60 lost after it."""
+    mon, said = _monitor()
+    for msg in _reordered(_stream(3000, 0.0), 0.1, 60):
+        mon.feed(msg)
+    assert mon.loss < 0.02 and said == []
+    lossy, _ = _monitor()
+    for msg in _reordered(_stream(3000, 0.2), 0.1, 60):
+        lossy.feed(msg)
+    assert 0.15 < lossy.loss < 0.25
