@@ -1,9 +1,8 @@
 """The fault matrix, reduced: every fault and every phase at least once, each a real session.
 
-Each cell is one session of the paper scenario through the fault relay (``bench/faults.py``:
-SITL server in this process with non-zero pre-session gains,
-:class:`groundtune.session.app.LiveDriver`
-over real MAVLink at 10x). The harness stops a session that survived its fault after one more
+Each cell is one session of the quick start's scenario (``paper_fr_pair``) through the fault
+relay (``bench/faults.py``: SITL server in this process with non-zero pre-session gains,
+:class:`groundtune.session.app.LiveDriver` over real MAVLink at 10x). The harness stops a session that survived its fault after one more
 estimate, so each cell ends in a restore, which is then checked against the simulation's true
 gains. The verdict of a cell is computed from the truth, the journal and the tlog (see
 ``bench/faults.py``), never from what the session says about itself.
@@ -67,7 +66,7 @@ def test_a_fault_ends_completed_or_in_a_confirmed_restore(fault: str, phase: str
     journal = read_journal(tmp_path / f"{fault}-{phase}" / "journal.jsonl")
     assert journal.entries[-1].state == res.state
     events = [e.event for e in journal.entries]
-    if fault == "cut":  # 5 s without the vehicle: a link loss (or a restore that waits it out)
+    if fault == "cut":  # 8 s without the vehicle: a link loss (or a restore that waits it out)
         assert res.outcome == faults.SAFE_STOP, detail
         if phase != "during_revert":
             assert any(isinstance(e, ses.LinkLost) for e in events), detail
