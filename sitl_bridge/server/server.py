@@ -255,6 +255,7 @@ class SitlServer:
         """Run until :meth:`stop`. Sockets stay open (call :meth:`close`)."""
         wall0 = time.monotonic()
         anchor_wall, anchor_vt = wall0, self._vt_us
+        self._anchor_boot_time()
         while not self._stop.is_set():
             turn0 = time.monotonic()
             self._read_input()
@@ -268,12 +269,20 @@ class SitlServer:
                 self._advance_to(min(target, self._vt_us + int(MAX_LAG_S * 1e6)))
                 if target - self._vt_us > MAX_LAG_S * 1e6:  # cannot keep up: re-anchor
                     anchor_wall, anchor_vt = time.monotonic(), self._vt_us
+                    self._anchor_boot_time()
                 due = self.scheduler.next_due_us()
                 timeout = min(0.05, max(0.0, (due - target) / 1e6 / self.config.speedup))
             self._flush_misc()
             self._account(turn0)
             self._wait(timeout)
         self.wall_elapsed_s = time.monotonic() - wall0
+
+    def _anchor_boot_time(self) -> None:
+        """SYSTEM_TIME's boot wall time: the vehicle clock's position now maps to the wall clock
+        now (at the start, and again when the clock was re-anchored after falling behind), so
+        that boot + vehicle time / speedup is when a message was sent."""
+        if math.isfinite(self.config.speedup):
+            self._boot_unix_s = time.time() - self._vt_us / 1e6 / self.config.speedup
 
     # --- loop pieces -------------------------------------------------------------------------
     def _channels(self) -> list[Channel]:
