@@ -327,7 +327,7 @@ def _fly(spec: CellSpec, scenario: Scenario, url: str, run: Path, fleet: _Fleet,
     watch = _Watch(spec, relay, fleet=fleet)
     try:
         vehicle = conn.wait_vehicle(timeout_s=30.0)
-        params = ParamIO(conn, "c_cast", tries=PARAM_TRIES)
+        params = ParamIO(conn, "c_cast", tries=PARAM_TRIES, link_guard=True)
         tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
                         system_id=vehicle.system_id)
         conn.add_listener(tel.feed)

@@ -44,6 +44,9 @@ class ParamIO:
     encoding : "c_cast" (ArduPilot, SITL) or "bytewise" (PX4); see the vehicle profile.
     timeout_s, tries, rtol, min_set_interval_s : see :class:`ParamClient`.
     read_only : refuse every write (:class:`ReplayWriteRefused`).
+    link_guard : an operation waiting for its answer raises
+        :class:`~groundtune.errors.LinkLost` once the vehicle has been silent for the
+        connection's link timeout (instead of trying on through a lost link).
     """
 
     def __init__(
@@ -56,8 +59,10 @@ class ParamIO:
         rtol: float = 1e-4,
         min_set_interval_s: float = 0.1,
         read_only: bool = False,
+        link_guard: bool = False,
     ) -> None:
         self.conn = conn
+        self.link_guard = link_guard  # raise LinkLost when the vehicle falls silent mid-wait
         self.client = ParamClient(encoding, timeout_s=timeout_s, tries=tries, rtol=rtol,
                                   min_set_interval_s=min_set_interval_s)
         self.read_only = read_only
@@ -112,6 +117,8 @@ class ParamIO:
             now = time.monotonic()
             wait = 0.05 if deadline is None else min(0.05, max(0.0, deadline - now))
             self.conn.recv(wait)
+            if self.link_guard:
+                self.conn.check_link()
             self.client.tick(time.monotonic())
 
     @staticmethod

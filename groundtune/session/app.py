@@ -187,9 +187,12 @@ class LiveDriver:
         try:
             self.conn.check_link()
         except LinkLost as err:
-            self._link_lost = True
-            self.say(f"link lost: {err}")
-            self.feed(ses.LinkLost(self.now()))
+            self._lost(err)
+
+    def _lost(self, err: LinkLost) -> None:
+        self._link_lost = True
+        self.say(f"link lost: {err}")
+        self.feed(ses.LinkLost(self.now()))
 
     def _check_reboot(self) -> None:
         why = self._reboot.reason
@@ -218,6 +221,12 @@ class LiveDriver:
         for name, value in cmd.values:
             try:
                 echoed = self._write_one(name, value, deadline)
+            except LinkLost as err:
+                if isinstance(cmd, ses.WriteGains) and not self._link_lost:
+                    self._lost(err)  # the session restores once the link is back
+                    return
+                self.feed(ses.ParamFailed(self.now(), name, str(err)))
+                return
             except (GroundtuneError, OSError) as err:
                 self.feed(ses.ParamFailed(self.now(), name, str(err)))
                 return
@@ -273,6 +282,10 @@ class LiveDriver:
                 self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
                          "maneuver running (an earlier try got through): continuing")
                 refusal = None
+            if refusal is not None and not self.conn.link_ok and not self._link_lost:
+                self._lost(LinkLost(f"no COMMAND_ACK and the vehicle silent for the link "
+                                    f"timeout ({self.conn.link_timeout_s:g} s)"))
+                return
             if refusal is not None:
                 self.feed(ses.ExcitationRefused(self.now(), refusal))
                 return
@@ -319,6 +332,8 @@ class LiveDriver:
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
                 plan.f_max_hz, plan.sign_pair_gap_s, 0.0)
             self._await_ack()
+            if not self._acks and not self.conn.link_ok:
+                return "link lost while waiting for the COMMAND_ACK"
             if self._acks:  # a duplicated command is denied as "running": one accept is enough
                 results = [int(a.result) for a in self._acks]
                 if 0 in results:
@@ -333,7 +348,7 @@ class LiveDriver:
         station is still reading may hold the ack, so its reading time does not count."""
         sent = time.monotonic()
         drained_after_answer = False
-        while not self._acks:
+        while not self._acks and self.conn.link_ok:
             now = time.monotonic()
             if now - sent >= _ACK_MAX_WAIT_S or (now - sent >= _ACK_TIMEOUT_S
                                                   and drained_after_answer):
@@ -572,7 +587,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         catch_up(conn)
         progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
                  f"journal {jpath}")
-        params = ParamIO(conn, profile.param_encoding, tries=PARAM_TRIES)
+        params = ParamIO(conn, profile.param_encoding, tries=PARAM_TRIES, link_guard=True)
         calibration = patiently(conn, lambda: params.read_calibration(
             profile.calibration_params()), lambda: None)
         tel = Telemetry(profile, calibration, system_id=vehicle.system_id)

@@ -370,6 +370,7 @@ class _BrokenLink:
     """Its first receive after the writes fails (a socket error)."""
 
     target_system = 1
+    link_ok = True  # the vehicle was heard within the link timeout
 
     def __init__(self) -> None:
         self.failed = False
@@ -435,6 +436,7 @@ def test_a_lost_excitation_ack_does_not_start_a_second_maneuver() -> None:
 
     class _Link:
         target_system = target_component = 1
+        link_ok = True  # the vehicle was heard within the link timeout
         mav = type("M", (), {"command_long_send": staticmethod(lambda *a: sent.append(a))})()
 
         def pump(self, seconds: float) -> int:
