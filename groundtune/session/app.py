@@ -196,11 +196,35 @@ class LiveDriver:
 
     def _check_reboot(self) -> None:
         why = self._reboot.reason
+        if why is not None and not self._reboot.reported and self._clock_came_back():
+            self._reboot = RebootDetector(self._reboot.drop_s, self._reboot.run)
+            self._reboot.newest_s = self.now()  # late packets (a delaying link), not a restart
+            return
         if why is not None and not self._reboot.reported:
             self._reboot.reported = True
             self.say(f"vehicle restarted: {why}")
             self.feed(ses.OperatorAbort(self.now(), f"vehicle restarted ({why}): its gains may "
                                         "have been reset"))
+
+    def _clock_came_back(self, wait_s: float = 0.6) -> bool:
+        """After a suspected restart, whether the vehicle's boot clock shows again at the newest
+        time seen within ``wait_s`` wall seconds: a link that delays packets unevenly (at a
+        sped-up clock a 0.3-s delay is seconds of vehicle time) makes a run of late packets
+        look like a clock that went back; a restarted vehicle's clock stays behind."""
+        newest, drop = self._reboot.newest_s, self._reboot.drop_s
+        seen: list[float] = []
+
+        def watch(msg: Any) -> None:
+            t_ms = getattr(msg, "time_boot_ms", None)
+            if t_ms is not None and msg.get_srcSystem() == self.conn.target_system:
+                seen.append(float(t_ms) / 1000.0)
+
+        self.conn.add_listener(watch)
+        try:
+            self.conn.pump(wait_s)
+        finally:
+            self.conn.remove_listener(watch)
+        return any(t >= newest - drop for t in seen)
 
     # -- commands ---------------------------------------------------------------------------
     def _execute(self, cmd: ses.Command) -> None:
