@@ -117,13 +117,19 @@ def test_ctrl_c_during_a_perturbation_restores_the_pre_session_gains(
 def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains_and_resumes(
         tmp_path: Path) -> None:
     port = free_udp_port()
-    both = Faults(cuts=((6.0, 6.0),))
-    relay = FaultRelay(("127.0.0.1", port), to_target=both, from_target=both, seed=2)
+    relay = FaultRelay(("127.0.0.1", port), seed=2)
     v = Vehicle(relay.address, tmp_path)
     relay.target = v.server.udp_address  # type: ignore[assignment]
     relay.start()
     try:
         proc = _tune(f"udpout:{relay.address[0]}:{relay.address[1]}", tmp_path / "run")
+        # cut once maneuver 2 flies (not at a wall time: a loaded machine may still be starting
+        # the ground station then), longer than the 5-s link timeout
+        _wait_for(lambda: len(_started(tmp_path / "run" / "journal.jsonl")) >= 2, 120.0)
+        time.sleep(0.3)
+        relay.faults["up"] = relay.faults["down"] = Faults(drop=1.0)
+        time.sleep(8.0)
+        relay.faults["up"] = relay.faults["down"] = Faults()
         text = proc.communicate(timeout=180)[0].decode()
         journal = read_journal(tmp_path / "run" / "journal.jsonl")
         assert any(isinstance(e.event, ses.LinkLost) for e in journal.entries), text
