@@ -4,8 +4,9 @@ Each cell is one session of the quick start's scenario (``paper_fr_pair``) throu
 relay (``bench/faults.py``: SITL server in this process with non-zero pre-session gains,
 :class:`groundtune.session.app.LiveDriver` over real MAVLink at 10x). The harness stops a
 session that survived its fault after one more estimate, so each cell ends in a restore, which
-is then checked against the simulation's true gains. The verdict of a cell is computed from the truth, the journal and the tlog (see
-``bench/faults.py``), never from what the session says about itself.
+is then checked against the simulation's true gains. The verdict of a cell is computed from
+the truth, the journal and the tlog (see ``bench/faults.py``), never from what the session says
+about itself.
 """
 
 from __future__ import annotations
