@@ -41,7 +41,11 @@ from groundtune.session.journal import (
     read_journal,
     rebuild_session,
 )
-from groundtune.session.link_health import start_telemetry
+from groundtune.session.link_health import (
+    check_link_budget,
+    scenario_unused_signals,
+    start_telemetry,
+)
 from groundtune.session.link_patience import (
     RebootDetector,
     backlog,
@@ -59,7 +63,9 @@ __all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDete
 
 Progress = Callable[[str], None]
 MAV_CMD_USER_1 = 31010
-_ACK_TRIES = 3
+_ACK_TRIES = 8  # a radio losing 20 % each way answers 64 % of the tries; one 3-s cut spans 3
+PARAM_TRIES = 10  # PARAM_SET / PARAM_REQUEST_READ sent this often, 1 s apart (ParamIO's default 4)
+LINK_TIMEOUT_S = 5.0  # vehicle silence taken as link loss: a 3-s radio dropout is not one
 _ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
 _ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
 _ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
@@ -77,7 +83,9 @@ class TuneOptions:
     scenario, scenario_path : the validated scenario and its file (the SITL reads it too).
     connect : pymavlink URL of the vehicle; None starts the built-in SITL.
     out_dir : where the journal, the tlog and the .rrd go.
-    speedup, seed : built-in SITL clock and noise seed.
+    speedup : vehicle seconds per wall second: the built-in SITL's clock, or with ``connect``
+        the vehicle's (1 for a real one; a SITL run faster than real time).
+    seed : built-in SITL noise seed.
     keep : keep the session's gains on abort instead of restoring the pre-session ones.
     resume : journal of an interrupted session to continue.
     signing_key : MAVLink 2 signing key file.
@@ -96,7 +104,7 @@ class TuneOptions:
     rrd: Path | None = None
     view: bool = False
     serve: bool = False
-    link_timeout_s: float = 3.0
+    link_timeout_s: float = LINK_TIMEOUT_S
     link_budget_bps: float | None = None  # None: the profile's default, else all its streams
 
 
@@ -180,17 +188,44 @@ class LiveDriver:
         try:
             self.conn.check_link()
         except LinkLost as err:
-            self._link_lost = True
-            self.say(f"link lost: {err}")
-            self.feed(ses.LinkLost(self.now()))
+            self._lost(err)
+
+    def _lost(self, err: LinkLost) -> None:
+        self._link_lost = True
+        self.say(f"link lost: {err}")
+        self.feed(ses.LinkLost(self.now()))
 
     def _check_reboot(self) -> None:
         why = self._reboot.reason
+        if why is not None and not self._reboot.reported and self._clock_came_back():
+            self._reboot = RebootDetector(self._reboot.drop_s, self._reboot.run)
+            self._reboot.newest_s = self.now()  # late packets (a delaying link), not a restart
+            return
         if why is not None and not self._reboot.reported:
             self._reboot.reported = True
             self.say(f"vehicle restarted: {why}")
             self.feed(ses.OperatorAbort(self.now(), f"vehicle restarted ({why}): its gains may "
                                         "have been reset"))
+
+    def _clock_came_back(self, wait_s: float = 0.6) -> bool:
+        """After a suspected restart, whether the vehicle's boot clock shows again at the newest
+        time seen within ``wait_s`` wall seconds: a link that delays packets unevenly (at a
+        sped-up clock a 0.3-s delay is seconds of vehicle time) makes a run of late packets
+        look like a clock that went back; a restarted vehicle's clock stays behind."""
+        newest, drop = self._reboot.newest_s, self._reboot.drop_s
+        seen: list[float] = []
+
+        def watch(msg: Any) -> None:
+            t_ms = getattr(msg, "time_boot_ms", None)
+            if t_ms is not None and msg.get_srcSystem() == self.conn.target_system:
+                seen.append(float(t_ms) / 1000.0)
+
+        self.conn.add_listener(watch)
+        try:
+            self.conn.pump(wait_s)
+        finally:
+            self.conn.remove_listener(watch)
+        return any(t >= newest - drop for t in seen)
 
     # -- commands ---------------------------------------------------------------------------
     def _execute(self, cmd: ses.Command) -> None:
@@ -211,6 +246,12 @@ class LiveDriver:
         for name, value in cmd.values:
             try:
                 echoed = self._write_one(name, value, deadline)
+            except LinkLost as err:
+                if isinstance(cmd, ses.WriteGains) and not self._link_lost:
+                    self._lost(err)  # the session restores once the link is back
+                    return
+                self.feed(ses.ParamFailed(self.now(), name, str(err)))
+                return
             except (GroundtuneError, OSError) as err:
                 self.feed(ses.ParamFailed(self.now(), name, str(err)))
                 return
@@ -254,10 +295,22 @@ class LiveDriver:
         t_sent = self.now()  # before the command: its ack may come after the maneuver began
         if cmd.source == "onboard":
             refusal = self._command_excitation(plan, t_sent)
+            if refusal is not None and self._marker_on() and not self._marker_started(t_sent):
+                # denied as "running": an earlier maneuver (whose window a radio cut spoiled)
+                # is still being flown; once it ended, the command is sent again
+                self.say(f"  {refusal}: the vehicle still flies an earlier maneuver; waiting "
+                         "for its end")
+                if self._await_marker_off(self.now() + plan.window_s):
+                    t_sent = self.now()
+                    refusal = self._command_excitation(plan, t_sent)
             if refusal is not None and self._marker_started(t_sent):
                 self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
                          "maneuver running (an earlier try got through): continuing")
                 refusal = None
+            if refusal is not None and not self.conn.link_ok and not self._link_lost:
+                self._lost(LinkLost(f"no COMMAND_ACK and the vehicle silent for the link "
+                                    f"timeout ({self.conn.link_timeout_s:g} s)"))
+                return
             if refusal is not None:
                 self.feed(ses.ExcitationRefused(self.now(), refusal))
                 return
@@ -304,6 +357,8 @@ class LiveDriver:
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
                 plan.f_max_hz, plan.sign_pair_gap_s, 0.0)
             self._await_ack()
+            if not self._acks and not self.conn.link_ok:
+                return "link lost while waiting for the COMMAND_ACK"
             if self._acks:  # a duplicated command is denied as "running": one accept is enough
                 results = [int(a.result) for a in self._acks]
                 if 0 in results:
@@ -318,7 +373,7 @@ class LiveDriver:
         station is still reading may hold the ack, so its reading time does not count."""
         sent = time.monotonic()
         drained_after_answer = False
-        while not self._acks:
+        while not self._acks and self.conn.link_ok:
             now = time.monotonic()
             if now - sent >= _ACK_MAX_WAIT_S or (now - sent >= _ACK_TIMEOUT_S
                                                   and drained_after_answer):
@@ -333,7 +388,8 @@ class LiveDriver:
         v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
         try:
             res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0,
-                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz)
+                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz,
+                                 unused=scenario_unused_signals(self.scenario))
         except GroundtuneError as err:  # e.g. a signal the profile lacks: no estimate, no raise
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return
@@ -450,7 +506,8 @@ class LiveDriver:
         f_lo, f_hi = opts.band_hz
         opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
         try:
-            res = extract_window(self.tel, Window(t_start, now))
+            res = extract_window(self.tel, Window(t_start, now),
+                                 unused=scenario_unused_signals(self.scenario))
             if res.record is not None:
                 self.sink.log_live_estimate(now, identify(res.record, opts))
         except GroundtuneError:
@@ -467,8 +524,34 @@ class LiveDriver:
             wins = find_windows(self.tel, mode, lead_s=plan.lead_s, tail_s=plan.tail_s)
         except GroundtuneError:
             return None
-        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5 and now >= w.t1_s]
-        return fresh[-1] if fresh else None
+        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5]
+        if not fresh:
+            return None
+        # A marker's end seen late (a radio cut over it) is not the maneuver's end: the plan's
+        # length is. The window check then judges the gap, instead of the state timing out. A
+        # marker still on at its newest sample has not ended (its samples after a cut may
+        # not have come yet): the plan's length only.
+        w = fresh[-1]
+        running = mode == "markers" and self._marker_on()
+        t1 = w.t0_s + plan.window_s if running else min(w.t1_s, w.t0_s + plan.window_s)
+        return Window(w.t0_s, t1, w.source, w.label) if now >= t1 else None
+
+    def _await_marker_off(self, until_s: float, max_wall_s: float = 120.0) -> bool:
+        """Read telemetry until the marker is off (True), vehicle time ``until_s`` or
+        ``max_wall_s`` (False)."""
+        end = time.monotonic() + max_wall_s
+        while self._marker_on():
+            if self.now() >= until_s or time.monotonic() >= end:
+                return False
+            self.conn.pump(0.05)
+        return True
+
+    def _marker_on(self) -> bool:
+        """The excitation marker's newest sample shows a maneuver running."""
+        if "excitation_id" not in self.tel.profile.sources:
+            return False
+        marker = self.tel.series("excitation_id").values
+        return bool(marker.size) and float(marker[-1]) != 0.0
 
 
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {
@@ -535,14 +618,14 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         catch_up(conn)
         progress(f"vehicle {vehicle.system_id}/{vehicle.component_id} on {url}; "
                  f"journal {jpath}")
-        params = ParamIO(conn, profile.param_encoding)
+        params = ParamIO(conn, profile.param_encoding, tries=PARAM_TRIES, link_guard=True)
         calibration = patiently(conn, lambda: params.read_calibration(
             profile.calibration_params()), lambda: None)
         tel = Telemetry(profile, calibration, system_id=vehicle.system_id)
         conn.add_listener(tel.feed)
         start_telemetry(conn, profile, opts.scenario, progress, journal,
                         budget_bps=opts.link_budget_bps, signed=opts.signing_key is not None,
-                        speedup=opts.speedup if opts.connect is None else 1.0)
+                        speedup=opts.speedup)
         conn.pump(0.5)
         if profile.autopilot in AUTOPILOTS:
             autopilot = AutopilotLink(conn, params, tel, opts.scenario, progress)
@@ -566,6 +649,9 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
 def run_tune(opts: TuneOptions, progress: Progress = print) -> SessionSummary:
     """Run one tuning session (against the built-in SITL when ``opts.connect`` is None)."""
     run_dir = opts.out_dir if opts.resume is None else opts.resume.parent
+    check_link_budget(load_profile(str(opts.scenario.vehicle.get("profile", "sitl"))),
+                      opts.scenario, opts.link_budget_bps, speedup=opts.speedup,
+                      signed=opts.signing_key is not None)  # refused: no run folder
     fresh = opts.resume is None and not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:

@@ -129,7 +129,7 @@ def test_link_cut_mid_maneuver_ends_with_the_pre_session_gains_and_resumes(
         # the cut starts once the first maneuver was commanded, not at a fixed wall time (on a
         # loaded machine the ground station was still starting, and the cut missed the session)
         _wait_for(lambda: _started(tmp_path / "run" / "journal.jsonl"), 600.0)
-        both = Faults(cuts=((time.monotonic() - relay.started_at + 0.5, 6.0),))
+        both = Faults(cuts=((time.monotonic() - relay.started_at + 0.5, 8.0),))  # > 5-s timeout
         relay.faults = {"up": both, "down": both}
         text = proc.communicate(timeout=600)[0].decode()
         journal = read_journal(tmp_path / "run" / "journal.jsonl")
