@@ -165,6 +165,12 @@ class AttitudeEsIdentification:
         """The identification method, as the journal names it."""
         return "attitude_es"
 
+    @property
+    def match_cost(self) -> float | None:
+        """None: one theta/theta_cmd response, not the q/a_z match whose cost per point
+        :mod:`.mismatch` judges (its limit is not this fit's), so no mismatch warning."""
+        return None
+
 
 def second_order_response(s: ComplexArray, zeta: float, omega_n: float, tau_s: float,
                           gain: float = 1.0) -> ComplexArray:

@@ -13,15 +13,21 @@ for a single 1-deg record at the paper scenario's final gains (whose zeta is the
 
 from __future__ import annotations
 
-from groundtune.core.identify_base import Identification
+from typing import Protocol
 
 __all__ = ["MISMATCH_WARN_COST", "mismatch_warning"]
 
 MISMATCH_WARN_COST = 1.0  # per point, summed over q and a_z (module docstring)
 
 
-def mismatch_warning(idn: Identification, limit: float = MISMATCH_WARN_COST) -> str | None:
-    """The warning for a match cost above ``limit`` (None: no cost, or within it)."""
+class _Matched(Protocol):
+    @property
+    def match_cost(self) -> float | None: ...
+
+
+def mismatch_warning(idn: _Matched, limit: float = MISMATCH_WARN_COST) -> str | None:
+    """The warning for a match cost above ``limit`` (None: no cost, or within it). Any
+    identification with a ``match_cost`` (the attitude equivalent system reports None)."""
     cost = idn.match_cost
     if cost is None or not cost > limit:
         return None

@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 import pytest
 
 from groundtune.core.excitation import ExcitationSpec, generate
@@ -63,3 +64,23 @@ def test_the_noise_free_loes_record_is_within_the_limit(identification: Identifi
     assert identification.match_cost is not None and identification.match_cost < 1e-3
     assert mismatch_warning(identification) is None
     assert mismatch_warning(identification, limit=0.0) is not None
+
+
+def test_an_attitude_equivalent_system_is_reported_without_a_mismatch_warning() -> None:
+    """The autopilot personalities' theta/theta_cmd identification goes through the same report
+    (it crashed the ArduPlane e2e session when the warning assumed a q/a_z match)."""
+    from scipy.signal import lsim
+
+    from groundtune.core.attitude_es import AttitudeRecord, identify_attitude_es
+    from groundtune.core.excitation import sample
+
+    sig = generate(ExcitationSpec("multisine", math.radians(3.0), 12.0, 0.1, 2.5), 0.002)
+    t = np.arange(0.0, 15.0, 0.002)
+    u = np.array([float(sample(sig, x - 1.5)) for x in t])
+    _, theta, _ = lsim(([0.97 * 16.0], [1.0, 5.6, 16.0]), np.interp(t - 0.08, t, u, left=0.0), t)
+    idx = np.arange(0, t.size, 10)
+    idn = identify_attitude_es(AttitudeRecord(t[idx], u[idx], theta[idx]))
+    said, notes = _report(idn)  # type: ignore[arg-type]
+    assert not [s for s in said if "warning" in s], said
+    assert [w for w, _ in notes] == ["identification"]
+    assert notes[0][1]["method"] == "attitude_es"
