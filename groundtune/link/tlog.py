@@ -196,15 +196,21 @@ class TlogReader:
             yield entry
 
     def replay(
-        self, speed: float | None = None, sleep: Callable[[float], None] = time.sleep
+        self,
+        speed: float | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+        clock: Callable[[], float] = time.monotonic,
     ) -> Iterator[TlogEntry]:
-        """The stream paced at ``speed`` times the recorded rate (None: as fast as possible)."""
+        """The stream paced at ``speed`` times the recorded rate (None: as fast as possible).
+
+        Each entry is yielded once ``clock()`` (wall seconds) has advanced by its recorded
+        offset / ``speed`` since the first; ``sleep`` waits (both injectable for tests)."""
         t0: float | None = None
-        wall0 = time.monotonic()
+        wall0 = clock()
         for entry in self:
             if speed is not None:
                 t0 = entry.t_unix_s if t0 is None else t0
-                wait = (entry.t_unix_s - t0) / speed - (time.monotonic() - wall0)
+                wait = (entry.t_unix_s - t0) / speed - (clock() - wall0)
                 if wait > 0:
                     sleep(wait)
             yield entry

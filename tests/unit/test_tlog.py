@@ -6,6 +6,7 @@ import random
 import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -211,14 +212,25 @@ def test_damaged_tlog_replays_with_warning_and_intact_windows_unchanged(
 
 
 def test_replay_paces_at_the_requested_speed() -> None:
+    """Each entry is handed out when the replay's clock reaches its recorded offset / speed; the
+    clock here advances only by the replay's own sleeps, so the machine's load cannot matter."""
     data = b"".join(_tlog_bytes(FLIGHT.frames))
+    now = [0.0]
     waits: list[float] = []
-    entries = list(TlogReader(data).replay(speed=4.0, sleep=waits.append))
-    span = entries[-1].t_unix_s - entries[0].t_unix_s
-    assert len(entries) == len(FLIGHT.frames) and span > 1.5
-    assert max(waits) == pytest.approx(span / 4.0, abs=0.05)  # the clock here does not advance
+
+    def sleep(s: float) -> None:
+        waits.append(s)
+        now[0] += s
+
+    handed: list[tuple[float, float]] = []  # (recorded time, clock when handed out)
+    for entry in TlogReader(data).replay(speed=4.0, sleep=sleep, clock=lambda: now[0]):
+        handed.append((entry.t_unix_s, now[0]))
+    t_rec = np.array([t for t, _ in handed])
+    t_out = np.array([c for _, c in handed])
+    assert len(handed) == len(FLIGHT.frames) and t_rec[-1] - t_rec[0] > 1.5
+    assert np.allclose(t_out, (t_rec - t_rec[0]) / 4.0, rtol=0.0, atol=1e-9)
     fast = list(TlogReader(data).replay(speed=None, sleep=lambda s: waits.append(-1.0)))
-    assert len(fast) == len(entries) and -1.0 not in waits  # as fast as possible: no sleeping
+    assert len(fast) == len(handed) and -1.0 not in waits  # as fast as possible: no sleeping
 
 
 def test_replay_with_the_px4_profile_refuses_naming_alpha(tmp_path: Path) -> None:
