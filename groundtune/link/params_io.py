@@ -34,6 +34,8 @@ from groundtune.protocol.params import (
 
 __all__ = ["ParamIO"]
 
+_DRAIN_S = 2.0  # wall seconds of waiting messages read at most before a timeout is judged
+
 
 class ParamIO:
     """Parameters of the connection's target vehicle.
@@ -119,7 +121,17 @@ class ParamIO:
             self.conn.recv(wait)
             if self.link_guard:
                 self.conn.check_link()
+            if deadline is not None and time.monotonic() >= deadline:
+                self._read_waiting()
             self.client.tick(time.monotonic())
+
+    def _read_waiting(self) -> None:
+        """Read what is already waiting (at most ``_DRAIN_S`` wall seconds) before a timer is
+        judged: a ground station that fell behind (a loaded machine) has the vehicle's answer
+        queued behind telemetry, and its silence is only silence once that is read."""
+        end = time.monotonic() + _DRAIN_S
+        while time.monotonic() < end and self.conn.recv(0.0) is not None:
+            pass
 
     @staticmethod
     def _raise_if_failed(res: Result) -> None:
