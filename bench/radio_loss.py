@@ -153,7 +153,8 @@ def run_seed(seed: int, radio: Radio, speedup: float, work: Path) -> SeedResult:
         truth=tuple(round(float(m), 4) for m in metrics), vehicle_gains=(k_alpha, k_q),
         maneuvers_used=int(summary["maneuvers_used"]), excitations=int(summary["excitations"]),
         reflown=reflown, reflown_why=why, link_lost=lost, cut_at_s=round(cut_at, 1),
-        relay={k: asdict(v) for k, v in relay.stats.items()}, wall_s=round(wall, 1))
+        relay={**{k: asdict(v) for k, v in relay.stats.items()},
+               "socket_drops": relay.socket_drops}, wall_s=round(wall, 1))
 
 
 def format_table(results: list[SeedResult]) -> str:

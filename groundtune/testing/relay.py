@@ -13,6 +13,12 @@ direction behave like a radio: datagrams leave one after another at that many by
 (a bucket of ``queue_bytes``: what arrives while it is full is dropped, counted as
 ``overflow``). All draws come from one seeded RNG per direction. The
 relay stops by itself after ``max_packets`` datagrams or ``max_lifetime_s``.
+
+The relay must lose only what its faults say: its one socket takes the whole downlink (about
+1 700 datagrams a wall second from a SITL at 5x), so it asks for a large receive buffer
+(:data:`RECEIVE_BUFFER_BYTES`); datagrams the kernel still dropped in front of it (the relay's
+thread not scheduled in time on a loaded machine) are counted in :attr:`FaultRelay.socket_drops`
+(Linux ``SO_RXQ_OVFL``; 0 where unavailable), in neither direction's counters.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import heapq
 import random
 import selectors
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,6 +36,10 @@ from types import TracebackType
 __all__ = ["Faults", "RelayStats", "FaultRelay"]
 
 Address = tuple[str, int]
+
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
+_CMSG_SPACE = socket.CMSG_SPACE(4) if hasattr(socket, "CMSG_SPACE") else 0
 
 
 @dataclass(frozen=True)
@@ -112,6 +123,14 @@ class FaultRelay:
         self.stats = {"up": RelayStats(), "down": RelayStats()}
         self._rng = {"up": random.Random(seed), "down": random.Random(seed + 1)}
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        self._count_drops = _RXQ_OVFL is not None and _CMSG_SPACE > 0
+        if self._count_drops:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, _RXQ_OVFL, 1)
+            except OSError:
+                self._count_drops = False
+        self.socket_drops = 0  # datagrams the kernel dropped before the relay read them
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.max_packets, self.max_lifetime_s = max_packets, max_lifetime_s
@@ -173,7 +192,7 @@ class FaultRelay:
         count = 0
         while True:
             try:
-                data, addr = self.sock.recvfrom(65535)
+                data, addr = self._recv()
             except (BlockingIOError, InterruptedError):
                 return count
             except OSError:
@@ -184,6 +203,16 @@ class FaultRelay:
             else:
                 self.peer = (str(addr[0]), int(addr[1]))
                 self._route("up", data, self.target)
+
+    def _recv(self) -> tuple[bytes, Address]:
+        if not self._count_drops:
+            data, addr = self.sock.recvfrom(65535)
+            return data, addr
+        data, anc, _flags, addr = self.sock.recvmsg(65535, _CMSG_SPACE)
+        for level, kind, payload in anc:
+            if level == socket.SOL_SOCKET and kind == _RXQ_OVFL and len(payload) >= 4:
+                self.socket_drops = int.from_bytes(payload[:4], "little")
+        return data, addr
 
     def _route(self, way: str, data: bytes, dest: Address | None) -> None:
         st, f, rng = self.stats[way], self.faults[way], self._rng[way]
