@@ -11,6 +11,7 @@ own GCS heartbeats must not be taken for the vehicle.
 from __future__ import annotations
 
 import os
+import socket
 import struct
 import subprocess
 import sys
@@ -51,6 +52,9 @@ class Observer:
 
         self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254,
                                                dialect="ardupilotmega")
+        # all of the telemetry comes here too, read by a thread that shares this process with
+        # the SITL: a loaded machine must not make the observer lose the PARAM_VALUEs it checks
+        self.link.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         self.values: list[tuple[str, float]] = []
         self.heartbeats_from: set[tuple[int, int]] = set()
         self._stop = threading.Event()
