@@ -5,7 +5,9 @@ Modules in data-flow order:
 - ``scenario``      the one TOML scenario loader (rejects unknown keys; ``[sitl]`` is kept as
                     data and checked where the simulator runs)
 - ``builtin_sitl``  the built-in SITL started as a separate process (no import of sitl_bridge)
-- ``app``           the live driver: link -> core -> protocol (``groundtune tune``)
+- ``app``           the live driver: link -> core -> protocol (``groundtune tune``), with
+                    its roles ``live_excitation`` (start a maneuver, find its window) and
+                    ``live_identify`` (estimates, journal and Rerun, the live poles)
 - ``autopilot_link`` ArduPilot/PX4 modes, stick from the ground station, flight-condition checks
 - ``link_patience`` link operations that survive stalls of the ground station itself
 - ``write_guard``   the last guard before any PARAM_SET (scenario gains, bounds, exact restore)

@@ -6,11 +6,13 @@ into events (windows ready, estimates ready, confirmations, link loss). Time is 
 clock, read from the telemetry. Every event goes to the journal as it happens; identifications go
 to the Rerun sink. :func:`run_tune` sets it all up (built-in SITL or ``--connect``) and returns
 the final summary.
+
+The driver's roles live beside it: :mod:`groundtune.session.live_excitation` (starting and
+ending maneuvers) and :mod:`groundtune.session.live_identify` (estimates, the live poles).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import shutil
 import time
@@ -19,18 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from groundtune.core import excitation as exc
-from groundtune.core.identify import Identification, identify
-from groundtune.core.maneuvers import Window
-from groundtune.core.mismatch import mismatch_warning
-from groundtune.core.tuner import ManeuverPlan, Stop, observation_from_identification
+from groundtune.core.tuner import ManeuverPlan, Stop
 from groundtune.errors import GroundtuneError, LinkError, LinkLost, NoVehicle, ParamTimeout
 from groundtune.link.connection import Connection
 from groundtune.link.params_io import ParamIO
 from groundtune.link.profiles import load_profile
-from groundtune.link.telemetry import Telemetry, extract_window, find_windows
+from groundtune.link.telemetry import Telemetry
 from groundtune.protocol import session as ses
 from groundtune.session.autopilot_link import AUTOPILOTS, AutopilotLink
 from groundtune.session.builtin_sitl import BuiltinSitl, ReadReporter
@@ -43,7 +40,6 @@ from groundtune.session.journal import (
 )
 from groundtune.session.link_health import (
     check_link_budget,
-    scenario_unused_signals,
     start_telemetry,
 )
 from groundtune.session.link_patience import (
@@ -54,6 +50,8 @@ from groundtune.session.link_patience import (
     patiently,
     read_patiently,
 )
+from groundtune.session.live_excitation import MAV_CMD_USER_1, ExcitationHandling
+from groundtune.session.live_identify import IdentificationHandling
 from groundtune.session.scenario import Scenario
 from groundtune.session.summary import SessionSummary, summarize
 from groundtune.session.write_guard import write_refusal
@@ -62,16 +60,8 @@ __all__ = ["TuneOptions", "LiveDriver", "run_tune", "write_refusal", "RebootDete
            "catch_up", "backlog", "patiently"]
 
 Progress = Callable[[str], None]
-MAV_CMD_USER_1 = 31010
-_ACK_TRIES = 8  # a radio losing 20 % each way answers 64 % of the tries; one 3-s cut spans 3
 PARAM_TRIES = 10  # PARAM_SET / PARAM_REQUEST_READ sent this often, 1 s apart (ParamIO's default 4)
 LINK_TIMEOUT_S = 5.0  # vehicle silence taken as link loss: a 3-s radio dropout is not one
-_ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
-_ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
-_ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
-_LIVE_PERIOD_S = 1.0  # wall seconds between live estimates during a maneuver, at least
-_LIVE_DUTY = 0.1  # live estimates take at most this fraction of the wall time
-_LIVE_MIN_S = 4.0  # vehicle seconds of a maneuver before the first live estimate
 
 
 @dataclass(frozen=True)
@@ -108,7 +98,7 @@ class TuneOptions:
     link_budget_bps: float | None = None  # None: the profile's default, else all its streams
 
 
-class LiveDriver:
+class LiveDriver(ExcitationHandling, IdentificationHandling):
     """Executes session commands over a live link and feeds back the events."""
 
     autopilot: AutopilotLink | None = None  # ArduPilot/PX4 link (set in __init__)
@@ -130,6 +120,7 @@ class LiveDriver:
         self._link_lost = False
         self._reboot = RebootDetector()
         self._next_live = -math.inf
+        self._live_logged: set[int] = set()  # maneuvers with a live estimate in the sink
         self._outcome: ses.Outcome | None = None
         conn.add_listener(self._on_message)
 
@@ -287,155 +278,6 @@ class LiveDriver:
     def _wait(self, cmd: ses.Wait) -> None:
         self._wait_until = cmd.until_s
 
-    def _start_excitation(self, cmd: ses.StartExcitation) -> None:
-        self._roles[cmd.maneuver] = cmd.role
-        self.say(f"maneuver {cmd.maneuver + 1} ({cmd.role}, attempt {cmd.attempt}): {cmd.note}")
-        plan = cmd.excitation
-        catch_up(self.conn)  # send at the vehicle's present, not behind a backlog
-        t_sent = self.now()  # before the command: its ack may come after the maneuver began
-        if cmd.source == "onboard":
-            refusal = self._command_excitation(plan, t_sent)
-            if refusal is not None and self._marker_on() and not self._marker_started(t_sent):
-                # denied as "running": an earlier maneuver (whose window a radio cut spoiled)
-                # is still being flown; once it ended, the command is sent again
-                self.say(f"  {refusal}: the vehicle still flies an earlier maneuver; waiting "
-                         "for its end")
-                if self._await_marker_off(self.now() + plan.window_s):
-                    t_sent = self.now()
-                    refusal = self._command_excitation(plan, t_sent)
-            if refusal is not None and self._marker_started(t_sent):
-                self.say(f"  {refusal}, but the vehicle's excitation marker shows a new "
-                         "maneuver running (an earlier try got through): continuing")
-                refusal = None
-            if refusal is not None and not self.conn.link_ok and not self._link_lost:
-                self._lost(LinkLost(f"no COMMAND_ACK and the vehicle silent for the link "
-                                    f"timeout ({self.conn.link_timeout_s:g} s)"))
-                return
-            if refusal is not None:
-                self.feed(ses.ExcitationRefused(self.now(), refusal))
-                return
-            self.feed(ses.ExcitationStarted(self._ack_time_s or self.now(), cmd.maneuver))
-        elif cmd.source == "gcs":
-            if self.autopilot is not None:
-                verdict = self.autopilot.condition_before()
-                if not verdict.ok:
-                    self.feed(ses.ExcitationRefused(self.now(), "flight condition not held: "
-                                                    + "; ".join(verdict.reasons)))
-                    return
-                signal = self.autopilot.excitation_signal()
-            else:
-                signal = exc.generate(self.scenario.excitation_spec(), 0.02)
-            self._streaming = (signal, self.now() + plan.lead_s)
-        else:
-            self.say("  pilot: fly the maneuver now (stick activity is detected)")
-        self._exciting = (cmd.maneuver, t_sent, plan)
-
-    def _marker_started(self, t_sent: float, wait_s: float = 0.3) -> bool:
-        """The excitation marker shows a new maneuver (a higher id) since ``t_sent``.
-
-        A try whose ack was lost is denied on the next try as "running": the marker tells.
-        """
-        if "excitation_id" not in self.tel.profile.sources:
-            return False
-        self.conn.pump(wait_s)
-        marker = self.tel.series("excitation_id")
-        before = marker.values[marker.t_s < t_sent]
-        since = marker.values[marker.t_s >= t_sent]
-        return bool(since.size) and float(since.max()) > float(before.max(initial=0.0))
-
-    def _command_excitation(self, plan: ses.ExcitationPlan, t_sent: float) -> str | None:
-        """COMMAND_LONG MAV_CMD_USER_1; None when accepted, else the reason."""
-        code = exc.SHAPE_CODES[plan.shape]
-        self._acks.clear()  # a late ack of an earlier try counts too
-        self._ack_times.clear()
-        self._ack_time_s = None
-        for attempt in range(_ACK_TRIES):
-            if attempt and self._marker_started(t_sent, 0.0):
-                return None  # the ack was lost, the maneuver runs: do not start a second one
-            self.conn.mav.command_long_send(
-                self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
-                float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
-                plan.f_max_hz, plan.sign_pair_gap_s, 0.0)
-            self._await_ack()
-            if not self._acks and not self.conn.link_ok:
-                return "link lost while waiting for the COMMAND_ACK"
-            if self._acks:  # a duplicated command is denied as "running": one accept is enough
-                results = [int(a.result) for a in self._acks]
-                if 0 in results:
-                    self._ack_time_s = self._ack_times[results.index(0)]
-                    return None
-                return f"COMMAND_ACK result {results[-1]}"
-        return "no COMMAND_ACK for the excitation command"
-
-    def _await_ack(self) -> None:
-        """Read until an ack comes, or until ``_ACK_TIMEOUT_S`` of wall time passed *and* the
-        socket was found empty ``_ANSWER_S`` after the send: a backlog of telemetry the ground
-        station is still reading may hold the ack, so its reading time does not count."""
-        sent = time.monotonic()
-        drained_after_answer = False
-        while not self._acks and self.conn.link_ok:
-            now = time.monotonic()
-            if now - sent >= _ACK_MAX_WAIT_S or (now - sent >= _ACK_TIMEOUT_S
-                                                  and drained_after_answer):
-                return
-            if self.conn.recv(0.01) is None and time.monotonic() - sent >= _ANSWER_S:
-                drained_after_answer = True
-
-    def _identify(self, cmd: ses.Identify) -> None:
-        if self.autopilot is not None:
-            self._identify_attitude(cmd)
-            return
-        v0 = float(self.scenario.flight.get("airspeed_m_s", 0.0)) or None
-        try:
-            res = extract_window(self.tel, Window(cmd.start_s, cmd.end_s), v0_m_s=v0,
-                                 band_hz=self.scenario.identify_options(cmd.tau_s).band_hz,
-                                 unused=scenario_unused_signals(self.scenario))
-        except GroundtuneError as err:  # e.g. a signal the profile lacks: no estimate, no raise
-            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
-            return
-        if res.record is None:
-            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, "; ".join(res.reasons)))
-            return
-        try:
-            idn = identify(res.record, self.scenario.identify_options(cmd.tau_s))
-        except GroundtuneError as err:
-            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
-            return
-        self._report_identification(cmd.maneuver, idn)
-        if self.sink is not None:
-            self.sink.log_maneuver(cmd.maneuver + 1, self._roles.get(cmd.maneuver, "update"),
-                                   res.record, idn)
-        self.tel.forget_before(cmd.start_s - 30.0)
-        rms = float(np.std(res.record.eta_rad))
-        self.feed(ses.EstimateReady(self.now(), cmd.maneuver,
-                                    observation_from_identification(idn, rms)))
-
-    def _identify_attitude(self, cmd: ses.Identify) -> None:
-        assert self.autopilot is not None
-        event, idn = self.autopilot.estimate_event(cmd, self.now())
-        if idn is not None:
-            self._report_identification(cmd.maneuver, idn)  # type: ignore[arg-type]
-            self.tel.forget_before(cmd.start_s - 30.0)
-        self.feed(event)
-
-    def _report_identification(self, maneuver: int, idn: Identification) -> None:
-        m = idn.metrics
-        sig = np.sqrt(np.diag(m.cov))
-        text = ", ".join(f"{n} {v:.3f}±{2 * s:.3f}" for n, v, s in zip(m.names, m.values, sig,
-                                                                        strict=True))
-        self.say(f"  identified: tau {idn.delay.tau_s * 1e3:.1f} ms, {text} (2σ)")
-        warning = mismatch_warning(idn)
-        if warning is not None:
-            self.say(f"  {warning}")
-            self.journal.note("mismatch_warning", maneuver=maneuver, match_cost=idn.match_cost)
-        self.journal.note("identification", maneuver=maneuver, method=idn.method,
-                          tau_s=idn.delay.tau_s,
-                          tau_se_s=idn.delay.se_s, theta_names=list(idn.loes.names),
-                          theta=list(map(float, idn.loes.theta)),
-                          theta_cov=np.asarray(idn.loes.cov).tolist(),
-                          metric_names=list(m.names), metrics=list(map(float, m.values)),
-                          metric_cov=np.asarray(m.cov).tolist())
-
     def _decided(self, cmd: ses.Decided) -> None:
         d = cmd.decision
         if isinstance(d, Stop):
@@ -461,97 +303,6 @@ class LiveDriver:
         if msg.get_srcSystem() == self.conn.target_system:
             self._reboot.feed(msg)
 
-    def _stream_stick(self) -> None:
-        if self.autopilot is not None:
-            self.autopilot.stream(self.now(), self._streaming)
-            return
-        if self._streaming is None:
-            return
-        signal, t0 = self._streaming
-        u = float(exc.sample(signal, self.now() - t0))
-        limit = math.radians(float(self.tel.params.get("STK_ELEV_MAX", 25.0)))
-        x = int(round(max(-1.0, min(1.0, u / limit)) * 1000.0))
-        self.conn.mav.manual_control_send(self.conn.target_system, x, 0, 500, 0, 0)
-
-    def _poll_excitation(self) -> None:
-        if self._exciting is None:
-            return
-        maneuver, t_start, plan = self._exciting
-        self._live_estimate(t_start)
-        window = self._completed_window(t_start, plan)
-        if window is not None:
-            self._exciting = self._streaming = None
-            self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))
-
-    def _live_estimate(self, t_start: float) -> None:
-        """About once a wall second, the estimate from the maneuver's samples so far; never more
-        than ``_LIVE_DUTY`` of the wall time, so that on a loaded machine it runs less often
-        instead of starving the reading of telemetry."""
-        if self.sink is None or time.monotonic() < self._next_live:
-            return
-        started = time.monotonic()
-        try:
-            self._log_live_estimate(t_start)
-        finally:
-            spent = time.monotonic() - started
-            self._next_live = time.monotonic() + max(_LIVE_PERIOD_S, spent / _LIVE_DUTY)
-
-    def _log_live_estimate(self, t_start: float) -> None:
-        now = self.now()
-        span = now - t_start
-        if span < _LIVE_MIN_S:
-            return
-        state = self.session.tuner_state
-        opts = self.scenario.identify_options(state.tau_hold_s if state is not None else None)
-        f_lo, f_hi = opts.band_hz
-        opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
-        try:
-            res = extract_window(self.tel, Window(t_start, now),
-                                 unused=scenario_unused_signals(self.scenario))
-            if res.record is not None:
-                self.sink.log_live_estimate(now, identify(res.record, opts))
-        except GroundtuneError:
-            pass  # too little data yet: the final estimate decides
-
-    def _completed_window(self, t_start: float, plan: ses.ExcitationPlan) -> Window | None:
-        now = self.now()
-        if self._streaming is not None:
-            t0 = self._streaming[1] - plan.lead_s
-            t1 = t0 + plan.window_s
-            return Window(t0, t1, "explicit") if now >= t1 else None
-        mode = "markers" if self.scenario.excitation.get("source") == "onboard" else "stick"
-        try:
-            wins = find_windows(self.tel, mode, lead_s=plan.lead_s, tail_s=plan.tail_s)
-        except GroundtuneError:
-            return None
-        fresh = [w for w in wins if w.t0_s + plan.lead_s >= t_start - 0.5]
-        if not fresh:
-            return None
-        # A marker's end seen late (a radio cut over it) is not the maneuver's end: the plan's
-        # length is. The window check then judges the gap, instead of the state timing out. A
-        # marker still on at its newest sample has not ended (its samples after a cut may
-        # not have come yet): the plan's length only.
-        w = fresh[-1]
-        running = mode == "markers" and self._marker_on()
-        t1 = w.t0_s + plan.window_s if running else min(w.t1_s, w.t0_s + plan.window_s)
-        return Window(w.t0_s, t1, w.source, w.label) if now >= t1 else None
-
-    def _await_marker_off(self, until_s: float, max_wall_s: float = 120.0) -> bool:
-        """Read telemetry until the marker is off (True), vehicle time ``until_s`` or
-        ``max_wall_s`` (False)."""
-        end = time.monotonic() + max_wall_s
-        while self._marker_on():
-            if self.now() >= until_s or time.monotonic() >= end:
-                return False
-            self.conn.pump(0.05)
-        return True
-
-    def _marker_on(self) -> bool:
-        """The excitation marker's newest sample shows a maneuver running."""
-        if "excitation_id" not in self.tel.profile.sources:
-            return False
-        marker = self.tel.series("excitation_id").values
-        return bool(marker.size) and float(marker[-1]) != 0.0
 
 
 _HANDLERS: dict[type, Callable[[LiveDriver, Any], None]] = {

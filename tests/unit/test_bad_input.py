@@ -28,7 +28,7 @@ from groundtune.link.profiles import load_profile
 from groundtune.link.telemetry import Telemetry, extract_window
 from groundtune.link.tlog import TlogReader
 from groundtune.protocol import session as ses
-from groundtune.session import app
+from groundtune.session import app, live_identify
 from groundtune.session.csvio import write_record
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from groundtune.testing.synth import SynthConfig, SynthFlight, synth_flight
@@ -296,7 +296,7 @@ def test_the_driver_turns_an_extraction_error_into_a_failed_estimate(
     def broken(*_a: Any, **_k: Any) -> Any:
         raise DataError("signal alpha_rad is needed for a short-period record: not in the profile")
 
-    monkeypatch.setattr(app, "extract_window", broken)
+    monkeypatch.setattr(live_identify, "extract_window", broken)
     fed: list[ses.Event] = []
     driver = app.LiveDriver.__new__(app.LiveDriver)
     driver.session, driver.scenario, driver._queue = session, load_scenario(
