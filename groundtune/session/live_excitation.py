@@ -93,6 +93,9 @@ class ExcitationHandling:
             else:
                 signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
+            # the ground station starts this maneuver itself: its deadline counts from here,
+            # not from the command (catching up with the telemetry may have taken vehicle time)
+            self.feed(ses.ExcitationStarted(self.now(), cmd.maneuver))
         else:
             self.say("  pilot: fly the maneuver now (stick activity is detected)")
         self._exciting = (cmd.maneuver, t_sent, plan)
