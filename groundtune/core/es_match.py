@@ -81,6 +81,10 @@ on the diagonal, and the channels' covariance off it; :func:`_residual_covarianc
   ``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)``: counts everything the fit leaves, the LOES
   misfit included (calm air sigma / scatter 2.5-3.2, so conservative there; 0.8-1.3 in
   turbulence, where gust noise dominates the misfit).
+- ``noise = "residual_local"``: the residuals' cross-power per bin, averaged over neighbouring
+  bins (:func:`.loop_noise.local_residual_cross`): coloured and correlated across channels like
+  a gust response (for turbulence; in calm air it counts the misfit as noise, like
+  ``"residual"``). Measured in docs/turbulence.md.
 
 A local-polynomial (LPM) noise estimate from the residuals was tried and measured dominated by
 the misfit, which is not smooth from bin to bin near the band's bottom (2.4x on zeta).
@@ -97,7 +101,7 @@ from scipy import optimize
 from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
 from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
-from groundtune.core.loop_noise import closed_loop_noise
+from groundtune.core.loop_noise import closed_loop_noise, local_residual_cross
 from groundtune.errors import IdentificationError
 
 __all__ = [
@@ -116,7 +120,7 @@ ComplexArray = NDArray[np.complex128]
 
 PHASE_WEIGHT = 0.01745  # MIL-STD-1797A: 1 deg^2 of phase weighs 0.01745 dB^2
 WEIGHTINGS: tuple[str, ...] = ("log_grid", "inverse_variance")
-NOISE_MODELS: tuple[str, ...] = ("residual", "sensor")
+NOISE_MODELS: tuple[str, ...] = ("residual", "sensor", "residual_local")
 QUADRATURES: tuple[str, ...] = ("cells", "spline")
 _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
@@ -455,9 +459,12 @@ def _noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArra
     """(M, C, C) noise cross-power ``E[N_c conj(N_d)]`` of the output transforms per bin.
 
     ``"sensor"``: ``N = n + G F`` (module docstring), ``G`` the matched LOES; ``"residual"``:
-    white, independent channels of the residuals' power.
+    white, independent channels of the residuals' power; ``"residual_local"``: the residuals'
+    local cross-power per bin.
     """
     m, c = resid.shape
+    if noise == "residual_local":
+        return local_residual_cross(resid, 7.0 + n_lin * c)
     if noise == "residual":
         dof = max(2 * m - n_lin - 7.0 / c, 1.0)
         power = np.sum(np.abs(resid) ** 2, axis=0) / dof

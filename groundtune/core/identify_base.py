@@ -59,6 +59,9 @@ MIN_FREQUENCIES = 8  # fewest grid points accepted (6 parameters, 2 equations)
 METHODS: tuple[str, ...] = ("equation_error", "frequency_response")
 
 
+#: covariances only the frequency-response method has (:mod:`.es_match` noise models)
+FR_COVARIANCES: tuple[str, ...] = ("residual_local",)
+
 @dataclass(frozen=True)
 class IdentifyOptions:
     """Settings of :func:`identify`.
@@ -82,7 +85,9 @@ class IdentifyOptions:
         over repeated maneuvers; see :mod:`.loes`). The frequency-response method honours both
         (:mod:`.es_match`): ``"sensor"`` carries the outputs' sensor noise and the fed-back
         sensors' noise through the identified closed loop (honest in calm air, optimistic in
-        gusts); ``"residual"`` is the residuals' white power (2.5-3x the scatter in calm air).
+        gusts); ``"residual"`` is the residuals' white power (2.5-3x the scatter in calm air);
+        ``"residual_local"`` (frequency response only) their per-bin cross-power averaged over
+        neighbouring bins, coloured like a gust response (:func:`.loop_noise.local_residual_cross`).
     trim_samples : samples averaged at the start of the record as the trim value. On the
         default 1/T grid the trim cancels exactly; on a ``df_hz`` grid a noisy trim biases the
         low-frequency bins, so average over the quiet lead there (e.g. 25 samples at 50 Hz).
@@ -161,10 +166,12 @@ class IdentifyOptions:
                 f"unknown alpha equation {self.alpha_equation!r}; "
                 f"valid: {', '.join(ALPHA_EQUATIONS)}"
             )
-        if self.covariance not in COVARIANCES:
-            raise ScenarioError(
-                f"unknown covariance {self.covariance!r}; valid: {', '.join(COVARIANCES)}"
-            )
+        if self.covariance not in COVARIANCES + FR_COVARIANCES:
+            raise ScenarioError(f"unknown covariance {self.covariance!r}; valid: "
+                                f"{', '.join(COVARIANCES + FR_COVARIANCES)}")
+        if self.covariance in FR_COVARIANCES and self.method != "frequency_response":
+            raise ScenarioError(f"covariance {self.covariance!r} is the frequency-response "
+                                f"method's; method is {self.method!r}")
         if self.trim_samples < 1:
             raise ScenarioError(f"trim_samples must be >= 1, got {self.trim_samples!r}")
         if not self.max_delay_s > 0.0:

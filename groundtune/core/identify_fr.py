@@ -76,7 +76,7 @@ def identify_frequency_response_pooled(
         start = float(np.clip(start, 0.0, options.max_delay_s))
     match = match_loes_pooled(frs, MatchOptions(
         max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise="residual" if options.covariance == "residual" else "sensor",
+        noise=_noise_model(options.covariance),
         terms=options.transient_terms, quadrature=options.quadrature, phugoid=options.phugoid))
     loes = _matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
@@ -88,6 +88,11 @@ def identify_frequency_response_pooled(
                           duration_s=first.duration_s, dt_s=first.dt_s, options=options,
                           method="frequency_response", stick_delay=stick_delay,
                           match_cost=match.cost)
+
+
+def _noise_model(covariance: str) -> str:
+    """The match's noise model for the identification's covariance setting."""
+    return covariance if covariance in ("residual", "residual_local") else "sensor"
 
 
 def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions

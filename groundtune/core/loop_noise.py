@@ -5,6 +5,9 @@ sensor noise where the stick enters, so the outputs' noise referenced to the sti
 ``N = n + G F``, ``F = sum_j c_j n_j`` (:mod:`.freqresp`, :mod:`.es_match`).
 :func:`feedback_coefficients` finds the ``c_j`` from the data; :func:`closed_loop_noise` gives
 the outputs' per-bin noise cross-power through a closed loop ``G``.
+:func:`local_residual_cross` gives it from the fit's residuals instead, bin by bin: what the
+outputs hold that the stick does not explain, gusts included (in turbulence the gust response
+is most of it, and it is coloured and shared by q and a_z, which sensor noise is not).
 """
 
 from __future__ import annotations
@@ -14,11 +17,12 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["feedback_coefficients", "closed_loop_noise"]
+__all__ = ["feedback_coefficients", "closed_loop_noise", "local_residual_cross", "LOCAL_HALF_WIDTH"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
+LOCAL_HALF_WIDTH = 3  # bins each side averaged by local_residual_cross (7 bins: 0.7 Hz at T = 10 s)
 _FEEDBACK_LAGS = 6  # FIR taps per signal in the regression of the elevator (0.12 s at 50 Hz)
 _FEEDBACK_MIN_FIT = 0.98  # R^2 below this: the elevator is not explained, no feedback model
 _FEEDBACK_COHERENCE = 0.5  # the states' noise must explain this much of the elevator's above
@@ -95,3 +99,30 @@ def closed_loop_noise(white_power: FloatArray, feedback_power: float, feedback_c
            + g[:, :, None] * x[None, None, :] + x[None, :, None] * np.conj(g)[:, None, :]
            + feedback_power * g[:, :, None] * np.conj(g)[:, None, :])
     return np.asarray(out, dtype=np.complex128)
+
+
+def local_residual_cross(residuals: ComplexArray, fitted: float,
+                         half_width: int = LOCAL_HALF_WIDTH) -> ComplexArray:
+    """(M, C, C) ``E[N_c conj(N_d)]`` per bin from the residuals ``r`` (M, C) of the outputs.
+
+    The residual outer products ``r_k r_k^H`` averaged over the bins within ``half_width`` of
+    each bin (fewer at the grid's ends): a per-bin, cross-channel estimate of the output noise
+    that follows a coloured spectrum (the gust response peaks near the short period) and keeps
+    the channels' correlation (a vertical gust moves q and a_z together). Scaled by
+    ``2 M C / (2 M C - fitted)`` for the ``fitted`` real parameters the residuals lost. A bin's
+    complex noise of power ``P`` (real and imaginary parts ``P / 2`` each) gives ``P`` on the
+    diagonal.
+    """
+    r = np.asarray(residuals, dtype=np.complex128)
+    if r.ndim != 2 or r.shape[0] < 1 or half_width < 0:
+        raise ValueError(f"residuals must be (M, C) with M >= 1 and half_width >= 0, "
+                         f"got {r.shape}, {half_width}")
+    m, c = r.shape
+    real_dof = 2.0 * m * c
+    scale = real_dof / max(real_dof - fitted, 1.0)
+    outer = r[:, :, None] * np.conj(r)[:, None, :]  # (M, C, C)
+    total = np.concatenate([np.zeros((1, c, c), dtype=np.complex128), np.cumsum(outer, axis=0)])
+    k = np.arange(m)
+    lo, hi = np.maximum(k - half_width, 0), np.minimum(k + half_width + 1, m)
+    local = (total[hi] - total[lo]) / (hi - lo)[:, None, None]
+    return np.asarray(scale * local, dtype=np.complex128)

@@ -107,7 +107,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "df_hz": _f(None, 0.0, 10.0, open_lo=True),
         "metric_set": _Key(str, "zeta_wn"),
         "coloured": _Key(bool, False),
-        "covariance": _c("residual", "residual", "sensor"),
+        "covariance": _c("residual", "residual", "sensor", "residual_local"),
         # equation_error stays the default until the frequency-response method meets the
         # invariance target of issue #14 (bench/invariance.py); scenarios opt in by key
         "method": _c("equation_error", "equation_error", "frequency_response",
