@@ -14,12 +14,17 @@ band stop needs: N = (band_sigma * sd / threshold)^2, the pooled maneuvers at wh
 gain changes: a lower bound for a session). The amplitude also moves the nonlinear loop away
 from the truth's linearized loop: ``nl - truth`` is the truth's own nonlinear confirmation
 (noise-free, periodic multisine at the variant's amplitude) minus the truth, with its
-mismatch cost per point. Prints one JSON object, then a table. Never asserts.
+mismatch cost per point. ``--excited-grid`` identifies on the multisine's own lines
+(``IdentifyOptions.excited_hz``) instead of the harmonics of the window (stick record) length,
+which the scenarios use: on a 20-s pair the window grid (1/23 s) puts a heavily weighted bin
+between two lines (|U| 10x below its neighbours) and the match fails or runs to the phugoid.
+Prints one JSON object, then a table. Never asserts.
 
 Usage::
 
     python bench/turbulence_information.py [--scenario turbulence] [--runs 12] [--pool 4]
         [--variants "excitation.amplitude_deg=1,excitation.amplitude_deg=1.5,..."]
+        [--excited-grid]
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +44,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
+from groundtune.core.excitation import multisine_frequencies  # noqa: E402
 from groundtune.core.identify import identify  # noqa: E402
 from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config  # noqa: E402
@@ -72,12 +79,16 @@ def _nonlinear_offset(setup: Variant, gains: tuple[float, ...]) -> dict[str, flo
             "cost": float(conf.cost), "truth_cost": float(res.cost)}
 
 
-def measure(spec: str, setup: Variant, seeds: list[int], pool: int) -> dict[str, Any]:
+def measure(spec: str, setup: Variant, seeds: list[int], pool: int,
+            excited_grid: bool = False) -> dict[str, Any]:
     """One excitation variant at the truth's target gains (see the module doc)."""
     sc = setup.scenario
     gains = target_gains(setup)
     truth_m = np.asarray(truth_at(setup, gains, None)[0])
     opts = setup.identify_options()
+    if excited_grid:
+        lines = multisine_frequencies(sc.excitation_spec())
+        opts = replace(opts, excited_hz=tuple(float(f) for f in lines))
     vals, sig, fails = [], [], []
     for seed in seeds:
         try:
@@ -96,7 +107,8 @@ def measure(spec: str, setup: Variant, seeds: list[int], pool: int) -> dict[str,
     band = float(sc.strategy["band_sigma"])
     names = ("zeta", "omega_n")
     return {
-        "variant": spec, "amplitude_deg": sc.excitation["amplitude_deg"],
+        "variant": spec, "excited_grid": excited_grid,
+        "amplitude_deg": sc.excitation["amplitude_deg"],
         "duration_s": sc.excitation["duration_s"], "maneuver_s": _maneuver_s(setup),
         "gains": list(gains), "truth": truth_m.tolist(), "maneuvers": len(v), "failed": fails,
         "rel_sd": dict(zip(names, sd.tolist(), strict=True)),
@@ -154,13 +166,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed0", type=int, default=1)
     ap.add_argument("--pool", type=int, default=4)
     ap.add_argument("--variants", default=DEFAULT_VARIANTS)
+    ap.add_argument("--excited-grid", action="store_true",
+                    help="identify on the multisine's lines, not the window's harmonics")
     args = ap.parse_args(argv)
     path = SCENARIOS_DIR / f"{args.scenario}.toml"
     base = resolve_scenario(str(path) if path.exists() else args.scenario)
     seeds = list(range(args.seed0, args.seed0 + args.runs))
     rows, t0 = [], time.perf_counter()
     for spec in args.variants.split(","):
-        rows.append(measure(spec, variant(base, spec), seeds, args.pool))
+        rows.append(measure(spec, variant(base, spec), seeds, args.pool, args.excited_grid))
         print(table(rows[-1:]).splitlines()[2] + f"  ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr, flush=True)
     print(json.dumps({"scenario": args.scenario, "rows": rows,
