@@ -1,6 +1,7 @@
 """The turbulence scenarios are the quick start's configuration (scenarios/paper_fr_pair.toml)
-with turbulence, twice the sensor noise, a 16-maneuver budget and the margins stated; nothing
-else differs (issue 15: measure the product's best configuration in the gusts)."""
+with turbulence, twice the sensor noise, the operator's budget and margins stated and the
+covariance that counts the gusts; nothing else differs (issue 15: measure the product's best
+configuration in the gusts)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import pytest
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_scale"),
            ("sitl", "turbulence_w20_m_s"), ("strategy", "max_maneuvers"),
+           ("identification", "covariance"),
            ("safety", "min_gain_margin_db"), ("safety", "min_phase_margin_deg")}
 
 
@@ -33,3 +35,4 @@ def test_turbulence_scenario_is_the_quick_start_in_gusts(name: str, w20: float) 
     assert got[("strategy", "name")] == "model_based"
     assert got[("identification", "method")] == "frequency_response"
     assert got[("excitation", "sign_pair_gap_s")] > 0.0
+    assert got[("identification", "covariance")] == "residual_local"  # gusts are not sensor noise
