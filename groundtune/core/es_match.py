@@ -33,20 +33,23 @@ outputs at the ends (``terms = ("ends",)``, the default): q directly, alpha meas
 no vane, from a_z through the output equation; with ``phugoid = True`` the end state is
 split into the short period's and the phugoid's, whose continuation beyond the record is
 added (:func:`.es_transient.end_split`; without it the phugoid's transient moved zeta by -2 %
-on a linear sweep). Both are off by default: with them the paper_fr_pair campaign measured
-90/100 successes against 96 (at 1 deg the airframe's odd-order response, +0.6 % on zeta, is no
-longer offset by the estimator's own -0.6 %; the end split adds +0.25 % of noise-induced
-bias). Then ``G_hat_c = (Y_c - T_c) / U``, with no free parameter that could absorb
-model mismatch. ``"tails"`` instead fits the quiet lead and
-tail in the time domain (the LOES free response from a state at the end plus a slow
-polynomial per channel, the phugoid seen over the window), and adds the slow part's
-expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES end term; measured no better on
-the SITL than ``"ends"``, so not the default. Optional free terms (fitted linearly for
-each (theta, tau) on the linearised cost, i.e. variable projection): ``"loes"`` adds
-``(b_0 + b_1 s) / D(s)`` per channel, ``"slowN"`` adds ``b_1 / s + ... + b_N / s^N`` (slow
-modes seen from the band), each also times ``e^{-sT}`` off the record harmonics. Measured on
-the SITL (bench/invariance.py), free terms absorb the LOES misfit (the cost falls far below
-the truth's) and bias zeta low, so they are off by default.
+on a linear sweep; with it the second window of a sign pair continues the first, starting
+in its trim and end state, :func:`.es_transient.chained_end_transients`: assumed at rest it
+starts in the phugoid the first half excited, and the pair's zeta fell 1.1 % noise-free at
+0.1 deg at the paper's gains, continued -0.1 %). Both are off by default: with them the
+paper_fr_pair campaign measured 90/100 successes against 96 (before the continuation; at
+1 deg the airframe's odd-order response, +0.6 % on zeta, is no longer offset by the
+estimator's own -0.6 %; the end split adds +0.25 % of noise-induced bias). Then
+``G_hat_c = (Y_c - T_c) / U``, with no free parameter that could absorb model mismatch.
+``"tails"`` instead fits the quiet lead and tail in the time domain (the LOES free response
+from a state at the end plus a slow polynomial per channel, the phugoid seen over the
+window), and adds the slow part's expansion ``p(T)/s + p'(T)/s^2 + p''(T)/s^3`` to the LOES
+end term; measured no better on the SITL than ``"ends"``, so not the default. Optional free
+terms (fitted linearly for each (theta, tau) on the linearised cost, i.e. variable
+projection): ``"loes"`` adds ``(b_0 + b_1 s) / D(s)`` per channel, ``"slowN"`` adds
+``b_1 / s + ... + b_N / s^N`` (slow modes seen from the band), each also times ``e^{-sT}`` off the
+record harmonics. Measured on the SITL (bench/invariance.py), free terms absorb the LOES
+misfit (the cost falls far below the truth's) and bias zeta low, so they are off by default.
 
 **Pooling (sign-alternated pairs).** The SITL airframe's response at the scenarios' 1° stick
 has an even-order (quadratic) part ~10 % of the linear one, spread over the whole band; on one
@@ -94,7 +97,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
 
-from groundtune.core.es_transient import end_transient, is_slow, transient_basis, window_transient
+from groundtune.core.es_transient import (
+    chained_end_transients,
+    end_transient,
+    is_slow,
+    transient_basis,
+    window_transient,
+)
 from groundtune.core.freqresp import FrequencyResponses, pool_responses, truth_grid_projection
 from groundtune.core.loes import G0_M_S2
 from groundtune.core.loop_noise import closed_loop_noise
@@ -234,8 +243,9 @@ class _Problem:
         """(M, C) the LOES end transient of ``fr`` (pooled like the outputs when pooled)."""
         if not self.pooled:
             return end_transient(theta, self.fr, self.phugoid)
-        total = sum(end_transient(theta, r, self.phugoid) * np.conj(r.input_f)[:, None]
-                    for r in self.pooled)
+        ends = chained_end_transients(theta, self.pooled, self.phugoid)
+        total = sum(t * np.conj(r.input_f)[:, None] for t, r in zip(ends, self.pooled,
+                                                                    strict=True))
         return np.asarray(total / self.fr.input_f[:, None], dtype=np.complex128)
 
     @property

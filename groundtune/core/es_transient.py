@@ -29,6 +29,7 @@ from groundtune.core.freqresp import FrequencyResponses
 from groundtune.core.loes import G0_M_S2
 
 __all__ = ["is_slow", "transient_basis", "loes_state", "end_split", "end_transient",
+           "chained_end_transients", "EndState",
            "phugoid_rad_s", "window_transient", "SLOW_POLY_TERMS"]
 
 FloatArray = NDArray[np.float64]
@@ -76,14 +77,16 @@ def phugoid_rad_s(v0_m_s: float) -> float:
     return float(np.sqrt(2.0) * G0_M_S2 / v0_m_s)
 
 
-def end_split(theta: FloatArray, fr: FrequencyResponses
+def end_split(theta: FloatArray, fr: FrequencyResponses, pitch_start: float = 0.0
               ) -> tuple[FloatArray, float, float] | None:
     """(LOES state [alpha, q], phugoid pitch rate q_ph, pitch theta_ph) at the record's end.
 
     The end state is the short period's plus the phugoid's, which holds alpha (``alpha_ph =
     0``, so ``a_z,ph = -(V0 / g) q_ph``) and rotates at Lanchester's frequency ``w_p``
     (:func:`phugoid_rad_s`): ``q_ph' = -w_p^2 theta_ph``, with ``theta_ph`` the pitch change
-    over the record (the short period returns the attitude to the phugoid's). The measured q,
+    over the record plus ``pitch_start``, the phugoid's pitch at the record's start (0 from
+    rest; a record that continues another starts in that one's phugoid) (the short period
+    returns the attitude to the phugoid's). The measured q,
     a_z (alpha when used) and the end rate of q then fix ``alpha_sp, q_sp, q_ph`` (least
     squares when over-determined). None without the end rate or pitch (then :func:`loes_state`
     of the measured values alone).
@@ -97,21 +100,47 @@ def end_split(theta: FloatArray, fr: FrequencyResponses
             "az": ([k * la, k * (lq - 1.0), -k], k * le * eta)}
     mat = [rows[c][0] for c in fr.channels] + [[ma, mq, 0.0]]
     rhs = [float(end[i]) - rows[c][1] for i, c in enumerate(fr.channels)]
-    rhs.append(fr.q_end_rate + w2 * fr.pitch_end - me * eta)
+    pitch = pitch_start + fr.pitch_end
+    rhs.append(fr.q_end_rate + w2 * pitch - me * eta)
     z = np.linalg.lstsq(np.array(mat), np.array(rhs), rcond=None)[0]
-    return np.array([z[0], z[1]]), float(z[2]), fr.pitch_end
+    return np.array([z[0], z[1]]), float(z[2]), pitch
 
 
-def end_transient(theta: FloatArray, fr: FrequencyResponses, phugoid: bool = True
-                  ) -> ComplexArray:
+EndState = tuple[FloatArray, float, float]  # LOES state [alpha, q], phugoid q_ph, theta_ph
+
+
+def end_transient(theta: FloatArray, fr: FrequencyResponses, phugoid: bool = True,
+                  start: EndState | None = None) -> ComplexArray:
     """(M, C) transient of the LOES from its states at the record's ends (measured values),
     with the phugoid's continuation beyond the end (:func:`end_split`) when ``phugoid`` and it
-    is known (False: an airframe without one, e.g. a simulated 2-state LOES)."""
+    is known (False: an airframe without one, e.g. a simulated 2-state LOES). ``start``: the
+    state the record starts in (:func:`chained_end_transients`; None: rest, or the measured
+    start values)."""
+    return _transient_and_end(theta, fr, phugoid, start)[0]
+
+
+def chained_end_transients(theta: FloatArray, records: tuple[FrequencyResponses, ...],
+                           phugoid: bool = True) -> list[ComplexArray]:
+    """:func:`end_transient` of each record, a record that ``continues`` the previous one
+    starting in that one's end state (the short period's and, with ``phugoid``, the phugoid's:
+    the second window of a sign pair starts in the phugoid the first half excited)."""
+    out: list[ComplexArray] = []
+    previous: EndState | None = None
+    for fr in records:
+        transient, previous = _transient_and_end(theta, fr, phugoid,
+                                                 previous if fr.continues else None)
+        out.append(transient)
+    return out
+
+
+def _transient_and_end(theta: FloatArray, fr: FrequencyResponses, phugoid: bool,
+                       start: EndState | None) -> tuple[ComplexArray, EndState]:
     s = 1j * fr.omega
-    start = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
+    start_values = dict(zip(fr.channels, (float(v) for v in fr.start_values), strict=True))
     end = dict(zip(fr.channels, (float(v) for v in fr.end_values), strict=True))
-    x0 = loes_state(theta, start, 0.0, fr.v0_m_s)
-    split = end_split(theta, fr) if phugoid else None
+    x0 = start[0] if start is not None else loes_state(theta, start_values, 0.0, fr.v0_m_s)
+    q_ph0, pitch0 = (start[1], start[2]) if start is not None and phugoid else (0.0, 0.0)
+    split = end_split(theta, fr, pitch0) if phugoid else None
     xt = loes_state(theta, end, fr.stick_end, fr.v0_m_s) if split is None else split[0]
     la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
     den = s * s - (la + mq) * s + (la * mq - lq * ma)
@@ -121,12 +150,14 @@ def end_transient(theta: FloatArray, fr: FrequencyResponses, phugoid: bool = Tru
     x_q = (ma * drive[0] + (s - la) * drive[1]) / den
     k = fr.v0_m_s / G0_M_S2
     table = {"alpha": x_alpha, "q": x_q, "az": k * (la * x_alpha + (lq - 1.0) * x_q)}
-    if split is not None:  # the phugoid's pitch rate beyond T: (s q_ph - w^2 theta) / (s^2 + w^2)
-        w2 = phugoid_rad_s(fr.v0_m_s) ** 2
-        q_after = (s * split[1] - w2 * split[2]) / (s * s + w2)
-        table["q"] = table["q"] - at_end * q_after
-        table["az"] = table["az"] + k * at_end * q_after
-    return np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128)
+    if split is not None:  # the phugoid's pitch rate: (s q_ph - w^2 theta) / (s^2 + w^2) from
+        w2 = phugoid_rad_s(fr.v0_m_s) ** 2  # its start state, minus its continuation beyond T
+        q_ph = ((s * q_ph0 - w2 * pitch0) - at_end * (s * split[1] - w2 * split[2])) / (s * s + w2)
+        table["q"] = table["q"] + q_ph
+        table["az"] = table["az"] - k * q_ph
+    state: EndState = (xt, split[1], split[2]) if split is not None else (xt, 0.0, 0.0)
+    return (np.asarray(np.column_stack([table[c] for c in fr.channels]), dtype=np.complex128),
+            state)
 
 
 def _output_rows(theta: FloatArray, channels: tuple[str, ...], v0_m_s: float) -> FloatArray:

@@ -146,6 +146,11 @@ class FrequencyResponses:
     q_end_rate : dq/dt at the record's end (the same fit as ``end_values``) [rad/s^2], and
     pitch_end : ``integral_0^T (q - trim) dt``, the pitch attitude change over the record [rad]
         (the phugoid's end state, :mod:`.es_transient`); None without a q channel.
+    trim_values : (C,) the trim removed from each output; stick_trim : the stick's [rad].
+    continues : the record starts where the previous record of a pool ends (its first sample
+        is that record's last, e.g. the second window of a sign pair) and is referenced to
+        that record's trim: its start state is the previous record's end state
+        (:func:`.es_transient.end_transient`), not rest.
     """
 
     freq_hz: FloatArray
@@ -170,6 +175,9 @@ class FrequencyResponses:
     band_hz: tuple[float, float] | None = None
     q_end_rate: float | None = None
     pitch_end: float | None = None
+    trim_values: FloatArray = field(default_factory=lambda: np.zeros(0))
+    stick_trim: float = 0.0
+    continues: bool = False
 
     @property
     def omega(self) -> FloatArray:
@@ -329,6 +337,7 @@ def frequency_responses(
     grid_hz: FloatArray | None = None,
     elevator: Samples | None = None,
     fed_back: Mapping[str, Samples] | None = None,
+    continues: FrequencyResponses | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -345,6 +354,9 @@ def frequency_responses(
     elevator, fed_back : the reported elevator and the measured states a SAS may feed back
         (``{"alpha": ..., "q": ...}``) on the stick's times, for the closed-loop noise (module
         docstring); None: the output noise is taken as white.
+    continues : the previous record of a pool when this one starts at its last sample: this
+        one is then referenced to that record's trim and marked ``continues`` (its start is
+        not at rest; :attr:`FrequencyResponses.continues`).
 
     Raises
     ------
@@ -368,9 +380,13 @@ def frequency_responses(
         if freq[-1] > nyquist:
             raise DataError(f"band top {freq[-1]:.4g} Hz is above the Nyquist frequency "
                             f"{nyquist:.4g} Hz of signal {name}")
-    trim = {c: _start_value(outputs[c]) for c in channels}
+    if continues is not None and continues.channels != channels:
+        raise DataError("a continuing record needs the channels of the record it continues")
+    trim = ({c: float(continues.trim_values[i]) for i, c in enumerate(channels)}
+            if continues is not None else {c: _start_value(outputs[c]) for c in channels})
+    stick_trim = continues.stick_trim if continues is not None else _start_value(stick)
     active = _stick_activity(stick, t0)
-    u = nonuniform_transform(stick.t_s, stick.values - _start_value(stick), freq, t0)
+    u = nonuniform_transform(stick.t_s, stick.values - stick_trim, freq, t0)
     if not np.all(np.abs(u) > 0.0):
         raise DataError("the stick has no power at some excited frequency: no excitation")
     y = np.column_stack([
@@ -392,9 +408,12 @@ def frequency_responses(
         v0_m_s=float(v0_m_s),
         stick_active_s=active,
         quiet=tuple(_quiet_samples(outputs[c], trim[c], t0, active) for c in channels),
-        start_values=np.zeros(len(channels)),
+        start_values=(continues.end_values.copy() if continues is not None
+                      else np.zeros(len(channels))),
         end_values=np.array([_end_value(outputs[c]) - trim[c] for c in channels]),
-        stick_end=_end_value(stick) - _start_value(stick),
+        stick_end=_end_value(stick) - stick_trim,
+        trim_values=np.array([trim[c] for c in channels]), stick_trim=stick_trim,
+        continues=continues is not None,
         band_hz=(float(band_hz[0]), float(band_hz[1])),
         q_end_rate=_end_fit(outputs["q"])[1] if "q" in outputs else None,
         pitch_end=(_pitch_change(outputs["q"], trim["q"], t0, t0 + duration)

@@ -92,17 +92,27 @@ def identify_frequency_response_pooled(
 
 def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
                ) -> tuple[FrequencyResponses, ...]:
-    """Each record's responses on the first record's grid."""
+    """Each record's responses on the first record's grid. With ``options.phugoid`` a record that
+    starts at the previous one's last sample (the second window of a sign pair) continues it
+    (its trim, its end state: :attr:`.freqresp.FrequencyResponses.continues`), so that the
+    phugoid the first half excited is carried into the second window."""
     out: list[FrequencyResponses] = []
-    for record in records:
+    for k, record in enumerate(records):
         series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
         t = record.t_s
         out.append(frequency_responses(
             Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
             options.band_hz, record.v0_m_s, options.excited_hz,
             grid_hz=out[0].freq_hz if out else None, elevator=Samples(t, record.delta_rad),
-            fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)}))
+            fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)},
+            continues=out[-1] if options.phugoid and k > 0 and _contiguous(records[k - 1], record)
+            else None))
     return tuple(out)
+
+
+def _contiguous(previous: ShortPeriodRecord, record: ShortPeriodRecord) -> bool:
+    """``record`` starts at ``previous``'s last sample (within a tenth of a sample interval)."""
+    return bool(abs(float(record.t_s[0]) - float(previous.t_s[-1])) <= 0.1 * previous.dt_s)
 
 
 def _matched_loes(match: MatchResult) -> LoesEstimate:
