@@ -24,6 +24,14 @@ Cells (all relative to the truth):
   seeds; the mean minus the matching noise-free cell is the noise-induced bias. Coverage:
   the +-2 sigma band covering the truth.
 
+Measured (2026-12-22, target gains -0.1254/0.0600, seeds 1-100): method -0.19 % (0.1 deg),
+airframe at 1 deg from trim -0.04 %, noise -0.07±0.08 % (coverage 92 %); flown after another
+1-deg maneuver +0.69 % noise-free (+1.03 % noisy, coverage 81 %, the sessions' 82 %); from a
+trim at 1.015 / 0.985 x the airspeed +1.05 / -0.94 % at 1 deg, 0.00 % at 0.1 and 0.5 deg. The
+campaign confirms it: ``montecarlo --retrim`` (every maneuver from a fresh trim) 100/0 %,
+per-maneuver zeta coverage 95 %, bias +0.02 %, against 97/3 %, 82 %, +0.82 % flown
+continuously.
+
 ``--options`` adds the same cells for identifier variants (``IdentifyOptions`` overrides as
 ``key=value[;key=value]``, e.g. ``quadrature=spline;phugoid=true``). Prints one JSON object,
 then a table. Never asserts anything. Usage::
