@@ -258,7 +258,7 @@ def _fly(spec: CellSpec, scenario: Scenario, url: str, run: Path, fleet: _Fleet,
         conn.pump(0.5)
         gains = tuple((n, params.read(n)) for n in scenario.gain_names)
         driver = FaultDriver(conn, params, tel, ses.Session(config), journal, scenario,
-                             progress=lambda _line: None)
+                             progress=lambda _line: None, speedup=spec.speedup)
         limits = scenario.safety_limits()
         driver.watch, driver.fleet, driver._t_start = watch, fleet, time.monotonic()
         driver.limits = dict(zip(limits.gain_names, zip(limits.lower, limits.upper,

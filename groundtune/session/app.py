@@ -43,6 +43,7 @@ from groundtune.session.link_health import (
     start_telemetry,
 )
 from groundtune.session.link_patience import (
+    ClockGap,
     RebootDetector,
     backlog,
     catch_up,
@@ -105,7 +106,8 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
 
     def __init__(self, conn: Connection, params: ParamIO, tel: Telemetry, session: ses.Session,
                  journal: JournalWriter, scenario: Scenario, *, sink: Any = None,
-                 progress: Progress = print, autopilot: AutopilotLink | None = None) -> None:
+                 progress: Progress = print, autopilot: AutopilotLink | None = None,
+                 speedup: float = 1.0) -> None:
         self.conn, self.params, self.tel, self.session = conn, params, tel, session
         self.autopilot = autopilot  # ArduPilot/PX4: modes, RC override, condition, attitude ES
         self.journal, self.scenario, self.sink, self.say = journal, scenario, sink, progress
@@ -119,6 +121,8 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
         self._ack_time_s: float | None = None
         self._link_lost = False
         self._reboot = RebootDetector()
+        # the link timeout in the vehicle's clock: silence seen after a stall of this station
+        self._clock_gap = ClockGap(conn.link_timeout_s * speedup)
         self._next_live = -math.inf
         self._live_logged: set[int] = set()  # maneuvers with a live estimate in the sink
         self._outcome: ses.Outcome | None = None
@@ -175,6 +179,13 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
 
     def _check_link(self) -> None:
         if self._link_lost:
+            return
+        gap = self._clock_gap.gap
+        if gap is not None:
+            self._lost(LinkLost(f"the vehicle's clock jumped from {gap[0]:.1f} s to {gap[1]:.1f} s "
+                                f"between two messages: silent for the link timeout "
+                                f"({self.conn.link_timeout_s:g} s) or longer while this ground "
+                                "station was behind"))
             return
         try:
             self.conn.check_link()
@@ -302,6 +313,7 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
             self._ack_times.append(self.now())
         if msg.get_srcSystem() == self.conn.target_system:
             self._reboot.feed(msg)
+            self._clock_gap.feed(msg)
 
 
 
@@ -383,7 +395,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
             autopilot.prepare()
         gains = tuple((n, read_patiently(conn, params, n)) for n in opts.scenario.gain_names)
         driver = LiveDriver(conn, params, tel, session, journal, opts.scenario, sink=sink,
-                            progress=progress, autopilot=autopilot)
+                            progress=progress, autopilot=autopilot, speedup=opts.speedup)
         first: ses.Event = (ses.Resume(driver.now(), gains) if resumed
                             else ses.Start(driver.now(), gains))
         outcome = driver.run(first)

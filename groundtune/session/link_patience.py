@@ -111,3 +111,32 @@ class RebootDetector:
         self._behind += 1
         if self._behind >= self.run:
             self.reason = f"boot time went back from {self.newest_s:.1f} s to {t_s:.1f} s"
+
+
+class ClockGap:
+    """Notices vehicle silence after the fact, from the vehicle's own clock.
+
+    The link timeout judges silence by the ground station's wall clock: a station that was
+    stalled (a loaded machine) reads a backlog of old messages during a radio cut and sees a
+    shorter silence than the vehicle's. The vehicle's boot clock (``time_boot_ms``) does not
+    stall: a forward jump of more than ``limit_s`` vehicle seconds between the newest message
+    and the next is a silence of the link timeout or longer (``limit_s`` = the timeout times
+    the vehicle's speedup), whatever the station was doing meanwhile. Late and reordered
+    packets are behind the newest, never a jump; a restart goes back (:class:`RebootDetector`).
+    """
+
+    def __init__(self, limit_s: float) -> None:
+        self.limit_s = limit_s
+        self.newest_s = -math.inf
+        self.gap: tuple[float, float] | None = None  # (from, to) vehicle s of the first jump
+
+    def feed(self, msg: Any) -> None:
+        """Take one vehicle message (those without ``time_boot_ms`` are ignored)."""
+        t_ms = getattr(msg, "time_boot_ms", None)
+        if t_ms is None:
+            return
+        t_s = float(t_ms) / 1000.0
+        if t_s - self.newest_s > self.limit_s and math.isfinite(self.newest_s) \
+                and self.gap is None:
+            self.gap = (self.newest_s, t_s)
+        self.newest_s = max(self.newest_s, t_s)

@@ -285,6 +285,8 @@ class _FakeParams:
 
 
 class _FakeConn:
+    link_timeout_s = 5.0
+
     def add_listener(self, fn: Any) -> None:
         pass
 

@@ -370,6 +370,7 @@ class _BrokenLink:
     """Its first receive after the writes fails (a socket error)."""
 
     target_system = 1
+    link_timeout_s = 5.0
     link_ok = True  # the vehicle was heard within the link timeout
 
     def __init__(self) -> None:
