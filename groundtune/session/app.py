@@ -122,7 +122,7 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
         self._link_lost = False
         self._reboot = RebootDetector()
         # the link timeout in the vehicle's clock: silence seen after a stall of this station
-        self._clock_gap = ClockGap(conn.link_timeout_s * speedup)
+        self._clock_gap = ClockGap(conn.link_timeout_s, speedup)
         self._next_live = -math.inf
         self._live_logged: set[int] = set()  # maneuvers with a live estimate in the sink
         self._outcome: ses.Outcome | None = None

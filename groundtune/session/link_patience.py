@@ -119,24 +119,39 @@ class ClockGap:
     The link timeout judges silence by the ground station's wall clock: a station that was
     stalled (a loaded machine) reads a backlog of old messages during a radio cut and sees a
     shorter silence than the vehicle's. The vehicle's boot clock (``time_boot_ms``) does not
-    stall: a forward jump of more than ``limit_s`` vehicle seconds between the newest message
-    and the next is a silence of the link timeout or longer (``limit_s`` = the timeout times
-    the vehicle's speedup), whatever the station was doing meanwhile. Late and reordered
-    packets are behind the newest, never a jump; a restart goes back (:class:`RebootDetector`).
+    stall: a forward jump between the newest message and the next of more than the link
+    timeout, in the vehicle's clock, is a silence that long, whatever the station was doing
+    (a station blind for that long through its own stall, its receive buffer overflowing,
+    counts too). The vehicle's clock rate is the larger of the declared ``speedup`` and the
+    rate observed over at least ``observe_s`` wall seconds (a SITL run faster than declared
+    must not turn a short stall into a loss); nothing is judged before that. Late and
+    reordered packets are behind the newest, never a jump; a restart goes back
+    (:class:`RebootDetector`).
     """
 
-    def __init__(self, limit_s: float) -> None:
-        self.limit_s = limit_s
+    def __init__(self, timeout_s: float, speedup: float = 1.0, observe_s: float = 10.0) -> None:
+        self.timeout_s, self.speedup, self.observe_s = timeout_s, speedup, observe_s
         self.newest_s = -math.inf
+        self._first: tuple[float, float] | None = None  # (wall s, vehicle s) of the first one
         self.gap: tuple[float, float] | None = None  # (from, to) vehicle s of the first jump
 
-    def feed(self, msg: Any) -> None:
-        """Take one vehicle message (those without ``time_boot_ms`` are ignored)."""
+    def limit_s(self, wall_s: float) -> float:
+        """The largest forward jump [vehicle s] that is not a silence of the timeout."""
+        if self._first is None or wall_s - self._first[0] < self.observe_s:
+            return math.inf
+        observed = (self.newest_s - self._first[1]) / (wall_s - self._first[0])
+        return self.timeout_s * max(self.speedup, observed)
+
+    def feed(self, msg: Any, wall_s: float | None = None) -> None:
+        """Take one vehicle message (those without ``time_boot_ms`` are ignored) read at wall
+        time ``wall_s`` (default: now)."""
         t_ms = getattr(msg, "time_boot_ms", None)
         if t_ms is None:
             return
+        wall = time.monotonic() if wall_s is None else wall_s
         t_s = float(t_ms) / 1000.0
-        if t_s - self.newest_s > self.limit_s and math.isfinite(self.newest_s) \
-                and self.gap is None:
+        if self._first is None:
+            self._first = (wall, t_s)
+        elif self.gap is None and t_s - self.newest_s > self.limit_s(wall):
             self.gap = (self.newest_s, t_s)
         self.newest_s = max(self.newest_s, t_s)
