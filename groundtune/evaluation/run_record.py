@@ -62,7 +62,7 @@ class RunRecord:
     scenario, strategy, seed : what was run.
     state, converged, reason, stop_reason : how it ended (``stop_reason`` None if interrupted).
     maneuvers : excitations flown (rejected ones included); maneuvers_used : accepted ones.
-    flight_s : seconds of maneuver data flown (excitations x window) [s].
+    flight_s : seconds of maneuver data flown (the excitations' windows) [s].
     vehicle_s : vehicle time at the end of the session [s].
     gain_names, metric_names, targets, thresholds : the problem (SI, relative thresholds).
     final_gains : the tuned gains (the stop's gains; the last reference when interrupted).

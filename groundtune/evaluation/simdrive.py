@@ -221,7 +221,7 @@ def _identify(flight: _Flight, cmd: ses.Identify) -> ses.Event:
     if flight.window is None:
         return ses.EstimateFailed(now, cmd.maneuver, "no maneuver window recorded")
     try:
-        options = flight.setup.identify_options(cmd.tau_s)
+        options = flight.setup.identify_options(cmd.tau_s, cmd.excitation)
         ident = identify(flight.window, options)
     except (GroundtuneError, ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
         return ses.EstimateFailed(now, cmd.maneuver, f"{type(err).__name__}: {err}")

@@ -22,6 +22,7 @@ from groundtune.session.scenario import SCHEMA, Scenario, scenario_from_dict
 
 if TYPE_CHECKING:
     from groundtune.core.identify import IdentifyOptions
+    from groundtune.protocol.session_commands import ExcitationPlan
 
 __all__ = ["STRATEGY_VARIANTS", "Variant", "variant", "apply_strategy",
            "split_identify_overrides"]
@@ -56,9 +57,11 @@ class Variant:
     spec: str = "paper"
     identify_overrides: Mapping[str, Any] = field(default_factory=dict)
 
-    def identify_options(self, tau_s: float | None = None) -> IdentifyOptions:
-        """The identification settings of the variant (``tau_s``: hold this delay)."""
-        return replace(self.scenario.identify_options(tau_s), **self.identify_overrides)
+    def identify_options(self, tau_s: float | None = None,
+                         flown: ExcitationPlan | None = None) -> IdentifyOptions:
+        """The identification settings of the variant (``tau_s``: hold this delay; ``flown``:
+        the plan the maneuver flew, as :meth:`Scenario.identify_options`)."""
+        return replace(self.scenario.identify_options(tau_s, flown), **self.identify_overrides)
 
     @property
     def key(self) -> str:

@@ -144,6 +144,7 @@ class Session:
         self._wait_until: float | None = None
         self._rejects = 0
         self._excitations = 0
+        self._flight_s = 0.0  # seconds of maneuver windows started (Outcome.flight_s)
         self._written = False
         self._end: tuple[State, bool, str, Stop | None] | None = None  # after the revert
         self._outcome: Outcome | None = None
@@ -283,7 +284,8 @@ class Session:
         cfg = self.config
         if self._plan is None or ev.maneuver != self._plan.index or cfg.source == "pilot":
             return []
-        self._arm(ev.t_s + cfg.excitation.window_s + cfg.window_margin_s)
+        self._arm(ev.t_s + cfg.excitation.for_maneuver(ev.maneuver).window_s
+                  + cfg.window_margin_s)
         return []
 
     def _on_window(self, ev: ManeuverWindowReady) -> list[Command]:
@@ -291,7 +293,8 @@ class Session:
             return []
         self._state = State.IDENTIFYING
         self._arm(ev.t_s + self.config.identify_timeout_s)
-        return [Identify(ev.maneuver, self._plan.tau_s, ev.start_s, ev.end_s)]
+        return [Identify(ev.maneuver, self._plan.tau_s, ev.start_s, ev.end_s,
+                         self.config.excitation.for_maneuver(ev.maneuver))]
 
     def _on_estimate(self, ev: EstimateReady) -> list[Command]:
         if self._plan is None or ev.maneuver != self._plan.index:
@@ -397,12 +400,14 @@ class Session:
         cfg = self.config
         self._state = State.EXCITING
         self._wait_until = None
+        p = self._plan
+        flown = cfg.excitation.for_maneuver(p.index)
         allowed = (cfg.pilot_timeout_s if cfg.source == "pilot"
-                   else cfg.excitation.window_s + cfg.window_margin_s)
+                   else flown.window_s + cfg.window_margin_s)
         self._arm(now + allowed)
         self._excitations += 1
-        p = self._plan
-        return [StartExcitation(p.index, cfg.source, cfg.excitation, p.role, p.note,
+        self._flight_s += flown.window_s
+        return [StartExcitation(p.index, cfg.source, flown, p.role, p.note,
                                 self._rejects + 1)]
 
     def _reject(self, now: float, reasons: tuple[str, ...]) -> list[Command]:
@@ -457,7 +462,7 @@ class Session:
         self._wait_until = None
         self._pending = {}
         used = 0 if self._tuner is None else len(self._tuner.history)
-        flight_s = self._excitations * self.config.excitation.window_s
+        flight_s = self._flight_s
         self._outcome = Outcome(state.value, converged, reason, restored,
                                 tuple(self._vehicle.items()), stop, used, self._excitations,
                                 flight_s)

@@ -7,10 +7,11 @@ window, wait) and reports back with events (``groundtune.protocol.session_events
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from groundtune.core.tuner import Decision, Stop
+from groundtune.errors import ScenarioError
 from groundtune.protocol.session_events import Gains
 
 __all__ = [
@@ -62,6 +63,8 @@ class ExcitationPlan:
     shape, amplitude_rad, duration_s, f_min_hz, f_max_hz : as ``core.excitation.ExcitationSpec``.
     lead_s, tail_s : recording before and after the excitation [s].
     sign_pair_gap_s : as ``ExcitationSpec``: > 0 plays ``u``, the gap, ``-u`` (one maneuver).
+    sign_pair_from : the first maneuver (1-based) flown as a sign pair when
+        ``sign_pair_gap_s > 0``; the maneuvers before it play ``u`` once (:meth:`for_maneuver`).
     """
 
     shape: str
@@ -72,6 +75,26 @@ class ExcitationPlan:
     lead_s: float = 1.5
     tail_s: float = 1.5
     sign_pair_gap_s: float = 0.0
+    sign_pair_from: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sign_pair_from, bool) or not isinstance(self.sign_pair_from, int) \
+                or self.sign_pair_from < 1:
+            raise ScenarioError(f"sign_pair_from must be an integer >= 1 (a maneuver number), "
+                                f"got {self.sign_pair_from!r}")
+
+    @property
+    def sign_pair(self) -> bool:
+        """This plan plays ``u``, the gap, ``-u``."""
+        return self.sign_pair_gap_s > 0.0
+
+    def for_maneuver(self, index: int) -> ExcitationPlan:
+        """The plan maneuver ``index`` (0-based) flies: one signal (no gap) before
+        ``sign_pair_from``, else this plan. The result's ``sign_pair_from`` is 1 (it is what
+        is flown, as it stands)."""
+        if index + 1 < self.sign_pair_from:
+            return replace(self, sign_pair_gap_s=0.0, sign_pair_from=1)
+        return replace(self, sign_pair_from=1)
 
     @property
     def window_s(self) -> float:
@@ -95,12 +118,17 @@ class StartExcitation:
 
 @dataclass(frozen=True)
 class Identify:
-    """Identify the window of ``maneuver``; hold ``tau_s`` (None: estimate the delay)."""
+    """Identify the window of ``maneuver``; hold ``tau_s`` (None: estimate the delay).
+
+    ``excitation`` is what the maneuver flew (``ExcitationPlan.for_maneuver``: one signal or a
+    sign pair, which the identification must know to cut the record); None: the session's.
+    """
 
     maneuver: int
     tau_s: float | None
     start_s: float
     end_s: float
+    excitation: ExcitationPlan | None = None
 
 
 @dataclass(frozen=True)
@@ -140,7 +168,7 @@ class Outcome:
     vehicle_gains : gains on the vehicle at the end, as last confirmed.
     stop : the tuner's stop decision (None when interrupted).
     maneuvers_used : maneuvers identified and used; excitations : maneuvers started.
-    flight_s : seconds of maneuver data recorded (excitations x window length).
+    flight_s : seconds of maneuver data recorded (the windows of the excitations started).
     """
 
     state: str

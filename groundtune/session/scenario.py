@@ -101,6 +101,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "lead_s": _f(1.5, 0.0, 30.0), "tail_s": _f(1.5, 0.0, 30.0),
         "sign_pair_gap_s": _f(0.0, 0.0, 30.0, doc="0: off; > 0: u, this gap [s], -u as one "
                               "maneuver, identified as two windows pooled (frequency_response)"),
+        "sign_pair_from": _Key(int, 1, 1, 200, doc="with sign_pair_gap_s > 0: the first "
+                               "maneuver (1-based) flown as a sign pair; those before it play "
+                               "u once"),
     },
     "identification": {
         "band_hz": _Key(list, [0.1, 2.0], length=2),
@@ -300,7 +303,7 @@ class Scenario:
         e = self.excitation
         return ExcitationPlan(e["shape"], e["amplitude_deg"] * _DEG, e["duration_s"],
                               e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"],
-                              e["sign_pair_gap_s"])
+                              e["sign_pair_gap_s"], e["sign_pair_from"])
 
     def excitation_spec(self) -> ExcitationSpec:
         """The excitation as ``groundtune.core.excitation.ExcitationSpec``."""
@@ -310,13 +313,16 @@ class Scenario:
         return ExcitationSpec(p.shape, p.amplitude_rad, p.duration_s, p.f_min_hz,  # type: ignore[arg-type]
                               p.f_max_hz, p.sign_pair_gap_s)
 
-    def identify_options(self, tau_s: float | None = None) -> IdentifyOptions:
-        """The identification settings (``tau_s``: hold this delay)."""
+    def identify_options(self, tau_s: float | None = None,
+                         flown: ExcitationPlan | None = None) -> IdentifyOptions:
+        """The identification settings (``tau_s``: hold this delay; ``flown``: the plan the
+        maneuver flew, ``Identify.excitation``, which says whether it is a sign pair; None:
+        as ``[excitation]`` states, a sign pair when ``sign_pair_gap_s > 0``)."""
         from groundtune.core.identify import IdentifyOptions
 
         i, e = self.identification, self.excitation
-        pair = ((e["lead_s"], e["duration_s"], e["sign_pair_gap_s"])
-                if e["sign_pair_gap_s"] > 0.0 else None)
+        gap = e["sign_pair_gap_s"] if flown is None else flown.sign_pair_gap_s
+        pair = (e["lead_s"], e["duration_s"], gap) if gap > 0.0 else None
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                sign_pair_s=pair, df_hz=i["df_hz"], tau_s=tau_s,
                                metric_set=i["metric_set"],
@@ -542,6 +548,9 @@ def _cross_checks(sec: Mapping[str, Mapping[str, Any]], source: str) -> None:
     if e["sign_pair_gap_s"] > 0.0 and e["source"] == "pilot":
         raise ScenarioError(f"{source}: [excitation] sign_pair_gap_s needs source = onboard or "
                             "gcs (a pilot's maneuver has no known halves to cut)")
+    if e["sign_pair_from"] > 1 and e["source"] != "onboard":
+        raise ScenarioError(f"{source}: [excitation] sign_pair_from > 1 needs source = onboard "
+                            "(the ground-streamed stick plays the scenario's one signal)")
     if i["band_hz"][0] <= 0.0:
         raise ScenarioError(f"{source}: [identification] band_hz = {i['band_hz']!r}: the lower "
                             "edge must be > 0")
