@@ -293,8 +293,10 @@ class Session:
             return []
         self._state = State.IDENTIFYING
         self._arm(ev.t_s + self.config.identify_timeout_s)
+        flown = self.config.excitation.for_maneuver(ev.maneuver)
+        # None when it is the session's own plan (every maneuver alike: journals as before)
         return [Identify(ev.maneuver, self._plan.tau_s, ev.start_s, ev.end_s,
-                         self.config.excitation.for_maneuver(ev.maneuver))]
+                         None if flown == self.config.excitation else flown)]
 
     def _on_estimate(self, ev: EstimateReady) -> list[Command]:
         if self._plan is None or ev.maneuver != self._plan.index:

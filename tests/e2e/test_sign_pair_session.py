@@ -1,11 +1,14 @@
 """End to end: a live session of ``scenarios/paper_fr_pair.toml`` (sign-paired maneuvers) over
 real MAVLink on loopback against the built-in SITL, with the excitation played onboard
-(MAV_CMD_USER_1 param6 = the gap) and streamed by the ground station (MANUAL_CONTROL). Each
-maneuver's window holds both halves (26 s), the stick the vehicle reports in the second half is
-the first half negated, and the first maneuver's estimate is within 2 % of the truth."""
+(MAV_CMD_USER_1 param6 = the gap) and streamed by the ground station (MANUAL_CONTROL). Onboard the
+scenario's ``sign_pair_from = 2`` holds: maneuver 1 plays the multisine once (a 13-s window,
+param6 = 0) and maneuver 2 is a pair; streamed (``sign_pair_from = 1``) every maneuver is a pair.
+A pair's window holds both halves (26 s), the stick the vehicle reports in its second half is the
+first half negated, and the first maneuver's estimate is within 2 % of the truth."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +28,8 @@ def _session(tmp: Path, source: str) -> tuple[Path, Path]:
     text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
     text = text.replace("max_maneuvers = 12", "max_maneuvers = 2")
     text = text.replace('source = "onboard"', f'source = "{source}"')
+    if source == "gcs":  # the streamed stick plays the scenario's one signal
+        text = text.replace("sign_pair_from = 2", "sign_pair_from = 1")
     path = tmp / f"pair_{source}.toml"
     path.write_text(text, encoding="utf-8")
     out = tmp / source
@@ -53,20 +58,27 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     journal = read_journal(run / "journal.jsonl")
     windows = [(c.start_s, c.end_s) for e in journal.entries for c in e.commands
                if type(c).__name__ == "Identify"]
-    assert windows, "no maneuver identified"
-    for t0, t1 in windows:
-        assert t1 - t0 == pytest.approx(26.0, abs=0.3)  # 1.5 + 10 + 3 + 10 + 1.5 s
+    assert len(windows) == 2, windows
+    single = source == "onboard"
+    assert scenario.excitation["sign_pair_from"] == (2 if single else 1)
+    lengths = [t1 - t0 for t0, t1 in windows]
+    assert lengths == pytest.approx([13.0 if single else 26.0, 26.0], abs=0.3)  # 1.5+10+3+10+1.5
     t, stick, texts = _stick(run / "flight.tlog")
-    if source == "onboard":
-        assert any("pair gap 3s" in x for x in texts), texts
-    start = windows[0][0] + 1.5  # the excitation starts lead_s into the window
+    if single:
+        first_cmd = [x for x in texts if x.startswith("EXC 1:")]
+        second_cmd = [x for x in texts if x.startswith("EXC 2:")]
+        assert first_cmd and not any("pair gap" in x for x in first_cmd), texts
+        assert second_cmd and all("pair gap 3s" in x for x in second_cmd), texts
+    start = windows[1][0] + 1.5  # the excitation starts lead_s into the window
     grid = np.arange(0.0, 10.0, 0.02)
     first = np.interp(start + grid, t, stick)
     second = np.interp(start + 13.0 + grid, t, stick)
     assert np.std(first) > 5.0  # the stick moved (1 deg of 25 = 20 us peak)
     assert np.corrcoef(first, second)[0, 1] < -0.9
     notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
-    ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=scenario.excitation_spec(),
-                options=scenario.identify_options())
+    flown = scenario.excitation_plan().for_maneuver(0)
+    spec = dataclasses.replace(scenario.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s)
+    ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=spec,
+                options=scenario.identify_options(None, flown))
     got = np.asarray(notes[0]["metrics"]) / np.array([ref.zeta, ref.omega_n]) - 1.0
     assert np.max(np.abs(got)) < 0.02, got

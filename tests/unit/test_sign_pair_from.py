@@ -46,6 +46,19 @@ def test_session_commands_each_maneuvers_own_plan_and_counts_its_window() -> Non
     assert out.flight_s == pytest.approx(13.0 + 26.0 * (len(starts) - 1))
 
 
+def test_every_maneuver_alike_commands_as_before() -> None:
+    """sign_pair_from = 1: the session's own plan in every StartExcitation and no plan in the
+    Identify commands (a journal written before the key replays identically)."""
+    every = dataclasses.replace(PAIR, sign_pair_from=1)
+    vehicle = FakeVehicle(NoisyPlant((0.001, 0.001), b_error=0.85, seed=1),
+                          {"SAS_KALPHA": 0.0, "SAS_KQ": 0.0})
+    vehicle.run(ses.Session(session_config(excitation=every)))
+    starts = [c for c in vehicle.commands if isinstance(c, ses.StartExcitation)]
+    idents = [c for c in vehicle.commands if isinstance(c, ses.Identify)]
+    assert starts and all(s.excitation == every for s in starts)
+    assert idents and all(i.excitation is None for i in idents)
+
+
 def _raw(**excitation: object) -> dict[str, object]:
     raw = {k: dict(v) if isinstance(v, dict) else v
            for k, v in builtin_scenario("paper_fr_pair").raw.items()}
