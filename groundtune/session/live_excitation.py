@@ -165,7 +165,7 @@ class ExcitationHandling:
             return
         maneuver, t_start, plan = self._exciting
         window = self._completed_window(t_start, plan)
-        self._live_estimate(maneuver, t_start, window_done=window is not None)
+        self._live_estimate(maneuver, t_start, window_done=window is not None, flown=plan)
         if window is not None:
             self._exciting = self._streaming = None
             self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))

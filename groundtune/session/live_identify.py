@@ -67,7 +67,7 @@ class IdentificationHandling:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, "; ".join(res.reasons)))
             return
         try:
-            idn = identify(res.record, self.scenario.identify_options(cmd.tau_s))
+            idn = identify(res.record, self.scenario.identify_options(cmd.tau_s, cmd.excitation))
         except GroundtuneError as err:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return
@@ -106,7 +106,8 @@ class IdentificationHandling:
                           metric_names=list(m.names), metrics=list(map(float, m.values)),
                           metric_cov=np.asarray(m.cov).tolist())
 
-    def _live_estimate(self, maneuver: int, t_start: float, *, window_done: bool = False) -> None:
+    def _live_estimate(self, maneuver: int, t_start: float, *, window_done: bool = False,
+                       flown: ses.ExcitationPlan | None = None) -> None:
         """About once a wall second, the estimate from the maneuver's samples so far; never more
         than ``_LIVE_DUTY`` of the wall time, so that on a loaded machine it runs less often
         instead of starving the reading of telemetry. Every maneuver gets one: when its window
@@ -121,7 +122,7 @@ class IdentificationHandling:
         started = time.monotonic()
         logged = False
         try:
-            logged = self._log_live_estimate(t_start)
+            logged = self._log_live_estimate(t_start, flown)
         finally:
             spent = time.monotonic() - started
             period = _LIVE_PERIOD_S if logged else 0.0
@@ -129,14 +130,16 @@ class IdentificationHandling:
         if logged:
             self._live_logged.add(maneuver)
 
-    def _log_live_estimate(self, t_start: float) -> bool:
-        """Log the estimate from ``t_start`` to now; False when there is too little data yet."""
+    def _log_live_estimate(self, t_start: float, flown: ses.ExcitationPlan | None = None) -> bool:
+        """Log the estimate from ``t_start`` to now (``flown``: the maneuver's plan, one signal
+        or a sign pair); False when there is too little data yet."""
         now = self.now()
         span = now - t_start
         if span < _LIVE_MIN_S:
             return False
         state = self.session.tuner_state
-        opts = self.scenario.identify_options(state.tau_hold_s if state is not None else None)
+        opts = self.scenario.identify_options(state.tau_hold_s if state is not None else None,
+                                              flown)
         f_lo, f_hi = opts.band_hz
         opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
         try:

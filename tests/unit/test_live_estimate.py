@@ -19,7 +19,7 @@ def _driver(outcomes: list[bool]) -> tuple[Any, list[float]]:
     drv._next_live, drv._live_logged = -math.inf, set()
     tries: list[float] = []
 
-    def log(t_start: float) -> bool:
+    def log(t_start: float, flown: Any = None) -> bool:
         tries.append(t_start)
         return outcomes.pop(0)
 
