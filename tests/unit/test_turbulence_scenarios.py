@@ -13,7 +13,10 @@ import pytest
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_scale"),
            ("sitl", "turbulence_w20_m_s"), ("strategy", "max_maneuvers"),
-           ("safety", "min_gain_margin_db"), ("safety", "min_phase_margin_deg")}
+           ("safety", "min_gain_margin_db"), ("safety", "min_phase_margin_deg"),
+           # maneuver 1 unpaired (sign_pair_from = 2) is measured in calm air only: in the gusts
+           # every maneuver stays paired until it is measured there
+           ("excitation", "sign_pair_from")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
