@@ -25,7 +25,7 @@ import json
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from groundtune.errors import DataError, GroundtuneError
 from groundtune.link.profiles import available_profiles, load_profile
 from groundtune.link.telemetry import Telemetry, extract_window, find_windows
 from groundtune.link.tlog import TlogReader, TlogStats
+
+if TYPE_CHECKING:
+    from groundtune.protocol.session_commands import ExcitationPlan
 
 __all__ = ["register", "ManeuverOutcome", "ReplayResult", "replay_tlog", "identify_windows",
            "open_recording", "default_profile", "LOG_KINDS",
@@ -144,10 +147,12 @@ def replay_tlog(
     return ReplayResult(str(path), prof.name, reader.stats, tuple(outcomes))
 
 
-def journal_windows(journal: Path) -> list[tuple[Window, float | None, float]]:
-    """The windows the session identified, each with the delay it held and the wall-clock time
+def journal_windows(journal: Path
+                    ) -> list[tuple[Window, float | None, float, ExcitationPlan | None]]:
+    """The windows the session identified, each with the delay it held, the wall-clock time
     [s, Unix] the session issued the identification at (the journal's ``Identify`` commands, in
-    order; the time is that of the journal line, to the millisecond)."""
+    order; the time is that of the journal line, to the millisecond) and the plan the maneuver
+    flew (``Identify.excitation``: one signal or a sign pair; None: the scenario's)."""
     import datetime as dt
 
     from groundtune.protocol import session as ses
@@ -165,7 +170,7 @@ def journal_windows(journal: Path) -> list[tuple[Window, float | None, float]]:
         for cmd in (decode(c) for c in rec.get("commands", ())):
             if isinstance(cmd, ses.Identify):
                 out.append((Window(cmd.start_s, cmd.end_s, label=f"m{cmd.maneuver + 1}",
-                                   source="journal"), cmd.tau_s, issued))
+                                   source="journal"), cmd.tau_s, issued, cmd.excitation))
     return out
 
 
@@ -223,14 +228,16 @@ def _replay_as_flown(path: str | Path, profile: str, tel: Telemetry, reader: Tlo
     pending = next(entries, None)
     outcomes: list[ManeuverOutcome] = []
     assert settings.journal is not None
-    for window, tau, issued in journal_windows(settings.journal):
+    for window, tau, issued, flown in journal_windows(settings.journal):
         while pending is not None and pending.t_unix_s <= issued + _ISSUE_SLACK_S:
             tel.feed(pending.msg)
             pending = next(entries, None)
         held = settings.options.tau_s if settings.options.tau_s is not None else tau
-        outcomes.extend(identify_windows(tel, [window], options=replace(settings.options,
-                                                                        tau_s=held),
-                                         dt_s=dt_s, v0_m_s=v0))
+        options = replace(settings.options, tau_s=held)
+        if flown is not None:  # one signal or a sign pair, as this maneuver flew
+            options = replace(options, sign_pair_s=flown.sign_pair_s)
+        outcomes.extend(identify_windows(tel, [window], options=options, dt_s=dt_s,
+                                         v0_m_s=v0))
     for entry in [pending, *entries]:  # the rest, for the stats
         if entry is not None:
             tel.feed(entry.msg)

@@ -88,6 +88,12 @@ class ExcitationPlan:
         """This plan plays ``u``, the gap, ``-u``."""
         return self.sign_pair_gap_s > 0.0
 
+    @property
+    def sign_pair_s(self) -> tuple[float, float, float] | None:
+        """``(excitation start in the record, half T, gap)`` [s] of the pair
+        (``IdentifyOptions.sign_pair_s``); None for one signal."""
+        return (self.lead_s, self.duration_s, self.sign_pair_gap_s) if self.sign_pair else None
+
     def for_maneuver(self, index: int) -> ExcitationPlan:
         """The plan maneuver ``index`` (0-based) flies: one signal (no gap) before
         ``sign_pair_from``, else this plan. The result's ``sign_pair_from`` is 1 (it is what

@@ -321,8 +321,8 @@ class Scenario:
         from groundtune.core.identify import IdentifyOptions
 
         i, e = self.identification, self.excitation
-        gap = e["sign_pair_gap_s"] if flown is None else flown.sign_pair_gap_s
-        pair = (e["lead_s"], e["duration_s"], gap) if gap > 0.0 else None
+        pair = ((e["lead_s"], e["duration_s"], e["sign_pair_gap_s"])
+                if e["sign_pair_gap_s"] > 0.0 else None) if flown is None else flown.sign_pair_s
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
                                sign_pair_s=pair, df_hz=i["df_hz"], tau_s=tau_s,
                                metric_set=i["metric_set"],

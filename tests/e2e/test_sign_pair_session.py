@@ -9,6 +9,9 @@ first half negated, and the first maneuver's estimate is within 2 % of the truth
 from __future__ import annotations
 
 import dataclasses
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -82,3 +85,23 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
                 options=scenario.identify_options(None, flown))
     got = np.asarray(notes[0]["metrics"]) / np.array([ref.zeta, ref.omega_n]) - 1.0
     assert np.max(np.abs(got)) < 0.02, got
+
+
+def test_replay_of_the_session_with_an_unpaired_first_maneuver_equals_the_journal(
+        tmp_path: Path) -> None:
+    """``groundtune replay`` cuts each window as that maneuver flew it (maneuver 1 one record,
+    maneuver 2 a pair: the journal's Identify carries the plan) and reproduces the estimates."""
+    _path, run = _session(tmp_path, "onboard")
+    notes = [n["data"] for n in read_journal(run / "journal.jsonl").notes
+             if n.get("what") == "identification"]
+    assert len(notes) == 2, notes
+    proc = subprocess.run([sys.executable, "-m", "groundtune", "replay",
+                           str(run / "flight.tlog"), "--json"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    replayed = [m for m in json.loads(proc.stdout)["maneuvers"] if m["ok"]]
+    assert len(replayed) == 2, replayed
+    for note, m in zip(notes, replayed, strict=True):
+        got = np.asarray(m["identification"]["gamma"], dtype=np.float64)
+        want = np.asarray(note["metrics"], dtype=np.float64)
+        assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want)), (got, want)
