@@ -51,8 +51,8 @@ class ExcitationHandling:
         def now(self) -> float: ...
         def feed(self, event: ses.Event) -> None: ...
         def _lost(self, err: LinkLost) -> None: ...
-        def _live_estimate(self, maneuver: int, t_start: float, *,
-                           window_done: bool = False) -> None: ...
+        def _live_estimate(self, maneuver: int, t_start: float, *, window_done: bool = False,
+                           flown: ses.ExcitationPlan | None = None) -> None: ...
 
     def _start_excitation(self, cmd: ses.StartExcitation) -> None:
         self._roles[cmd.maneuver] = cmd.role
@@ -168,7 +168,7 @@ class ExcitationHandling:
             return
         maneuver, t_start, plan = self._exciting
         window = self._completed_window(t_start, plan)
-        self._live_estimate(maneuver, t_start, window_done=window is not None)
+        self._live_estimate(maneuver, t_start, window_done=window is not None, flown=plan)
         if window is not None:
             self._exciting = self._streaming = None
             self.feed(ses.ManeuverWindowReady(self.now(), maneuver, window.t0_s, window.t1_s))
