@@ -18,7 +18,10 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            ("safety", "min_gain_margin_db"), ("safety", "min_phase_margin_deg"),
            # maneuver 1 unpaired (sign_pair_from = 2) is measured in calm air only: in the gusts
            # every maneuver stays paired until it is measured there
-           ("excitation", "sign_pair_from")}
+           ("excitation", "sign_pair_from"),
+           # settle_s = 6 removed the calm-air zeta bias; in the gusts it measured worse on seeds
+           # 1-10 (docs/turbulence.md), so they keep 1 s
+           ("session", "settle_s")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
