@@ -113,13 +113,11 @@ def test_session_completes_through_a_6000_byte_radio_with_a_link_budget(
     assert returncode == 0, text  # converged
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 14: the quick start's configuration still stops falsely in 3 % of sessions (truth "
-    "outside 2 % though the estimate is inside: the identifier's +0.8 % zeta bias at 1 deg); "
-    "this seed through this radio stopped at truth zeta 0.684 (-2.3 %) in two runs on "
-    "2026-12-22. bench/radio_loss.py measures success through a lossy link over 10 seeds"))
 def test_the_budget_session_succeeds_by_the_truth(
         budget_session: tuple[str, int, Path, SitlServer]) -> None:
+    """A non-strict xfail until 2026-12-22: this seed stopped at truth zeta -2.3 %, one of the
+    quick start's then 3 % false convergences; with settle_s = 6 the campaign has none (seeds
+    1-100) and this session succeeded in each run since."""
     text, returncode, _, server = budget_session
     assert returncode == 0, text
     ok, metrics = _succeeded_by_the_truth(server)
