@@ -29,7 +29,17 @@ E[r_i' W_i r_i] = p - tr(W_i X_i F^-1 X_i') (p minus its leverage), W_i = (f_i P
 each maneuver's estimate of the scale weighted by 1 / f_i: far maneuvers, whose residuals
 carry the affine model's error rather than noise, count little. nu_0 is the prior weight of
 the reported scale (``scale_prior_dof``; infinity: trust the reported covariances as they are).
-It also absorbs what the affine model cannot fit near the latest gains. The model is
+It also absorbs what the affine model cannot fit near the latest gains.
+
+**Pooled weights.** GLS with each maneuver's own P_i is unbiased only if P_i does not depend
+on theta_i's error. The residual-based covariances in gusts do: in the 3 m/s SITL sessions
+the size of P_i correlates +0.3 to +0.5 with the metric error (an estimate above the truth
+reports a larger covariance), so the fit leans on the low estimates and the pooled estimate
+at the final gains ends 1-3 % below the truth with unbiased maneuvers
+(``bench/turbulence_pooling.py``, docs/turbulence.md). :func:`pooled_covariances` replaces
+every P_i by one matrix, the mean of all P_j weighted by 1 / f_j: no weight then depends on
+its own maneuver's noise (with a common matrix the fit is per-parameter weighted least
+squares, the weights 1 / f_i only). The model is
 identifiable once the gains flown span an affine space of dimension
 n (at least n + 1 gain sets not on one hyperplane).
 
@@ -66,6 +76,7 @@ __all__ = [
     "probability_inside",
     "gain_design_rank",
     "locality_factors",
+    "pooled_covariances",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -367,3 +378,21 @@ def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
     if math.isinf(locality):
         return np.ones(k.shape[0])
     return np.asarray(1.0 + (d / locality) ** 4, dtype=np.float64)
+
+
+def pooled_covariances(covs: Sequence[FloatArray], inflation: Sequence[float] | FloatArray
+                       ) -> list[FloatArray]:
+    """Every maneuver's covariance replaced by sum_j P_j / f_j / sum_j 1 / f_j (module doc).
+
+    ``inflation`` are the locality factors f_j >= 1 the fit also applies: the pooled matrix
+    is the covariance of a maneuver near the latest gains, whatever each one reported.
+    """
+    w = 1.0 / np.asarray(inflation, dtype=np.float64)
+    if w.shape != (len(covs),) or not np.all(np.isfinite(w)) or not np.all(w > 0.0):
+        raise DataError(f"pooled covariances: {len(covs)} covs, inflation {w.shape} "
+                        "(finite, >= 1)")
+    total = np.zeros_like(np.asarray(covs[0], dtype=np.float64))
+    for wi, c in zip(w, covs, strict=True):
+        total += wi * np.asarray(c, dtype=np.float64)
+    pooled = total / float(np.sum(w))
+    return [np.asarray(0.5 * (pooled + pooled.T), dtype=np.float64) for _ in covs]

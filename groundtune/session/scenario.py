@@ -145,6 +145,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                           doc="maneuvers' worth of data at the flown gains the stop needs"),
         "placement_delay": _c("none", "none", "approach", "all",
                               doc="pole placements with the identified delay in the loop"),
+        "joint_weights": _c("own", "own", "pooled",
+                            doc="joint fit weights: each maneuver's own covariance or the "
+                                "locality-weighted mean of all (groundtune.core.joint)"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

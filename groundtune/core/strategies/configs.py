@@ -112,6 +112,11 @@ class ModelBasedConfig(StrategyConfig):
         ``"none"`` (delay-free, the paper's), ``"approach"`` (the placements on the latest
         model before the joint model exists, maneuver 3 on; the first update stays the
         paper's), ``"all"`` (the first update too) (``"none"``).
+    joint_weights : the covariance each maneuver's theta is weighted by in the joint fit:
+        ``"own"`` (its own reported covariance) or ``"pooled"`` (the locality-weighted mean
+        of all maneuvers' covariances, :func:`groundtune.core.joint.pooled_covariances`: no
+        weight depends on its own maneuver's noise, which the residual-based covariances in
+        gusts correlate with the estimate) (``"own"``).
     """
 
     name: ClassVar[str] = "model_based"
@@ -124,6 +129,7 @@ class ModelBasedConfig(StrategyConfig):
     trust_radius: float = 0.7
     min_support: float = 1.0
     placement_delay: Literal["none", "approach", "all"] = "none"
+    joint_weights: Literal["own", "pooled"] = "own"
 
     def __post_init__(self) -> None:
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
@@ -133,6 +139,8 @@ class ModelBasedConfig(StrategyConfig):
         if self.placement_delay not in ("none", "approach", "all"):
             raise ScenarioError(f"placement_delay {self.placement_delay!r}; valid: none, "
                                 "approach, all")
+        if self.joint_weights not in ("own", "pooled"):
+            raise ScenarioError(f"joint_weights {self.joint_weights!r}; valid: own, pooled")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")

@@ -53,6 +53,7 @@ from groundtune.core.joint import (
     gain_design_rank,
     levenberg_marquardt,
     locality_factors,
+    pooled_covariances,
     predict,
     probability_inside,
 )
@@ -151,7 +152,8 @@ def _first_placement(config: TunerConfig, state: TunerState) -> Decision | None:
 
 
 def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
-    """The joint model of every maneuver in the history, expanded around the latest gains.
+    """The joint model of every maneuver in the history, expanded around the latest gains
+    (each weighted by its own covariance or, ``joint_weights = "pooled"``, by the pooled one).
 
     Raises
     ------
@@ -171,6 +173,8 @@ def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
     latest = state.history[-1].plan.gains
     mb = _settings(config)
     factors = locality_factors(gains, latest, config.max_step, mb.locality)
+    if mb.joint_weights == "pooled":
+        covs = pooled_covariances(covs, factors)
     return fit_joint(gains, thetas, covs, latest, mb.scale_prior_dof, factors)
 
 
