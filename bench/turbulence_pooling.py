@@ -7,17 +7,20 @@ joint model's error against the truth exactly (the fit is linear in the thetas f
 - ``form``: the joint fit of the truth's thetas at the flown gains, with the session's weights,
   minus the truth at the final gains (the affine-in-gains model and its locality weights);
 - ``noise``: the joint fit of the estimation errors theta_i - truth_i (what the per-maneuver
-  errors leave in the pooled estimate), split further into
-  ``mean`` (the errors' plain locality-weighted mean) and ``weighting`` (the GLS weights' share);
-- ``jensen``: mean over the pooled maneuvers of gamma(theta_i) against gamma(pooled theta)
-  (the metrics are nonlinear in theta).
+  errors leave in the pooled estimate);
 
-Prints one JSON object per seed (stdout, JSON lines), then a table. Never asserts.
+each with the maneuvers' own covariances as weights (``strategy.joint_weights = "own"``) and the
+joint estimate's error with the pooled covariance (``"pooled"``,
+:func:`groundtune.core.joint.pooled_covariances`) on the same history; the mean per-maneuver
+metric error of the maneuvers near the final gains (f_i < 2), and the correlation of their
+covariance's size (log det) with their metric error (what makes the own weights biased).
+
+Prints one JSON object, then a table. Never asserts.
 
 Usage::
 
     python bench/turbulence_pooling.py --scenario turbulence --seeds 12,13 [--extra SPEC]
-        [--save FILE.pkl]
+        [--save FILE.pkl | --load FILE.pkl]
 """
 
 from __future__ import annotations
@@ -35,8 +38,12 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
-from groundtune.core.joint import fit_joint, locality_factors  # noqa: E402
-from groundtune.core.metrics import metric_function  # noqa: E402
+from groundtune.core.joint import (  # noqa: E402
+    fit_joint,
+    locality_factors,
+    pooled_covariances,
+)
+from groundtune.core.metrics import estimate_metrics, metric_function  # noqa: E402
 from groundtune.evaluation import simdrive  # noqa: E402
 from groundtune.evaluation.targets import truth_at, truth_hold  # noqa: E402
 from groundtune.evaluation.variants import variant  # noqa: E402
@@ -75,6 +82,16 @@ def fly(scenario_name: str, seed: int, spec: str) -> dict[str, Any]:
             "targets": np.asarray(cfg.targets)}
 
 
+def _rel(theta: np.ndarray, truth: np.ndarray) -> list[float]:
+    g = metric_function("zeta_wn")
+    return [float(x) for x in 100.0 * (g(theta) / g(truth) - 1.0)]
+
+
+def _band_pct(model: Any) -> list[float]:
+    m = estimate_metrics(model.theta0, model.theta_cov_at(model.gain_ref), "zeta_wn")
+    return [float(x) for x in 200.0 * np.sqrt(np.diag(m.cov)) / np.asarray(m.values)]
+
+
 def split(sess: dict[str, Any], upto: int | None = None) -> dict[str, Any]:
     """The decomposition of the module doc for the history up to ``upto`` maneuvers."""
     rows = sess["rows"][:upto]
@@ -82,55 +99,77 @@ def split(sess: dict[str, Any], upto: int | None = None) -> dict[str, Any]:
     k = [r["gains"] for r in rows]
     ref = k[-1]
     f = locality_factors(k, ref, sess["max_step"], sess["locality"])
-    covs = [r["cov"] for r in rows]
-    est = fit_joint(k, [r["theta"] for r in rows], covs, ref, sess["scale_prior_dof"], f)
-    form = fit_joint(k, [r["truth_theta"] for r in rows], covs, ref, sess["scale_prior_dof"], f)
+    nu0 = sess["scale_prior_dof"]
+    truth = rows[-1]["truth_theta"]
     errs = [r["theta"] - r["truth_theta"] for r in rows]
-    noise = fit_joint(k, errs, covs, ref, sess["scale_prior_dof"], f)
-    w = 1.0 / f
-    plain = np.sum([wi * e for wi, e in zip(w, errs, strict=True)], axis=0) / np.sum(w)
-    truth_th = rows[-1]["truth_theta"]
-    gt = g(truth_th)
-
-    def rel(theta: np.ndarray) -> list[float]:
-        return [float(x) for x in 100.0 * (g(theta) / gt - 1.0)]
-
+    out: dict[str, Any] = {"n": len(rows), "support": float(np.sum(1.0 / f))}
+    own = [r["cov"] for r in rows]
+    for label, covs in (("own", own), ("pooled", pooled_covariances(own, f))):
+        est = fit_joint(k, [r["theta"] for r in rows], covs, ref, nu0, f)
+        form = fit_joint(k, [r["truth_theta"] for r in rows], covs, ref, nu0, f)
+        noise = fit_joint(k, errs, covs, ref, nu0, f)
+        out[label] = {"joint_vs_truth_pct": _rel(est.theta0, truth),
+                      "band_pct": _band_pct(est), "scale": est.scale,
+                      "form_pct": _rel(form.theta0, truth),
+                      "noise_pct": _rel(truth + noise.theta0, truth)}
     near = [i for i, fi in enumerate(f) if fi < 2.0]
     per = np.array([g(rows[i]["theta"]) / g(rows[i]["truth_theta"]) - 1.0 for i in near])
-    wt = w[near] / np.sum(w[near])
-    sd = np.sqrt(np.diag(est.theta_cov_at(ref)))
-    return {
-        "n": len(rows), "support": float(np.sum(w)), "scale": est.scale,
-        "joint_vs_truth_pct": rel(est.theta0),
-        "form_pct": rel(form.theta0),
-        "noise_pct": rel(truth_th + noise.theta0),
-        "plain_mean_pct": rel(truth_th + plain),
-        "near_maneuvers": len(near),
-        "near_metric_err_weighted_pct": [float(x) for x in 100 * (wt @ per)],
-        "near_metric_err_mean_pct": [float(x) for x in 100 * per.mean(axis=0)],
-        "theta_err_over_sd": [float(x) for x in noise.theta0 / sd],
-        "theta_joint": [float(x) for x in est.theta0],
-        "theta_truth": [float(x) for x in truth_th],
-    }
+    size = np.array([np.log(np.linalg.det(rows[i]["cov"])) for i in near])
+    out |= {"near_maneuvers": len(near),
+            "near_mean_metric_err_pct": [float(x) for x in 100.0 * per.mean(axis=0)],
+            "corr_cov_size_vs_err": [float(np.corrcoef(size, per[:, j])[0, 1])
+                                     for j in range(2)]}
+    return out
+
+
+def table(results: list[dict[str, Any]]) -> str:
+    """One line per session: the joint error (own / pooled weights), its parts, the bands."""
+    head = (f"{'seed':>4} {'stop':<11} {'n':>3} {'own z/wn %':>13} {'form z/wn':>11} "
+            f"{'noise z/wn':>12} {'band z/wn':>11} {'pooled z/wn %':>14} {'band z/wn':>11} "
+            f"{'near z/wn':>11} {'corr z/wn':>10}")
+    lines = [head, "-" * len(head)]
+
+    def two(v: list[float], fmt: str = "+.2f") -> str:
+        return f"{v[0]:{fmt}}/{v[1]:{fmt}}"
+
+    for r in results:
+        o, p = r["own"], r["pooled"]
+        lines.append(
+            f"{r['seed']:>4} {str(r['stop']):<11} {r['n']:>3} {two(o['joint_vs_truth_pct']):>13} "
+            f"{two(o['form_pct']):>11} {two(o['noise_pct']):>12} {two(o['band_pct'], '.2f'):>11} "
+            f"{two(p['joint_vs_truth_pct']):>14} {two(p['band_pct'], '.2f'):>11} "
+            f"{two(r['near_mean_metric_err_pct']):>11} {two(r['corr_cov_size_vs_err']):>10}")
+    lines.append("own/pooled: joint estimate at the final gains against the truth there, with "
+                 "each maneuver's own covariance / the pooled one as weights; form: the joint "
+                 "fit of the truth's thetas (own weights); noise: of the errors; band: +-2 sigma "
+                 "half-width; near: mean per-maneuver error of the maneuvers with f_i < 2; "
+                 "corr: of log det cov(theta_i) with the metric error, near maneuvers")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="turbulence")
     ap.add_argument("--seeds", default="12")
-    ap.add_argument("--extra", default="")
-    ap.add_argument("--save", default="")
+    ap.add_argument("--extra", default="", help="a variant spec applied to the scenario")
+    ap.add_argument("--save", default="", help="pickle the sessions' histories here")
+    ap.add_argument("--load", default="", help="analyse pickled sessions instead of flying")
     args = ap.parse_args(argv)
-    sessions = []
-    for s in (int(x) for x in args.seeds.split(",")):
-        sess = fly(args.scenario, s, args.extra)
-        sessions.append(sess)
-        res = split(sess)
-        print(json.dumps({"seed": s, "converged": sess["converged"],
-                          "stop": sess["stop_reason"]} | res), flush=True)
-        if args.save:
-            with open(args.save, "wb") as fh:
-                pickle.dump(sessions, fh)
+    if args.load:
+        with open(args.load, "rb") as fh:
+            sessions = pickle.load(fh)
+    else:
+        sessions = []
+        for seed in (int(x) for x in args.seeds.split(",")):
+            sessions.append(fly(args.scenario, seed, args.extra))
+            print(f"seed {seed} flown", file=sys.stderr, flush=True)
+            if args.save:
+                with open(args.save, "wb") as fh:
+                    pickle.dump(sessions, fh)
+    results = [{"seed": s["seed"], "converged": s["converged"], "stop": s["stop_reason"]}
+               | split(s) for s in sessions]
+    print(json.dumps({"scenario": args.scenario, "extra": args.extra, "sessions": results}))
+    print(table(results))
     return 0
 
 
