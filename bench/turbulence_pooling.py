@@ -11,7 +11,7 @@ joint model's error against the truth exactly (the fit is linear in the thetas f
 
 each with the maneuvers' own covariances as weights (``strategy.joint_weights = "own"``) and the
 joint estimate's error with the pooled covariance (``"pooled"``,
-:func:`groundtune.core.joint.pooled_covariances`) on the same history; the mean per-maneuver
+:func:`groundtune.core.joint_weights.pooled_covariances`) on the same history; the mean per-maneuver
 metric error of the maneuvers near the final gains (f_i < 2), and the correlation of their
 covariance's size (log det) with their metric error (what makes the own weights biased).
 
@@ -38,11 +38,8 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
-from groundtune.core.joint import (  # noqa: E402
-    fit_joint,
-    locality_factors,
-    pooled_covariances,
-)
+from groundtune.core.joint import fit_joint, locality_factors  # noqa: E402
+from groundtune.core.joint_weights import pooled_covariances  # noqa: E402
 from groundtune.core.metrics import estimate_metrics, metric_function  # noqa: E402
 from groundtune.evaluation import simdrive  # noqa: E402
 from groundtune.evaluation.targets import truth_at, truth_hold  # noqa: E402

@@ -31,15 +31,9 @@ carry the affine model's error rather than noise, count little. nu_0 is the prio
 the reported scale (``scale_prior_dof``; infinity: trust the reported covariances as they are).
 It also absorbs what the affine model cannot fit near the latest gains.
 
-**Pooled weights.** GLS with each maneuver's own P_i is unbiased only if P_i does not depend
-on theta_i's error. The residual-based covariances in gusts do: in the 3 m/s SITL sessions
-the size of P_i correlates +0.3 to +0.5 with the metric error (an estimate above the truth
-reports a larger covariance), so the fit leans on the low estimates and the pooled estimate
-at the final gains ends 1-3 % below the truth with unbiased maneuvers
-(``bench/turbulence_pooling.py``, docs/turbulence.md). :func:`pooled_covariances` replaces
-every P_i by one matrix, the mean of all P_j weighted by 1 / f_j: no weight then depends on
-its own maneuver's noise (with a common matrix the fit is per-parameter weighted least
-squares, the weights 1 / f_i only). The model is
+**Pooled weights, metric scales** (:mod:`groundtune.core.joint_weights`, the ``model_based``
+strategy's ``joint_weights`` and ``joint_scale``): every P_i replaced by one pooled matrix, and
+the variance factor taken per metric (``metric_scale``, applied by :func:`predict`). The model is
 identifiable once the gains flown span an affine space of dimension
 n (at least n + 1 gain sets not on one hyperplane).
 
@@ -76,7 +70,6 @@ __all__ = [
     "probability_inside",
     "gain_design_rank",
     "locality_factors",
-    "pooled_covariances",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -100,6 +93,9 @@ class JointModel:
     dof : observations minus parameters of the fit.
     scale : variance factor s^2 applied to the reported covariances.
     n_maneuvers : maneuvers in the fit.
+    metric_scale : (m,) per metric of the identifier's metric set, the factor its variance
+        from ``cov`` is multiplied by in :func:`predict` (the metric's own variance factor
+        over ``scale``, :func:`groundtune.core.joint_weights.with_metric_scales`); None: 1.
     """
 
     gain_ref: FloatArray
@@ -110,6 +106,7 @@ class JointModel:
     dof: int
     scale: float
     n_maneuvers: int
+    metric_scale: FloatArray | None = None
 
     def regressor(self, gains: Sequence[float] | FloatArray) -> FloatArray:
         """X(k), (p, p (n + 1)): theta(k) = X(k) beta."""
@@ -276,12 +273,17 @@ def _metric_index(config: TunerConfig, metric_set: str) -> list[int]:
 def predict(model: JointModel, gains: Sequence[float] | FloatArray, config: TunerConfig,
             metric_set: str) -> JointPrediction:
     """gamma(k), cov(gamma(k)) and d gamma / d k of the joint model at ``gains``
-    (``config.metric_names`` of the identifier's ``metric_set``)."""
+    (``config.metric_names`` of the identifier's ``metric_set``; cov(gamma) scaled by the
+    model's ``metric_scale`` when it has one)."""
     idx = _metric_index(config, metric_set)
     theta, cov = model.theta_at(gains), model.theta_cov_at(gains)
     est = estimate_metrics(theta, cov, metric_set)
     values = np.asarray(est.values)[idx]
-    r = np.asarray(est.cov)[np.ix_(idx, idx)]
+    full = np.asarray(est.cov)
+    if model.metric_scale is not None:
+        d = np.sqrt(np.asarray(model.metric_scale, dtype=np.float64))
+        full = d[:, None] * full * d[None, :]
+    r = full[np.ix_(idx, idx)]
     jac = metric_jacobian(theta, metric_set)[idx] @ model.slopes
     return JointPrediction(tuple(float(g) for g in gains),
                            MetricEstimate(config.metric_names, values, r), jac, theta, cov)
@@ -379,20 +381,3 @@ def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
         return np.ones(k.shape[0])
     return np.asarray(1.0 + (d / locality) ** 4, dtype=np.float64)
 
-
-def pooled_covariances(covs: Sequence[FloatArray], inflation: Sequence[float] | FloatArray
-                       ) -> list[FloatArray]:
-    """Every maneuver's covariance replaced by sum_j P_j / f_j / sum_j 1 / f_j (module doc).
-
-    ``inflation`` are the locality factors f_j >= 1 the fit also applies: the pooled matrix
-    is the covariance of a maneuver near the latest gains, whatever each one reported.
-    """
-    w = 1.0 / np.asarray(inflation, dtype=np.float64)
-    if w.shape != (len(covs),) or not np.all(np.isfinite(w)) or not np.all(w > 0.0):
-        raise DataError(f"pooled covariances: {len(covs)} covs, inflation {w.shape} "
-                        "(finite, >= 1)")
-    total = np.zeros_like(np.asarray(covs[0], dtype=np.float64))
-    for wi, c in zip(w, covs, strict=True):
-        total += wi * np.asarray(c, dtype=np.float64)
-    pooled = total / float(np.sum(w))
-    return [np.asarray(0.5 * (pooled + pooled.T), dtype=np.float64) for _ in covs]

@@ -147,7 +147,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                               doc="pole placements with the identified delay in the loop"),
         "joint_weights": _c("own", "own", "pooled",
                             doc="joint fit weights: each maneuver's own covariance or the "
-                                "locality-weighted mean of all (groundtune.core.joint)"),
+                                "locality-weighted mean of all (groundtune.core.joint_weights)"),
+        "joint_scale": _c("theta", "theta", "metrics",
+                          doc="joint fit variance factor: one over theta or one per metric"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

@@ -17,7 +17,8 @@ import pytest
 from _gt_synthetic_plant import config
 from test_joint import P_THETA, theta_true
 
-from groundtune.core.joint import fit_joint, locality_factors, pooled_covariances
+from groundtune.core.joint import fit_joint, locality_factors
+from groundtune.core.joint_weights import pooled_covariances
 from groundtune.core.metrics import metric_function
 from groundtune.core.strategies.model_based import joint_model_of
 from groundtune.core.tuner import (
@@ -124,3 +125,72 @@ def test_the_strategy_fits_with_the_weights_its_config_names(weights: str) -> No
 def test_an_unknown_weighting_is_refused() -> None:
     with pytest.raises(ScenarioError, match="joint_weights"):
         config(strategy="model_based", joint_weights="median")
+
+
+# --- the variance factor per metric (strategy.joint_scale = "metrics") ----------------------
+
+GAINS5 = [(0.0, 0.0), (-0.1, 0.05), (-0.05, 0.08), (-0.15, 0.06), (-0.12, 0.07)] * 4
+B_NOISE = 3.0  # the b entries (which no metric depends on) scatter 3x their reported sigma
+
+
+def _metric_z(scale: str, runs: int = 200) -> np.ndarray:
+    """(runs, 2) predicted-metric errors at GAINS5[-1] in units of the predicted sigma."""
+    from groundtune.core.joint import predict
+    from groundtune.core.joint_weights import with_metric_scales
+
+    rng = np.random.default_rng(5)
+    actual = P_THETA.copy()
+    actual[[2, 5], [2, 5]] *= B_NOISE**2
+    g = metric_function("zeta_wn")
+    ref = GAINS5[-1]
+    z = []
+    for _ in range(runs):
+        ths = [theta_true(k) + rng.multivariate_normal(np.zeros(6), actual) for k in GAINS5]
+        covs = [P_THETA] * len(GAINS5)
+        f = np.ones(len(GAINS5))
+        model = fit_joint(GAINS5, ths, covs, ref, 4.0, f)
+        if scale == "metrics":
+            model = with_metric_scales(model, GAINS5, ths, covs, f, "zeta_wn", 4.0)
+        pred = predict(model, ref, config(), "zeta_wn")
+        z.append((pred.metrics.values - g(theta_true(ref))) / pred.metrics.sigma)
+    return np.asarray(z)
+
+
+def test_one_theta_scale_inflates_the_metric_bands_by_the_noise_of_other_parameters() -> None:
+    sd = _metric_z("theta").std(axis=0)
+    assert np.all(sd < 0.7)  # the bands ~1.9x too wide: the b entries' chi-square inflates s^2
+
+
+def test_the_metric_scales_follow_the_metrics_own_scatter() -> None:
+    sd = _metric_z("metrics").std(axis=0)
+    assert np.all((sd > 0.85) & (sd < 1.2)), sd
+
+
+def test_metric_scales_with_honest_covariances_are_near_one() -> None:
+    from groundtune.core.joint_weights import metric_variance_factors
+
+    rng = np.random.default_rng(9)
+    facs = []
+    for _ in range(100):
+        ths = [theta_true(k) + rng.multivariate_normal(np.zeros(6), P_THETA) for k in GAINS5]
+        covs = [P_THETA] * len(GAINS5)
+        model = fit_joint(GAINS5, ths, covs, GAINS5[-1], 4.0, np.ones(len(GAINS5)))
+        facs.append(metric_variance_factors(model, GAINS5, ths, covs, np.ones(len(GAINS5)),
+                                            "zeta_wn", 4.0))
+    np.testing.assert_allclose(np.mean(facs, axis=0), 1.0, atol=0.1)
+
+
+def test_an_infinite_prior_keeps_the_reported_metric_scale() -> None:
+    from groundtune.core.joint_weights import metric_variance_factors
+
+    ths = [theta_true(k) * 1.01 for k in GAINS5]
+    covs = [P_THETA] * len(GAINS5)
+    model = fit_joint(GAINS5, ths, covs, GAINS5[-1], math.inf)
+    np.testing.assert_array_equal(
+        metric_variance_factors(model, GAINS5, ths, covs, np.ones(len(GAINS5)), "zeta_wn",
+                                math.inf), [1.0, 1.0])
+
+
+def test_an_unknown_scale_is_refused() -> None:
+    with pytest.raises(ScenarioError, match="joint_scale"):
+        config(strategy="model_based", joint_scale="gamma")

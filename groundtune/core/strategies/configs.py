@@ -114,9 +114,12 @@ class ModelBasedConfig(StrategyConfig):
         paper's), ``"all"`` (the first update too) (``"none"``).
     joint_weights : the covariance each maneuver's theta is weighted by in the joint fit:
         ``"own"`` (its own reported covariance) or ``"pooled"`` (the locality-weighted mean
-        of all maneuvers' covariances, :func:`groundtune.core.joint.pooled_covariances`: no
-        weight depends on its own maneuver's noise, which the residual-based covariances in
-        gusts correlate with the estimate) (``"own"``).
+        of all maneuvers' covariances, :func:`groundtune.core.joint_weights.pooled_covariances`:
+        no weight depends on its own maneuver's noise, which the residual-based covariances
+        in gusts correlate with the estimate) (``"own"``).
+    joint_scale : the joint fit's variance factor: ``"theta"`` (one, over all parameters) or
+        ``"metrics"`` (one per metric, on the residuals projected on its gradient,
+        :func:`groundtune.core.joint_weights.with_metric_scales`) (``"theta"``).
     """
 
     name: ClassVar[str] = "model_based"
@@ -130,6 +133,7 @@ class ModelBasedConfig(StrategyConfig):
     min_support: float = 1.0
     placement_delay: Literal["none", "approach", "all"] = "none"
     joint_weights: Literal["own", "pooled"] = "own"
+    joint_scale: Literal["theta", "metrics"] = "theta"
 
     def __post_init__(self) -> None:
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
@@ -141,6 +145,8 @@ class ModelBasedConfig(StrategyConfig):
                                 "approach, all")
         if self.joint_weights not in ("own", "pooled"):
             raise ScenarioError(f"joint_weights {self.joint_weights!r}; valid: own, pooled")
+        if self.joint_scale not in ("theta", "metrics"):
+            raise ScenarioError(f"joint_scale {self.joint_scale!r}; valid: theta, metrics")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")

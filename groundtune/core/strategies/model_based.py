@@ -53,10 +53,10 @@ from groundtune.core.joint import (
     gain_design_rank,
     levenberg_marquardt,
     locality_factors,
-    pooled_covariances,
     predict,
     probability_inside,
 )
+from groundtune.core.joint_weights import pooled_covariances, with_metric_scales
 from groundtune.core.strategies.configs import ModelBasedConfig
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_steps import (
@@ -153,7 +153,8 @@ def _first_placement(config: TunerConfig, state: TunerState) -> Decision | None:
 
 def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
     """The joint model of every maneuver in the history, expanded around the latest gains
-    (each weighted by its own covariance or, ``joint_weights = "pooled"``, by the pooled one).
+    (each weighted by its own covariance or, ``joint_weights = "pooled"``, by the pooled one;
+    with ``joint_scale = "metrics"`` a variance factor per metric).
 
     Raises
     ------
@@ -175,7 +176,11 @@ def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
     factors = locality_factors(gains, latest, config.max_step, mb.locality)
     if mb.joint_weights == "pooled":
         covs = pooled_covariances(covs, factors)
-    return fit_joint(gains, thetas, covs, latest, mb.scale_prior_dof, factors)
+    model = fit_joint(gains, thetas, covs, latest, mb.scale_prior_dof, factors)
+    if mb.joint_scale == "metrics":
+        model = with_metric_scales(model, gains, thetas, covs, factors, mb.metric_set,
+                                   mb.scale_prior_dof)
+    return model
 
 
 def _probe_direction(config: TunerConfig, flown: Sequence[Sequence[float]]) -> FloatArray:
