@@ -15,7 +15,8 @@ MIL-F-8785C light, W20 = 7.7 m/s; both the quick start's configuration of
 
 Per cell: success (declared converged AND the truth within 2 % of both targets), false
 convergence, budget exhaustion (stop reason ``budget``; for each, the final +-band_sigma band of
-the joint estimate against the threshold and whether the truth there was within it), safety-gate
+the joint estimate against the threshold and whether the truth there was within it; the same
+line for every run in ``final_estimates``), safety-gate
 refusals of a gain update (the session stops; the reasons are counted by kind), departures
 (``VehicleDeparted`` from the SITL; the messages are listed), other endings, median flight
 seconds of the converged runs, and for zeta and omega_n the per-maneuver bias (mean over
@@ -126,6 +127,7 @@ def cell(label: str, scenario: str, records: list[RunRecord],
                           if _ending(r) == "budget"],
         "false_convergence_causes": [_at_budget(r, band_sigma) for r in records
                                      if _ending(r) == "false_convergence"],
+        "final_estimates": [_at_budget(r, band_sigma) for r in records],
         "departure_causes": [f"seed {r.seed} maneuver {r.maneuvers}: {r.reason}"
                              for r in records if _ending(r) == "departure"],
         "other_causes": [f"seed {r.seed}: {r.state} {r.reason}"

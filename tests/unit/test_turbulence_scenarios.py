@@ -21,7 +21,10 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            ("excitation", "sign_pair_from"),
            # settle_s = 6 removed the calm-air zeta bias; in the gusts it measured worse on seeds
            # 1-10 (docs/turbulence.md), so they keep 1 s
-           ("session", "settle_s")}
+           ("session", "settle_s"),
+           # the joint fit for residual-based covariances (groundtune.core.joint_weights): the
+           # own weights are biased when the covariances follow the errors, as in the gusts
+           ("strategy", "joint_weights"), ("strategy", "joint_scale")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
