@@ -194,3 +194,24 @@ def test_an_infinite_prior_keeps_the_reported_metric_scale() -> None:
 def test_an_unknown_scale_is_refused() -> None:
     with pytest.raises(ScenarioError, match="joint_scale"):
         config(strategy="model_based", joint_scale="gamma")
+
+
+@pytest.mark.parametrize("scale", ["theta", "metrics"])
+def test_the_strategy_scales_the_metrics_as_its_config_names(scale: str) -> None:
+    from groundtune.core.joint import predict
+
+    rng = np.random.default_rng(4)
+    gains, thetas, covs = _maneuvers(rng, 8, slope=0.0)
+    cfg = config(strategy="model_based", joint_scale=scale)
+    model = joint_model_of(cfg, _state(gains, thetas, covs))
+    assert (model.metric_scale is None) == (scale == "theta")
+    plain = fit_joint(gains, thetas, covs, gains[-1], cfg.strategy.scale_prior_dof,  # type: ignore[attr-defined]
+                      locality_factors(gains, gains[-1], cfg.max_step,
+                                       cfg.strategy.locality))  # type: ignore[attr-defined]
+    got = predict(model, gains[-1], cfg, "zeta_wn").metrics.sigma
+    ref = predict(plain, gains[-1], cfg, "zeta_wn").metrics.sigma
+    if scale == "theta":
+        np.testing.assert_allclose(got, ref, rtol=1e-12)
+    else:
+        np.testing.assert_allclose(got, ref * np.sqrt(model.metric_scale), rtol=1e-12)
+        assert not np.allclose(got, ref, rtol=1e-3)
