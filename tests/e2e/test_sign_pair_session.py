@@ -4,7 +4,14 @@ real MAVLink on loopback against the built-in SITL, with the excitation played o
 scenario's ``sign_pair_from = 2`` holds: maneuver 1 plays the multisine once (a 13-s window,
 param6 = 0) and maneuver 2 is a pair; streamed (``sign_pair_from = 1``) every maneuver is a pair.
 A pair's window holds both halves (26 s), the stick the vehicle reports in its second half is the
-first half negated, and the first maneuver's estimate is within 2 % of the truth."""
+first half negated, and the first maneuver's estimate is within 2 % of the truth.
+
+The streamed case runs at 2x, not 5x: the ground station sends MANUAL_CONTROL once per loop
+iteration, so at 5x on a loaded machine the vehicle held each stick value 0.06 s on average and up
+to 0.34 s (loop stalls), a staircase 20 % rms off the planned signal, and maneuver 1's zeta came
+out -1.4 % on average (13 runs, -2.1 to +0.5; the CI run of 2026-12-22 failed at -2.09 %) where
+the onboard pair reads +0.7 % (6 seeds). At 2x it read +0.3 % (4 seeds), as onboard: the bias
+was the stream's fidelity at a speed no real flight runs at, not the identifier."""
 
 from __future__ import annotations
 
@@ -28,6 +35,7 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
 
 def _session(tmp: Path, source: str) -> tuple[Path, Path]:
+    speedup = 2.0 if source == "gcs" else 5.0  # see the module docstring
     text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
     text = text.replace("max_maneuvers = 12", "max_maneuvers = 2")
     text = text.replace('source = "onboard"', f'source = "{source}"')
@@ -37,7 +45,7 @@ def _session(tmp: Path, source: str) -> tuple[Path, Path]:
     path.write_text(text, encoding="utf-8")
     out = tmp / source
     run_tune(TuneOptions(scenario=load_scenario(path), scenario_path=path, out_dir=out,
-                         speedup=5.0, seed=3), progress=lambda _line: None)
+                         speedup=speedup, seed=3), progress=lambda _line: None)
     return path, out
 
 
