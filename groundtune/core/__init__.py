@@ -16,6 +16,7 @@ Modules in data-flow order:
 - ``metrics``    gamma = [zeta, omega_n] (and other sets), unscented transform -> R
 - ``identify``   the pipeline: record -> delay -> LOES -> metrics
 - ``excitation`` multisine, sweep, 3-2-1-1, doublet
+- ``stick_fidelity`` a streamed stick as the vehicle flew it, against its plan
 - ``loes_sim``   exact simulation of a short-period model (tests, examples, benchmarks)
 - ``tuner``      the tuner's public face: decide / record (re-exports the pieces below)
 - ``tuner_types`` estimates, plans, history, stop (the tuner's vocabulary)

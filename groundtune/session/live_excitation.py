@@ -93,6 +93,7 @@ class ExcitationHandling:
             else:
                 signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
+            self._streamed = (cmd.maneuver, signal, self._streaming[1])
             # the ground station starts this maneuver itself: its deadline counts from here,
             # not from the command (catching up with the telemetry may have taken vehicle time)
             self.feed(ses.ExcitationStarted(self.now(), cmd.maneuver))

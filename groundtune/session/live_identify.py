@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from groundtune.core.excitation import ExcitationSignal
 from groundtune.core.identify import Identification, identify
 from groundtune.core.maneuvers import Window
 from groundtune.core.mismatch import mismatch_warning
+from groundtune.core.stick_fidelity import stick_fidelity
 from groundtune.core.tuner import observation_from_identification
 from groundtune.errors import GroundtuneError
 from groundtune.link.telemetry import Telemetry, extract_window
@@ -46,6 +48,8 @@ class IdentificationHandling:
     say: Callable[[str], None]
     _next_live: float
     _live_logged: set[int]
+    #: (maneuver, signal, vehicle start time) of the latest maneuver this ground station streamed
+    _streamed: tuple[int, ExcitationSignal, float] | None = None
 
     if TYPE_CHECKING:  # provided by the driver
         def now(self) -> float: ...
@@ -72,6 +76,7 @@ class IdentificationHandling:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return
         self._report_identification(cmd.maneuver, idn)
+        self._report_stick_fidelity(cmd.maneuver, res.record.t_s, res.record.eta_rad)
         if self.sink is not None:
             self.sink.log_maneuver(cmd.maneuver + 1, self._roles.get(cmd.maneuver, "update"),
                                    res.record, idn)
@@ -79,6 +84,27 @@ class IdentificationHandling:
         rms = float(np.std(res.record.eta_rad))
         self.feed(ses.EstimateReady(self.now(), cmd.maneuver,
                                     observation_from_identification(idn, rms)))
+
+    def _report_stick_fidelity(self, maneuver: int, t_s: Any, eta_rad: Any) -> None:
+        """For a maneuver this ground station streamed: how faithfully the vehicle flew it
+        (journaled; a warning when the staircase of held values is coarse enough to bias the
+        estimate, see :mod:`groundtune.core.stick_fidelity`)."""
+        if self._streamed is None or self._streamed[0] != maneuver:
+            return
+        _, signal, start = self._streamed
+        try:
+            fid = stick_fidelity(t_s, eta_rad, signal, start)
+        except GroundtuneError:
+            return
+        self.journal.note("stick_fidelity", maneuver=maneuver, lag_s=fid.lag_s,
+                          relative_rms=fid.relative_rms, longest_hold_s=fid.longest_hold_s,
+                          faithful=fid.faithful)
+        if not fid.faithful:
+            off = 100.0 * fid.relative_rms
+            self.say(f"  warning: the vehicle flew the streamed stick {off:.0f} % rms off the plan"
+                     f" (held values up to {fid.longest_hold_s:.2f} s): the "
+                     "estimate may be biased; stream faster (a lighter ground-station load, a "
+                     "lower --speedup) or play the maneuver onboard")
 
     def _identify_attitude(self, cmd: ses.Identify) -> None:
         assert self.autopilot is not None

@@ -86,6 +86,12 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     second = np.interp(start + 13.0 + grid, t, stick)
     assert np.std(first) > 5.0  # the stick moved (1 deg of 25 = 20 us peak)
     assert np.corrcoef(first, second)[0, 1] < -0.9
+    fidelity = [n["data"] for n in journal.notes if n.get("what") == "stick_fidelity"]
+    if single:
+        assert not fidelity  # nothing streamed
+    else:  # each streamed maneuver's stick was compared with its plan
+        assert [f["maneuver"] for f in fidelity] == [0, 1], fidelity
+        assert all(0.0 <= f["lag_s"] <= 0.5 and 0.0 < f["relative_rms"] < 1.0 for f in fidelity)
     notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
     flown = scenario.excitation_plan().for_maneuver(0)
     spec = dataclasses.replace(scenario.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s)
