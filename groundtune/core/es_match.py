@@ -64,7 +64,12 @@ the even-order part cancels exactly and zeta, omega_n come within 1 % of the lin
 linear equation-error fit of theta on the naive responses (alpha/eta synthesised from q and
 a_z when no vane is used); the match runs from the best three local minima of that cost over
 ``tau`` (``J`` is multimodal in ``tau``) and keeps the lowest final cost; ``tau`` stays in
-its window.
+its window. The naive responses at weakly excited frequencies are mostly leakage and
+transient; when the best fit is no stable short-period pair (det A <= 0 or trace A >= 0), the
+match runs again from the starts of the well-excited points only (input power at least
+:data:`_START_POWER_FLOOR` of the largest) and keeps the lowest-cost valid fit (a 5-sine
+record on 27 record harmonics: det A < 0 from the first starts, the truth within 1 % from
+these).
 
 **Covariance.** Gauss-Newton sandwich on the weighted residuals:
 ``cov = H^-1 J^T S J H^-1``, ``H = J^T J``, ``J`` the Jacobian of the projected residuals
@@ -135,6 +140,7 @@ _DB_PER_NEPER = 20.0 / np.log(10.0)
 _DEG_PER_RAD = 180.0 / np.pi
 _TAU_GRID_STEP_S = 0.004
 _STARTS = 3  # local minima of the start cost over tau from which the match is run
+_START_POWER_FLOOR = 0.05  # the well-excited points' input power, relative to the largest
 
 
 @dataclass(frozen=True)
@@ -427,10 +433,33 @@ def _match(problem: _Problem, options: MatchOptions) -> MatchResult:
         raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
     window = _window(options)
     sols = [_solve(problem, p0, window) for p0 in _starts(fr, window)]
-    sol = min(sols, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
+    if not any(_short_period_pair(r) for r in sols):
+        sols += [_solve(problem, p0, window) for p0 in _starts(_well_excited(fr), window)]
+    valid = [r for r in sols if _short_period_pair(r)] or sols
+    sol = min(valid, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
     p = np.asarray(sol.x, dtype=np.float64)
     _check_interior(p[6], window, float(np.sum(sol.fun**2)))
     return _result(problem, p, np.asarray(sol.jac, dtype=np.float64), window, options.noise)
+
+
+def _short_period_pair(sol: optimize.OptimizeResult) -> bool:
+    """The fit's A matrix is a stable short period (det A > 0, trace A < 0, finite)."""
+    if not np.all(np.isfinite(sol.fun)):
+        return False
+    l_alpha, l_q, _, m_alpha, m_q, _ = (float(v) for v in sol.x[:6])
+    return l_alpha * m_q - l_q * m_alpha > 0.0 and l_alpha + m_q < 0.0
+
+
+def _well_excited(fr: FrequencyResponses) -> FrequencyResponses:
+    """``fr`` at the points whose input power is at least :data:`_START_POWER_FLOOR` of the
+    largest (for the starts only: the fields they read); ``fr`` itself when fewer than six."""
+    power = np.abs(fr.input_f) ** 2
+    keep = power >= _START_POWER_FLOOR * float(np.max(power))
+    if np.count_nonzero(keep) < 6 or np.all(keep):
+        return fr
+    return replace(fr, freq_hz=fr.freq_hz[keep], input_f=fr.input_f[keep],
+                   output_f=fr.output_f[keep], response=fr.response[keep],
+                   log_weight=fr.log_weight[keep])
 
 
 def _check_interior(tau: float, window: tuple[float, float], cost: float) -> None:

@@ -95,12 +95,37 @@ def _noise_model(covariance: str) -> str:
     return covariance if covariance in ("residual", "residual_local") else "sensor"
 
 
+#: A record harmonic whose pooled input power is below this fraction of the largest carries
+#: no frequency response (a sparse input's empty bins: G = Y / U would be leakage over ~0);
+#: it is left out of the grid. The quick start's multisine records have 2.9 % at the least.
+NO_INPUT_POWER_FRACTION = 0.005
+
+
 def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
                ) -> tuple[FrequencyResponses, ...]:
-    """Each record's responses on the first record's grid. With ``options.phugoid`` a record that
-    starts at the previous one's last sample (the second window of a sign pair) continues it
-    (its trim, its end state: :attr:`.freqresp.FrequencyResponses.continues`), so that the
-    phugoid the first half excited is carried into the second window."""
+    """Each record's responses on the first record's grid, without the record harmonics that
+    carry no input (:data:`NO_INPUT_POWER_FRACTION`; a given ``excited_hz`` grid is kept as
+    it is)."""
+    frs = _responses_on(records, options, None)
+    if options.excited_hz is not None:
+        return frs
+    power = np.sum([np.abs(fr.input_f) ** 2 for fr in frs], axis=0)
+    keep = power >= NO_INPUT_POWER_FRACTION * float(np.max(power))
+    if np.all(keep):
+        return frs
+    if np.count_nonzero(keep) < 4:
+        raise DataError(f"the stick excites only {np.count_nonzero(keep)} of the "
+                        f"{keep.size} record harmonics in the band: no frequency response")
+    return _responses_on(records, options, frs[0].freq_hz[keep])
+
+
+def _responses_on(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions,
+                  grid_hz: np.ndarray | None) -> tuple[FrequencyResponses, ...]:
+    """Each record's responses on ``grid_hz`` (None: the first record's own grid). With
+    ``options.phugoid`` a record that starts at the previous one's last sample (the second
+    window of a sign pair) continues it (its trim, its end state:
+    :attr:`.freqresp.FrequencyResponses.continues`), so that the phugoid the first half
+    excited is carried into the second window."""
     out: list[FrequencyResponses] = []
     for k, record in enumerate(records):
         series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
@@ -108,7 +133,7 @@ def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
         out.append(frequency_responses(
             Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
             options.band_hz, record.v0_m_s, options.excited_hz,
-            grid_hz=out[0].freq_hz if out else None, elevator=Samples(t, record.delta_rad),
+            grid_hz=out[0].freq_hz if out else grid_hz, elevator=Samples(t, record.delta_rad),
             fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)},
             continues=out[-1] if options.phugoid and k > 0 and _contiguous(records[k - 1], record)
             else None))

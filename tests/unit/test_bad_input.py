@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from groundtune.cli import main
+from groundtune.core.identify import IdentifyOptions, identify
 from groundtune.core.maneuvers import Window
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError
@@ -162,12 +163,7 @@ CSV_CASES: dict[str, tuple[Any, tuple[str, ...]]] = {
 }
 
 
-@pytest.mark.parametrize("method", [
-    "equation_error",
-    pytest.param("frequency_response", marks=pytest.mark.xfail(
-        strict=True, reason="issue 14: the frequency-response identifier returns det A < 0 "
-        "(-1.1e7) on this synthetic record; equation error identifies it")),
-])
+@pytest.mark.parametrize("method", ["equation_error", "frequency_response"])
 def test_a_good_csv_is_identified(method: str, csv_lines: list[str], tmp_path: Path,
                                   capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "good.csv"
@@ -458,3 +454,22 @@ def test_a_lost_excitation_ack_does_not_start_a_second_maneuver() -> None:
     plan = load_scenario(SCENARIO_DIR / "paper_baseline.toml").session_config().excitation
     assert driver._command_excitation(plan, 10.0) is None
     assert len(sent) == 1  # not sent again: the vehicle's marker shows it running
+
+
+def test_both_methods_find_the_synthetic_airframe_on_a_sparse_multisine(
+        flight: SynthFlight) -> None:
+    """The synthetic record's five sines leave most of its 27 record harmonics without input
+    (two exactly empty): the frequency-response match leaves those out and starts from the
+    well-excited ones (before: det A < 0), and both methods find the simulated short period
+    (forward Euler at 400 Hz moves zeta ~2 % from the continuous model's, so the two methods
+    are compared with each other and with the model to 3 %)."""
+    k = (flight.t_s >= MANEUVER.t0_s) & (flight.t_s <= MANEUVER.t1_s)
+    rec = ShortPeriodRecord(flight.t_s[k], *(flight.truth[n][k] for n in FIELDS), v0_m_s=24.384)
+    cfg = SynthConfig()
+    a = np.array([[cfg.za, 1.0], [cfg.ma, cfg.mq]])
+    wn = float(np.sqrt(np.linalg.det(a)))
+    model = np.array([-np.trace(a) / (2.0 * wn), wn])
+    got = {m: np.asarray(identify(rec, IdentifyOptions(method=m)).metrics.values)
+           for m in ("equation_error", "frequency_response")}
+    assert np.allclose(got["frequency_response"], got["equation_error"], rtol=0.01), got
+    assert np.allclose(got["frequency_response"], model, rtol=0.03), (got, model)
