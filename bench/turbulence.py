@@ -29,7 +29,7 @@ Usage::
 
     python bench/turbulence.py [--runs 10] [--seed0 1] [--workers 1]
         [--scenarios turbulence,turbulence_light]
-        [--configs mb/fr-pair,mb/fr-single,mb/ee,paper/ee] [--extra SPEC]
+        [--configs mb/fr-pair,mb/fr-single,mb/ee,paper/ee] [--extra SPEC] [--seeds 9,13]
 """
 
 from __future__ import annotations
@@ -173,8 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", default="turbulence,turbulence_light")
     ap.add_argument("--configs", default=",".join(CONFIGS))
     ap.add_argument("--extra", default="", help="+-joined spec added to every configuration")
+    ap.add_argument("--seeds", default="", help="comma-separated seeds (instead of --seed0/--runs)")
     args = ap.parse_args(argv)
-    seeds = list(range(args.seed0, args.seed0 + args.runs))
+    seeds = ([int(x) for x in args.seeds.split(",")] if args.seeds
+             else list(range(args.seed0, args.seed0 + args.runs)))
     cells = []
     for name in args.scenarios.split(","):
         path = SCENARIOS_DIR / f"{name}.toml"

@@ -19,12 +19,13 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            # maneuver 1 unpaired (sign_pair_from = 2) is measured in calm air only: in the gusts
            # every maneuver stays paired until it is measured there
            ("excitation", "sign_pair_from"),
-           # settle_s = 6 removed the calm-air zeta bias; in the gusts it measured worse on seeds
-           # 1-10 (docs/turbulence.md), so they keep 1 s
-           ("session", "settle_s"),
+           # (settle_s: 6 s as the quick start since the joint fit's pooled weights; with the own
+           # weights 6 s had measured worse in the gusts, docs/turbulence.md)
            # the joint fit for residual-based covariances (groundtune.core.joint_weights): the
            # own weights are biased when the covariances follow the errors, as in the gusts
-           ("strategy", "joint_weights"), ("strategy", "joint_scale")}
+           ("strategy", "joint_weights"), ("strategy", "joint_scale"),
+           # and a wider stop band (2.5 sigma; 2 gave 10 % false convergence, seeds 1-20)
+           ("strategy", "band_sigma")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
@@ -45,3 +46,6 @@ def test_turbulence_scenario_is_the_quick_start_in_gusts(name: str, w20: float) 
     assert got[("identification", "method")] == "frequency_response"
     assert got[("excitation", "sign_pair_gap_s")] > 0.0
     assert got[("identification", "covariance")] == "residual_local"  # gusts are not sensor noise
+    # the joint fit for covariances that follow the errors (groundtune.core.joint_weights)
+    assert got[("strategy", "joint_weights")] == "pooled"
+    assert got[("strategy", "joint_scale")] == "metrics"
