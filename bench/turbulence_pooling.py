@@ -12,8 +12,10 @@ joint model's error against the truth exactly (the fit is linear in the thetas f
 each with the maneuvers' own covariances as weights (``strategy.joint_weights = "own"``) and the
 joint estimate's error with the pooled covariance (``"pooled"``,
 :func:`groundtune.core.joint_weights.pooled_covariances`) on the same history; the mean per-maneuver
-metric error of the maneuvers near the final gains (f_i < 2), and the correlation of their
-covariance's size (log det) with their metric error (what makes the own weights biased).
+metric error of the maneuvers near the final gains (f_i < 2), the correlation of their
+covariance's size (log det) with their metric error (what makes the own weights biased), and
+the variance of 8-maneuver block means of the per-maneuver errors over what independent
+maneuvers give (errors correlated across one flight's maneuvers).
 
 Prints one JSON object, then a table. Never asserts.
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import pickle
 import sys
 from pathlib import Path
@@ -89,6 +92,17 @@ def _band_pct(model: Any) -> list[float]:
     return [float(x) for x in 200.0 * np.sqrt(np.diag(m.cov)) / np.asarray(m.values)]
 
 
+def _block_ratio(err: np.ndarray, size: int = 8) -> list[float]:
+    """Per metric: variance of ``size``-maneuver block means of the per-maneuver errors over
+    what independent maneuvers give (1: no correlation between maneuvers of one flight)."""
+    out = []
+    for x in (err - err.mean(axis=0)).T:
+        nb = x.size // size
+        means = x[:nb * size].reshape(nb, size).mean(axis=1)
+        out.append(float(means.var(ddof=1) / (x.var(ddof=1) / size)) if nb > 1 else math.nan)
+    return out
+
+
 def split(sess: dict[str, Any], upto: int | None = None) -> dict[str, Any]:
     """The decomposition of the module doc for the history up to ``upto`` maneuvers."""
     rows = sess["rows"][:upto]
@@ -112,6 +126,8 @@ def split(sess: dict[str, Any], upto: int | None = None) -> dict[str, Any]:
     near = [i for i, fi in enumerate(f) if fi < 2.0]
     per = np.array([g(rows[i]["theta"]) / g(rows[i]["truth_theta"]) - 1.0 for i in near])
     size = np.array([np.log(np.linalg.det(rows[i]["cov"])) for i in near])
+    out["block8_var_ratio"] = _block_ratio(
+        np.array([g(r["theta"]) / r["truth_metrics"] - 1.0 for r in rows[5:]]))
     out |= {"near_maneuvers": len(near),
             "near_mean_metric_err_pct": [float(x) for x in 100.0 * per.mean(axis=0)],
             "corr_cov_size_vs_err": [float(np.corrcoef(size, per[:, j])[0, 1])
@@ -150,11 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="12")
     ap.add_argument("--extra", default="", help="a variant spec applied to the scenario")
     ap.add_argument("--save", default="", help="pickle the sessions' histories here")
-    ap.add_argument("--load", default="", help="analyse pickled sessions instead of flying")
+    ap.add_argument("--load", default="", help="analyse pickled sessions (comma-separated "
+                    "files) instead of flying")
     args = ap.parse_args(argv)
     if args.load:
-        with open(args.load, "rb") as fh:
-            sessions = pickle.load(fh)
+        sessions = []
+        for name in args.load.split(","):
+            with open(name, "rb") as fh:
+                sessions += pickle.load(fh)
     else:
         sessions = []
         for seed in (int(x) for x in args.seeds.split(",")):
@@ -167,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
                | split(s) for s in sessions]
     print(json.dumps({"scenario": args.scenario, "extra": args.extra, "sessions": results}))
     print(table(results))
+    ratios = np.array([r["block8_var_ratio"] for r in results])
+    print("block-mean variance over independent (8 maneuvers from the 6th), mean over sessions: "
+          f"zeta {np.nanmean(ratios[:, 0]):.2f}, omega_n {np.nanmean(ratios[:, 1]):.2f}")
     return 0
 
 
