@@ -34,7 +34,7 @@ from groundtune.core.margins import loop_margins
 from groundtune.core.placement import FeedbackTerm, LinearModel, place_gains
 from groundtune.errors import IdentificationError
 
-__all__ = ["place_gains_delayed", "delayed_coefficients"]
+__all__ = ["place_gains_delayed", "delayed_coefficients", "delayed_metrics"]
 
 FloatArray = NDArray[np.float64]
 
@@ -52,6 +52,22 @@ def delayed_coefficients(model: LinearModel, terms: Sequence[FeedbackTerm],
                          actuator_tau_s=actuator_tau_s, points=2).poles
     slow = poles[np.argsort(np.abs(poles))[:2]]
     return np.array([-float(np.real(np.sum(slow))), float(np.real(np.prod(slow)))])
+
+
+def delayed_metrics(model: LinearModel, terms: Sequence[FeedbackTerm],
+                    gains_flown: Sequence[float] | FloatArray, gains: Sequence[float] | FloatArray,
+                    delay_s: float, actuator_tau_s: float = 0.0) -> FloatArray:
+    """``[zeta, omega_n]`` of the two slowest poles of the delayed loop at ``gains`` (not
+    anchored: differences of it between two gain sets are the structural prediction of how
+    the metrics move).
+
+    Raises
+    ------
+    IdentificationError
+        If the slow pair has ``omega_n^2 <= 0``.
+    """
+    return _zeta_omega(delayed_coefficients(model, terms, gains_flown, gains, delay_s,
+                                            actuator_tau_s))
 
 
 def _zeta_omega(c: FloatArray) -> FloatArray:

@@ -145,6 +145,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                           doc="maneuvers' worth of data at the flown gains the stop needs"),
         "placement_delay": _c("none", "none", "approach", "all",
                               doc="pole placements with the identified delay in the loop"),
+        "structural_width": _f(0.0, 0.0, 10.0,
+                               doc="0: off; > 0: the structural mode (model_based), the "
+                                   "relative error of the loop structure's predicted change"),
+        "structural_min_support": _f(1.5, 1.0, 100.0,
+                                     doc="maneuvers' worth of data the structural stop needs"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

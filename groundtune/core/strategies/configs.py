@@ -112,6 +112,12 @@ class ModelBasedConfig(StrategyConfig):
         ``"none"`` (delay-free, the paper's), ``"approach"`` (the placements on the latest
         model before the joint model exists, maneuver 3 on; the first update stays the
         paper's), ``"all"`` (the first update too) (``"none"``).
+    structural_width : relative error of the loop structure's predicted change of the metrics
+        between gain sets; finite: the structural mode (:mod:`groundtune.core.structural_mode`:
+        stop on the estimate pooled through the structure, fly pole placements on the latest
+        model) (0: off, the joint design).
+    structural_min_support : the structural stop needs this many maneuvers' worth of data in
+        the pool at the flown gains (1.5).
     """
 
     name: ClassVar[str] = "model_based"
@@ -124,8 +130,14 @@ class ModelBasedConfig(StrategyConfig):
     trust_radius: float = 0.7
     min_support: float = 1.0
     placement_delay: Literal["none", "approach", "all"] = "none"
+    structural_width: float = 0.0
+    structural_min_support: float = 1.5
 
     def __post_init__(self) -> None:
+        if not (self.structural_width >= 0.0 and self.structural_min_support >= 1.0):
+            raise ScenarioError(f"structural_width must be >= 0 (0: off) and "
+                                f"structural_min_support >= 1, got {self.structural_width!r}, "
+                                f"{self.structural_min_support!r}")
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
             _positive(name, getattr(self, name))
         if not self.locality > 0.0:

@@ -57,6 +57,7 @@ from groundtune.core.joint import (
     probability_inside,
 )
 from groundtune.core.strategies.configs import ModelBasedConfig
+from groundtune.core.structural_mode import structural_decision
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_steps import (
     band_within_threshold,
@@ -93,6 +94,12 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
         first = _first_placement(config, state)
         if first is not None:
             return first
+    if mb.structural_width > 0.0 and len(hist) >= 2:
+        structural = structural_decision(config, state, mb.structural_width,
+                                         mb.structural_min_support, mb.band_sigma,
+                                         mb.placement_delay != "none")
+        if structural is not None:
+            return structural
     flown = [r.plan.gains for r in hist]
     if gain_design_rank(flown) < len(config.gain_names):
         if len(hist) >= config.max_maneuvers:
