@@ -80,8 +80,12 @@ def _zeta_omega(c: FloatArray) -> FloatArray:
 
 def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
                         gains_flown: Sequence[float], zeta: float, omega_n: float,
-                        delay_s: float, actuator_tau_s: float = 0.0) -> FloatArray:
+                        delay_s: float, actuator_tau_s: float = 0.0,
+                        anchor: tuple[float, float] | None = None) -> FloatArray:
     """Gains whose delayed loop, anchored at the identified model, has ``zeta``, ``omega_n``.
+
+    ``anchor``: (zeta, omega_n) at ``gains_flown`` to anchor at instead of the model's own
+    metrics (e.g. an estimate pooled over several maneuvers there).
 
     Raises
     ------
@@ -94,11 +98,12 @@ def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
     if a.shape != (2, 2):
         raise IdentificationError(f"pole placement needs a 2x2 model, got {a.shape}")
     goal = np.array([zeta, omega_n])
-    anchor = _zeta_omega(np.array([-float(np.trace(a)), float(np.linalg.det(a))]))
+    own = _zeta_omega(np.array([-float(np.trace(a)), float(np.linalg.det(a))]))
+    at = own if anchor is None else np.asarray(anchor, dtype=np.float64)
 
     def residual(k: FloatArray) -> FloatArray:
         c = delayed_coefficients(model, terms, k0, k, delay_s, actuator_tau_s)
-        return np.asarray((_zeta_omega(c) - at_k0 + anchor - goal) / goal, dtype=np.float64)
+        return np.asarray((_zeta_omega(c) - at_k0 + at - goal) / goal, dtype=np.float64)
 
     at_k0 = _zeta_omega(delayed_coefficients(model, terms, k0, k0, delay_s, actuator_tau_s))
     k = np.asarray(place_gains(model, terms, gains_flown, zeta, omega_n), dtype=np.float64)

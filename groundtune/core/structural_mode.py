@@ -94,7 +94,7 @@ def structural_decision(config: TunerConfig, state: TunerState, width: float,
         return _stop(config, state, pool, False,
                      f"not converged within the budget of {config.max_maneuvers} maneuvers")
     try:
-        prop = placement_proposal(config, rec, with_delay)
+        prop = placement_proposal(config, rec, with_delay, pool.metrics)
     except IdentificationError:
         return None
     if prop is None:

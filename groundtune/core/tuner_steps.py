@@ -153,12 +153,15 @@ def broyden_update(sens: FloatArray, dk: FloatArray, dgamma: FloatArray) -> Floa
 
 
 def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
-                       with_delay: bool = False) -> GainProposal | None:
+                       with_delay: bool = False,
+                       anchor: MetricEstimate | None = None) -> GainProposal | None:
     """Pole placement on the model identified in ``rec``, limited by max_step and the bounds.
 
     ``with_delay``: the loop at the new gains with the maneuver's delay in the feedback path
     (:func:`groundtune.core.delayed_placement.place_gains_delayed`, anchored at the identified
     model), the delay-free placement when the maneuver has no delay or that does not converge.
+    ``anchor``: with the delay, the metrics at ``rec``'s gains to place from instead of the
+    model's own (e.g. an estimate pooled over several maneuvers there).
     None when there is no model, no feedback structure, or no zeta / omega_n target.
 
     Raises
@@ -171,26 +174,38 @@ def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
     omega = next((goal[n] for n in ("omega_n_rad_s", "omega_n") if n in goal), None)
     if model is None or config.feedback is None or "zeta" not in goal or omega is None:
         return None
-    placed, method = _placed(config, rec, goal["zeta"], omega, with_delay)
+    placed, method = _placed(config, rec, goal["zeta"], omega, with_delay, anchor)
     k0 = np.asarray(rec.plan.gains)
-    nu = np.asarray(config.targets) - metrics_of(config, rec).values
+    nu = np.asarray(config.targets) - (metrics_of(config, rec) if anchor is None
+                                       else anchor).values
     nan_cov: FloatArray = np.full((k0.size, k0.size), np.nan)
     return limited_proposal(config, rec.plan.gains, placed - k0, method, math.nan, nu,
                             nan_cov, None)
 
 
 def _placed(config: TunerConfig, rec: ManeuverRecord, zeta: float, omega: float,
-            with_delay: bool) -> tuple[FloatArray, str]:
+            with_delay: bool, anchor: MetricEstimate | None = None) -> tuple[FloatArray, str]:
     model, feedback = rec.observation.model, config.feedback
     assert model is not None and feedback is not None
     tau = rec.observation.tau_s
+    at_k0 = None if anchor is None else _zeta_omega_of(config, anchor)
     if with_delay and tau is not None and tau > 0.0:
         try:
-            return (place_gains_delayed(model, feedback, rec.plan.gains, zeta, omega, tau),
+            return (place_gains_delayed(model, feedback, rec.plan.gains, zeta, omega, tau,
+                                        anchor=at_k0),
                     "pole_placement_delayed")
         except IdentificationError:
             pass
     return place_gains(model, feedback, rec.plan.gains, zeta, omega), "pole_placement"
+
+
+def _zeta_omega_of(config: TunerConfig, est: MetricEstimate) -> tuple[float, float] | None:
+    """(zeta, omega_n) of an estimate in the config's metric names (None without both)."""
+    names = list(config.metric_names)
+    omega = next((n for n in ("omega_n_rad_s", "omega_n") if n in names), None)
+    if "zeta" not in names or omega is None:
+        return None
+    return float(est.values[names.index("zeta")]), float(est.values[names.index(omega)])
 
 
 def placement_update_plan(config: TunerConfig, state: TunerState,
