@@ -24,5 +24,7 @@ Modules in data-flow order:
 - ``strategies`` one module per strategy (paper/statistical, model_based) + registry
 - ``joint``      the model-based strategy's joint gain-parameterised LOES fit
 - ``placement``  pole placement and loop prediction from declared feedback terms
+- ``structural_pool``, ``structural_mode`` the model-based strategy's structural mode: maneuvers
+  pooled at the flown gains through the delayed loop's predicted change (issue 14)
 - ``safety``     bounds, maximum step, predicted stability, estimate plausibility
 """

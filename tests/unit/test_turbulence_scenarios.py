@@ -21,7 +21,11 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            ("excitation", "sign_pair_from"),
            # settle_s = 6 removed the calm-air zeta bias; in the gusts it measured worse on seeds
            # 1-10 (docs/turbulence.md), so they keep 1 s
-           ("session", "settle_s")}
+           ("session", "settle_s"),
+           # issue 14's structural mode (and its delayed first placement) is measured in calm
+           # air only; the turbulence scenarios keep the joint design until it is measured there
+           ("strategy", "placement_delay"), ("strategy", "structural_width"),
+           ("strategy", "structural_min_support")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:

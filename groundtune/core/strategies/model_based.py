@@ -35,6 +35,11 @@ report those gains, gamma(k) with its covariance and the probability that the tr
 are inside (Gaussian, deterministic quadrature).
 Otherwise fly the next Levenberg-Marquardt gains; the budget ends it in any case.
 
+**Structural mode.** With ``structural_width`` > 0 the decisions from maneuver 2 on are
+:mod:`groundtune.core.structural_mode`'s (stop on the estimate pooled through the loop's
+structure, fly placements on the latest model); the joint design above decides only where that
+mode does not apply.
+
 Every decision is a pure function of the history (journal resume and replay).
 """
 
