@@ -11,7 +11,8 @@ the truth's change ``truth(k_j) - truth(k_i)``; per metric the median, rms and 9
 of ``(truth change - d) / |d|`` over the pairs, grouped by the maneuver numbers.
 
 Measured (2026-12-22, ``paper_fr_pair`` with ``structural_width = 0.2`` and
-``placement_delay = "all"``, seeds 1-100): see README (issue 14). Prints one JSON object, then
+``placement_delay = "all"``, seeds 1-100): maneuver 2 -> 3 (100 pairs) zeta -16 % median,
+p90 |.| 26 %; omega_n -0 %, p90 6 % (the structure under-predicts the zeta change). Prints one JSON object, then
 a table. Never asserts anything. Usage::
 
     groundtune montecarlo scenarios/paper_fr_pair.toml --runs 100 --workers 1 --out runs.jsonl
