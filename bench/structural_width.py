@@ -12,8 +12,8 @@ of ``(truth change - d) / |d|`` over the pairs, grouped by the maneuver numbers.
 
 Measured (2026-12-22, ``paper_fr_pair`` with ``structural_width = 0.2`` and
 ``placement_delay = "all"``, seeds 1-100): maneuver 2 -> 3 (100 pairs) zeta -16 % median,
-p90 |.| 26 %; omega_n -0 %, p90 6 % (the structure under-predicts the zeta change). Prints one JSON object, then
-a table. Never asserts anything. Usage::
+p90 |.| 26 %; omega_n -0 %, p90 6 % (the structure under-predicts the zeta change). Prints
+one JSON object, then a table. Never asserts anything. Usage::
 
     groundtune montecarlo scenarios/paper_fr_pair.toml --runs 100 --workers 1 --out runs.jsonl
     python bench/structural_width.py runs.jsonl [--max-index 4]
