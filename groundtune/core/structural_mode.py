@@ -10,7 +10,8 @@ With a feedback structure and a finite ``structural_width`` the strategy, from m
   itself) has its +-``band_sigma`` band inside the threshold, the latest maneuver's own estimate
   is inside the threshold, the pool is worth at least ``structural_min_support`` maneuvers
   there, and no moved estimate disagrees with the latest one (Mahalanobis distance squared
-  above the 99 % point of chi2 with 2 dof);
+  above the 99 % point of chi2 with 2 dof); the pool's covariances carry the variance factor of
+  its scatter (``scale_prior_dof``, as the joint fit's);
 - otherwise **flies** the pole placement on the latest maneuver's model (with the identified
   delay in the loop when ``placement_delay`` is not ``"none"``), limited by max_step: near the
   target each placement lands close to it, so the maneuvers pile up where the pool needs them,
@@ -22,6 +23,8 @@ It gives the decision back to the joint design (returns None) when the metrics a
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,8 +57,8 @@ CONSISTENCY_CHI2 = 9.21
 _METRIC_NAMES = (("zeta", "omega_n_rad_s"), ("zeta", "omega_n"))
 
 
-def structural_pool_of(config: TunerConfig, state: TunerState,
-                       width: float) -> StructuralPool | None:
+def structural_pool_of(config: TunerConfig, state: TunerState, width: float,
+                       scale_prior_dof: float = math.inf) -> StructuralPool | None:
     """The structural pool at the latest gains (None when the mode does not apply)."""
     hist = state.history
     rec = hist[-1]
@@ -68,17 +71,17 @@ def structural_pool_of(config: TunerConfig, state: TunerState,
         changes = structural_changes(model, config.feedback, rec.plan.gains,
                                      [r.plan.gains for r in hist[:-1]], tau)
         return pool_structural(metrics_of(config, rec), [metrics_of(config, r) for r in hist[:-1]],
-                               changes, width, rec.plan.gains)
+                               changes, width, rec.plan.gains, scale_prior_dof)
     except (IdentificationError, np.linalg.LinAlgError):
         return None
 
 
 def structural_decision(config: TunerConfig, state: TunerState, width: float,
-                        min_support: float, band_sigma: float,
-                        with_delay: bool) -> Decision | None:
+                        min_support: float, band_sigma: float, with_delay: bool,
+                        scale_prior_dof: float = math.inf) -> Decision | None:
     """Stop, next placement or budget stop of the structural mode (module doc); None: let
     the joint design decide."""
-    pool = structural_pool_of(config, state, width)
+    pool = structural_pool_of(config, state, width, scale_prior_dof)
     if pool is None:
         return None
     rec = state.history[-1]

@@ -22,7 +22,10 @@ generalised least-squares mean of the moved estimates. Its ``support`` is the su
 maneuvers of the share of their information that survives the move (geometric mean over the
 metrics of ``R_i / (R_i + (width d_i)^2)``; the latest maneuver counts 1), and ``consistency``
 the largest Mahalanobis distance squared of a moved estimate from the latest maneuver's own
-(a structure that misleads shows there).
+(a structure that misleads shows there). When the moved estimates scatter more than their
+covariances say (e.g. an identifier's sensor-noise covariance over a decimated radio link), a
+variance factor s^2 >= 1 from that scatter, with the strategy's ``scale_prior_dof`` weight on
+the reported scale as in the joint fit, widens the pool and the consistency test.
 
 Pure numerics: no I/O.
 """
@@ -58,13 +61,17 @@ class StructuralPool:
     gains : the latest gains (where the pool is).
     metrics : the pooled (zeta, omega_n) with its covariance.
     support : maneuvers' worth of information at ``gains`` (the latest counts 1).
-    consistency : largest Mahalanobis distance squared of a moved estimate from the latest's.
+    consistency : largest Mahalanobis distance squared of a moved estimate from the latest's
+        (in the covariances scaled by ``scale``).
+    scale : variance factor s^2 >= 1 applied to the pooled covariance (1: the estimates
+        scatter no more than their covariances say).
     """
 
     gains: tuple[float, ...]
     metrics: MetricEstimate
     support: float
     consistency: float
+    scale: float = 1.0
 
 
 def structural_changes(model: LinearModel, terms: Sequence[FeedbackTerm],
@@ -103,8 +110,8 @@ def structural_jacobian(model: LinearModel, terms: Sequence[FeedbackTerm],
 
 
 def pool_structural(latest: MetricEstimate, others: Sequence[MetricEstimate],
-                    changes: FloatArray, width: float,
-                    gains: Sequence[float]) -> StructuralPool:
+                    changes: FloatArray, width: float, gains: Sequence[float],
+                    scale_prior_dof: float = math.inf) -> StructuralPool:
     """Pool ``latest`` with ``others`` moved by ``changes`` (module doc).
 
     Parameters
@@ -114,28 +121,49 @@ def pool_structural(latest: MetricEstimate, others: Sequence[MetricEstimate],
     changes : (len(others), 2) structural change from each to the latest gains.
     width : relative error of a structural change (> 0).
     gains : the latest gains (recorded in the result).
+    scale_prior_dof : nu_0 of the variance factor (``inf``: the covariances as reported).
     """
     if not width > 0.0:
         raise IdentificationError(f"structural width must be > 0, got {width!r}")
     covs = [np.asarray(latest.cov, dtype=np.float64)]
     values = [np.asarray(latest.values, dtype=np.float64)]
-    support = 1.0
+    shares = [1.0]
     for est, d in zip(others, np.asarray(changes, dtype=np.float64), strict=True):
         r = np.asarray(est.cov, dtype=np.float64)
         extra = (width * d) ** 2
         covs.append(r + np.diag(extra))
         values.append(np.asarray(est.values, dtype=np.float64) + d)
         kept = np.diag(r) / (np.diag(r) + extra)
-        support += float(np.exp(np.mean(np.log(np.maximum(kept, 1e-300)))))
-    infos = [np.linalg.inv(c) for c in covs]
-    cov = np.linalg.inv(np.sum(infos, axis=0))
+        shares.append(float(np.exp(np.mean(np.log(np.maximum(kept, 1e-300))))))
+    infos = [np.asarray(np.linalg.inv(c), dtype=np.float64) for c in covs]
+    cov = np.asarray(np.linalg.inv(np.sum(infos, axis=0)), dtype=np.float64)
     mean = cov @ np.sum([i @ v for i, v in zip(infos, values, strict=True)], axis=0)
+    scale = _variance_factor(values, infos, shares, mean, cov, scale_prior_dof)
     worst = 0.0
     for c, v in zip(covs[1:], values[1:], strict=True):
         diff = v - values[0]
-        worst = max(worst, float(diff @ np.linalg.solve(c + covs[0], diff)))
+        worst = max(worst, float(diff @ np.linalg.solve(scale * (c + covs[0]), diff)))
     if not (np.all(np.isfinite(mean)) and math.isfinite(worst)):
         raise IdentificationError("structural pool is not finite")
+    cov = scale * cov
     return StructuralPool(tuple(float(g) for g in gains),
                           MetricEstimate(latest.names, mean, 0.5 * (cov + cov.T)),
-                          support, worst)
+                          float(sum(shares)), worst, scale)
+
+
+def _variance_factor(values: Sequence[FloatArray], infos: Sequence[FloatArray],
+                     shares: Sequence[float], mean: FloatArray, cov: FloatArray,
+                     prior_dof: float) -> float:
+    """s^2 >= 1 from the scatter of the moved estimates about the pool, each maneuver's share
+    of it weighted by how much of it the move kept (as the joint fit's variance factor):
+    ``(nu_0 + sum_i w_i r_i' W_i r_i) / (nu_0 + sum_i w_i (m - tr(W_i cov)))``."""
+    if math.isinf(prior_dof):
+        return 1.0
+    chi2, expected = 0.0, 0.0
+    for v, w_inv, share in zip(values, infos, shares, strict=True):
+        r = v - mean
+        chi2 += share * float(r @ w_inv @ r)
+        expected += share * (mean.size - float(np.trace(w_inv @ cov)))
+    if prior_dof + max(expected, 0.0) <= 1e-9:
+        return 1.0
+    return max(1.0, (prior_dof + chi2) / (prior_dof + max(expected, 0.0)))

@@ -85,3 +85,20 @@ def test_a_moved_estimate_that_disagrees_is_flagged() -> None:
 def test_width_must_be_positive() -> None:
     with pytest.raises(IdentificationError, match="width"):
         pool_structural(_est(0.7, 5.0), [], np.zeros((0, 2)), 0.0, K0)
+
+
+def test_estimates_scattering_beyond_their_covariances_widen_the_pool() -> None:
+    """Reported sigma 0.1 % (as an identifier's sensor-noise covariance on a decimated
+    link), the two estimates 2 % apart after the move: the variance factor grows the pool's
+    band to the scatter; consistent estimates keep s^2 = 1."""
+    tight = (0.0007, 0.005)
+    latest, other = _est(0.70, 5.0, tight), _est(0.714, 5.1, tight)
+    change = np.array([[0.0, 0.0]])
+    trusted = pool_structural(latest, [other], change, 0.2, K0)
+    scaled = pool_structural(latest, [other], change, 0.2, K0, scale_prior_dof=4.0)
+    assert trusted.scale == 1.0 and scaled.scale > 10.0
+    assert np.all(scaled.metrics.sigma > 3.0 * trusted.metrics.sigma)
+    assert scaled.consistency < trusted.consistency
+    agree = pool_structural(latest, [_est(0.70, 5.0, tight)], change, 0.2, K0,
+                            scale_prior_dof=4.0)
+    assert agree.scale == 1.0

@@ -102,7 +102,7 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
     if mb.structural_width > 0.0 and len(hist) >= 2:
         structural = structural_decision(config, state, mb.structural_width,
                                          mb.structural_min_support, mb.band_sigma,
-                                         mb.placement_delay != "none")
+                                         mb.placement_delay != "none", mb.scale_prior_dof)
         if structural is not None:
             return structural
     flown = [r.plan.gains for r in hist]
