@@ -10,6 +10,7 @@ Map of the package, in data-flow order::
     MAVLink bytes -> link.connection -> link.telemetry (link.signal_map)
       -> core.maneuvers (ShortPeriodRecord)
       -> core.fourier -> core.delay -> core.regression -> core.loes -> core.metrics
+         (frequency-response method: core.freqresp -> core.es_match for the LOES)
       -> core.tuner (core.strategies, core.joint, core.placement) -> core.safety
       -> protocol.params (PARAM_SET + echo) -> vehicle
     driven by protocol.session from session.app; side sinks: session.journal (JSONL),

@@ -1,0 +1,68 @@
+"""Start points of the equivalent-system match (:mod:`.es_match`): delay window and grid.
+
+``tau`` on a grid over ``[0, max_delay]`` (or around a given start, :func:`delay_window`),
+each with the linear equation-error fit of theta on the naive responses (alpha/eta
+synthesised from q and a_z when no vane is used, :func:`equation_error_start`); the match runs
+from the best :data:`STARTS` local minima of that cost over ``tau`` (``J`` is multimodal in
+``tau``; :func:`start_points`) and keeps the lowest final cost; ``tau`` stays in its window.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.freqresp import FrequencyResponses
+from groundtune.core.loes import G0_M_S2
+from groundtune.errors import IdentificationError
+
+__all__ = ["STARTS", "TAU_GRID_STEP_S", "delay_window", "equation_error_start", "start_points"]
+
+FloatArray = NDArray[np.float64]
+
+TAU_GRID_STEP_S = 0.004
+STARTS = 3  # local minima of the start cost over tau from which the match is run
+
+
+def equation_error_start(fr: FrequencyResponses, tau_s: float) -> tuple[FloatArray, float]:
+    """theta by linear equation error on the naive responses at ``tau_s``, and its cost."""
+    s = 1j * fr.omega
+    g = {c: fr.response[:, i] for i, c in enumerate(fr.channels)}
+    if "alpha" in g:
+        g_alpha = g["alpha"]
+    elif "az" in g:
+        g_alpha = (g["q"] + (G0_M_S2 / fr.v0_m_s) * g["az"]) / s
+    else:
+        raise IdentificationError("the match needs a_z or alpha beside q (channels given: "
+                                  f"{', '.join(fr.channels)})")
+    x = np.column_stack([g_alpha, g["q"], np.exp(-s * tau_s)])
+    w = np.sqrt(fr.log_weight)[:, None]
+    theta, cost = [], 0.0
+    for z in (s * g_alpha, s * g["q"]):
+        scale = w[:, 0] / np.abs(z)
+        a = np.vstack([(x * scale[:, None]).real, (x * scale[:, None]).imag])
+        b = np.concatenate([(z * scale).real, (z * scale).imag])
+        sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+        theta.extend(sol)
+        cost += float(np.sum((a @ sol - b) ** 2))
+    return np.asarray(theta, dtype=np.float64), cost
+
+
+def delay_window(max_delay_s: float, tau_start_s: float | None) -> tuple[float, float]:
+    """``[0, max_delay_s]``, or ``+-0.1 s`` around ``tau_start_s`` inside it [s]."""
+    if tau_start_s is None:
+        return 0.0, max_delay_s
+    lo = max(0.0, tau_start_s - 0.1)
+    return lo, min(max_delay_s, max(tau_start_s + 0.1, lo + 0.02))
+
+
+def start_points(fr: FrequencyResponses, window: tuple[float, float]) -> list[FloatArray]:
+    """The best :data:`STARTS` local minima over tau of the equation-error start's cost."""
+    taus = np.arange(window[0], window[1] + 1e-12, TAU_GRID_STEP_S)
+    fits = [equation_error_start(fr, float(t)) for t in taus]
+    cost = np.array([c for _, c in fits])
+    lower_left = np.concatenate([[True], cost[1:] <= cost[:-1]])
+    lower_right = np.concatenate([cost[:-1] <= cost[1:], [True]])
+    local = [int(i) for i in np.nonzero(lower_left & lower_right)[0]]
+    best = sorted(local, key=lambda i: cost[i])[:STARTS]
+    return [np.concatenate([fits[i][0], [taus[i]]]) for i in best]
