@@ -27,11 +27,11 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -40,16 +40,24 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.maneuver_stats import (  # noqa: E402
+    METRIC_NAMES,
+    bias_cell,
+    coverage,
+    identify_each,
+    per_metric,
+    ruled_table,
+    scenario_with,
+)
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
-from groundtune.core.identify import identify  # noqa: E402
+from groundtune.core.identify import Identification, IdentifyOptions, identify  # noqa: E402
 from groundtune.core.identify_fr import identify_frequency_response  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
 from groundtune.core.sign_pair import split_sign_pair  # noqa: E402
-from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config, sim_gains  # noqa: E402
 from groundtune.evaluation.targets import truth_at  # noqa: E402
 from groundtune.evaluation.variants import Variant  # noqa: E402
-from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
+from groundtune.session.scenario import Scenario  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
 PAPER_GAINS = (-0.124, 0.060)  # the paper scenario's converged gains (SAS_KALPHA, SAS_KQ)
@@ -74,10 +82,8 @@ CONDITIONS = {
 
 
 def _scenario(covariance: str) -> Scenario:
-    base = resolve_scenario("paper_fr_pair")
-    raw = copy.deepcopy(dict(base.raw))
-    raw.setdefault("identification", {})["covariance"] = covariance
-    return scenario_from_dict(raw, source=f"{base.source} covariance={covariance}")
+    return scenario_with(resolve_scenario("paper_fr_pair"), "identification",
+                         {"covariance": covariance}, f"covariance={covariance}")
 
 
 def _fly(sc: Scenario, gains: tuple[float, ...], seed: int, sitl: dict[str, float]
@@ -94,46 +100,36 @@ def measure(cond: Condition, gains: tuple[float, ...], seeds: list[int],
     scenarios = {c: _scenario(c) for c in covariances}
     first = scenarios[covariances[0]]
     truth = np.asarray(truth_at(Variant(first), gains, None)[0])
-    values: dict[str, list[np.ndarray]] = {c: [] for c in covariances}
-    sigmas: dict[str, list[np.ndarray]] = {c: [] for c in covariances}
-    fails = dict.fromkeys(covariances, 0)
-    for seed in seeds:
-        rec = _fly(first, gains, seed, cond.sitl)
-        for cov, sc in scenarios.items():
-            opts = sc.identify_options()
-            try:
-                if cond.paired:
-                    idn = identify(rec, opts)
-                else:
-                    assert opts.sign_pair_s is not None
-                    idn = identify_frequency_response(split_sign_pair(rec, opts.sign_pair_s)[0],
-                                                      opts)
-            except GroundtuneError:
-                fails[cov] += 1
-                continue
-            values[cov].append(idn.metrics.values)
-            sigmas[cov].append(np.sqrt(np.diag(idn.metrics.cov)))
-    return [_row(cond, cov, gains, truth, np.asarray(values[cov]), np.asarray(sigmas[cov]),
-                 fails[cov]) for cov in covariances]
+    records = [_fly(first, gains, seed, cond.sitl) for seed in seeds]
+    rows = []
+    for cov, sc in scenarios.items():
+        identify_one = partial(_identify, opts=sc.identify_options(), paired=cond.paired)
+        samples = identify_each(records, identify_one)
+        rows.append(_row(cond, cov, gains, truth, samples.values, samples.sigmas,
+                         samples.failed))
+    return rows
+
+
+def _identify(rec: ShortPeriodRecord, opts: IdentifyOptions, paired: bool) -> Identification:
+    """The pooled pair, or (not ``paired``) its first (+u) window alone."""
+    if paired:
+        return identify(rec, opts)
+    assert opts.sign_pair_s is not None
+    return identify_frequency_response(split_sign_pair(rec, opts.sign_pair_s)[0], opts)
 
 
 def _row(cond: Condition, cov: str, gains: tuple[float, ...], truth: np.ndarray,
          v: np.ndarray, s: np.ndarray, fails: int) -> dict[str, Any]:
-    names = ("zeta", "omega_n_rad_s")
     n = v.shape[0]
     sd = v.std(axis=0, ddof=1)
     bias = v.mean(axis=0) / truth - 1.0
-
-    def per(x: np.ndarray) -> dict[str, float]:
-        return dict(zip(names, (float(a) for a in x), strict=True))
-
     return {
         "condition": cond.label, "covariance": cov, "sitl": cond.sitl, "paired": cond.paired,
-        "gains": list(gains), "maneuvers": n, "failed": fails, "truth": per(truth),
-        "rel_bias": per(bias), "rel_bias_se": per(sd / truth / np.sqrt(n)),
-        "rel_scatter": per(sd / truth),
-        "sigma_over_scatter": per(np.sqrt(np.mean(s**2, axis=0)) / sd),
-        "coverage_of_truth": per(np.mean(np.abs(v - truth) <= 2.0 * s, axis=0)),
+        "gains": list(gains), "maneuvers": n, "failed": fails, "truth": per_metric(truth),
+        "rel_bias": per_metric(bias), "rel_bias_se": per_metric(sd / truth / np.sqrt(n)),
+        "rel_scatter": per_metric(sd / truth),
+        "sigma_over_scatter": per_metric(np.sqrt(np.mean(s**2, axis=0)) / sd),
+        "coverage_of_truth": per_metric(coverage(v, s, truth)),
     }
 
 
@@ -141,20 +137,19 @@ def _table(rows: list[dict[str, Any]]) -> str:
     head = (f"{'condition':<14} {'cov':<9} {'n':>4} {'bias z %':>13} {'bias wn %':>13} "
             f"{'sd z %':>7} {'sd wn %':>7} {'sig/sd z':>8} {'sig/sd wn':>9} {'cov z':>6} "
             f"{'cov wn':>6}")
-    lines = [head, "-" * len(head)]
-    z, w = "zeta", "omega_n_rad_s"
+    lines: list[str] = []
+    z, w = METRIC_NAMES
     for r in rows:
         b, se = r["rel_bias"], r["rel_bias_se"]
         lines.append(
             f"{r['condition']:<14} {r['covariance']:<9} {r['maneuvers']:>4} "
-            f"{100 * b[z]:>+6.2f}±{100 * se[z]:<5.2f} {100 * b[w]:>+6.2f}±{100 * se[w]:<5.2f} "
+            f"{bias_cell(b[z], se[z])} {bias_cell(b[w], se[w])} "
             f"{100 * r['rel_scatter'][z]:>7.2f} {100 * r['rel_scatter'][w]:>7.2f} "
             f"{r['sigma_over_scatter'][z]:>8.2f} {r['sigma_over_scatter'][w]:>9.2f} "
             f"{100 * r['coverage_of_truth'][z]:>5.0f}% {100 * r['coverage_of_truth'][w]:>5.0f}%")
-    lines.append("bias: mean per-maneuver estimate vs the truth ± its standard error; sd: scatter; "
-                 "sig/sd: rms reported sigma / scatter (1 is honest); cov: +-2 sigma bands "
-                 "covering the truth (0.90-0.98 wanted)")
-    return "\n".join(lines)
+    return ruled_table(head, lines, "bias: mean per-maneuver estimate vs the truth ± its standard "
+                       "error; sd: scatter; sig/sd: rms reported sigma / scatter (1 is honest); "
+                       "cov: +-2 sigma bands covering the truth (0.90-0.98 wanted)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import sys
@@ -35,14 +34,20 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.maneuver_stats import (  # noqa: E402
+    coverage,
+    identify_each,
+    per_metric,
+    ruled_table,
+    scenario_with,
+)
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.identify import identify  # noqa: E402
-from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.information_bound import information_bound  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config  # noqa: E402
 from groundtune.evaluation.targets import target_gains, truth_at  # noqa: E402
 from groundtune.evaluation.variants import Variant  # noqa: E402
-from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
+from groundtune.session.scenario import Scenario  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
 DEFAULT_CONFIGS = ("ee=paper_baseline,fr=paper_no_alpha,"
@@ -70,9 +75,7 @@ def _scenario(name: str, overrides: dict[str, str]) -> Scenario:
     base = resolve_scenario(name)
     if not overrides:
         return base
-    raw = copy.deepcopy(dict(base.raw))
-    raw.setdefault("identification", {}).update(overrides)
-    return scenario_from_dict(raw, source=f"{base.source} {overrides}")
+    return scenario_with(base, "identification", overrides, f"{overrides}")
 
 
 def _fly(sc: Scenario, gains: tuple[float, ...], seed: int, noise: bool = True) -> Any:
@@ -94,36 +97,27 @@ def measure(label: str, sc: Scenario, seeds: list[int], at: str = "target") -> d
     if opts.method == "equation_error":  # the held delay: maneuver 1's, noise-free
         start = sc.start_gains or tuple(0.0 for _ in sc.gain_names)
         opts = sc.identify_options(identify(_fly(sc, start, 0, noise=False), opts).delay.tau_s)
-    vals, sig, fails = [], [], 0
-    for seed in seeds:
-        try:
-            idn = identify(_fly(sc, gains, seed), opts)
-        except GroundtuneError:
-            fails += 1
-            continue
-        vals.append(idn.metrics.values)
-        sig.append(np.sqrt(np.diag(idn.metrics.cov)))
-    v, s = np.asarray(vals), np.asarray(sig)
+    samples = identify_each(seeds, lambda seed: identify(_fly(sc, gains, seed), opts))
+    v, s = samples.values, samples.sigmas
     sd = v.std(axis=0, ddof=1)
     truth_v = np.asarray(truth_metrics)
-    cover = np.mean(np.abs(v - truth_v) <= 2.0 * s, axis=0)
-    cover_mean = np.mean(np.abs(v - v.mean(axis=0)) <= 2.0 * s, axis=0)
     names = bound.metric_names
+
+    def per(x: Any) -> dict[str, float]:
+        return per_metric(x, names)
+
     return {
         "label": label, "scenario": sc.name, "method": bound.method,
         "outputs": list(bound.outputs), "delay_free": bound.delay_free,
-        "gains": list(gains), "truth": dict(zip(names, truth_v.tolist(), strict=True)),
-        "maneuvers": int(v.shape[0]), "failed": fails,
-        "bound_sigma": dict(zip(names, bound.sigma_one, strict=True)),
-        "scatter_sd": dict(zip(names, sd.tolist(), strict=True)),
-        "scatter_over_bound": dict(zip(names, (sd / np.asarray(bound.sigma_one)).tolist(),
-                                       strict=True)),
-        "reported_sigma_rms": dict(zip(names, np.sqrt(np.mean(s ** 2, axis=0)).tolist(),
-                                       strict=True)),
-        "rel_bias_vs_truth": dict(zip(names, (v.mean(axis=0) / truth_v - 1.0).tolist(),
-                                      strict=True)),
-        "coverage_of_truth": dict(zip(names, cover.tolist(), strict=True)),
-        "coverage_of_mean": dict(zip(names, cover_mean.tolist(), strict=True)),
+        "gains": list(gains), "truth": per(truth_v),
+        "maneuvers": int(v.shape[0]), "failed": samples.failed,
+        "bound_sigma": per(bound.sigma_one),
+        "scatter_sd": per(sd),
+        "scatter_over_bound": per(sd / np.asarray(bound.sigma_one)),
+        "reported_sigma_rms": per(np.sqrt(np.mean(s ** 2, axis=0))),
+        "rel_bias_vs_truth": per(v.mean(axis=0) / truth_v - 1.0),
+        "coverage_of_truth": per(coverage(v, s, truth_v)),
+        "coverage_of_mean": per(coverage(v, s, v.mean(axis=0))),
     }
 
 
@@ -131,7 +125,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
     head = (f"{'config':<10} {'method':<18} {'outputs':<12} {'n':>4} {'sd/CRB z':>9} "
             f"{'sd/CRB wn':>9} {'CRB z %':>8} {'CRB wn %':>8} {'bias z':>7} {'bias wn':>7} "
             f"{'cov z':>6} {'cov wn':>6}")
-    lines = [head, "-" * len(head)]
+    lines: list[str] = []
     for r in rows:
         z, w = "zeta", "omega_n_rad_s"
         lines.append(
@@ -142,10 +136,9 @@ def _table(rows: list[dict[str, Any]]) -> str:
             f"{100 * r['bound_sigma'][w] / r['truth'][w]:>7.2f}% "
             f"{100 * r['rel_bias_vs_truth'][z]:>6.1f}% {100 * r['rel_bias_vs_truth'][w]:>6.1f}% "
             f"{100 * r['coverage_of_truth'][z]:>5.0f}% {100 * r['coverage_of_truth'][w]:>5.0f}%")
-    lines.append("sd/CRB: per-maneuver scatter / Cramer-Rao bound (aim <= 1.5); CRB %: the bound "
-                 "relative to the truth; bias: mean estimate vs the truth; cov: +-2 sigma bands "
-                 "covering the truth")
-    return "\n".join(lines)
+    return ruled_table(head, lines, "sd/CRB: per-maneuver scatter / Cramer-Rao bound (aim <= "
+                       "1.5); CRB %: the bound relative to the truth; bias: mean estimate vs the "
+                       "truth; cov: +-2 sigma bands covering the truth")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,7 +44,6 @@ then a table. Never asserts anything. Usage::
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
@@ -57,17 +56,24 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.maneuver_stats import (  # noqa: E402
+    METRIC_NAMES,
+    bias_cell,
+    coverage,
+    identify_each,
+    per_metric,
+    ruled_table,
+    scenario_with,
+)
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
 from groundtune.core.record import ShortPeriodRecord  # noqa: E402
-from groundtune.errors import GroundtuneError  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config, sim_gains  # noqa: E402
 from groundtune.evaluation.targets import target_gains, truth_at  # noqa: E402
 from groundtune.evaluation.variants import Variant  # noqa: E402
-from groundtune.session.scenario import Scenario, scenario_from_dict  # noqa: E402
+from groundtune.session.scenario import Scenario  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
-NAMES = ("zeta", "omega_n_rad_s")
 TRIM_RATIOS = (0.985, 1.0, 1.015)  # trim airspeed / the scenario's ("trim" cells)
 
 
@@ -103,31 +109,20 @@ def _parse_options(text: str) -> dict[str, Any]:
 def _cell(label: str, sc: Scenario, opts: IdentifyOptions, gains: tuple[float, ...],
           truth: np.ndarray, seeds: list[int], amplitude_deg: float, noise_scale: float,
           before: str, airspeed_m_s: float | None = None) -> dict[str, Any]:
-    values, sigmas, fails = [], [], 0
-    for seed in seeds:
-        rec = _fly(sc, gains, seed, amplitude_deg, noise_scale, before, airspeed_m_s)
-        try:
-            idn = identify(rec, opts)
-        except GroundtuneError:
-            fails += 1
-            continue
-        values.append(idn.metrics.values)
-        sigmas.append(np.sqrt(np.diag(idn.metrics.cov)))
-    v, s = np.asarray(values), np.asarray(sigmas)
+    flights = (_fly(sc, gains, seed, amplitude_deg, noise_scale, before, airspeed_m_s)
+               for seed in seeds)
+    samples = identify_each(flights, lambda rec: identify(rec, opts))
+    v, s = samples.values, samples.sigmas
     n = v.shape[0]
     rel = v / truth - 1.0
     se = rel.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros(2)
-
-    def per(x: np.ndarray) -> dict[str, float]:
-        return dict(zip(NAMES, (float(a) for a in x), strict=True))
-
-    return {"cell": label, "maneuvers": n, "failed": fails, "amplitude_deg": amplitude_deg,
-            "noise_scale": noise_scale, "flown_after": before or "trim",
-            "trim_airspeed_m_s": airspeed_m_s,
-            "rel_bias": per(rel.mean(axis=0)), "rel_bias_se": per(se),
-            "rel_scatter": per(rel.std(axis=0, ddof=1) if n > 1 else np.zeros(2)),
-            "sigma_rel": per(np.sqrt(np.mean(s**2, axis=0)) / truth),
-            "coverage_of_truth": per(np.mean(np.abs(v - truth) <= 2.0 * s, axis=0))}
+    return {"cell": label, "maneuvers": n, "failed": samples.failed,
+            "amplitude_deg": amplitude_deg, "noise_scale": noise_scale,
+            "flown_after": before or "trim", "trim_airspeed_m_s": airspeed_m_s,
+            "rel_bias": per_metric(rel.mean(axis=0)), "rel_bias_se": per_metric(se),
+            "rel_scatter": per_metric(rel.std(axis=0, ddof=1) if n > 1 else np.zeros(2)),
+            "sigma_rel": per_metric(np.sqrt(np.mean(s**2, axis=0)) / truth),
+            "coverage_of_truth": per_metric(coverage(v, s, truth))}
 
 
 def measure(sc: Scenario, gains: tuple[float, ...], extra: dict[str, Any], cells: set[str],
@@ -153,7 +148,7 @@ def measure(sc: Scenario, gains: tuple[float, ...], extra: dict[str, Any], cells
     for label, cell_seeds, amp, level, before in plan:
         row = _cell(label, sc, opts, gains, truth, cell_seeds, amp, level, before)
         rows.append({"options": tag, "gains": list(gains),
-                     "truth": dict(zip(NAMES, map(float, truth), strict=True)), **row})
+                     "truth": per_metric(truth), **row})
         print(f"{tag} {label}: done", file=sys.stderr, flush=True)
     if "trim" in cells:
         rows += _trim_rows(sc, opts, gains, tag, seeds[0])
@@ -173,31 +168,30 @@ def _trim_rows(sc: Scenario, opts: IdentifyOptions, gains: tuple[float, ...], ta
             row = _cell(f"free {amp:g}deg V x{ratio:g}", sc, opts, gains, truth, [seed], amp,
                         0.0, "", v)
             rows.append({"options": tag, "gains": list(gains),
-                         "truth": dict(zip(NAMES, map(float, truth), strict=True)), **row})
+                         "truth": per_metric(truth), **row})
     return rows
 
 
 def _at_airspeed(sc: Scenario, airspeed_m_s: float) -> Scenario:
-    raw = copy.deepcopy(dict(sc.raw))
-    raw["flight"]["airspeed_m_s"] = airspeed_m_s
-    return scenario_from_dict(raw, source=f"{sc.source} airspeed={airspeed_m_s:g}")
+    return scenario_with(sc, "flight", {"airspeed_m_s": airspeed_m_s},
+                         f"airspeed={airspeed_m_s:g}")
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
     head = (f"{'options':<26} {'cell':<24} {'n':>4} {'bias z %':>13} {'bias wn %':>13} "
             f"{'sd z %':>6} {'sig z %':>7} {'cov z':>5} {'cov wn':>6}")
-    lines = [head, "-" * len(head)]
-    z, w = NAMES
+    lines: list[str] = []
+    z, w = METRIC_NAMES
     for r in rows:
         b, se = r["rel_bias"], r["rel_bias_se"]
         lines.append(
             f"{r['options'][:26]:<26} {r['cell']:<24} {r['maneuvers']:>4} "
-            f"{100 * b[z]:>+6.2f}±{100 * se[z]:<5.2f} {100 * b[w]:>+6.2f}±{100 * se[w]:<5.2f} "
+            f"{bias_cell(b[z], se[z])} {bias_cell(b[w], se[w])} "
             f"{100 * r['rel_scatter'][z]:>6.2f} {100 * r['sigma_rel'][z]:>7.2f} "
             f"{100 * r['coverage_of_truth'][z]:>4.0f}% {100 * r['coverage_of_truth'][w]:>5.0f}%")
-    lines.append("bias vs the linearized-loop truth (± standard error); free 1deg - free 0.1deg = "
-                 "airframe amplitude response; free 0.1deg = method; noisy - free = noise-induced")
-    return "\n".join(lines)
+    return ruled_table(head, lines, "bias vs the linearized-loop truth (± standard error); free "
+                       "1deg - free 0.1deg = airframe amplitude response; free 0.1deg = method; "
+                       "noisy - free = noise-induced")
 
 
 def main(argv: list[str] | None = None) -> int:
