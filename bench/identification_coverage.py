@@ -29,17 +29,22 @@ import argparse
 import json
 import sys
 from dataclasses import dataclass, replace
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from groundtune.core.excitation import ExcitationSpec, generate
-from groundtune.core.identify import IdentifyOptions, identify
-from groundtune.core.loes import THETA_NAMES
-from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
-from groundtune.core.metrics import zeta_omega_n
-from groundtune.errors import GroundtuneError
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.maneuver_stats import Estimates, estimate_each  # noqa: E402
+from groundtune.core.excitation import ExcitationSpec, generate  # noqa: E402
+from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
+from groundtune.core.loes import THETA_NAMES  # noqa: E402
+from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes  # noqa: E402
+from groundtune.core.metrics import zeta_omega_n  # noqa: E402
 
 FloatArray = NDArray[np.float64]
 
@@ -146,6 +151,12 @@ def _summary(est: FloatArray, se: FloatArray, truth: FloatArray) -> dict[str, di
     return out
 
 
+def _block(estimates: Estimates, truth: FloatArray) -> dict[str, Any]:
+    """One configuration's failures and per-parameter summary."""
+    return {"failures": estimates.failed,
+            "parameters": _summary(estimates.values, estimates.sigmas, truth)}
+
+
 def _noise(noise_scale: float) -> NoiseLevels:
     base = NoiseLevels()
     return replace(
@@ -171,17 +182,9 @@ def run_scenario(
     configs: dict[str, Any] = {}
     for config in scenario.configs:
         rng = np.random.default_rng(seed)
-        ests, ses, failures = [], [], 0
-        for _ in range(runs):
-            try:
-                est, se = _one_run(add_noise(clean, noise, rng), config.options)
-            except GroundtuneError:
-                failures += 1
-                continue
-            ests.append(est)
-            ses.append(se)
-        summary = _summary(np.array(ests), np.array(ses), truth)
-        configs[config.label] = {"failures": failures, "parameters": summary}
+        noisy = (add_noise(clean, noise, rng) for _ in range(runs))
+        one_run = partial(_one_run, options=config.options)
+        configs[config.label] = _block(estimate_each(noisy, one_run), truth)
     return {
         "alpha_rms_deg": float(np.rad2deg(np.std(clean.alpha_rad))),
         "gains": list(gains),
@@ -227,17 +230,8 @@ def run_sitl(runs: int, seed: int, turbulence_w20_m_s: float) -> dict[str, Any]:
     for config in SITL_CONFIGS:
         oracle = truth(0.0, 0.0, config=cfg, excitation=spec, options=config.options)
         true = np.concatenate([oracle.theta, [oracle.tau_s], oracle.metrics])
-        ests, ses, failures = [], [], 0
-        for record in records:
-            try:
-                est, se = _one_run(record, config.options)
-            except GroundtuneError:
-                failures += 1
-                continue
-            ests.append(est)
-            ses.append(se)
-        summary = _summary(np.array(ests), np.array(ses), true)
-        configs[config.label] = {"failures": failures, "parameters": summary}
+        one_run = partial(_one_run, options=config.options)
+        configs[config.label] = _block(estimate_each(records, one_run), true)
     return {
         "alpha_rms_deg": float(np.rad2deg(np.std(records[0].alpha_rad))),
         "gains": [0.0, 0.0],

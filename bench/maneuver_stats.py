@@ -1,8 +1,10 @@
 """What the per-maneuver identifier benchmarks share (``bench/zeta_bias.py``,
-``bench/fr_noise.py``, ``bench/information_bound_scatter.py``): identify many maneuvers and keep
-zeta, omega_n with their reported sigmas (:func:`identify_each`), summarise them per metric
-against the truth (:func:`per_metric`, :func:`coverage`), vary a scenario (:func:`scenario_with`)
-and rule the printed table (:func:`ruled_table`, :func:`bias_cell`).
+``bench/fr_noise.py``, ``bench/information_bound_scatter.py``,
+``bench/identification_coverage.py``): identify many maneuvers and keep the estimates with their
+reported sigmas, failures counted (:func:`estimate_each`; zeta, omega_n: :func:`identify_each`),
+summarise them per metric against the truth (:func:`per_metric`, :func:`coverage`), vary a
+scenario (:func:`scenario_with`) and rule the printed table (:func:`ruled_table`,
+:func:`bias_cell`).
 """
 
 from __future__ import annotations
@@ -18,21 +20,21 @@ from groundtune.core.identify import Identification
 from groundtune.errors import GroundtuneError
 from groundtune.session.scenario import Scenario, scenario_from_dict
 
-__all__ = ["METRIC_NAMES", "MetricSamples", "identify_each", "per_metric", "coverage",
-           "scenario_with", "bias_cell", "ruled_table"]
+__all__ = ["METRIC_NAMES", "Estimates", "estimate_each", "identify_each", "per_metric",
+           "coverage", "scenario_with", "bias_cell", "ruled_table"]
 
 METRIC_NAMES = ("zeta", "omega_n_rad_s")
 Item = TypeVar("Item")
 
 
 @dataclass(frozen=True)
-class MetricSamples:
-    """The identified maneuvers' metrics.
+class Estimates:
+    """The estimates of the maneuvers identified.
 
     Attributes
     ----------
-    values : (n, 2) zeta, omega_n of each maneuver identified.
-    sigmas : (n, 2) their reported one-sigma (root of the covariance's diagonal).
+    values : (n, P) the estimate of each maneuver identified.
+    sigmas : (n, P) their reported one-sigma.
     failed : maneuvers whose identification raised a GroundtuneError (not in values).
     """
 
@@ -41,23 +43,35 @@ class MetricSamples:
     failed: int
 
 
-def identify_each(items: Iterable[Item],
-                  identify_one: Callable[[Item], Identification]) -> MetricSamples:
-    """``identify_one`` of every item, in order; a GroundtuneError it raises counts as failed.
+def estimate_each(items: Iterable[Item],
+                  estimate_one: Callable[[Item], tuple[np.ndarray, np.ndarray]]) -> Estimates:
+    """``(value, sigma) = estimate_one(item)`` of every item, in order; a GroundtuneError it
+    raises counts as failed.
 
     Whatever producing an item raises (e.g. a flight, when ``items`` is a generator of
-    records) is not caught: only ``identify_one`` runs inside the ``try``.
+    records) is not caught: only ``estimate_one`` runs inside the ``try``.
     """
     values, sigmas, failed = [], [], 0
     for item in items:
         try:
-            idn = identify_one(item)
+            value, sigma = estimate_one(item)
         except GroundtuneError:
             failed += 1
             continue
-        values.append(idn.metrics.values)
-        sigmas.append(np.sqrt(np.diag(idn.metrics.cov)))
-    return MetricSamples(np.asarray(values), np.asarray(sigmas), failed)
+        values.append(value)
+        sigmas.append(sigma)
+    return Estimates(np.asarray(values), np.asarray(sigmas), failed)
+
+
+def identify_each(items: Iterable[Item],
+                  identify_one: Callable[[Item], Identification]) -> Estimates:
+    """:func:`estimate_each` of the metrics (zeta, omega_n) of ``identify_one(item)``."""
+
+    def metrics(item: Item) -> tuple[np.ndarray, np.ndarray]:
+        idn = identify_one(item)
+        return idn.metrics.values, np.sqrt(np.diag(idn.metrics.cov))
+
+    return estimate_each(items, metrics)
 
 
 def per_metric(x: Iterable[Any], names: Sequence[str] = METRIC_NAMES) -> dict[str, float]:
