@@ -28,6 +28,7 @@ Modules in data-flow order:
 - ``attitude_es`` pitch-attitude command response as a second-order equivalent system
 - ``mismatch``   the warning when the LOES does not describe the maneuver's response
 - ``excitation`` multisine, sweep, 3-2-1-1, doublet
+- ``stick_fidelity`` a streamed stick as the vehicle flew it, against its plan
 - ``loes_sim``   exact simulation of a short-period model (tests, examples, benchmarks)
 - ``tuner``      the tuner's public face: decide / record (re-exports the pieces below)
 - ``tuner_types`` estimates, plans, history, stop (the tuner's vocabulary)
