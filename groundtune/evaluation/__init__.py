@@ -11,6 +11,7 @@ Modules in data-flow order:
 - ``run_record``        RunRecord: what one session produced, and its JSON lines
 - ``simdrive``          one session driven in process against the SITL (no sockets)
 - ``montecarlo``        campaigns of in-process sessions scored by the truth oracle
+- ``campaign_summary``  a campaign's metrics from its run records alone, and their tables
 - ``information_bound`` the Cramer-Rao flight time a strategy is compared with
 - ``diagnosis``         where campaign sessions go wrong; counterfactual Gauss-Newton steps
 """
