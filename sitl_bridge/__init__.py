@@ -10,7 +10,8 @@ Modules in data-flow order:
 - ``fcs/``       stability augmentation, actuators, sensors, Dryden turbulence, scripted pilot
 - ``sim``        Simulation: airframe + FCS + sensors advanced in vehicle time
 - ``truth/``     the truth: the estimator-free equivalent-system match at given gains
-- ``params``     the one table of vehicle parameters and a sans-I/O parameter server
+- ``params``     a sans-I/O parameter server over the one table of vehicle parameters
+- ``param_table`` that table (names, types, defaults, bounds) and the value encodings
 - ``server/``    the MAVLink endpoint (UDP/TCP), telemetry streams, clock, signing
 - ``cli``        ``python -m sitl_bridge`` / ``groundtune sitl``
 """
