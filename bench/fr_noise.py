@@ -15,7 +15,7 @@ truth_at`, with its standard error), the scatter, the mean reported sigma / scat
 
 Each row is identified with the covariance models of ``--covariances`` (``sensor``: the sensor
 noise carried through the closed loop; ``residual``: the fit residuals' white power; see
-groundtune/core/es_match.py). Prints one JSON object, then a table. Never asserts anything.
+groundtune/core/es_covariance.py). Prints one JSON object, then a table. Never asserts anything.
 
 Usage::
 
