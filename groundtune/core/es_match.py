@@ -1,9 +1,8 @@
 """Short-period LOES and its delay by weighted frequency-response matching (equivalent system).
 
 The match's public face: :class:`MatchOptions`, :class:`MatchResult`, :func:`match_loes` and
-:func:`match_loes_pooled` (the parts below re-exported where they were first published: the
-LOES responses :func:`loes_responses` and :data:`PHASE_WEIGHT`). Its parts, each with what it
-measured:
+:func:`match_loes_pooled` (and, re-exported from :mod:`.es_problem`, :func:`loes_responses` and
+:data:`PHASE_WEIGHT`). Its parts, each module's docstring with what was measured of it:
 
 - :mod:`.es_problem`    the LOES responses, the transient-corrected responses ``G_hat`` and the
                         truth's weighted log cost (MIL-STD-1797A, cells or spline quadrature),
