@@ -26,8 +26,10 @@ end transient ``T_k``; :func:`.freqresp.pool_responses`): for a +/- pair of the 
 the even-order part cancels exactly and zeta, omega_n come within 1 % of the linear truth.
 
 **Solve.** From each start of :func:`.es_start.start_points`, bounded least squares on the
-residuals of :class:`.es_problem.MatchProblem` with ``tau`` in its window; the lowest final
-cost is kept, and a delay on the window's edge (no interior minimum) is refused.
+residuals of :class:`.es_problem.MatchProblem` with ``tau`` in its window; when no fit is a
+stable short-period pair (det A <= 0 or trace A >= 0), again from the starts of the
+well-excited points only (:func:`.es_start.well_excited`); the lowest-cost stable fit (any,
+when none is) is kept, and a delay on the window's edge (no interior minimum) is refused.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from scipy import optimize
 
 from groundtune.core.es_covariance import noise_cross, residual_covariance, sandwich
 from groundtune.core.es_problem import PHASE_WEIGHT, MatchProblem, cost_weights, loes_responses
-from groundtune.core.es_start import delay_window, start_points
+from groundtune.core.es_start import delay_window, start_points, well_excited
 from groundtune.core.es_transient import is_slow
 from groundtune.core.fr_grid import truth_grid_projection
 from groundtune.core.freqresp import FrequencyResponses, pool_responses
@@ -213,10 +215,21 @@ def _match(problem: MatchProblem, options: MatchOptions) -> MatchResult:
         raise IdentificationError(f"the match needs q; channels given: {', '.join(fr.channels)}")
     window = delay_window(options.max_delay_s, options.tau_start_s)
     sols = [_solve(problem, p0, window) for p0 in start_points(fr, window)]
-    sol = min(sols, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
+    if not any(_short_period_pair(r) for r in sols):
+        sols += [_solve(problem, p0, window) for p0 in start_points(well_excited(fr), window)]
+    valid = [r for r in sols if _short_period_pair(r)] or sols
+    sol = min(valid, key=lambda r: float(r.cost) if np.all(np.isfinite(r.fun)) else np.inf)
     p = np.asarray(sol.x, dtype=np.float64)
     _check_interior(p[6], window, float(np.sum(sol.fun**2)))
     return _result(problem, p, np.asarray(sol.jac, dtype=np.float64), window, options.noise)
+
+
+def _short_period_pair(sol: optimize.OptimizeResult) -> bool:
+    """The fit's A matrix is a stable short period (det A > 0, trace A < 0, finite)."""
+    if not np.all(np.isfinite(sol.fun)):
+        return False
+    l_alpha, l_q, _, m_alpha, m_q, _ = (float(v) for v in sol.x[:6])
+    return l_alpha * m_q - l_q * m_alpha > 0.0 and l_alpha + m_q < 0.0
 
 
 def _check_interior(tau: float, window: tuple[float, float], cost: float) -> None:

@@ -5,9 +5,17 @@ each with the linear equation-error fit of theta on the naive responses (alpha/e
 synthesised from q and a_z when no vane is used, :func:`equation_error_start`); the match runs
 from the best :data:`STARTS` local minima of that cost over ``tau`` (``J`` is multimodal in
 ``tau``; :func:`start_points`) and keeps the lowest final cost; ``tau`` stays in its window.
+The naive responses at weakly excited frequencies are mostly leakage and transient; when the
+best fit is no stable short-period pair (det A <= 0 or trace A >= 0), the match runs again
+from the starts of the well-excited points only (input power at least
+:data:`START_POWER_FLOOR` of the largest, :func:`well_excited`) and keeps the lowest-cost valid
+fit (a 5-sine record on 27 record harmonics: det A < 0 from the first starts, the truth within
+1 % from these).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,12 +24,14 @@ from groundtune.core.freqresp import FrequencyResponses
 from groundtune.core.loes import G0_M_S2
 from groundtune.errors import IdentificationError
 
-__all__ = ["STARTS", "TAU_GRID_STEP_S", "delay_window", "equation_error_start", "start_points"]
+__all__ = ["STARTS", "TAU_GRID_STEP_S", "START_POWER_FLOOR", "delay_window",
+           "equation_error_start", "start_points", "well_excited"]
 
 FloatArray = NDArray[np.float64]
 
 TAU_GRID_STEP_S = 0.004
 STARTS = 3  # local minima of the start cost over tau from which the match is run
+START_POWER_FLOOR = 0.05  # the well-excited points' input power, relative to the largest
 
 
 def equation_error_start(fr: FrequencyResponses, tau_s: float) -> tuple[FloatArray, float]:
@@ -66,3 +76,15 @@ def start_points(fr: FrequencyResponses, window: tuple[float, float]) -> list[Fl
     local = [int(i) for i in np.nonzero(lower_left & lower_right)[0]]
     best = sorted(local, key=lambda i: cost[i])[:STARTS]
     return [np.concatenate([fits[i][0], [taus[i]]]) for i in best]
+
+
+def well_excited(fr: FrequencyResponses) -> FrequencyResponses:
+    """``fr`` at the points whose input power is at least :data:`START_POWER_FLOOR` of the
+    largest (for the starts only: the fields they read); ``fr`` itself when fewer than six."""
+    power = np.abs(fr.input_f) ** 2
+    keep = power >= START_POWER_FLOOR * float(np.max(power))
+    if np.count_nonzero(keep) < 6 or np.all(keep):
+        return fr
+    return replace(fr, freq_hz=fr.freq_hz[keep], input_f=fr.input_f[keep],
+                   output_f=fr.output_f[keep], response=fr.response[keep],
+                   log_weight=fr.log_weight[keep])
