@@ -375,7 +375,7 @@ def _sensor_covariance(
     cov = np.zeros((6, 6))
     for a in range(2):
         for b in range(2):
-            shared = set(coeffs[a]) & set(coeffs[b])
+            shared = [s for s in coeffs[a] if s in coeffs[b]]  # dict order: no hash order
             cross = sum(coeffs[a][s] * np.conj(coeffs[b][s]) * power[s] for s in shared)
             middle = 0.5 * np.real(np.tensordot(cross, outer, axes=(0, 0)))
             cov[3 * a : 3 * a + 3, 3 * b : 3 * b + 3] = info_inv @ middle @ info_inv

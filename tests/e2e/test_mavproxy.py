@@ -30,7 +30,8 @@ from sitl_bridge.server.cli import warm_up
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 SCENARIO = SCENARIO_DIR / "paper_model_based.toml"
-SPEEDUP = 3.0  # MAVProxy parses every message in Python: at 8x it dropped 30 % of telemetry
+SPEEDUP = 2.0  # MAVProxy parses every message in Python: at 8x it dropped 30 % of telemetry,
+#               at 3x on a loaded machine (load 5) gaps of 0.4-0.6 s refused maneuver 1 three times
 
 
 def _f32(x: float) -> float:

@@ -96,8 +96,8 @@ def test_arduplane_rc_override_in_manual_moves_servo2(ardu: tuple[UdpClient, Sit
     # 1540 us on RC2 in MANUAL: norm (1540 - 1500) / 400 = 0.1 -> SERVO2 1500 + 0.1 * 400 = 1540
     deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline:
+        t_last = server.vehicle_time_s  # before the send: the override arrives after it
         client.mav.rc_channels_override_send(1, 1, 65535, 1540, *ignore)
-        t_last = server.vehicle_time_s
         time.sleep(0.05)
         if time.monotonic() > deadline - 0.3:
             client.drain()  # what came before the override took hold
@@ -107,8 +107,9 @@ def test_arduplane_rc_override_in_manual_moves_servo2(ardu: tuple[UdpClient, Sit
     assert rc and all(m.chan2_raw == 1540 for m in rc)
     assert servo and all(m.servo2_raw == 1540 for m in servo)
     # the override expires RC_OVERRIDE_TIME (now 1 s of vehicle time) after the last message
-    # (t_last is read just before the last override reaches the vehicle: the release comes
-    # 1 s after its arrival, i.e. 1 s plus the link latency after t_last)
+    # (t_last is read before the last override is sent: the release comes 1 s after its
+    # arrival, i.e. 1 s plus the link latency after t_last; read after the send, a loaded
+    # machine once let the vehicle take the override before the test read the clock: 0.977 s)
     released = client.wait_type("RC_CHANNELS", 3.0, lambda m: m.chan2_raw == 1500)
     assert released is not None
     assert 0.98 <= released.time_boot_ms / 1000.0 - t_last <= 1.6

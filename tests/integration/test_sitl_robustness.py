@@ -85,7 +85,8 @@ def test_garbage_truncation_and_flood_do_not_stall(
     baseline_rate = (t0_vehicle - b0_vehicle) / (t0_wall - b0_wall)  # vehicle s per wall s
     sent = 0
     sock.sendto(rng.randbytes(65000), ("127.0.0.1", udp_port))  # one huge datagram
-    while time.monotonic() - t0_wall < 1.5:
+    # at least 1.5 s and 10 000 datagrams (a loaded machine sent only 9 400 in 1.5 s)
+    while (time.monotonic() - t0_wall < 1.5 or sent < 10_000) and time.monotonic() - t0_wall < 30:
         for _ in range(200):
             sock.sendto(next(source), ("127.0.0.1", udp_port))
         sent += 200
@@ -94,7 +95,7 @@ def test_garbage_truncation_and_flood_do_not_stall(
     elapsed_vehicle = vehicle_time(client) - t0_vehicle
     elapsed_wall = time.monotonic() - t0_wall
     sock.close()
-    assert proc.poll() is None and sent > 10_000
+    assert proc.poll() is None and sent >= 10_000
     # the flood may cost some speed, never a stall (relative to this machine's current load)
     assert baseline_rate > 2.0
     assert elapsed_vehicle / elapsed_wall > 0.5 * baseline_rate
@@ -221,8 +222,14 @@ def test_lockstep_waits_for_a_tcp_client_that_does_not_read() -> None:
     try:
         with socket.create_connection(server.tcp_address, timeout=2.0) as sock:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
-            time.sleep(1.0)  # not reading: the vehicle must wait, not drop
-            stalled_at = server.vehicle_time_s
+            # not reading: the vehicle must wait, not drop, once the socket buffers are full
+            # (how long that takes depends on the load: 1 s was not enough at load 5)
+            stalled_at, deadline = server.vehicle_time_s, time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                time.sleep(0.5)
+                if server.vehicle_time_s == stalled_at:
+                    break
+                stalled_at = server.vehicle_time_s
             time.sleep(0.5)
             assert server.vehicle_time_s == stalled_at
             parser = mavlink.MAVLink(None, 254, 190)
