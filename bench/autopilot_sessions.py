@@ -25,19 +25,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.seed_list import parse_seeds  # noqa: E402
 from groundtune.errors import GroundtuneError
 from groundtune.evaluation.attitude_truth import measure_attitude_truth
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.scenario import builtin_scenario
 
 _ROOT = Path(__file__).resolve().parents[1]
-
-
-def _seeds(text: str) -> list[int]:
-    if "-" in text:
-        lo, hi = text.split("-")
-        return list(range(int(lo), int(hi) + 1))
-    return [int(s) for s in text.split(",")]
 
 
 def one_session(name: str, seed: int, speedup: float, out: Path) -> dict[str, Any]:
@@ -93,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, list[dict[str, Any]]] = {}
     for name in args.scenarios.split(","):
         results[name] = []
-        for seed in _seeds(args.seeds):
+        for seed in parse_seeds(args.seeds):
             row = one_session(name, seed, args.speedup, out)
             results[name].append(row)
             print(f"# {name} seed {seed}: success {row['success']} ({row['wall_s']:.0f} s)",

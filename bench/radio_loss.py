@@ -35,6 +35,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.seed_list import parse_seeds  # noqa: E402
 from groundtune.evaluation.run_record import within
 from groundtune.evaluation.sim_setup import sim_config
 from groundtune.evaluation.targets import truth_at, truth_hold
@@ -176,13 +180,6 @@ def format_table(results: list[SeedResult]) -> str:
     return "\n".join(lines)
 
 
-def _seeds(text: str) -> list[int]:
-    if "-" in text:
-        lo, hi = text.split("-")
-        return list(range(int(lo), int(hi) + 1))
-    return [int(s) for s in text.split(",")]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", default="1-10", help="e.g. 1-10 or 3,7")
@@ -198,7 +195,7 @@ def main() -> None:
     results = []
     with tempfile.TemporaryDirectory(prefix="radio-loss-") as tmp:
         work = args.out if args.out is not None else Path(tmp)
-        for seed in _seeds(args.seeds):
+        for seed in parse_seeds(args.seeds):
             res = run_seed(seed, radio, args.speedup, work)
             print(f"  seed {seed}: {res.state} {res.reason[:60]} (truth ok: {res.success}, "
                   f"{res.wall_s:.0f} s)", file=sys.stderr, flush=True)
