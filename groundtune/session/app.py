@@ -160,8 +160,7 @@ class LiveDriver(ExcitationHandling, IdentificationHandling):
             self._execute(self._queue.pop(0))
         if self._outcome is not None:
             return
-        self.conn.pump(0.01)
-        self._stream_stick()
+        self._pump_streaming(0.01)
         self._check_link()
         self._check_reboot()
         self._poll_excitation()

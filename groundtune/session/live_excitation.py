@@ -29,6 +29,10 @@ _ACK_TRIES = 8  # a radio losing 20 % each way answers 64 % of the tries; one 3-
 _ACK_TIMEOUT_S = 1.0  # wall seconds per try, counted once the backlog of telemetry is read
 _ACK_MAX_WAIT_S = 10.0  # wall seconds per try at most (a ground station that never catches up)
 _ANSWER_S = 0.2  # wall seconds the vehicle is given to answer before a drained socket counts
+_FRAME_PERIOD_S = 0.02  # vehicle seconds between streamed MANUAL_CONTROL frames (the telemetry's
+#                         50 Hz: the reported stick changes at most once per sample; ~1.2 kB/s)
+_STREAM_SLICE_S = 0.002  # wall seconds of receiving between frame checks while streaming (at
+#                          5x, once per 10-ms receive the vehicle held each value 0.06 s)
 
 
 class ExcitationHandling:
@@ -40,6 +44,7 @@ class ExcitationHandling:
     autopilot: AutopilotLink | None
     _exciting: tuple[int, float, ses.ExcitationPlan] | None
     _streaming: tuple[exc.ExcitationSignal, float] | None
+    _last_frame_s: float | None = None  # vehicle time of the latest streamed MANUAL_CONTROL
     _roles: dict[int, str]
     say: Callable[[str], None]
     _acks: list[Any]
@@ -94,6 +99,7 @@ class ExcitationHandling:
                 signal = exc.generate(self.scenario.excitation_spec(), 0.02)
             self._streaming = (signal, self.now() + plan.lead_s)
             self._streamed = (cmd.maneuver, signal, self._streaming[1])
+            self._last_frame_s = None
             # the ground station starts this maneuver itself: its deadline counts from here,
             # not from the command (catching up with the telemetry may have taken vehicle time)
             self.feed(ses.ExcitationStarted(self.now(), cmd.maneuver))
@@ -152,14 +158,30 @@ class ExcitationHandling:
             if self.conn.recv(0.01) is None and time.monotonic() - sent >= _ANSWER_S:
                 drained_after_answer = True
 
+    def _pump_streaming(self, duration_s: float) -> None:
+        """Receive for ``duration_s`` wall seconds; while a stick is streamed, in slices, with
+        each frame sent when it is due in between (and once at the end in any case)."""
+        if self._streaming is not None:
+            end = time.monotonic() + duration_s
+            while (left := end - time.monotonic()) > _STREAM_SLICE_S:
+                self.conn.pump(_STREAM_SLICE_S)
+                self._stream_stick()
+            duration_s = max(0.0, left)
+        self.conn.pump(duration_s)
+        self._stream_stick()
+
     def _stream_stick(self) -> None:
         if self.autopilot is not None:
             self.autopilot.stream(self.now(), self._streaming)
             return
         if self._streaming is None:
             return
+        now = self.now()
+        if self._last_frame_s is not None and 0.0 <= now - self._last_frame_s < _FRAME_PERIOD_S:
+            return
+        self._last_frame_s = now
         signal, t0 = self._streaming
-        u = float(exc.sample(signal, self.now() - t0))
+        u = float(exc.sample(signal, now - t0))
         limit = math.radians(float(self.tel.params.get("STK_ELEV_MAX", 25.0)))
         x = int(round(max(-1.0, min(1.0, u / limit)) * 1000.0))
         self.conn.mav.manual_control_send(self.conn.target_system, x, 0, 500, 0, 0)

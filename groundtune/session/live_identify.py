@@ -50,6 +50,7 @@ class IdentificationHandling:
     _live_logged: set[int]
     #: (maneuver, signal, vehicle start time) of the latest maneuver this ground station streamed
     _streamed: tuple[int, ExcitationSignal, float] | None = None
+    _streaming: tuple[ExcitationSignal, float] | None
 
     if TYPE_CHECKING:  # provided by the driver
         def now(self) -> float: ...
@@ -70,13 +71,16 @@ class IdentificationHandling:
         if res.record is None:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, "; ".join(res.reasons)))
             return
+        unfaithful = self._stick_fidelity(cmd.maneuver, res.record.t_s, res.record.eta_rad)
+        if unfaithful:
+            self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, unfaithful))
+            return
         try:
             idn = identify(res.record, self.scenario.identify_options(cmd.tau_s, cmd.excitation))
         except GroundtuneError as err:
             self.feed(ses.EstimateFailed(self.now(), cmd.maneuver, f"{type(err).__name__}: {err}"))
             return
         self._report_identification(cmd.maneuver, idn)
-        self._report_stick_fidelity(cmd.maneuver, res.record.t_s, res.record.eta_rad)
         if self.sink is not None:
             self.sink.log_maneuver(cmd.maneuver + 1, self._roles.get(cmd.maneuver, "update"),
                                    res.record, idn)
@@ -85,26 +89,25 @@ class IdentificationHandling:
         self.feed(ses.EstimateReady(self.now(), cmd.maneuver,
                                     observation_from_identification(idn, rms)))
 
-    def _report_stick_fidelity(self, maneuver: int, t_s: Any, eta_rad: Any) -> None:
+    def _stick_fidelity(self, maneuver: int, t_s: Any, eta_rad: Any) -> str:
         """For a maneuver this ground station streamed: how faithfully the vehicle flew it
-        (journaled; a warning when the staircase of held values is coarse enough to bias the
-        estimate, see :mod:`groundtune.core.stick_fidelity`)."""
+        (journaled). The reason to fly it again when it is not faithful (a stall or a radio
+        outage held the stick: :mod:`groundtune.core.stick_fidelity`), else ""."""
         if self._streamed is None or self._streamed[0] != maneuver:
-            return
+            return ""
         _, signal, start = self._streamed
         try:
             fid = stick_fidelity(t_s, eta_rad, signal, start)
         except GroundtuneError:
-            return
+            return ""
         self.journal.note("stick_fidelity", maneuver=maneuver, lag_s=fid.lag_s,
-                          relative_rms=fid.relative_rms, longest_hold_s=fid.longest_hold_s,
+                          relative_rms=fid.relative_rms, longest_off_s=fid.longest_off_s,
                           faithful=fid.faithful)
-        if not fid.faithful:
-            off = 100.0 * fid.relative_rms
-            self.say(f"  warning: the vehicle flew the streamed stick {off:.0f} % rms off the plan"
-                     f" (held values up to {fid.longest_hold_s:.2f} s): the "
-                     "estimate may be biased; stream faster (a lighter ground-station load, a "
-                     "lower --speedup) or play the maneuver onboard")
+        if fid.faithful:
+            return ""
+        return (f"the vehicle did not fly the streamed stick as planned: {fid.reason()} (a "
+                "ground-station stall or a radio outage; a sign pair flown unevenly keeps the "
+                "airframe's even-order response in the estimate)")
 
     def _identify_attitude(self, cmd: ses.Identify) -> None:
         assert self.autopilot is not None
@@ -139,9 +142,12 @@ class IdentificationHandling:
         instead of starving the reading of telemetry. Every maneuver gets one: when its window
         is done and none was logged yet (a loaded or sped-up run polls a maneuver only a few
         times), the estimate is made from the whole maneuver whatever the period says. An
-        attempt on too little data yet does not wait the period out."""
-        if self.sink is None:
-            return
+        attempt on too little data yet does not wait the period out. None while this ground
+        station streams the stick: an estimate takes ~50 ms of wall time, a 0.25-s hold of the
+        stick at 5x, every maneuver (a sign pair flown unevenly:
+        :mod:`groundtune.core.stick_fidelity`)."""
+        if self.sink is None or (self._streaming is not None and not window_done):
+            return  # while this ground station streams the stick, nothing may hold it
         owed = window_done and maneuver not in self._live_logged
         if time.monotonic() < self._next_live and not owed:
             return

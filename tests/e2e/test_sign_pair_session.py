@@ -69,7 +69,8 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     journal = read_journal(run / "journal.jsonl")
     windows = [(c.start_s, c.end_s) for e in journal.entries for c in e.commands
                if type(c).__name__ == "Identify"]
-    assert len(windows) == 2, windows
+    notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
+    assert len(notes) == 2 and len(windows) >= 2, windows  # a streamed one may be flown again
     single = source == "onboard"
     assert scenario.excitation["sign_pair_from"] == (2 if single else 1)
     lengths = [t1 - t0 for t0, t1 in windows]
@@ -90,9 +91,10 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     if single:
         assert not fidelity  # nothing streamed
     else:  # each streamed maneuver's stick was compared with its plan
-        assert [f["maneuver"] for f in fidelity] == [0, 1], fidelity
+        assert len(fidelity) == len(windows), fidelity  # every streamed window was judged
+        assert {f["maneuver"] for f in fidelity} == {0, 1}, fidelity
         assert all(0.0 <= f["lag_s"] <= 0.5 and 0.0 < f["relative_rms"] < 1.0 for f in fidelity)
-    notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
+        assert sum(f["faithful"] for f in fidelity) == 2, fidelity  # only those identified
     flown = scenario.excitation_plan().for_maneuver(0)
     spec = dataclasses.replace(scenario.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s)
     ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=spec,
