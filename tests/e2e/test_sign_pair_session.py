@@ -6,12 +6,13 @@ param6 = 0) and maneuver 2 is a pair; streamed (``sign_pair_from = 1``) every ma
 A pair's window holds both halves (26 s), the stick the vehicle reports in its second half is the
 first half negated, and the first maneuver's estimate is within 2 % of the truth.
 
-The streamed case runs at 2x, not 5x: the ground station sends MANUAL_CONTROL once per loop
-iteration, so at 5x on a loaded machine the vehicle held each stick value 0.06 s on average and up
-to 0.34 s (loop stalls), a staircase 20 % rms off the planned signal, and maneuver 1's zeta came
-out -1.4 % on average (13 runs, -2.1 to +0.5; the CI run of 2026-12-22 failed at -2.09 %) where
-the onboard pair reads +0.7 % (6 seeds). At 2x it read +0.3 % (4 seeds), as onboard: the bias
-was the stream's fidelity at a speed no real flight runs at, not the identifier."""
+The streamed case runs at 2x, not 5x. At 5x on a loaded machine the stick the vehicle flew was
+held 0.25 s at a time (a live estimate ran while streaming; one frame per 10-ms receive), which
+breaks the pair's symmetry: maneuver 1's zeta read -1.4 % on average (13 runs; the CI run of
+2026-12-22 failed at -2.09 %) where the onboard pair reads +0.7 % (6 seeds). With frames at 50 Hz
+of vehicle time and no live estimate while streaming, 2x read -0.3..+0.8 % (4 seeds) and 5x still
+-0.8 % on average (6 seeds, no stall found; README). A streamed maneuver whose stick stayed off
+the plan (groundtune.core.stick_fidelity) is flown again, so a window may repeat."""
 
 from __future__ import annotations
 
