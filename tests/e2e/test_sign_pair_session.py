@@ -6,12 +6,13 @@ param6 = 0) and maneuver 2 is a pair; streamed (``sign_pair_from = 1``) every ma
 A pair's window holds both halves (26 s), the stick the vehicle reports in its second half is the
 first half negated, and the first maneuver's estimate is within 2 % of the truth.
 
-The streamed case runs at 2x, not 5x: the ground station sends MANUAL_CONTROL once per loop
-iteration, so at 5x on a loaded machine the vehicle held each stick value 0.06 s on average and up
-to 0.34 s (loop stalls), a staircase 20 % rms off the planned signal, and maneuver 1's zeta came
-out -1.4 % on average (13 runs, -2.1 to +0.5; the CI run of 2026-12-22 failed at -2.09 %) where
-the onboard pair reads +0.7 % (6 seeds). At 2x it read +0.3 % (4 seeds), as onboard: the bias
-was the stream's fidelity at a speed no real flight runs at, not the identifier."""
+The streamed case runs at 2x, not 5x. At 5x on a loaded machine the stick the vehicle flew was
+held 0.25 s at a time (a live estimate ran while streaming; one frame per 10-ms receive), which
+breaks the pair's symmetry: maneuver 1's zeta read -1.4 % on average (13 runs; the CI run of
+2026-12-22 failed at -2.09 %) where the onboard pair reads +0.7 % (6 seeds). With frames at 50 Hz
+of vehicle time and no live estimate while streaming, 2x read -0.3..+0.8 % (4 seeds) and 5x still
+-0.8 % on average (6 seeds, no stall found; README). A streamed maneuver whose stick stayed off
+the plan (groundtune.core.stick_fidelity) is flown again, so a window may repeat."""
 
 from __future__ import annotations
 
@@ -69,7 +70,8 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     journal = read_journal(run / "journal.jsonl")
     windows = [(c.start_s, c.end_s) for e in journal.entries for c in e.commands
                if type(c).__name__ == "Identify"]
-    assert len(windows) == 2, windows
+    notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
+    assert len(notes) == 2 and len(windows) >= 2, windows  # a streamed one may be flown again
     single = source == "onboard"
     assert scenario.excitation["sign_pair_from"] == (2 if single else 1)
     lengths = [t1 - t0 for t0, t1 in windows]
@@ -90,9 +92,10 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     if single:
         assert not fidelity  # nothing streamed
     else:  # each streamed maneuver's stick was compared with its plan
-        assert [f["maneuver"] for f in fidelity] == [0, 1], fidelity
+        assert len(fidelity) == len(windows), fidelity  # every streamed window was judged
+        assert {f["maneuver"] for f in fidelity} == {0, 1}, fidelity
         assert all(0.0 <= f["lag_s"] <= 0.5 and 0.0 < f["relative_rms"] < 1.0 for f in fidelity)
-    notes = [n["data"] for n in journal.notes if n.get("what") == "identification"]
+        assert sum(f["faithful"] for f in fidelity) == 2, fidelity  # only those identified
     flown = scenario.excitation_plan().for_maneuver(0)
     spec = dataclasses.replace(scenario.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s)
     ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=spec,
