@@ -39,5 +39,7 @@ Modules in data-flow order:
 - ``placement``  pole placement and loop prediction from declared feedback terms
 - ``delayed_placement`` pole placement with the identified delay in the feedback path
 - ``margins``    stability and gain/phase margins of the loop with its delay and actuator lag
+- ``structural_pool``, ``structural_mode`` the model-based strategy's structural mode: maneuvers
+  pooled at the flown gains through the delayed loop's predicted change (issue 14)
 - ``safety``     bounds, maximum step, predicted stability, estimate plausibility
 """

@@ -35,6 +35,11 @@ report those gains, gamma(k) with its covariance and the probability that the tr
 are inside (Gaussian, deterministic quadrature).
 Otherwise fly the next Levenberg-Marquardt gains; the budget ends it in any case.
 
+**Structural mode.** With ``structural_width`` > 0 the decisions from maneuver 2 on are
+:mod:`groundtune.core.structural_mode`'s (stop on the estimate pooled through the loop's
+structure, fly placements on the latest model); the joint design above decides only where that
+mode does not apply.
+
 Every decision is a pure function of the history (journal resume and replay).
 """
 
@@ -57,6 +62,7 @@ from groundtune.core.joint import (
     probability_inside,
 )
 from groundtune.core.strategies.configs import ModelBasedConfig
+from groundtune.core.structural_mode import structural_decision
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_steps import (
     band_within_threshold,
@@ -93,6 +99,12 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
         first = _first_placement(config, state)
         if first is not None:
             return first
+    if mb.structural_width > 0.0 and len(hist) >= 2:
+        structural = structural_decision(config, state, mb.structural_width,
+                                         mb.structural_min_support, mb.band_sigma,
+                                         mb.placement_delay != "none", mb.scale_prior_dof)
+        if structural is not None:
+            return structural
     flown = [r.plan.gains for r in hist]
     if gain_design_rank(flown) < len(config.gain_names):
         if len(hist) >= config.max_maneuvers:
