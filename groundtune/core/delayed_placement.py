@@ -34,7 +34,7 @@ from groundtune.core.margins import loop_margins
 from groundtune.core.placement import FeedbackTerm, LinearModel, place_gains
 from groundtune.errors import IdentificationError
 
-__all__ = ["place_gains_delayed", "delayed_coefficients"]
+__all__ = ["place_gains_delayed", "delayed_coefficients", "delayed_metrics"]
 
 FloatArray = NDArray[np.float64]
 
@@ -54,6 +54,22 @@ def delayed_coefficients(model: LinearModel, terms: Sequence[FeedbackTerm],
     return np.array([-float(np.real(np.sum(slow))), float(np.real(np.prod(slow)))])
 
 
+def delayed_metrics(model: LinearModel, terms: Sequence[FeedbackTerm],
+                    gains_flown: Sequence[float] | FloatArray, gains: Sequence[float] | FloatArray,
+                    delay_s: float, actuator_tau_s: float = 0.0) -> FloatArray:
+    """``[zeta, omega_n]`` of the two slowest poles of the delayed loop at ``gains`` (not
+    anchored: differences of it between two gain sets are the structural prediction of how
+    the metrics move).
+
+    Raises
+    ------
+    IdentificationError
+        If the slow pair has ``omega_n^2 <= 0``.
+    """
+    return _zeta_omega(delayed_coefficients(model, terms, gains_flown, gains, delay_s,
+                                            actuator_tau_s))
+
+
 def _zeta_omega(c: FloatArray) -> FloatArray:
     """``[zeta, omega_n]`` from ``[2 zeta omega_n, omega_n^2]``."""
     if not float(c[1]) > 0.0:
@@ -64,8 +80,12 @@ def _zeta_omega(c: FloatArray) -> FloatArray:
 
 def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
                         gains_flown: Sequence[float], zeta: float, omega_n: float,
-                        delay_s: float, actuator_tau_s: float = 0.0) -> FloatArray:
+                        delay_s: float, actuator_tau_s: float = 0.0,
+                        anchor: tuple[float, float] | None = None) -> FloatArray:
     """Gains whose delayed loop, anchored at the identified model, has ``zeta``, ``omega_n``.
+
+    ``anchor``: (zeta, omega_n) at ``gains_flown`` to anchor at instead of the model's own
+    metrics (e.g. an estimate pooled over several maneuvers there).
 
     Raises
     ------
@@ -78,11 +98,12 @@ def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
     if a.shape != (2, 2):
         raise IdentificationError(f"pole placement needs a 2x2 model, got {a.shape}")
     goal = np.array([zeta, omega_n])
-    anchor = _zeta_omega(np.array([-float(np.trace(a)), float(np.linalg.det(a))]))
+    own = _zeta_omega(np.array([-float(np.trace(a)), float(np.linalg.det(a))]))
+    at = own if anchor is None else np.asarray(anchor, dtype=np.float64)
 
     def residual(k: FloatArray) -> FloatArray:
         c = delayed_coefficients(model, terms, k0, k, delay_s, actuator_tau_s)
-        return np.asarray((_zeta_omega(c) - at_k0 + anchor - goal) / goal, dtype=np.float64)
+        return np.asarray((_zeta_omega(c) - at_k0 + at - goal) / goal, dtype=np.float64)
 
     at_k0 = _zeta_omega(delayed_coefficients(model, terms, k0, k0, delay_s, actuator_tau_s))
     k = np.asarray(place_gains(model, terms, gains_flown, zeta, omega_n), dtype=np.float64)

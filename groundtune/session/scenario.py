@@ -150,6 +150,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                                 "locality-weighted mean of all (groundtune.core.joint_weights)"),
         "joint_scale": _c("theta", "theta", "metrics",
                           doc="joint fit variance factor: one over theta or one per metric"),
+        "structural_width": _f(0.0, 0.0, 10.0,
+                               doc="0: off; > 0: the structural mode (model_based), the "
+                                   "relative error of the loop structure's predicted change"),
+        "structural_min_support": _f(1.5, 1.0, 100.0,
+                                     doc="maneuvers' worth of data the structural stop needs"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": _Key(int, 0, 0, 2**63 - 1), "excitation": _Key(int, 0, 0, 2**63 - 1)},

@@ -25,7 +25,11 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            # own weights are biased when the covariances follow the errors, as in the gusts
            ("strategy", "joint_weights"), ("strategy", "joint_scale"),
            # and a wider stop band (2.5 sigma; 2 gave 10 % false convergence, seeds 1-20)
-           ("strategy", "band_sigma")}
+           ("strategy", "band_sigma"),
+           # issue 14's structural mode (and its delayed first placement) is measured in calm
+           # air only; the turbulence scenarios keep the joint design until it is measured there
+           ("strategy", "placement_delay"), ("strategy", "structural_width"),
+           ("strategy", "structural_min_support")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:

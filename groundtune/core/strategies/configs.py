@@ -120,6 +120,12 @@ class ModelBasedConfig(StrategyConfig):
     joint_scale : the joint fit's variance factor: ``"theta"`` (one, over all parameters) or
         ``"metrics"`` (one per metric, on the residuals projected on its gradient,
         :func:`groundtune.core.joint_weights.with_metric_scales`) (``"theta"``).
+    structural_width : relative error of the loop structure's predicted change of the metrics
+        between gain sets; finite: the structural mode (:mod:`groundtune.core.structural_mode`:
+        stop on the estimate pooled through the structure, fly pole placements on the latest
+        model) (0: off, the joint design).
+    structural_min_support : the structural stop needs this many maneuvers' worth of data in
+        the pool at the flown gains (1.5).
     """
 
     name: ClassVar[str] = "model_based"
@@ -134,8 +140,14 @@ class ModelBasedConfig(StrategyConfig):
     placement_delay: Literal["none", "approach", "all"] = "none"
     joint_weights: Literal["own", "pooled"] = "own"
     joint_scale: Literal["theta", "metrics"] = "theta"
+    structural_width: float = 0.0
+    structural_min_support: float = 1.5
 
     def __post_init__(self) -> None:
+        if not (self.structural_width >= 0.0 and self.structural_min_support >= 1.0):
+            raise ScenarioError(f"structural_width must be >= 0 (0: off) and "
+                                f"structural_min_support >= 1, got {self.structural_width!r}, "
+                                f"{self.structural_min_support!r}")
         for name in ("band_sigma", "probe_scale", "lm_damping", "trust_radius", "min_support"):
             _positive(name, getattr(self, name))
         if not self.locality > 0.0:
