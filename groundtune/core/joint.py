@@ -380,4 +380,3 @@ def locality_factors(gains: Sequence[Sequence[float]], centre: Sequence[float],
     if math.isinf(locality):
         return np.ones(k.shape[0])
     return np.asarray(1.0 + (d / locality) ** 4, dtype=np.float64)
-
