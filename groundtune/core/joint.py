@@ -29,7 +29,11 @@ E[r_i' W_i r_i] = p - tr(W_i X_i F^-1 X_i') (p minus its leverage), W_i = (f_i P
 each maneuver's estimate of the scale weighted by 1 / f_i: far maneuvers, whose residuals
 carry the affine model's error rather than noise, count little. nu_0 is the prior weight of
 the reported scale (``scale_prior_dof``; infinity: trust the reported covariances as they are).
-It also absorbs what the affine model cannot fit near the latest gains. The model is
+It also absorbs what the affine model cannot fit near the latest gains.
+
+**Pooled weights, metric scales** (:mod:`groundtune.core.joint_weights`, the ``model_based``
+strategy's ``joint_weights`` and ``joint_scale``): every P_i replaced by one pooled matrix, and
+the variance factor taken per metric (``metric_scale``, applied by :func:`predict`). The model is
 identifiable once the gains flown span an affine space of dimension
 n (at least n + 1 gain sets not on one hyperplane).
 
@@ -89,6 +93,9 @@ class JointModel:
     dof : observations minus parameters of the fit.
     scale : variance factor s^2 applied to the reported covariances.
     n_maneuvers : maneuvers in the fit.
+    metric_scale : (m,) per metric of the identifier's metric set, the factor its variance
+        from ``cov`` is multiplied by in :func:`predict` (the metric's own variance factor
+        over ``scale``, :func:`groundtune.core.joint_weights.with_metric_scales`); None: 1.
     """
 
     gain_ref: FloatArray
@@ -99,6 +106,7 @@ class JointModel:
     dof: int
     scale: float
     n_maneuvers: int
+    metric_scale: FloatArray | None = None
 
     def regressor(self, gains: Sequence[float] | FloatArray) -> FloatArray:
         """X(k), (p, p (n + 1)): theta(k) = X(k) beta."""
@@ -265,12 +273,17 @@ def _metric_index(config: TunerConfig, metric_set: str) -> list[int]:
 def predict(model: JointModel, gains: Sequence[float] | FloatArray, config: TunerConfig,
             metric_set: str) -> JointPrediction:
     """gamma(k), cov(gamma(k)) and d gamma / d k of the joint model at ``gains``
-    (``config.metric_names`` of the identifier's ``metric_set``)."""
+    (``config.metric_names`` of the identifier's ``metric_set``; cov(gamma) scaled by the
+    model's ``metric_scale`` when it has one)."""
     idx = _metric_index(config, metric_set)
     theta, cov = model.theta_at(gains), model.theta_cov_at(gains)
     est = estimate_metrics(theta, cov, metric_set)
     values = np.asarray(est.values)[idx]
-    r = np.asarray(est.cov)[np.ix_(idx, idx)]
+    full = np.asarray(est.cov)
+    if model.metric_scale is not None:
+        d = np.sqrt(np.asarray(model.metric_scale, dtype=np.float64))
+        full = d[:, None] * full * d[None, :]
+    r = full[np.ix_(idx, idx)]
     jac = metric_jacobian(theta, metric_set)[idx] @ model.slopes
     return JointPrediction(tuple(float(g) for g in gains),
                            MetricEstimate(config.metric_names, values, r), jac, theta, cov)

@@ -145,6 +145,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                           doc="maneuvers' worth of data at the flown gains the stop needs"),
         "placement_delay": _c("none", "none", "approach", "all",
                               doc="pole placements with the identified delay in the loop"),
+        "joint_weights": _c("own", "own", "pooled",
+                            doc="joint fit weights: each maneuver's own covariance or the "
+                                "locality-weighted mean of all (groundtune.core.joint_weights)"),
+        "joint_scale": _c("theta", "theta", "metrics",
+                          doc="joint fit variance factor: one over theta or one per metric"),
         "structural_width": _f(0.0, 0.0, 10.0,
                                doc="0: off; > 0: the structural mode (model_based), the "
                                    "relative error of the loop structure's predicted change"),

@@ -112,6 +112,14 @@ class ModelBasedConfig(StrategyConfig):
         ``"none"`` (delay-free, the paper's), ``"approach"`` (the placements on the latest
         model before the joint model exists, maneuver 3 on; the first update stays the
         paper's), ``"all"`` (the first update too) (``"none"``).
+    joint_weights : the covariance each maneuver's theta is weighted by in the joint fit:
+        ``"own"`` (its own reported covariance) or ``"pooled"`` (the locality-weighted mean
+        of all maneuvers' covariances, :func:`groundtune.core.joint_weights.pooled_covariances`:
+        no weight depends on its own maneuver's noise, which the residual-based covariances
+        in gusts correlate with the estimate) (``"own"``).
+    joint_scale : the joint fit's variance factor: ``"theta"`` (one, over all parameters) or
+        ``"metrics"`` (one per metric, on the residuals projected on its gradient,
+        :func:`groundtune.core.joint_weights.with_metric_scales`) (``"theta"``).
     structural_width : relative error of the loop structure's predicted change of the metrics
         between gain sets; finite: the structural mode (:mod:`groundtune.core.structural_mode`:
         stop on the estimate pooled through the structure, fly pole placements on the latest
@@ -130,6 +138,8 @@ class ModelBasedConfig(StrategyConfig):
     trust_radius: float = 0.7
     min_support: float = 1.0
     placement_delay: Literal["none", "approach", "all"] = "none"
+    joint_weights: Literal["own", "pooled"] = "own"
+    joint_scale: Literal["theta", "metrics"] = "theta"
     structural_width: float = 0.0
     structural_min_support: float = 1.5
 
@@ -145,6 +155,10 @@ class ModelBasedConfig(StrategyConfig):
         if self.placement_delay not in ("none", "approach", "all"):
             raise ScenarioError(f"placement_delay {self.placement_delay!r}; valid: none, "
                                 "approach, all")
+        if self.joint_weights not in ("own", "pooled"):
+            raise ScenarioError(f"joint_weights {self.joint_weights!r}; valid: own, pooled")
+        if self.joint_scale not in ("theta", "metrics"):
+            raise ScenarioError(f"joint_scale {self.joint_scale!r}; valid: theta, metrics")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")
