@@ -16,9 +16,12 @@ covariance off it; :func:`residual_covariance`).
   (omega_n); the white-only model gave 0.64 on zeta (q's noise is 4-6x white below 1 Hz there).
   Gusts are not sensor noise: in turbulence this model is optimistic (sigma / scatter 0.4).
 - ``noise = "residual"``: white, per channel, the output-error residual power
-  ``sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)``: counts everything the fit leaves, the LOES
-  misfit included (calm air sigma / scatter 2.5-3.2, so conservative there; 0.8-1.3 in
-  turbulence, where gust noise dominates the misfit).
+  ``E|N_c|^2 = 2 sum_k |Y_c - T_c - G_c U|^2 / (2M - p_c)`` (``2M`` real residuals, ``p_c`` the
+  channel's share of the fitted parameters; until 2026-12-22 without the 2, half the power):
+  counts everything the fit leaves, the LOES misfit included (calm air, the quick start's pair
+  at its target gains, 60 maneuvers: sigma / scatter 3.4 (zeta), 4.7 (omega_n), so conservative
+  there; about 1.1-1.8 in turbulence by the earlier 0.8-1.3 without the 2, where gust noise
+  dominates the misfit).
 - ``noise = "residual_local"``: the residuals' cross-power per bin, averaged over neighbouring
   bins (:func:`.loop_noise.local_residual_cross`): coloured and correlated across channels like
   a gust response (for turbulence; in calm air it counts the misfit as noise, like
@@ -55,8 +58,8 @@ def noise_cross(fr: FrequencyResponses, model: ComplexArray, resid: ComplexArray
     if noise == "residual_local":
         return local_residual_cross(resid, 7.0 + n_lin * c)
     if noise == "residual":
-        dof = max(2 * m - n_lin - 7.0 / c, 1.0)
-        power = np.sum(np.abs(resid) ** 2, axis=0) / dof
+        dof = max(2 * m - n_lin - 7.0 / c, 1.0)  # real dof left of the channel's 2M
+        power = 2.0 * np.sum(np.abs(resid) ** 2, axis=0) / dof  # E|N|^2: Re, Im E|N|^2/2 each
         return np.asarray(np.repeat(np.diag(power).astype(np.complex128)[None], m, axis=0))
     cross = fr.feedback_cross if fr.feedback_cross.size == c else np.zeros(c)
     return closed_loop_noise(fr.noise_power, fr.feedback_power, cross, model)

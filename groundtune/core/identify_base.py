@@ -85,7 +85,7 @@ class IdentifyOptions:
         over repeated maneuvers; see :mod:`.loes`). The frequency-response method honours both
         (:mod:`.es_match`): ``"sensor"`` carries the outputs' sensor noise and the fed-back
         sensors' noise through the identified closed loop (honest in calm air, optimistic in
-        gusts); ``"residual"`` is the residuals' white power (2.5-3x the scatter in calm air);
+        gusts); ``"residual"`` is the residuals' white power (3.4-4.7x the scatter in calm air);
         ``"residual_local"`` (frequency response only) their per-bin cross-power averaged over
         neighbouring bins, coloured like a gust response (:func:`.loop_noise.local_residual_cross`).
     trim_samples : samples averaged at the start of the record as the trim value. On the

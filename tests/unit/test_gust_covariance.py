@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+from groundtune.core.es_covariance import noise_cross
 from groundtune.core.excitation import ExcitationSignal, ExcitationSpec, generate
 from groundtune.core.identify import IdentifyOptions, identify
 from groundtune.core.loes_sim import NoiseLevels, add_noise, simulate_loes
@@ -97,3 +98,21 @@ def test_residual_local_is_the_frequency_response_methods_only() -> None:
     IdentifyOptions(method="frequency_response", covariance="residual_local")
     with pytest.raises(ScenarioError, match="frequency-response"):
         IdentifyOptions(method="equation_error", covariance="residual_local")
+
+
+def test_white_residual_power_is_the_bins_complex_power_as_the_local_one() -> None:
+    """``noise = "residual"`` and ``"residual_local"`` read the same convention: a bin's complex
+    noise of power P (real and imaginary parts P / 2) gives P (before 2026-12-22 the white one
+    gave P / 2, and its sigma was 1/sqrt(2) of what the residuals say)."""
+    rng = np.random.default_rng(5)
+    m, trials, power = 60, 300, np.array([2.0, 0.5])
+    white = np.zeros(2)
+    local = np.zeros(2)
+    for _ in range(trials):
+        r = ((rng.standard_normal((m, 2)) + 1j * rng.standard_normal((m, 2))) / math.sqrt(2.0)
+             * np.sqrt(power))
+        white += np.diagonal(noise_cross(None, r, r, 0, "residual")[0]).real  # type: ignore[arg-type]
+        local += np.diagonal(noise_cross(None, r, r, 0, "residual_local").mean(axis=0)).real  # type: ignore[arg-type]
+    # 7 nonlinear parameters share the 2 M C real residuals: both scale up by about 1 + 7 / 240
+    assert np.allclose(white / trials, power * 2 * m / (2 * m - 3.5), rtol=0.03)
+    assert np.allclose(white / trials, local / trials, rtol=0.03)
