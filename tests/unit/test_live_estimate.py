@@ -17,6 +17,7 @@ def _driver(outcomes: list[bool]) -> tuple[Any, list[float]]:
     drv: Any = LiveDriver.__new__(LiveDriver)
     drv.sink = object()
     drv._next_live, drv._live_logged = -math.inf, set()
+    drv._streaming = None  # the ground station streams no stick (LiveDriver.__init__)
     tries: list[float] = []
 
     def log(t_start: float, flown: Any = None) -> bool:
@@ -54,3 +55,14 @@ def test_no_sink_no_estimate() -> None:
     drv.sink = None
     drv._live_estimate(0, 10.0, window_done=True)
     assert tries == []
+
+
+def test_no_live_estimate_while_the_ground_station_streams_the_stick() -> None:
+    """An estimate takes ~50 ms of wall time: while streaming it would hold the stick (0.25 s
+    of vehicle time at 5x, a sign pair flown unevenly); the window's end still gets one."""
+    drv, tries = _driver([True])
+    drv._streaming = (object(), 0.0)
+    drv._live_estimate(2, 10.0)
+    assert tries == []
+    drv._live_estimate(2, 10.0, window_done=True)
+    assert tries == [10.0] and drv._live_logged == {2}
