@@ -110,8 +110,11 @@ def test_writes_through_a_faulty_link_end_confirmed_or_clearly_failed() -> None:
     conn = Connection(f"udpout:{relay.address[0]}:{relay.address[1]}")
     try:
         conn.wait_vehicle(8.0)
+        # the setup's read-all with the session's 10 tries (groundtune.session.app.PARAM_TRIES):
+        # with 5, a parameter the list lost was re-read in vain in about 1 of 12 runs (each try
+        # through 20 % loss each way and 2 % corruption answers ~60 %)
+        params = ParamIO(conn, timeout_s=0.6, tries=10, min_set_interval_s=0.05).read_all()
         pio = ParamIO(conn, timeout_s=0.6, tries=5, min_set_interval_s=0.05)
-        params = pio.read_all()
         for name, value in DOCUMENTED.items():
             assert params[name].value == pytest.approx(value), name
         confirmed, failed = 0, 0
