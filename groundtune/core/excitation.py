@@ -49,12 +49,15 @@ __all__ = [
     "sample",
     "relative_peak_factor",
     "multisine_frequencies",
+    "HARMONICS_CODES",
 ]
 
 FloatArray = NDArray[np.float64]
 Shape = Literal["multisine", "sweep", "3211", "doublet"]
+Harmonics = Literal["all", "odd"]
 
 SHAPE_CODES: dict[str, int] = {"multisine": 0, "sweep": 1, "3211": 2, "doublet": 3}
+HARMONICS_CODES: dict[str, int] = {"all": 0, "odd": 1}
 
 _CLIP_ITERATIONS = 100  # iterations of the clipping peak-factor reduction
 _CLIP_LEVEL = 0.9  # clip the waveform at this fraction of its current peak each iteration
@@ -74,6 +77,10 @@ class ExcitationSpec:
     f_min_hz, f_max_hz : identification band [Hz], 0 < f_min < f_max.
     sign_pair_gap_s : 0 (default) for one signal; > 0 plays ``u``, this gap [s], then ``-u``
         (a sign pair; ``duration_s`` is then the length of each half).
+    harmonics : the multisine's lines: ``"all"`` (default) every harmonic ``k/T`` in the band,
+        ``"odd"`` only the odd ``k`` (an odd multisine: ``u(t + T/2) = -u(t)``, so the
+        even-order response of two lines, at ``k1 +- k2``, falls on the unexcited even lines).
+        Other shapes ignore it.
     """
 
     shape: Shape
@@ -82,6 +89,7 @@ class ExcitationSpec:
     f_min_hz: float = 0.1
     f_max_hz: float = 2.0
     sign_pair_gap_s: float = 0.0
+    harmonics: Harmonics = "all"
 
     @property
     def paired(self) -> bool:
@@ -112,6 +120,9 @@ class ExcitationSpec:
         if not (np.isfinite(self.sign_pair_gap_s) and self.sign_pair_gap_s >= 0.0):
             raise ScenarioError(f"sign_pair_gap_s must be >= 0 s (0: no pair), got "
                                 f"{self.sign_pair_gap_s!r}")
+        if self.harmonics not in HARMONICS_CODES:
+            raise ScenarioError(f"unknown multisine harmonics {self.harmonics!r}; valid: "
+                                f"{', '.join(HARMONICS_CODES)}")
 
 
 @dataclass(frozen=True)
@@ -215,15 +226,20 @@ def relative_peak_factor(u: FloatArray) -> float:
 
 
 def multisine_frequencies(spec: ExcitationSpec) -> FloatArray:
-    """Harmonics ``k/T`` of the duration inside ``[f_min, f_max]`` [Hz] (at least one)."""
+    """Harmonics ``k/T`` of the duration inside ``[f_min, f_max]`` [Hz] (at least one); only
+    the odd ``k`` for ``spec.harmonics == "odd"``."""
     k_lo = max(1, int(np.ceil(spec.f_min_hz * spec.duration_s - 1e-9)))
     k_hi = int(np.floor(spec.f_max_hz * spec.duration_s + 1e-9))
-    if k_hi < k_lo:
+    k = np.arange(k_lo, k_hi + 1)
+    if spec.harmonics == "odd":
+        k = k[k % 2 == 1]
+    if k.size == 0:
         raise ScenarioError(
-            f"no harmonic of 1/T = {1 / spec.duration_s:.4g} Hz lies in the band "
+            f"no {'odd ' if spec.harmonics == 'odd' else ''}harmonic of 1/T = "
+            f"{1 / spec.duration_s:.4g} Hz lies in the band "
             f"[{spec.f_min_hz}, {spec.f_max_hz}] Hz; lengthen duration_s or widen the band"
         )
-    return np.arange(k_lo, k_hi + 1, dtype=np.float64) / spec.duration_s
+    return np.asarray(k, dtype=np.float64) / spec.duration_s
 
 
 def _schroeder_phases(n: int) -> FloatArray:
