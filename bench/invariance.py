@@ -21,6 +21,13 @@ continuation in the end transient (``IdentifyOptions(quadrature="spline", phugoi
 :mod:`groundtune.core.es_transient`). Prints JSON, then a table. Usage::
 
     python bench/invariance.py [--gains open,paper,target_06_6] [--quick] [--transient-aware]
+        [--harmonics all|odd] [--preroll]
+
+``--harmonics odd`` flies every multisine row as an odd multisine (only the odd harmonics of
+1/T) and identifies its frequency response on those lines (``excited_hz``). ``--preroll`` flies
+the multisine rows with the periodic pre-roll of bench/preroll.py (the lead plays the period's
+last lead_s after a 0.3-s quiet head; the frequency response on exactly the period, single and
++/- pair; no equation-error column).
 """
 
 from __future__ import annotations
@@ -31,13 +38,18 @@ import math
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from groundtune.core.excitation import ExcitationSpec, generate  # noqa: E402
+from groundtune.core.excitation import (  # noqa: E402
+    ExcitationSpec,
+    generate,
+    multisine_frequencies,
+)
 from groundtune.core.identify import IdentifyOptions, identify  # noqa: E402
 from groundtune.core.identify_fr import identify_frequency_response_pooled  # noqa: E402
 from groundtune.core.mismatch import MISMATCH_WARN_COST  # noqa: E402
@@ -74,11 +86,25 @@ VARIANTS = [
 QUICK = [VARIANTS[8], VARIANTS[0], VARIANTS[3]]  # the linear range, the scenario's 1°, 0.5°
 TRANSIENT_AWARE: dict[str, object] = {"quadrature": "spline", "phugoid": True}
 FR_EXTRA: dict[str, object] = {}  # the frequency-response IdentifyOptions (--transient-aware)
+HARMONICS = ["all"]  # the multisine rows' harmonics (--harmonics)
+PREROLL = [False]  # the multisine rows with the periodic pre-roll (--preroll, bench/preroll.py)
 
 
-def _fr_options(extra: dict[str, object] | None) -> IdentifyOptions:
-    return IdentifyOptions(band_hz=BAND, method="frequency_response",
+def _fr_options(extra: dict[str, object] | None,
+                spec: ExcitationSpec | None = None) -> IdentifyOptions:
+    """The frequency-response options; an odd multisine on its own lines."""
+    lines = None
+    if spec is not None and spec.shape == "multisine" and spec.harmonics == "odd":
+        lines = tuple(float(f) for f in multisine_frequencies(spec))
+    return IdentifyOptions(band_hz=BAND, method="frequency_response", excited_hz=lines,
                            **(FR_EXTRA if extra is None else extra))  # type: ignore[arg-type]
+
+
+def _spec(shape: str, amp_deg: float, duration_s: float) -> ExcitationSpec:
+    """The row's excitation, a multisine with the --harmonics lines."""
+    return ExcitationSpec(shape, math.radians(amp_deg), duration_s,  # type: ignore[arg-type]
+                          BAND[0], BAND[1],
+                          harmonics=HARMONICS[0] if shape == "multisine" else "all")  # type: ignore[arg-type]
 
 
 def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 1.0,
@@ -95,7 +121,11 @@ def fly(cfg: SimConfig, spec: ExcitationSpec, lead_tail_s: float, sign: float = 
         sim.advance(spec.duration_s + then_flipped_after_s)
         sim.start_input(np.asarray(signal.t_s), -sign * np.asarray(signal.u_rad))
     sim.advance(spec.duration_s + lead_tail_s)
-    samples = sim.stop_recording()
+    return record_of(sim, sim.stop_recording())
+
+
+def record_of(sim: Simulation, samples: list[Any]) -> ShortPeriodRecord:
+    """The record of the sensor samples ``samples`` of ``sim``."""
     return ShortPeriodRecord(
         t_s=np.array([x.t_s for x in samples]), alpha_rad=np.array([x.alpha_rad for x in samples]),
         q_rad_s=np.array([x.q_rad_s for x in samples]), az_g=np.array([x.az_g for x in samples]),
@@ -118,14 +148,14 @@ def one_maneuver_pair(gains: tuple[float, float], amp_deg: float = 1.0, gap_s: f
     """The 10-s multisine and its sign-flipped copy ``gap_s`` apart in one maneuver, cut into
     two windows (each lead + 10 s + tail, the second's lead inside the gap) and pooled."""
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
-    spec = ExcitationSpec("multisine", math.radians(amp_deg), 10.0, BAND[0], BAND[1])
+    spec = _spec("multisine", amp_deg, 10.0)
     rec = fly(cfg, spec, lead_tail_s, then_flipped_after_s=gap_s)
     span = spec.duration_s + 2.0 * lead_tail_s
     halves = (window(rec, 0.0, span), window(rec, spec.duration_s + gap_s, span))
     row: dict[str, object] = {"amplitude_deg": amp_deg, "gap_s": gap_s}
     try:
-        _metrics(row, "pair", identify_frequency_response_pooled(halves, _fr_options(fr_extra)),
-                 truth(gains[0], gains[1], band_hz=BAND))
+        _metrics(row, "pair", identify_frequency_response_pooled(
+            halves, _fr_options(fr_extra, spec)), truth(gains[0], gains[1], band_hz=BAND))
     except GroundtuneError as err:
         row["pair_error"] = f"{type(err).__name__}: {err}"
     return row
@@ -147,12 +177,14 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
     the sign-alternated pair (``pair``); errors in % of the q/a_z truth."""
     name, shape, amp, dur, lt = variant
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
-    spec = ExcitationSpec(shape, math.radians(amp), dur, BAND[0], BAND[1])  # type: ignore[arg-type]
-    rec = fly(cfg, spec, lt)
+    spec = _spec(shape, amp, dur)
     ref = truth(gains[0], gains[1], band_hz=BAND)
     row: dict[str, object] = {"variant": name, "truth_zeta": ref.zeta,
                               "truth_omega_n": ref.omega_n}
-    for key, opts in (("fr", _fr_options(fr_extra)),
+    if PREROLL[0] and shape == "multisine":
+        return _measure_preroll(row, cfg, spec, lt, fr_extra, ref)
+    rec = fly(cfg, spec, lt)
+    for key, opts in (("fr", _fr_options(fr_extra, spec)),
                       ("ee", IdentifyOptions(band_hz=BAND, tau_s=ee_tau_s))):
         try:
             _metrics(row, key, identify(rec, opts), ref)
@@ -160,10 +192,31 @@ def measure(gains: tuple[float, float], variant: tuple[str, str, float, float, f
             row[f"{key}_error"] = f"{type(err).__name__}: {err}"
     try:
         pair = (rec, fly(cfg, spec, lt, sign=-1.0))
-        _metrics(row, "pair", identify_frequency_response_pooled(pair, _fr_options(fr_extra)),
-                 ref)
+        _metrics(row, "pair", identify_frequency_response_pooled(
+            pair, _fr_options(fr_extra, spec)), ref)
     except GroundtuneError as err:
         row["pair_error"] = f"{type(err).__name__}: {err}"
+    return row
+
+
+def _measure_preroll(row: dict[str, object], cfg: SimConfig, spec: ExcitationSpec,
+                     lead_tail_s: float, fr_extra: dict[str, object] | None,
+                     ref: object) -> dict[str, object]:
+    """:func:`measure` with the periodic pre-roll (bench/preroll.py): the frequency response
+    on the analysed period of one maneuver and of the +/- pair, pooled."""
+    from bench.preroll import fly_preroll, identify_periods
+
+    row["preroll"] = True
+    row["ee_error"] = "not run with --preroll"
+    opts = _fr_options(fr_extra, spec)
+    plus = fly_preroll(cfg, spec, lead_tail_s, lead_tail_s)
+    for key, flights in (("fr", (plus,)),
+                         ("pair", (plus, fly_preroll(cfg, spec, lead_tail_s, lead_tail_s,
+                                                     sign=-1.0)))):
+        try:
+            _metrics(row, key, identify_periods(flights, spec, opts), ref)
+        except GroundtuneError as err:
+            row[f"{key}_error"] = f"{type(err).__name__}: {err}"
     return row
 
 
@@ -171,7 +224,7 @@ def run(points: list[str], variants: list[tuple[str, str, float, float, float]],
         ee_tau_s: float, confirm: bool = True) -> dict[str, object]:
     """All rows, with the truths of each gain point."""
     out: dict[str, object] = {"band_hz": BAND, "ee_tau_s": ee_tau_s, "fr_options": FR_EXTRA,
-                              "points": {}}
+                              "harmonics": HARMONICS[0], "preroll": PREROLL[0], "points": {}}
     for point in points:
         gains = GAIN_POINTS[point]
         spec = ExcitationSpec("multisine", math.radians(1.0), 10.0, BAND[0], BAND[1])
@@ -210,7 +263,10 @@ def _cost(cost: object) -> str:
 
 def table(result: dict[str, object]) -> str:
     """The human-readable table."""
-    lines = [f"frequency-response options: {result.get('fr_options') or 'the defaults'}"]
+    lines = [f"frequency-response options: {result.get('fr_options') or 'the defaults'}; "
+             f"multisine harmonics: {result.get('harmonics', 'all')}"
+             + ("; multisine rows pre-rolled (the maneuver pair is not)"
+                if result.get("preroll") else "")]
     for point, data in result["points"].items():  # type: ignore[attr-defined]
         t, o, o2 = data["truth_q_az"], data["nonlinear_1deg"], data.get("nonlinear_2deg")
         confirmed = "" if o is None else (
@@ -245,7 +301,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="delay held by equation error [s]")
     parser.add_argument("--transient-aware", action="store_true",
                         help="frequency response with quadrature='spline', phugoid=True")
+    parser.add_argument("--harmonics", default="all", choices=("all", "odd"),
+                        help="the multisine rows' harmonics (odd: the odd k/T only)")
+    parser.add_argument("--preroll", action="store_true",
+                        help="multisine rows: the lead plays the period's last lead_s, the FR "
+                             "is taken on exactly the period (bench/preroll.py)")
     args = parser.parse_args(argv)
+    HARMONICS[0] = args.harmonics
+    PREROLL[0] = args.preroll
     FR_EXTRA.clear()
     FR_EXTRA.update(TRANSIENT_AWARE if args.transient_aware else {})
     points = [p.strip() for p in args.gains.split(",")]
