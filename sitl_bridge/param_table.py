@@ -133,6 +133,8 @@ PARAM_TABLE: tuple[ParamSpec, ...] = (
     _f("EXC_FMAX", 2.0, 0.02, 25.0, "Hz", "onboard excitation highest frequency"),
     _f("EXC_GAP", 0.0, 0.0, 30.0, "s",
        "onboard excitation sign pair: 0 off; > 0 plays u, this gap, then -u as one maneuver"),
+    _f("EXC_PRE", 0.0, 0.0, 120.0, "s",
+       "onboard multisine pre-roll: 0 off; > 0 plays the period's last EXC_PRE s first"),
 )
 
 def decode_param_id(raw: str | bytes) -> str:

@@ -234,8 +234,9 @@ def _replay_as_flown(path: str | Path, profile: str, tel: Telemetry, reader: Tlo
             pending = next(entries, None)
         held = settings.options.tau_s if settings.options.tau_s is not None else tau
         options = replace(settings.options, tau_s=held)
-        if flown is not None:  # one signal or a sign pair, as this maneuver flew
-            options = replace(options, sign_pair_s=flown.sign_pair_s)
+        if flown is not None:  # one signal, a sign pair or a pre-rolled period, as flown
+            options = replace(options, sign_pair_s=flown.sign_pair_s, period_s=flown.period_s,
+                              excited_hz=flown.period_lines_hz or options.excited_hz)
         outcomes.extend(identify_windows(tel, [window], options=options, dt_s=dt_s,
                                          v0_m_s=v0))
     for entry in [pending, *entries]:  # the rest, for the stats

@@ -81,6 +81,11 @@ class ExcitationSpec:
         ``"odd"`` only the odd ``k`` (an odd multisine: ``u(t + T/2) = -u(t)``, so the
         even-order response of two lines, at ``k1 +- k2``, falls on the unexcited even lines).
         Other shapes ignore it.
+    preroll_s : 0 (default) or, for a multisine flown once (no sign pair), the length [s] of
+        its periodic pre-roll: the period's last ``preroll_s`` played before the period, so
+        that the period ``[preroll_s, preroll_s + T]`` starts near periodic steady state (the
+        short period's transient from the pre-roll's start decays within about 1 s) and its
+        lines are exact DFT bins of that period (``IdentifyOptions.period_s``). At most T.
     """
 
     shape: Shape
@@ -90,6 +95,7 @@ class ExcitationSpec:
     f_max_hz: float = 2.0
     sign_pair_gap_s: float = 0.0
     harmonics: Harmonics = "all"
+    preroll_s: float = 0.0
 
     @property
     def paired(self) -> bool:
@@ -98,10 +104,11 @@ class ExcitationSpec:
 
     @property
     def played_s(self) -> float:
-        """Length of the whole maneuver played [s]: ``T``, or ``2 T + gap`` for a pair."""
+        """Length of the whole maneuver played [s]: ``T``, ``2 T + gap`` for a pair, the
+        pre-roll and ``T`` for a pre-rolled multisine."""
         if self.paired:
             return 2.0 * self.duration_s + self.sign_pair_gap_s
-        return self.duration_s
+        return self.preroll_s + self.duration_s
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPE_CODES:
@@ -123,6 +130,13 @@ class ExcitationSpec:
         if self.harmonics not in HARMONICS_CODES:
             raise ScenarioError(f"unknown multisine harmonics {self.harmonics!r}; valid: "
                                 f"{', '.join(HARMONICS_CODES)}")
+        if not (np.isfinite(self.preroll_s) and 0.0 <= self.preroll_s <= self.duration_s):
+            raise ScenarioError(f"preroll_s must be in [0, duration_s = {self.duration_s:g}] s, "
+                                f"got {self.preroll_s!r}")
+        if self.preroll_s > 0.0 and (self.shape != "multisine" or self.paired):
+            raise ScenarioError("a pre-roll (preroll_s > 0) needs a multisine flown once (shape "
+                                f"multisine, no sign pair), got {self.shape!r}"
+                                + (" as a sign pair" if self.paired else ""))
 
 
 @dataclass(frozen=True)
@@ -133,7 +147,8 @@ class ExcitationSignal:
     ----------
     t_s : (N,) time from the start of the excitation [s], spanning ``spec.played_s``.
     u_rad : (N,) stick, as elevator command [rad]; ``u_rad[0] == u_rad[-1] == 0``; for a sign
-        pair the first half, zeros for the gap, then the first half negated.
+        pair the first half, zeros for the gap, then the first half negated; a pre-rolled
+        multisine starts at the pre-roll's first value (not 0).
     spec : the specification it was made from.
     freqs_hz : component frequencies [Hz] for a multisine; ``[f_min, f_max]`` for a sweep;
         empty for the step shapes.
@@ -181,7 +196,22 @@ def generate(spec: ExcitationSpec, dt_s: float) -> ExcitationSignal:
     u[-1] = 0.0
     if spec.paired:
         t, u = _sign_paired(t, u, spec.sign_pair_gap_s)
+    elif spec.preroll_s > 0.0:
+        t, u = _pre_rolled(t, u, spec.preroll_s)
     return ExcitationSignal(t_s=t, u_rad=u, spec=spec, freqs_hz=freqs)
+
+
+def _pre_rolled(t: FloatArray, u: FloatArray, preroll_s: float) -> tuple[FloatArray, FloatArray]:
+    """The period's last ``preroll_s`` (rounded to the grid), then the period, on one grid.
+
+    ``u[-1] == u[0]`` closes the period: the pre-roll is ``u[n - m : n]``, so the played
+    signal is periodic from its first sample to the period's end (its first sample is no zero:
+    the stick steps onto the periodic signal)."""
+    dt = float(t[1] - t[0])
+    n = u.size - 1
+    m = min(n, max(1, int(round(preroll_s / dt))))
+    u_pre = np.concatenate([u[n - m:n], u])
+    return np.arange(u_pre.size, dtype=np.float64) * dt, np.asarray(u_pre, dtype=np.float64)
 
 
 def _sign_paired(t: FloatArray, u: FloatArray, gap_s: float) -> tuple[FloatArray, FloatArray]:

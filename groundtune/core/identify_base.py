@@ -110,6 +110,10 @@ class IdentifyOptions:
         maneuver (:mod:`.sign_pair`); None for one signal. With ``frequency_response`` the
         record is cut into the two halves' windows and pooled; equation error ignores it and
         fits the whole record (both halves in one regression).
+    period_s : ``(start of the analysed period in the record, T)`` [s] of a pre-rolled
+        multisine (:mod:`.period`); None otherwise. With ``frequency_response`` the responses
+        are taken on exactly that period (give its lines as ``excited_hz``), continuing the
+        lead and pre-roll before it; equation error ignores it and fits the whole record.
     """
 
     band_hz: tuple[float, float] = (0.1, 2.0)
@@ -134,6 +138,7 @@ class IdentifyOptions:
     quadrature: str = "cells"
     phugoid: bool = False
     sign_pair_s: tuple[float, float, float] | None = None
+    period_s: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -157,6 +162,12 @@ class IdentifyOptions:
         if pair is not None and not (len(pair) == 3 and pair[0] >= 0.0 and min(pair[1:]) > 0.0):
             raise ScenarioError(f"sign_pair_s must be (start >= 0, T > 0, gap > 0) s or None, "
                                 f"got {pair!r}")
+        period = self.period_s
+        if period is not None and not (len(period) == 2 and min(period) > 0.0):
+            raise ScenarioError(f"period_s must be (start > 0, T > 0) s or None, got {period!r}")
+        if period is not None and pair is not None:
+            raise ScenarioError("period_s (a pre-rolled multisine) and sign_pair_s (a sign pair) "
+                                "exclude each other")
         if self.metric_set not in METRIC_SETS:
             raise ScenarioError(
                 f"unknown metric set {self.metric_set!r}; valid: {', '.join(METRIC_SETS)}"

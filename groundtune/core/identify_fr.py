@@ -14,6 +14,8 @@ strategies, journal and summary use either.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from groundtune.core.delay import DelayEstimate
@@ -27,12 +29,13 @@ from groundtune.core.identify_base import (
 )
 from groundtune.core.loes import THETA_NAMES, LoesEstimate, a_matrix, b_matrix
 from groundtune.core.metrics import estimate_metrics
+from groundtune.core.period import split_period
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.core.sign_pair import split_sign_pair
 from groundtune.errors import DataError, IdentificationError
 
 __all__ = ["identify_frequency_response", "identify_frequency_response_paired",
-           "identify_frequency_response_pooled"]
+           "identify_frequency_response_period", "identify_frequency_response_pooled"]
 
 
 def identify_frequency_response(
@@ -45,11 +48,36 @@ def identify_frequency_response(
 def identify_frequency_response_paired(
     record: ShortPeriodRecord, options: IdentifyOptions
 ) -> Identification:
-    """One record, or a sign pair's two windows pooled when ``options.sign_pair_s`` is set."""
+    """One record, a sign pair's two windows pooled when ``options.sign_pair_s`` is set, or
+    the analysed period of a pre-rolled multisine when ``options.period_s`` is."""
+    if options.period_s is not None:
+        return identify_frequency_response_period(record, options)
     if options.sign_pair_s is None:
         return identify_frequency_response(record, options)
     return identify_frequency_response_pooled(split_sign_pair(record, options.sign_pair_s),
                                               options)
+
+
+def identify_frequency_response_period(
+    record: ShortPeriodRecord, options: IdentifyOptions
+) -> Identification:
+    """The pre-rolled multisine's period ``options.period_s`` (:mod:`.period`): its responses
+    on the lines ``options.excited_hz``, referenced to the lead's trim and starting in the
+    pre-roll's measured end state; the stick delay from the whole record.
+
+    Raises
+    ------
+    DataError
+        No ``period_s`` or ``excited_hz``, or the record does not hold the period.
+    """
+    if options.period_s is None or options.excited_hz is None:
+        raise DataError("a pre-rolled period needs options.period_s and its lines excited_hz")
+    before, period = split_period(record, options.period_s)
+    lead = _responses_on((before,), options, np.asarray(options.excited_hz))[0]
+    fr = _responses_of(period, options, None, lead)
+    # the lead's trim and end state are the period's; not marked ``continues`` (a record of its
+    # own, not a window chained onto the one before it in a pool)
+    return _identified((replace(fr, continues=False),), record, options)
 
 
 def identify_frequency_response_pooled(
@@ -69,8 +97,14 @@ def identify_frequency_response_pooled(
     """
     if not records:
         raise DataError("no record to identify")
-    stick_delay = _stick_delay(records[0], options)
-    frs = _responses(records, options)
+    return _identified(_responses(records, options), records[0], options)
+
+
+def _identified(frs: tuple[FrequencyResponses, ...], first: ShortPeriodRecord,
+                options: IdentifyOptions) -> Identification:
+    """The pooled match of ``frs``, its metrics and delays (``first``: the stick delay, the
+    duration and sample interval reported)."""
+    stick_delay = _stick_delay(first, options)
     start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
     if start is not None:
         start = float(np.clip(start, 0.0, options.max_delay_s))
@@ -83,7 +117,6 @@ def identify_frequency_response_pooled(
                                beta=options.ut_beta, kappa=options.ut_kappa)
     delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
                           estimated=True, tau_start_s=float("nan") if start is None else start)
-    first = records[0]
     return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=frs[0].freq_hz,
                           duration_s=first.duration_s, dt_s=first.dt_s, options=options,
                           method="frequency_response", stick_delay=stick_delay,
@@ -128,16 +161,25 @@ def _responses_on(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptio
     excited is carried into the second window."""
     out: list[FrequencyResponses] = []
     for k, record in enumerate(records):
-        series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
-        t = record.t_s
-        out.append(frequency_responses(
-            Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
-            options.band_hz, record.v0_m_s, options.excited_hz,
-            grid_hz=out[0].freq_hz if out else grid_hz, elevator=Samples(t, record.delta_rad),
-            fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)},
-            continues=out[-1] if options.phugoid and k > 0 and _contiguous(records[k - 1], record)
+        out.append(_responses_of(
+            record, options, out[0].freq_hz if out else grid_hz,
+            out[-1] if options.phugoid and k > 0 and _contiguous(records[k - 1], record)
             else None))
     return tuple(out)
+
+
+def _responses_of(record: ShortPeriodRecord, options: IdentifyOptions,
+                  grid_hz: np.ndarray | None, continues: FrequencyResponses | None
+                  ) -> FrequencyResponses:
+    """One record's responses (:func:`.freqresp.frequency_responses`)."""
+    series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
+    t = record.t_s
+    return frequency_responses(
+        Samples(t, record.eta_rad), {c: Samples(t, series[c]) for c in options.channels},
+        options.band_hz, record.v0_m_s, options.excited_hz, grid_hz=grid_hz,
+        elevator=Samples(t, record.delta_rad),
+        fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)},
+        continues=continues)
 
 
 def _contiguous(previous: ShortPeriodRecord, record: ShortPeriodRecord) -> bool:

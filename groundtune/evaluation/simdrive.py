@@ -196,7 +196,8 @@ def _fly(flight: _Flight, cmd: ses.StartExcitation) -> ses.Event:
         _retrim(flight)
     sim, plan = flight.sim, cmd.excitation
     spec = ExcitationSpec(plan.shape, plan.amplitude_rad, plan.duration_s,  # type: ignore[arg-type]
-                          plan.f_min_hz, plan.f_max_hz, plan.sign_pair_gap_s)
+                          plan.f_min_hz, plan.f_max_hz, plan.sign_pair_gap_s,
+                          preroll_s=plan.spec_preroll_s)
     start, v_start = flight.now, float(sim.sensors().airspeed_m_s)
     flight.window = fly_maneuver(sim, spec, lead_s=plan.lead_s, tail_s=plan.tail_s)
     flight.attempts[cmd.maneuver] = cmd.attempt

@@ -7,6 +7,7 @@ window, wait) and reports back with events (``groundtune.protocol.session_events
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -65,6 +66,10 @@ class ExcitationPlan:
     sign_pair_gap_s : as ``ExcitationSpec``: > 0 plays ``u``, the gap, ``-u`` (one maneuver).
     sign_pair_from : the first maneuver (1-based) flown as a sign pair when
         ``sign_pair_gap_s > 0``; the maneuvers before it play ``u`` once (:meth:`for_maneuver`).
+    preroll_s : a multisine flown once (no sign pair) plays the period's last ``preroll_s``
+        before its period (``ExcitationSpec.preroll_s``; after the quiet ``lead_s``) and is
+        identified on exactly the period (:attr:`period_s`); a sign pair plays none
+        (:attr:`spec_preroll_s`). 0: off.
     """
 
     shape: str
@@ -76,8 +81,11 @@ class ExcitationPlan:
     tail_s: float = 1.5
     sign_pair_gap_s: float = 0.0
     sign_pair_from: int = 1
+    preroll_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.preroll_s) and 0.0 <= self.preroll_s <= self.duration_s):
+            raise ScenarioError(f"preroll_s must be in [0, duration_s] s, got {self.preroll_s!r}")
         if isinstance(self.sign_pair_from, bool) or not isinstance(self.sign_pair_from, int) \
                 or self.sign_pair_from < 1:
             raise ScenarioError(f"sign_pair_from must be an integer >= 1 (a maneuver number), "
@@ -94,6 +102,31 @@ class ExcitationPlan:
         (``IdentifyOptions.sign_pair_s``); None for one signal."""
         return (self.lead_s, self.duration_s, self.sign_pair_gap_s) if self.sign_pair else None
 
+    @property
+    def spec_preroll_s(self) -> float:
+        """The ``ExcitationSpec.preroll_s`` this plan plays: ``preroll_s`` for a multisine
+        flown once, 0 for a sign pair or another shape (resolve per maneuver with
+        :meth:`for_maneuver` first)."""
+        return self.preroll_s if self.shape == "multisine" and not self.sign_pair else 0.0
+
+    @property
+    def period_s(self) -> tuple[float, float] | None:
+        """``(the analysed period's start in the record, T)`` [s] of a pre-rolled multisine
+        (``IdentifyOptions.period_s``); None otherwise."""
+        pre = self.spec_preroll_s
+        return (self.lead_s + pre, self.duration_s) if pre > 0.0 else None
+
+    @property
+    def period_lines_hz(self) -> tuple[float, ...] | None:
+        """The pre-rolled multisine's lines [Hz], DFT bins of its period
+        (``IdentifyOptions.excited_hz``); None without a pre-roll."""
+        if self.period_s is None:
+            return None
+        from groundtune.core.excitation import ExcitationSpec, multisine_frequencies
+
+        return tuple(float(f) for f in multisine_frequencies(ExcitationSpec(
+            "multisine", self.amplitude_rad, self.duration_s, self.f_min_hz, self.f_max_hz)))
+
     def for_maneuver(self, index: int) -> ExcitationPlan:
         """The plan maneuver ``index`` (0-based) flies: one signal (no gap) before
         ``sign_pair_from``, else this plan. The result's ``sign_pair_from`` is 1 (it is what
@@ -106,7 +139,7 @@ class ExcitationPlan:
     def window_s(self) -> float:
         """Length of one maneuver's record [s] (both halves of a sign pair)."""
         played = (2.0 * self.duration_s + self.sign_pair_gap_s if self.sign_pair_gap_s > 0.0
-                  else self.duration_s)
+                  else self.spec_preroll_s + self.duration_s)
         return self.lead_s + played + self.tail_s
 
 

@@ -132,7 +132,7 @@ class ExcitationHandling:
             self.conn.mav.command_long_send(
                 self.conn.target_system, self.conn.target_component, MAV_CMD_USER_1, 0,
                 float(code), math.degrees(plan.amplitude_rad), plan.duration_s, plan.f_min_hz,
-                plan.f_max_hz, plan.sign_pair_gap_s, 0.0)
+                plan.f_max_hz, plan.sign_pair_gap_s, plan.spec_preroll_s)
             self._await_ack()
             if not self._acks and not self.conn.link_ok:
                 return "link lost while waiting for the COMMAND_ACK"

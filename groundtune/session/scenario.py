@@ -104,6 +104,9 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "sign_pair_from": _Key(int, 1, 1, 200, doc="with sign_pair_gap_s > 0: the first "
                                "maneuver (1-based) flown as a sign pair; those before it play "
                                "u once"),
+        "preroll_s": _f(0.0, 0.0, 120.0, doc="0: off; > 0: a multisine flown once (no sign "
+                        "pair) plays its period's last preroll_s after the quiet lead and is "
+                        "identified on exactly the period (frequency_response)"),
     },
     "identification": {
         "band_hz": _Key(list, [0.1, 2.0], length=2),
@@ -313,7 +316,7 @@ class Scenario:
         e = self.excitation
         return ExcitationPlan(e["shape"], e["amplitude_deg"] * _DEG, e["duration_s"],
                               e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"],
-                              e["sign_pair_gap_s"], e["sign_pair_from"])
+                              e["sign_pair_gap_s"], e["sign_pair_from"], e["preroll_s"])
 
     def excitation_spec(self) -> ExcitationSpec:
         """The excitation as ``groundtune.core.excitation.ExcitationSpec``."""
@@ -321,16 +324,18 @@ class Scenario:
 
         p = self.excitation_plan()
         return ExcitationSpec(p.shape, p.amplitude_rad, p.duration_s, p.f_min_hz,  # type: ignore[arg-type]
-                              p.f_max_hz, p.sign_pair_gap_s)
+                              p.f_max_hz, p.sign_pair_gap_s, preroll_s=p.spec_preroll_s)
 
     def identify_options(self, tau_s: float | None = None,
                          flown: ExcitationPlan | None = None) -> IdentifyOptions:
         """The identification settings (``tau_s``: hold this delay; ``flown``: the plan the
-        maneuver flew, ``Identify.excitation``, which says whether it is a sign pair; None:
-        as ``[excitation]`` states, a sign pair when ``sign_pair_gap_s > 0``)."""
+        maneuver flew, ``Identify.excitation``, which says whether it is a sign pair or a
+        pre-rolled period; None: as ``[excitation]`` states, a sign pair when
+        ``sign_pair_gap_s > 0``)."""
         from groundtune.core.identify import IdentifyOptions
 
         i, e = self.identification, self.excitation
+        plan = self.excitation_plan() if flown is None else flown
         pair = ((e["lead_s"], e["duration_s"], e["sign_pair_gap_s"])
                 if e["sign_pair_gap_s"] > 0.0 else None) if flown is None else flown.sign_pair_s
         return IdentifyOptions(band_hz=(float(i["band_hz"][0]), float(i["band_hz"][1])),
@@ -338,7 +343,8 @@ class Scenario:
                                metric_set=i["metric_set"],
                                coloured=i["coloured"], covariance=i["covariance"],
                                method=i["method"],
-                               channels=tuple(c.strip() for c in i["channels"].split(",")))
+                               channels=tuple(c.strip() for c in i["channels"].split(",")),
+                               period_s=plan.period_s, excited_hz=plan.period_lines_hz)
 
     def session_config(self, *, keep: bool = False, mode: str = "live",
                        start_gains: tuple[float, ...] | None = None) -> SessionConfig:
@@ -558,6 +564,11 @@ def _cross_checks(sec: Mapping[str, Mapping[str, Any]], source: str) -> None:
     if e["sign_pair_gap_s"] > 0.0 and e["source"] == "pilot":
         raise ScenarioError(f"{source}: [excitation] sign_pair_gap_s needs source = onboard or "
                             "gcs (a pilot's maneuver has no known halves to cut)")
+    if e["preroll_s"] > 0.0 and (e["shape"] != "multisine" or e["source"] == "pilot"
+                                 or e["lead_s"] < 0.2 or e["preroll_s"] > e["duration_s"]):
+        raise ScenarioError(f"{source}: [excitation] preroll_s > 0 needs shape = multisine, "
+                            "source = onboard or gcs, lead_s >= 0.2 (the trim is read in the "
+                            "lead) and preroll_s <= duration_s")
     if e["sign_pair_from"] > 1 and e["source"] != "onboard":
         raise ScenarioError(f"{source}: [excitation] sign_pair_from > 1 needs source = onboard "
                             "(the ground-streamed stick plays the scenario's one signal)")

@@ -285,7 +285,7 @@ class Vehicle:
             self._deny(msg, out, f"EXC denied: maneuver {self.exc_running} running")
             return
         try:
-            spec = make_spec(args[:6], self.params)
+            spec = make_spec(args[:7], self.params)
             self.sim.start_excitation(spec)
         except (GroundtuneError, ValueError, TypeError) as err:
             self._deny(msg, out, f"EXC denied: {err}")
@@ -299,7 +299,9 @@ class Vehicle:
                                f"{math.degrees(spec.amplitude_rad):.2f}deg "
                                f"{spec.duration_s:g}s {spec.f_min_hz:g}-{spec.f_max_hz:g}Hz"
                                + (f" pair gap {spec.sign_pair_gap_s:g}s"
-                                  if spec.sign_pair_gap_s > 0 else "")))
+                                  if spec.sign_pair_gap_s > 0 else "")
+                               + (f" pre-roll {spec.preroll_s:g}s"
+                                  if spec.preroll_s > 0 else "")))
         out[1](self.exc_value())
 
     def _deny(self, msg: Any, out: Outbox, reason: str) -> None:

@@ -126,3 +126,23 @@ def test_onboard_excitation_with_param6_plays_the_sign_pair_as_one_maneuver() ->
         levels = levels[1:]
     # +2 deg is a push (1460): the doublet (push, pull), the gap, then negated (pull, push)
     assert levels == [1460, 1540, 1500, 1540, 1460, 1500]
+
+
+def test_onboard_excitation_with_param7_plays_the_pre_rolled_multisine_as_one_maneuver() -> None:
+    client = UdpClient()
+    with serving(client, speedup=10.0, seed=3) as server:
+        assert client.wait_type("HEARTBEAT", 3.0) is not None
+        client.command_long(USER_1, 0, 1.0, 4.0, 0.5, 2.0, 0, 1.0)  # 4-s multisine, pre-roll 1 s
+        ack = client.wait_type("COMMAND_ACK", 5.0, lambda m: m.command == USER_1)
+        assert ack is not None and ack.result == 0
+        msgs = client.collect(0.5)
+        while server.sim.excitation_active:
+            msgs += client.collect(0.1)
+        msgs += client.collect(0.3)
+    client.close()
+    texts = [v for k, v in events(msgs) if k == "text"]
+    assert texts.count("EXC START 1") == 1 and "EXC END 1" in texts
+    assert any("pre-roll 1s" in t for t in texts)
+    on = [t for k, (t, v) in ((k, v) for k, v in events(msgs) if k == "id") if v == 1]
+    window_s = (max(on) - min(on)) / 1000.0
+    assert 5.0 - 0.11 <= window_s <= 5.0  # the pre-roll and the 4-s period, one marker run
