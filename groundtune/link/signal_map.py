@@ -15,13 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.signals import SIGNALS
 from groundtune.errors import DataError, ScenarioError
+from groundtune.protocol.param_messages import Encoding
 
 __all__ = [
     "PwmCalibration",
@@ -86,7 +87,7 @@ class VehicleProfile:
     name: str
     description: str
     autopilot: str
-    param_encoding: str
+    param_encoding: Encoding
     system_id: int
     component_id: int
     sources: Mapping[str, SignalSource]
@@ -215,11 +216,11 @@ def profile_from_dict(d: Mapping[str, Any]) -> VehicleProfile:
         raise ScenarioError(f"profile {name}: unknown signal(s) {bad}; valid: {sorted(SIGNALS)}")
     sources = {k: _source_from_dict(f"profile {name}: signals.{k}", v) for k, v in signals.items()}
     encoding = str(d.get("param_encoding", "c_cast"))
-    if encoding not in ("c_cast", "bytewise"):
+    if encoding not in get_args(Encoding):
         raise ScenarioError(f"profile {name}: param_encoding {encoding!r}; valid: c_cast, bytewise")
     return VehicleProfile(
         name=name, description=str(d.get("description", "")),
-        autopilot=str(d.get("autopilot", "generic")), param_encoding=encoding,
+        autopilot=str(d.get("autopilot", "generic")), param_encoding=cast(Encoding, encoding),
         system_id=int(d.get("system_id", 1)), component_id=int(d.get("component_id", 1)),
         sources=sources, missing={k: str(v) for k, v in d.get("missing", {}).items()},
         streams_hz={k: float(v) for k, v in d.get("streams", {}).items()},

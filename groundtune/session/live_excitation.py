@@ -44,6 +44,7 @@ class ExcitationHandling:
     autopilot: AutopilotLink | None
     _exciting: tuple[int, float, ses.ExcitationPlan] | None
     _streaming: tuple[exc.ExcitationSignal, float] | None
+    _streamed: tuple[int, exc.ExcitationSignal, float] | None
     _last_frame_s: float | None = None  # vehicle time of the latest streamed MANUAL_CONTROL
     _roles: dict[int, str]
     say: Callable[[str], None]

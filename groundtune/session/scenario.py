@@ -533,11 +533,11 @@ def _metrics(table: Any, metric_set: str, source: str) -> tuple[MetricSpec, ...]
     return tuple(out)
 
 
-def _sitl(table: Any, source: str) -> dict[str, float]:
+def _sitl(table: Any, source: str) -> dict[str, float | str]:
     """The ``[sitl]`` table as numbers; its keys are checked by the simulator (module doc)."""
     if not isinstance(table, Mapping):
         raise ScenarioError(f"{source}: [sitl] must be a table")
-    out: dict[str, float] = {}
+    out: dict[str, float | str] = {}
     for name, value in table.items():
         if name in _SITL_TEXT_FIELDS:  # the autopilot personality and its starting mode
             if not isinstance(value, str):
