@@ -1,8 +1,13 @@
-"""End to end: ``groundtune tune`` flies the paper scenario against the SITL over real MAVLink.
+"""End to end: ``groundtune tune`` flies the paper's equation-error scenarios against the SITL.
 
 The built-in SITL runs as its own process on a loopback UDP port; the ground station tunes it
-through PARAM_SET and the onboard excitation command. The result is judged by the SITL's truth
-oracle (the identifier's noise-free limit at the final gains), never by the tool's own estimate.
+through PARAM_SET and the onboard excitation command. Both scenarios here identify by the
+paper's equation error, whose converged gains sit 4-5 % off the estimator-free truth (README,
+issue 14), so they are judged by that identifier's own noise-free limit at the final gains
+(``groundtune.evaluation.estimator_limit``): these tests show Grauer's procedure and the
+model-based strategy working over MAVLink as designed, not that they meet the targets. The
+product's configuration (paper_fr_pair) is judged by the independent truth over MAVLink in
+``test_tune_radio_link`` and ``test_sign_pair_session``.
 """
 
 from __future__ import annotations
@@ -15,8 +20,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-# issue 14: until the frequency-response identifier lands, sessions are judged by the former
-# oracle (the estimator limit); sitl_bridge.truth.truth takes the same call
+# the estimator limit of the equation-error identifier (module docstring); it takes the call of
+# sitl_bridge.truth.truth
 from groundtune.evaluation.estimator_limit import estimator_limit as truth
 from groundtune.evaluation.run_record import RunRecord
 from groundtune.evaluation.sim_setup import sim_config
