@@ -3,7 +3,8 @@
 Modules in data-flow order:
 
 - ``scenario``      the one TOML scenario loader (rejects unknown keys; ``[sitl]`` is kept as
-                    data and checked where the simulator runs)
+                    data and checked where the simulator runs), its keys, defaults and
+                    ranges in ``scenario_schema``
 - ``builtin_sitl``  the built-in SITL started as a separate process (no import of sitl_bridge)
 - ``app``           the live driver: link -> core -> protocol (``groundtune tune``), with
                     its roles ``live_excitation`` (start a maneuver, find its window) and
