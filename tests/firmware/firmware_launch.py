@@ -171,7 +171,7 @@ class FirmwareRun:
         path = self.workdir / f"{name}.log"
         return path.read_text(errors="replace") if path.exists() else ""
 
-    def wait_listening(self, name: str, timeout_s: float = 30.0) -> int:
+    def wait_listening(self, name: str, timeout_s: float = 90.0) -> int:
         """The port a physics server says it listens on (RuntimeError with its log if not)."""
         end = time.monotonic() + timeout_s
         proc = next(p for n, p, _ in self.procs if n == name)

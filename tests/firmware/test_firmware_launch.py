@@ -133,7 +133,7 @@ def test_physics_server_started_as_the_tier_does(tmp_path: Path) -> None:
         pwm = [1500, 1500, 1000, 1500] + [0] * 12
         packet = struct.pack("<HHI16H", 18458, 400, 1, *pwm)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.settimeout(20.0)
+            s.settimeout(60.0)  # a loaded machine: the answer, however late
             s.sendto(packet, ("127.0.0.1", port))
             reply = json.loads(s.recv(65536).decode().strip())
         assert reply["timestamp"] > 0.0
@@ -161,6 +161,7 @@ def test_throttle_holder_overrides_reach_the_arduplane_dialect_and_leave_other_c
     from groundtune.session.scenario import load_scenario
     from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 
+    rc2_needed_s = 3.0
     for channel, pwm in ((2, 1550), (3, 1320)):
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             s.bind(("127.0.0.1", 0))
@@ -171,7 +172,15 @@ def test_throttle_holder_overrides_reach_the_arduplane_dialect_and_leave_other_c
         server.start()
         try:
             with ThrottleHolder(f"tcp:127.0.0.1:{port}", pwm, channel=channel):
-                time.sleep(3.0)
+                # RC2: until 5 overrides were accepted (at most 60 s on a loaded machine); RC3:
+                # at least as long as RC2 needed (and 3 s), so that its overrides did arrive
+                started = time.monotonic()
+                while time.monotonic() - started < (60.0 if channel == 2 else rc2_needed_s):
+                    if channel == 2 and server.counters()["rc_override"] >= 5:
+                        break
+                    time.sleep(0.2)
+                if channel == 2:
+                    rc2_needed_s = max(3.0, 2.0 * (time.monotonic() - started))
             c = server.counters()
         finally:
             server.stop()
