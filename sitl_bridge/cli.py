@@ -62,7 +62,7 @@ def _truth_inputs(args: argparse.Namespace) -> tuple[SimConfig, dict[str, float]
     journal = getattr(args, "journal", None)
     if args.scenario is not None or journal is not None:
         st = (truth_settings(args.scenario) if args.scenario is not None
-              else truth_settings_from_journal(journal))
+              else truth_settings_from_journal(str(journal)))
         cfg, band, amp, source = st.config, st.band_hz, st.amplitude_rad, st.source
         gains.update(st.start_gains)
     else:

@@ -434,8 +434,8 @@ def run_replay(args: argparse.Namespace) -> int:
     else:
         print(text)
         print(format_table(result))
-    if serve:
-        _serve_until_interrupted(rrd, args.web_port)
+    if serve and rrd is not None:  # serve implies a recording (above)
+        _serve_until_interrupted(Path(rrd), args.web_port)
     return 0 if any(m.ok for m in result.maneuvers) else 1
 
 

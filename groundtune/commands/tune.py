@@ -29,7 +29,7 @@ BUILTIN_SPEEDUP = 20.0  # the built-in SITL's clock without --speedup [x real ti
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
+    p: argparse.ArgumentParser = subparsers.add_parser(
         "tune", help="tune the gains in flight (default: built-in SITL, the paper's case with "
         f"the product's configuration, scenarios/{TUNE_SCENARIO}.toml)",
         description="Fly the Learn-to-Fly procedure: identify the closed-loop LOES per "

@@ -147,7 +147,7 @@ def measure_attitude_truth(scenario: Scenario, gains: Mapping[str, float], *,
 
 def _ratio(u: FloatArray, y: FloatArray, t: FloatArray, freq: FloatArray) -> ComplexArray:
     e = np.exp(-2j * np.pi * freq[:, None] * t[None, :])
-    out: ComplexArray = (e @ y) / (e @ u)
+    out: ComplexArray = np.asarray((e @ y) / (e @ u), dtype=np.complex128)
     return out
 
 

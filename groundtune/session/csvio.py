@@ -73,7 +73,8 @@ def read_record(path: str | Path, v0_m_s: float | None = None) -> ShortPeriodRec
     _check_units(path, columns)
     v0 = v0_m_s if v0_m_s is not None else _v0_from_comments(path, comments)
     try:
-        return ShortPeriodRecord(v0_m_s=v0, **{COLUMNS[name]: columns[name] for name in COLUMNS})
+        return ShortPeriodRecord(v0_m_s=v0, **{COLUMNS[name]: columns[name]  # type: ignore[arg-type]
+                                               for name in COLUMNS})
     except DataError as err:
         raise DataError(f"{path}: {err}") from err
 

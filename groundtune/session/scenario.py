@@ -5,8 +5,9 @@ condition and SITL settings, the gains (parameter names, start values, bounds, m
 perturbation, how each enters the loop), the metrics with targets and thresholds, the
 excitation, the identification band, the strategy and stop rule, the seeds and the safety
 limits. The schema is :data:`SCHEMA` (:mod:`groundtune.session.scenario_schema`, documented
-in ``scenarios/README.md``). Unknown keys, wrong types and out-of-range values raise :class:`~groundtune.errors.ScenarioError` naming the
-key (``[gains.SAS_KQ] max_step``) and the valid values. The ``[sitl]`` table is the
+in ``scenarios/README.md``). Unknown keys, wrong types and out-of-range values raise
+:class:`~groundtune.errors.ScenarioError` naming the key (``[gains.SAS_KQ] max_step``) and the
+valid values. The ``[sitl]`` table is the
 simulator's: kept here as numbers, its keys are checked where the simulator runs
 (``groundtune.evaluation.sim_setup``, the SITL process), so that ``tune --connect`` to a real
 aircraft does not need sitl_bridge.

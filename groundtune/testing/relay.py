@@ -125,7 +125,7 @@ class FaultRelay:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self._count_drops = _RXQ_OVFL is not None and _CMSG_SPACE > 0
-        if self._count_drops:
+        if self._count_drops and _RXQ_OVFL is not None:
             try:
                 self.sock.setsockopt(socket.SOL_SOCKET, _RXQ_OVFL, 1)
             except OSError:
