@@ -161,8 +161,13 @@ class LinkSession:
     link: Any
 
 
+#: vehicle seconds between read reports: a SITL that waits for them (lead >= 2 reports) keeps
+#: the ground station's stick within a few 20-ms frames of its schedule however busy we are
+READ_REPORT_EVERY_S = 0.02
+
+
 def open_link(url: str, scenario: Scenario, say: Callable[[str], None],
-          timeout_s: float) -> LinkSession:
+              timeout_s: float, report_reads: bool = False) -> LinkSession:
     from groundtune.link.connection import Connection
     from groundtune.link.params_io import ParamIO
     from groundtune.link.profiles import load_profile
@@ -177,6 +182,10 @@ def open_link(url: str, scenario: Scenario, say: Callable[[str], None],
         tel = Telemetry(prof, params.read_calibration(prof.calibration_params()),
                         system_id=conn.target_system)
         conn.add_listener(tel.feed)
+        if report_reads:  # a SITL served with --wait-for-reader waits for what we read
+            from groundtune.session.builtin_sitl import ReadReporter
+
+            conn.add_listener(ReadReporter(conn, every_s=READ_REPORT_EVERY_S))
         conn.request_streams(prof.streams_hz)
         link = AutopilotLink(conn, params, tel, scenario, say=say)
     except BaseException:
@@ -207,12 +216,16 @@ def _fly_periodic(s: LinkSession, signal: ExcitationSignal, timeout_s: float) ->
 
 def measure_over_link(url: str, scenario: Scenario, gains: Mapping[str, float], *,
                       periods: int = 4, discard: int = 1, timeout_s: float = 600.0,
-                      say: Callable[[str], None] = print) -> BlackBoxTruth:
-    """Measure a running autopilot over MAVLink (module docstring); gains and mode restored."""
+                      say: Callable[[str], None] = print,
+                      report_reads: bool = False) -> BlackBoxTruth:
+    """Measure a running autopilot over MAVLink (module docstring); gains and mode restored.
+    ``report_reads``: send the read reports of ``sitl_bridge serve --wait-for-reader`` (then
+    a stalled ground station holds the SITL's clock instead of delivering the stick late)."""
     if not 0 <= discard < periods:
         raise ScenarioError(f"need 0 <= discard < periods, got {discard!r}, {periods!r}")
     wall = time.monotonic()
-    s = open_link(url, scenario, say, timeout_s=min(timeout_s, 30.0))
+    s = open_link(url, scenario, say, timeout_s=min(timeout_s, 30.0),
+                  report_reads=report_reads)
     before: dict[str, float] = {}
     try:
         before = {name: s.params.read(name) for name in gains}
@@ -270,6 +283,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=int, default=4, help="periods played (default 4)")
     p.add_argument("--discard", type=int, default=1, help="periods dropped (default 1; link)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall seconds (link)")
+    p.add_argument("--report-reads", action="store_true",
+                   help="send read reports (link to `sitl_bridge serve --wait-for-reader`)")
     return p
 
 
@@ -285,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         truth = measure_surrogate(scenario, gains, periods=args.periods)
     else:
         truth = measure_over_link(args.connect, scenario, gains, periods=args.periods,
-                                  discard=args.discard, timeout_s=args.timeout, say=_say)
+                                  discard=args.discard, timeout_s=args.timeout, say=_say,
+                                  report_reads=args.report_reads)
     targets = {m.name: m.target for m in scenario.metrics}
     out = asdict(truth) | {"scenario": scenario.name, "targets": targets,
                            "relative_error": truth.relative_error(targets)}

@@ -75,14 +75,18 @@ def test_truth_over_mavlink_matches_the_loop_in_process(name: str) -> None:
     inproc = measure_surrogate(sc, gains, periods=3)
     port = free_udp_port()
     cfg = sim_config(sc, noise_scale=0.0, turbulence_w20_m_s=0.0)
-    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=4.0, seed=0),
+    # the stick is paced on vehicle time from the ground station: on a loaded machine, a SITL
+    # that runs free gets it late (measured: zeta -1.9 %, period spread up to 2.3); it waits
+    # for the read reports (0.1 s ahead at most), as `serve --wait-for-reader` does
+    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", port), speedup=4.0, seed=0,
+                                     reader_lead_s=0.1),
                         sim=make_simulation(cfg, seed=0))
     server.start()
     try:
         mode_before = server.sim.autopilot.mode
         start = {g: server.params.get(g) for g in gains}
         link = measure_over_link(f"udpin:127.0.0.1:{port}", sc, gains, periods=3, discard=1,
-                                 timeout_s=400.0, say=lambda _s: None)
+                                 timeout_s=400.0, say=lambda _s: None, report_reads=True)
         assert server.sim.autopilot.mode == mode_before  # restored
         assert {g: server.params.get(g) for g in gains} == pytest.approx(start)
     finally:
