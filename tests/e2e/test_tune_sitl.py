@@ -125,9 +125,12 @@ def test_the_paper_procedure_over_mavlink_follows_its_in_process_flight(
             if isinstance(c, ses.WriteGains):   # a write names only the gains it changes
                 current.update(dict(c.values))
                 flown[c.maneuver] = dict(current)
+    # each update and perturbation is computed from estimates <= 1 sigma apart: the gains agree
+    # within 5e-3 (measured up to 3.5e-3 on a loaded machine), 5x below the perturbations
+    # themselves (about 0.025 on SAS_KALPHA), so a perturbation not flown would show
     for ref in paper_in_process.estimates[1:FOLLOWED_MANEUVERS]:
         live_gains = [flown[ref.index][n] for n in summary.gain_names]
-        assert live_gains == pytest.approx(ref.gains, abs=2e-3), (ref.index + 1, live_gains)
+        assert live_gains == pytest.approx(ref.gains, abs=5e-3), (ref.index + 1, live_gains)
 
 
 def test_the_paper_scenario_converges_in_process_with_its_seed(
