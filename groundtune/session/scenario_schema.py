@@ -76,6 +76,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sign_pair_from": Key(int, 1, 1, 200, doc="with sign_pair_gap_s > 0: the first "
                                "maneuver (1-based) flown as a sign pair; those before it play "
                                "u once"),
+        "preroll_s": _f(0.0, 0.0, 120.0, doc="0: off; > 0: a multisine flown once (no sign "
+                        "pair) plays its period's last preroll_s after the quiet lead and is "
+                        "identified on exactly the period (frequency_response)"),
     },
     "identification": {
         "band_hz": Key(list, [0.1, 2.0], length=2),
