@@ -150,6 +150,11 @@ SCHEMA: dict[str, dict[str, _Key]] = {
                                 "locality-weighted mean of all (groundtune.core.joint_weights)"),
         "joint_scale": _c("theta", "theta", "metrics",
                           doc="joint fit variance factor: one over theta or one per metric"),
+        "joint_serial": _c("none", "none", "hac",
+                           doc="metric bands under serially correlated maneuver errors: none or "
+                               "the Newey-West long-run variance (groundtune.core.joint_serial)"),
+        "joint_serial_lags": _Key(int, 4, 1, 50,
+                                  doc="lags of joint_serial = hac's Bartlett kernel"),
         "structural_width": _f(0.0, 0.0, 10.0,
                                doc="0: off; > 0: the structural mode (model_based), the "
                                    "relative error of the loop structure's predicted change"),

@@ -120,6 +120,11 @@ class ModelBasedConfig(StrategyConfig):
     joint_scale : the joint fit's variance factor: ``"theta"`` (one, over all parameters) or
         ``"metrics"`` (one per metric, on the residuals projected on its gradient,
         :func:`groundtune.core.joint_weights.with_metric_scales`) (``"theta"``).
+    joint_serial : the metric bands under serially correlated maneuver errors: ``"none"``
+        (independent maneuvers) or ``"hac"`` (each metric's variance multiplied by the
+        Newey-West long-run over the plain variance of its standardized residuals in flight
+        order, floored at 1, :mod:`groundtune.core.joint_serial`) (``"none"``).
+    joint_serial_lags : the lags L of ``"hac"``'s Bartlett kernel (4).
     structural_width : relative error of the loop structure's predicted change of the metrics
         between gain sets; finite: the structural mode (:mod:`groundtune.core.structural_mode`:
         stop on the estimate pooled through the structure, fly pole placements on the latest
@@ -140,6 +145,8 @@ class ModelBasedConfig(StrategyConfig):
     placement_delay: Literal["none", "approach", "all"] = "none"
     joint_weights: Literal["own", "pooled"] = "own"
     joint_scale: Literal["theta", "metrics"] = "theta"
+    joint_serial: Literal["none", "hac"] = "none"
+    joint_serial_lags: int = 4
     structural_width: float = 0.0
     structural_min_support: float = 1.5
 
@@ -159,6 +166,9 @@ class ModelBasedConfig(StrategyConfig):
             raise ScenarioError(f"joint_weights {self.joint_weights!r}; valid: own, pooled")
         if self.joint_scale not in ("theta", "metrics"):
             raise ScenarioError(f"joint_scale {self.joint_scale!r}; valid: theta, metrics")
+        if self.joint_serial not in ("none", "hac") or not self.joint_serial_lags >= 1:
+            raise ScenarioError(f"joint_serial {self.joint_serial!r} (valid: none, hac), "
+                                f"joint_serial_lags {self.joint_serial_lags!r} (>= 1)")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")

@@ -61,6 +61,7 @@ from groundtune.core.joint import (
     predict,
     probability_inside,
 )
+from groundtune.core.joint_serial import with_serial_scales
 from groundtune.core.joint_weights import pooled_covariances, with_metric_scales
 from groundtune.core.strategies.configs import ModelBasedConfig
 from groundtune.core.structural_mode import structural_decision
@@ -166,7 +167,8 @@ def _first_placement(config: TunerConfig, state: TunerState) -> Decision | None:
 def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
     """The joint model of every maneuver in the history, expanded around the latest gains
     (each weighted by its own covariance or, ``joint_weights = "pooled"``, by the pooled one;
-    with ``joint_scale = "metrics"`` a variance factor per metric).
+    with ``joint_scale = "metrics"`` a variance factor per metric; with ``joint_serial = "hac"``
+    each metric's widened for correlated consecutive maneuvers).
 
     Raises
     ------
@@ -192,6 +194,9 @@ def joint_model_of(config: TunerConfig, state: TunerState) -> JointModel:
     if mb.joint_scale == "metrics":
         model = with_metric_scales(model, gains, thetas, covs, factors, mb.metric_set,
                                    mb.scale_prior_dof)
+    if mb.joint_serial == "hac":
+        model = with_serial_scales(model, gains, thetas, covs, factors, mb.metric_set,
+                                   mb.joint_serial_lags)
     return model
 
 
