@@ -102,23 +102,35 @@ def _runs(values: list[int]) -> list[int]:
     return [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
 
 
-def test_onboard_excitation_with_param6_plays_the_sign_pair_as_one_maneuver() -> None:
+def _play_onboard(*args: float, ack_timeout_s: float = 2.0) -> list[Any]:
+    """MAV_CMD_USER_1 with ``args`` to a 10x SITL, acknowledged; every message until the
+    excitation has ended (and 0.3 s more)."""
     client = UdpClient()
     with serving(client, speedup=10.0, seed=3) as server:
         assert client.wait_type("HEARTBEAT", 3.0) is not None
-        client.command_long(USER_1, 3, 2.0, 1.5, 0, 0, 1.0)  # doublet, 2 deg, 1.5 s, gap 1 s
-        ack = client.wait_type("COMMAND_ACK", 2.0, lambda m: m.command == USER_1)
+        client.command_long(USER_1, *args)
+        ack = client.wait_type("COMMAND_ACK", ack_timeout_s, lambda m: m.command == USER_1)
         assert ack is not None and ack.result == 0
         msgs = client.collect(0.5)
         while server.sim.excitation_active:
             msgs += client.collect(0.1)
         msgs += client.collect(0.3)
     client.close()
+    return msgs
+
+
+def _marker_run_s(msgs: list[Any]) -> float:
+    """Vehicle seconds between the first and last marker sample of maneuver 1."""
+    on = [t for k, (t, v) in ((k, v) for k, v in events(msgs) if k == "id") if v == 1]
+    return (max(on) - min(on)) / 1000.0
+
+
+def test_onboard_excitation_with_param6_plays_the_sign_pair_as_one_maneuver() -> None:
+    msgs = _play_onboard(3, 2.0, 1.5, 0, 0, 1.0)  # doublet, 2 deg, 1.5 s, gap 1 s
     texts = [v for k, v in events(msgs) if k == "text"]
     assert texts.count("EXC START 1") == 1 and "EXC END 1" in texts and "EXC START 2" not in texts
     assert any("pair gap 1s" in t for t in texts)
-    on = [t for k, (t, v) in ((k, v) for k, v in events(msgs) if k == "id") if v == 1]
-    window_s = (max(on) - min(on)) / 1000.0
+    window_s = _marker_run_s(msgs)
     assert 4.0 - 0.11 <= window_s <= 4.0  # 1.5 + 1 + 1.5 s, one marker run
     stick = [m.chan2_raw for m in msgs if m.get_type() == "RC_CHANNELS"]
     levels = _runs([s for s in _runs(stick) if s in (1460, 1500, 1540)])
@@ -129,20 +141,10 @@ def test_onboard_excitation_with_param6_plays_the_sign_pair_as_one_maneuver() ->
 
 
 def test_onboard_excitation_with_param7_plays_the_pre_rolled_multisine_as_one_maneuver() -> None:
-    client = UdpClient()
-    with serving(client, speedup=10.0, seed=3) as server:
-        assert client.wait_type("HEARTBEAT", 3.0) is not None
-        client.command_long(USER_1, 0, 1.0, 4.0, 0.5, 2.0, 0, 1.0)  # 4-s multisine, pre-roll 1 s
-        ack = client.wait_type("COMMAND_ACK", 5.0, lambda m: m.command == USER_1)
-        assert ack is not None and ack.result == 0
-        msgs = client.collect(0.5)
-        while server.sim.excitation_active:
-            msgs += client.collect(0.1)
-        msgs += client.collect(0.3)
-    client.close()
+    # a 4-s multisine, pre-roll 1 s
+    msgs = _play_onboard(0, 1.0, 4.0, 0.5, 2.0, 0, 1.0, ack_timeout_s=5.0)
     texts = [v for k, v in events(msgs) if k == "text"]
     assert texts.count("EXC START 1") == 1 and "EXC END 1" in texts
     assert any("pre-roll 1s" in t for t in texts)
-    on = [t for k, (t, v) in ((k, v) for k, v in events(msgs) if k == "id") if v == 1]
-    window_s = (max(on) - min(on)) / 1000.0
+    window_s = _marker_run_s(msgs)
     assert 5.0 - 0.11 <= window_s <= 5.0  # the pre-roll and the 4-s period, one marker run
