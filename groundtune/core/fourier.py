@@ -23,6 +23,8 @@ sample by sample for live use; it equals ``finite_fourier(..., corrected=False)`
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
@@ -37,6 +39,9 @@ __all__ = [
     "RecursiveFourier",
     "white_noise_sigma",
     "white_noise_sigma_at",
+    "NOISE_ORDERS",
+    "NOISE_LEAK_LIMIT",
+    "noise_order",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -225,7 +230,8 @@ def white_noise_sigma_at(t_s: FloatArray, x: FloatArray, order: int = 4) -> floa
     all runs (overlapping: correlated, but every sample counts). Runs spanning more than twice
     the median span (a gap) are left out, since the response leaks into them. A signal at
     ``f`` sampled every ``h`` leaks about ``(2 pi f h)^order / sqrt(C(2 order, order))`` of its
-    amplitude: 1 % of a 2-Hz signal at 20 Hz.
+    amplitude: 1 % of a 2-Hz signal at 20 Hz, but 30 % at 10 Hz (a link budget's streams),
+    where :func:`noise_order` chooses a higher order.
     """
     t = np.asarray(t_s, dtype=np.float64)
     v = np.asarray(x, dtype=np.float64)
@@ -245,6 +251,24 @@ def white_noise_sigma_at(t_s: FloatArray, x: FloatArray, order: int = 4) -> floa
     ok = span <= 2.0 * float(np.median(span))
     ratio = (np.sum(w * xx, axis=1) ** 2 / np.sum(w * w, axis=1))[ok]
     return float(np.sqrt(np.mean(ratio)))
+
+
+#: Orders :func:`noise_order` chooses from, and the largest leak of the response it accepts.
+NOISE_ORDERS: tuple[int, ...] = (4, 6, 8)
+NOISE_LEAK_LIMIT = 0.06
+
+
+def noise_order(interval_s: float, f_top_hz: float) -> int:
+    """The divided-difference order for :func:`white_noise_sigma_at` on samples every
+    ``interval_s`` of a response up to ``f_top_hz``: the smallest of :data:`NOISE_ORDERS` whose
+    leak ``(2 pi f h)^order / sqrt(C(2 order, order))`` is at most :data:`NOISE_LEAK_LIMIT`,
+    else the largest. 20 Hz and faster with a 2-Hz band: 4 (leak 2 %); 10 Hz: 8 (5.5 %; at
+    order 4 the SITL's q reads 1.45x its sigma, at 8 1.04x, six 10-Hz maneuvers pooled)."""
+    x = 2.0 * math.pi * f_top_hz * interval_s
+    for order in NOISE_ORDERS:
+        if x**order / math.sqrt(math.comb(2 * order, order)) <= NOISE_LEAK_LIMIT:
+            return order
+    return NOISE_ORDERS[-1]
 
 
 class RecursiveFourier:

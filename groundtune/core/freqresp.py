@@ -180,6 +180,7 @@ def frequency_responses(
     elevator: Samples | None = None,
     fed_back: Mapping[str, Samples] | None = None,
     continues: FrequencyResponses | None = None,
+    noise_var: Mapping[str, float] | None = None,
 ) -> FrequencyResponses:
     """Transforms, naive ratios and noise of the outputs referenced to the stick.
 
@@ -199,6 +200,12 @@ def frequency_responses(
     continues : the previous record of a pool when this one starts at its last sample: this
         one is then referenced to that record's trim and marked ``continues`` (its start is
         not at rest; :attr:`FrequencyResponses.continues`).
+    noise_var : the white-noise variance of an output or fed-back state (``"q"``, ``"az"``,
+        ``"alpha"``) as it enters its samples' times, when those samples were interpolated
+        from others (:attr:`.record.ShortPeriodRecord.noise_var`: the raw samples' in-band
+        density). A signal not in it: its sigma from its own spectrum (:func:`noise_sigma`),
+        which reads an interpolation's smoothing as missing noise (10-Hz streams on a 50-Hz
+        grid: about a tenth of the scatter, issue 15).
 
     Raises
     ------
@@ -234,11 +241,12 @@ def frequency_responses(
     y = np.column_stack([
         nonuniform_transform(outputs[c].t_s, outputs[c].values - trim[c], freq, t0)
         for c in channels])
-    sigma = np.array([noise_sigma(outputs[c]) for c in channels])
+    known = noise_var or {}
+    sigma = np.array([_sigma(c, outputs[c], known) for c in channels])
     power = np.array([sigma[i] ** 2 * float(np.sum(trapezoid_weights(outputs[c].t_s) ** 2))
                       for i, c in enumerate(channels)])
     loop = _feedback(stick, elevator, fed_back) if elevator and fed_back else {}
-    loop_power = {j: noise_sigma(fed_back[j]) ** 2 * float(np.sum(trapezoid_weights(
+    loop_power = {j: _sigma(j, fed_back[j], known) ** 2 * float(np.sum(trapezoid_weights(
         fed_back[j].t_s) ** 2)) for j in loop} if fed_back else {}
     return FrequencyResponses(
         feedback_power=float(sum(c * c * loop_power[j] for j, c in loop.items())),
@@ -260,6 +268,13 @@ def frequency_responses(
         q_end_rate=end_fit(outputs["q"])[1] if "q" in outputs else None,
         pitch_end=(pitch_change(outputs["q"], trim["q"], t0, t0 + duration)
                    if "q" in outputs else None))
+
+
+def _sigma(name: str, s: Samples, known: Mapping[str, float]) -> float:
+    """The white-noise sigma of signal ``name``: given, or from its own spectrum."""
+    if name in known:
+        return float(np.sqrt(known[name]))
+    return noise_sigma(s)
 
 
 def _feedback(stick: Samples, elevator: Samples, states: Mapping[str, Samples]

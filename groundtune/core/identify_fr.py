@@ -171,7 +171,8 @@ def _responses_on(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptio
 def _responses_of(record: ShortPeriodRecord, options: IdentifyOptions,
                   grid_hz: np.ndarray | None, continues: FrequencyResponses | None
                   ) -> FrequencyResponses:
-    """One record's responses (:func:`.freqresp.frequency_responses`)."""
+    """One record's responses (:func:`.freqresp.frequency_responses`); a record resampled from
+    samples at their own times brings their noise (``noise_var``)."""
     series = {"q": record.q_rad_s, "az": record.az_g, "alpha": record.alpha_rad}
     t = record.t_s
     return frequency_responses(
@@ -179,7 +180,15 @@ def _responses_of(record: ShortPeriodRecord, options: IdentifyOptions,
         options.band_hz, record.v0_m_s, options.excited_hz, grid_hz=grid_hz,
         elevator=Samples(t, record.delta_rad),
         fed_back={"alpha": Samples(t, record.alpha_rad), "q": Samples(t, record.q_rad_s)},
-        continues=continues)
+        continues=continues, noise_var=_noise_var(record))
+
+
+def _noise_var(record: ShortPeriodRecord) -> dict[str, float] | None:
+    """The record's noise as estimated before it was resampled (None: taken on its grid)."""
+    if record.noise_var is None:
+        return None
+    alpha, q, az = record.noise_var
+    return {"alpha": alpha, "q": q, "az": az}
 
 
 def _contiguous(previous: ShortPeriodRecord, record: ShortPeriodRecord) -> bool:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from groundtune.core.fourier import white_noise_sigma_at
+from groundtune.core.fourier import noise_order, white_noise_sigma_at
 from groundtune.core.record import SIGNAL_FIELDS, ShortPeriodRecord
 from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
@@ -318,7 +318,7 @@ def extract(
         reasons.append("airspeed_m_s: no airspeed in the window and no v0_m_s given")
     if reasons or v0 is None:
         return WindowResult(window, None, tuple(reasons), dropout, worst_gap, parts)
-    noise = None if _on_grid(parts, grid) else _noise_var(parts, window, dt_s)
+    noise = None if _on_grid(parts, grid) else _noise_var(parts, window, dt_s, checks.band_hz)
     record = ShortPeriodRecord(t_s=grid, v0_m_s=v0, noise_var=noise, **values)
     return WindowResult(window, record, (), dropout, worst_gap, parts)
 
@@ -334,17 +334,22 @@ def _on_grid(parts: Mapping[str, SignalSeries], grid: FloatArray, tol_s: float =
     return True
 
 
-def _noise_var(parts: Mapping[str, SignalSeries], window: Window,
-               dt_s: float) -> tuple[float, float, float] | None:
-    """Noise variances of alpha, q, a_z on the grid, from the samples at their own times."""
+def _noise_var(parts: Mapping[str, SignalSeries], window: Window, dt_s: float,
+               band_hz: tuple[float, float] | None) -> tuple[float, float, float] | None:
+    """Noise variances of alpha, q, a_z on the grid, from the samples at their own times (the
+    divided-difference order for the band's top, :func:`.fourier.noise_order`; without a band,
+    order 4)."""
     out = []
     for name in ("alpha_rad", "q_rad_s", "az_g"):
         s = parts[name].between(window.t0_s, window.t1_s)
-        try:
-            sigma = white_noise_sigma_at(s.t_s, s.values)
-        except DataError:
+        if s.t_s.size < 2:
             return None
         mean_interval = (s.t_s[-1] - s.t_s[0]) / (s.t_s.size - 1)
+        order = 4 if band_hz is None else noise_order(float(mean_interval), band_hz[1])
+        try:
+            sigma = white_noise_sigma_at(s.t_s, s.values, order)
+        except DataError:
+            return None
         out.append(sigma * sigma * max(1.0, mean_interval / dt_s))
     return out[0], out[1], out[2]
 

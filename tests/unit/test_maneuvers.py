@@ -140,10 +140,19 @@ def test_ardupilots_40_hz_in_50_hz_slots_is_accepted() -> None:
 
 @given(st.integers(0, 2**32 - 1))
 def test_random_loss_of_20_percent_on_every_signal_is_accepted(seed: int) -> None:
+    """Accepted unless the loss happened to leave a gap beyond the band's limit (ten losses in
+    a row: about one example in 400), which is then the only reason given."""
     rng = np.random.default_rng(seed)
-    res = extract(Window(3.0, 9.0), _thinned(lambda _, t: rng.random(t.size) >= 0.2),
-                  checks=BAND)
-    assert res.ok, res.reasons
+    signals = _thinned(lambda _, t: rng.random(t.size) >= 0.2)
+    res = extract(Window(3.0, 9.0), signals, checks=BAND)
+    limit = BAND.gap_limit_s()
+    long_gaps = [n for n in SIGNAL_FIELDS
+                 if np.max(np.diff(signals[n].between(3.0 - limit, 9.0 + limit).t_s)) > limit]
+    if not long_gaps:
+        assert res.ok, res.reasons
+    else:
+        assert not res.ok and all("gap of" in r for r in res.reasons), res.reasons
+        assert {r.split(":")[0] for r in res.reasons} <= set(long_gaps), (res.reasons, long_gaps)
 
 
 def test_a_burst_longer_than_the_band_allows_is_refused_naming_the_gap() -> None:

@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from groundtune.core.fourier import white_noise_sigma, white_noise_sigma_at
+from groundtune.core.fourier import noise_order, white_noise_sigma, white_noise_sigma_at
 from groundtune.core.maneuvers import Window, WindowChecks, extract
 from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
@@ -55,6 +55,31 @@ def test_sigma_from_samples_at_their_own_times_is_within_10_percent(rate_hz: obj
             est.append(white_noise_sigma_at(r.t_s[keep], getattr(r, name)[keep]))
         ratio = _pooled(est) / DEFAULT_SENSOR_SIGMA[name]
         assert abs(ratio - 1.0) <= 0.10, (rate_hz, name, ratio)
+
+
+def test_ten_hz_streams_need_the_higher_order_the_band_chooses() -> None:
+    """A link budget's 10-Hz streams (every fifth 50-Hz sample): at order 4 the 2-Hz response
+    leaks into q's estimate (1.45x its sigma measured); the order :func:`noise_order` picks for
+    the 2-Hz band is within 10 % for alpha, q and a_z. Six maneuvers pooled."""
+    recs = [fly_maneuver(make_simulation(sim_config(SC), seed=s), SC.excitation_spec(),
+                         lead_s=1.5, tail_s=1.5) for s in range(1, 7)]
+    order = noise_order(0.1, 2.0)
+    assert order > 4
+    for name in NOISY:
+        est = {o: _pooled([white_noise_sigma_at(r.t_s[j::5], getattr(r, name)[j::5], o)
+                           for j, r in enumerate(recs)]) / DEFAULT_SENSOR_SIGMA[name]
+               for o in (4, order)}
+        assert abs(est[order] - 1.0) <= 0.10, (name, est)
+    q4 = _pooled([white_noise_sigma_at(r.t_s[j::5], r.q_rad_s[j::5], 4)
+                  for j, r in enumerate(recs)]) / DEFAULT_SENSOR_SIGMA["q_rad_s"]
+    assert q4 > 1.2  # what order 4 would have read: the test can tell them apart
+
+
+def test_noise_order_keeps_order_4_at_20_hz_and_up_and_caps_at_the_largest() -> None:
+    assert [noise_order(h, 2.0) for h in (0.02, 0.025, 0.05)] == [4, 4, 4]
+    assert noise_order(0.1, 2.0) == 8
+    assert noise_order(0.1, 1.0) == 4
+    assert noise_order(1.0, 2.0) == 8  # nothing is good enough: the largest
 
 
 @pytest.mark.parametrize("rate_hz", [20.0, 40.0])
