@@ -99,8 +99,11 @@ def test_truth_over_mavlink_matches_the_loop_in_process(name: str) -> None:
     assert link.zeta == pytest.approx(inproc.zeta, rel=0.015)
     assert link.omega_n_rad_s == pytest.approx(inproc.omega_n_rad_s, rel=0.015)
     # the largest change between the first and last period over 57 harmonics: at ~3 Hz, where
-    # |theta/theta_cmd| is small, the stick's integer steps and 20-ms frames show (~5 %)
-    assert link.period_spread < 0.10
+    # |theta/theta_cmd| is small, the stick's integer steps and 20-ms frames show (~5 % on a
+    # quiet machine; 0.10-0.14 measured in loaded clean-clone suite runs, PX4 and ArduPlane,
+    # with zeta and omega_n still within 1.5 %); what it guards against is a stick that lost
+    # its pacing (a free-running SITL on a loaded machine: up to 2.3)
+    assert link.period_spread < 0.2
 
 
 def test_cli_prints_json_then_a_table(capsys: pytest.CaptureFixture[str]) -> None:
