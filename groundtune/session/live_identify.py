@@ -175,7 +175,7 @@ class IdentificationHandling:
         f_lo, f_hi = opts.band_hz
         opts = dataclasses.replace(opts, band_hz=(max(f_lo, 2.0 / span), f_hi))
         try:
-            res = extract_window(self.tel, Window(t_start, now),
+            res = extract_window(self.tel, Window(t_start, now), band_hz=opts.band_hz,
                                  unused=scenario_unused_signals(self.scenario))
             if res.record is None:
                 return False
