@@ -8,7 +8,10 @@ Modules in data-flow order:
 - ``model/``     pure physics: atmosphere, aerodynamic tables + calibration, propulsion,
                  6-DOF rigid body, RK4 integration, trim, numerical linearization
 - ``fcs/``       stability augmentation, actuators, sensors, Dryden turbulence, scripted pilot
-- ``sim``        Simulation: airframe + FCS + sensors advanced in vehicle time
+- ``sim_build``  the parts a Simulation is built from: default airframe + trim (cached),
+                 outer loops, turbulence
+- ``envelope``   the flight envelope (departure_reason) and VehicleDeparted
+- ``sim``        Simulation: airframe + FCS + sensors advanced in vehicle time; fly_maneuver
 - ``truth/``     the truth: the estimator-free equivalent-system match at given gains
 - ``params``     a sans-I/O parameter server over the one table of vehicle parameters
 - ``param_table`` that table (names, types, defaults, bounds) and the value encodings

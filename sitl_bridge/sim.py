@@ -18,104 +18,45 @@ to zero). The model holds only inside its flight envelope: when the air-relative
 integrating a tumbling airframe on clamped tables into overflow. With numba installed the
 default airframe runs on a compiled path (:mod:`sitl_bridge.model._jit`, same equations and
 step boundaries); otherwise pure Python.
+
+The envelope and its error are :mod:`sitl_bridge.envelope`, the parts a Simulation is built from
+(the cached default airframe and trim, outer loops, turbulence) :mod:`sitl_bridge.sim_build`;
+their public names are importable from here too.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from groundtune.errors import GroundtuneError
-from sitl_bridge.aero_data import default_aero
 from sitl_bridge.config import DEFAULT_SENSOR_SIGMA, SimConfig
+from sitl_bridge.envelope import (
+    ALPHA_ENVELOPE_RAD,
+    MIN_AIRSPEED_FRACTION,
+    VehicleDeparted,
+    departure_reason,
+)
 from sitl_bridge.fcs.actuator import ActuatorSpec, TransportDelay, actuator_rate
-from sitl_bridge.fcs.outer import Autothrottle, AutothrottleSpec, SafetyPilot, SafetyPilotSpec
 from sitl_bridge.fcs.pilot import ScriptedPilot
 from sitl_bridge.fcs.sas import SasGains, sas_command
 from sitl_bridge.fcs.sensors import SensorModel, SensorSample
-from sitl_bridge.fcs.turbulence import DrydenTurbulence
 from sitl_bridge.model._jit import FastPlant, make_fast_plant
 from sitl_bridge.model.integration import rk4_step
 from sitl_bridge.model.plant import NO_GUST, Plant, TrimResult
-from sitl_bridge.model.ultrastick120 import UltraStick120
 from sitl_bridge.personalities import PitchAutopilot, make_autopilot
+from sitl_bridge.sim_build import default_plant, default_trim, make_outer_loops, make_turbulence
 
 if TYPE_CHECKING:
     from groundtune.core.excitation import ExcitationSpec
     from groundtune.core.record import ShortPeriodRecord
 
 __all__ = ["Simulation", "SensorSample", "VehicleDeparted", "fly_maneuver", "default_plant",
-           "default_trim", "ALPHA_ENVELOPE_RAD", "MIN_AIRSPEED_FRACTION"]
+           "default_trim", "ALPHA_ENVELOPE_RAD", "MIN_AIRSPEED_FRACTION", "departure_reason"]
 
 _TOL_S = 1e-9
-ALPHA_ENVELOPE_RAD = (math.radians(-90.0), math.radians(90.0))
-"""Air-relative α [rad] outside which the airframe has departed: air from behind (a tumble or
-tail slide). The tables span −15°…40° and are read at their edge beyond; in reversed flow the
-stability-axis transform turns roll damping into roll propulsion and the state overflows."""
-MIN_AIRSPEED_FRACTION = 0.2
-"""Air-relative speed below this fraction of the trim airspeed is a departure (tail slide)."""
-
-
-class VehicleDeparted(GroundtuneError):
-    """The simulated airframe left its flight envelope (tumble, deep stall, non-finite state).
-
-    Physics, not a software fault: usually gains that destabilise the aircraft at large
-    amplitude. The simulation refuses to advance further.
-
-    Attributes
-    ----------
-    time_s : vehicle time of the detection [s].
-    state : the 13 states (12 airframe states, then the elevator [rad]) at that time.
-    gains : SAS gains in effect (k_alpha [rad/rad], k_q [s]).
-    reason : which limit was crossed, with the value.
-    """
-
-    def __init__(self, time_s: float, state: tuple[float, ...], gains: tuple[float, float],
-                 reason: str) -> None:
-        self.time_s, self.state, self.gains, self.reason = time_s, state, gains, reason
-        super().__init__(f"vehicle departed at t = {time_s:.3f} s: {reason} (gains k_alpha = "
-                         f"{gains[0]:.4g}, k_q = {gains[1]:.4g}; state u, v, w, p, q, r = "
-                         f"{', '.join(f'{v:.3g}' for v in state[:6])})")
-
-
-def departure_reason(x: Sequence[float], gust: Sequence[float], v_trim_m_s: float) -> str | None:
-    """Why the state ``x`` is outside the flight envelope, or None when it is inside.
-
-    Parameters
-    ----------
-    x : plant state (u, v, w [m/s] first; see :data:`sitl_bridge.model.plant.STATE_NAMES`).
-    gust : wind in body axes (u, v, w [m/s], then rates) the airframe flies through.
-    v_trim_m_s : the trim airspeed [m/s] (the speed limit is a fraction of it).
-    """
-    if not all(math.isfinite(v) for v in x):
-        return "non-finite state"
-    ua, va, wa = x[0] - gust[0], x[1] - gust[1], x[2] - gust[2]
-    speed = math.sqrt(ua * ua + va * va + wa * wa)
-    if speed < MIN_AIRSPEED_FRACTION * v_trim_m_s:
-        return (f"airspeed {speed:.2f} m/s below {MIN_AIRSPEED_FRACTION:g} x trim "
-                f"({MIN_AIRSPEED_FRACTION * v_trim_m_s:.2f} m/s)")
-    alpha = math.atan2(wa, ua)
-    lo, hi = ALPHA_ENVELOPE_RAD
-    if not lo <= alpha <= hi:
-        return (f"angle of attack {math.degrees(alpha):.1f} deg outside "
-                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg")
-    return None
-
-
-@lru_cache(maxsize=8)
-def default_plant(advance_ratio: float = 0.7) -> UltraStick120:
-    """The calibrated Ultra Stick 120 (cached: building the tables takes a few ms)."""
-    return UltraStick120(default_aero(advance_ratio=advance_ratio))
-
-
-@lru_cache(maxsize=64)
-def default_trim(airspeed_m_s: float, altitude_m: float, advance_ratio: float = 0.7) -> TrimResult:
-    """Trim of :func:`default_plant` (cached)."""
-    return default_plant(advance_ratio).trim(airspeed_m_s, altitude_m)
 
 
 class Simulation:
@@ -150,7 +91,7 @@ class Simulation:
         sigma = {k: v * config.noise_scale for k, v in DEFAULT_SENSOR_SIGMA.items()}
         self._sensor_model = SensorModel(sigma, dict(config.sensor_biases),
                                          np.random.default_rng(sens_ss))
-        self._turbulence = self._make_turbulence(np.random.default_rng(turb_ss))
+        self._turbulence = make_turbulence(config, self.plant, np.random.default_rng(turb_ss))
         self._excitations = 0
         self._gust = NO_GUST
         self._act = ActuatorSpec(config.actuator_tau_s, config.transport_delay_s,
@@ -175,7 +116,7 @@ class Simulation:
         if autopilot_params:
             self.set_autopilot_params(autopilot_params)
         self.pilot = ScriptedPilot()
-        self._autothrottle, self._hold = self._make_outer_loops()
+        self._autothrottle, self._hold = make_outer_loops(config, self._trim)
         self._t = 0.0
         self._n_grid = self._n_fcs = self._n_sens = 0
         self._recording: list[SensorSample] | None = None
@@ -373,23 +314,6 @@ class Simulation:
             self._departed = VehicleDeparted(self._t, tuple(self._x), self.gains, reason)
             raise self._departed
 
-    def _make_outer_loops(self) -> tuple[Autothrottle | None, SafetyPilot | None]:
-        cfg, trim = self.config, self._trim
-        dt = 1.0 / cfg.fcs_rate_hz
-        at = (Autothrottle(AutothrottleSpec(cfg.autothrottle_kp, cfg.autothrottle_ki,
-                                            lag_tau_s=cfg.throttle_lag_s,
-                                            energy_weight=cfg.autothrottle_energy_weight),
-                           trim.airspeed_m_s, trim.altitude_m, trim.throttle, dt)
-              if cfg.autothrottle else None)
-        hold = (SafetyPilot(SafetyPilotSpec(cfg.safety_pilot_k_theta, cfg.safety_pilot_k_h,
-                                            lag_tau_s=cfg.safety_pilot_lag_s,
-                                            release_s=cfg.safety_pilot_release_s,
-                                            k_v=cfg.safety_pilot_k_v,
-                                            fade_tau_s=cfg.safety_pilot_fade_s),
-                            trim.state[7], trim.altitude_m, dt, trim.airspeed_m_s)
-                if cfg.safety_pilot else None)
-        return at, hold
-
     def _outer_tick(self, t: float) -> None:
         """Autothrottle and safety pilot from the latest sensor sample (one sample old)."""
         s = self._sample
@@ -399,14 +323,6 @@ class Simulation:
             self._u3[2] = thr
         if self._hold is not None:
             self._hold.update(t, s.pitch_rad, s.altitude_m, s.airspeed_m_s)
-
-    def _make_turbulence(self, rng: np.random.Generator) -> DrydenTurbulence | None:
-        cfg = self.config
-        if cfg.turbulence_w20_m_s <= 0.0:
-            return None
-        span = float(getattr(getattr(self.plant, "geometry", None), "span_m", 1.9))
-        return DrydenTurbulence(cfg.turbulence_w20_m_s, cfg.altitude_m, cfg.airspeed_m_s, span,
-                                1.0 / cfg.integration_rate_hz, rng)
 
     def _rk4(self, x: list[float], h: float) -> list[float]:
         return rk4_step(self._deriv, self._t, x, h)
