@@ -14,86 +14,40 @@ chunks, polls the sockets between chunks, and waits for TCP clients that fall be
 HEARTBEAT goes out at its vehicle-time rate and at least once per wall-clock second.
 With ``reader_lead_s`` the clock (paced or lock-step) also waits for the ground station's read
 reports (sitl_bridge.server.pacing; the built-in SITL of ``groundtune tune`` only).
+
+:class:`ServerConfig` is :mod:`sitl_bridge.server.config` (importable from here too); the socket
+side of the loop (channels, reading and dispatching input, the ``select`` wait) is the mixin
+:class:`sitl_bridge.server.socket_loop.SocketLoop`.
 """
 
 from __future__ import annotations
 
 import math
-import select
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from groundtune.errors import GroundtuneError
 from sitl_bridge.params import ParamServer
+from sitl_bridge.server.config import ServerConfig
 from sitl_bridge.server.pacing import ReaderPace
 from sitl_bridge.server.simulation import make_simulation
+from sitl_bridge.server.socket_loop import SocketLoop
 from sitl_bridge.server.telemetry import Frame, stream_message
-from sitl_bridge.server.transport import (
-    Channel,
-    Peer,
-    Signing,
-    TcpChannel,
-    TcpListener,
-    UdpChannel,
-)
+from sitl_bridge.server.transport import Signing, TcpChannel, TcpListener, UdpChannel
 from sitl_bridge.server.vehicle import Vehicle
 
 __all__ = ["ServerConfig", "SitlServer", "make_simulation"]
 
 LOCKSTEP_CHUNK_US = 20_000
 MAX_LAG_S = 0.25  # wall seconds the paced clock may lag before it re-anchors
-INPUT_BUDGET_S = 0.005  # wall time spent reading input per loop turn, at most
-UDP_BATCH = 64
 _MAV_SEVERITY_CRITICAL = 2
 
 
-@dataclass(frozen=True)
-class ServerConfig:
-    """How to run the endpoint.
-
-    Attributes
-    ----------
-    udp_target : (host, port) or None
-        Where UDP telemetry goes (besides whoever speaks); None disables UDP entirely unless
-        ``udp_bind`` is set.
-    udp_bind : (host, port)
-        Local UDP address (port 0: ephemeral).
-    tcp : (host, port) or None
-        TCP server address (port 0: ephemeral); None for no TCP.
-    speedup : float
-        1.0 real time, N× real time, ``math.inf`` lock-step as fast as possible.
-    seed : int
-        Seed of all noise.
-    signing_key : bytes or None
-        32-byte MAVLink 2 signing key; None: no signing.
-    params_file : Path or None
-        Loaded at start if it exists; target of PREFLIGHT_STORAGE.
-    rates_hz : dict or None
-        Initial stream rates by message id (None: the defaults of telemetry.py).
-    reader_lead_s : float or None
-        Hold the vehicle clock while it is this many vehicle seconds ahead of the ground
-        station's read reports (a simulator's courtesy; a real vehicle does not wait); None:
-        never wait (sitl_bridge.server.pacing).
-    """
-
-    udp_target: tuple[str, int] | None = ("127.0.0.1", 14550)
-    udp_bind: tuple[str, int] = ("127.0.0.1", 0)
-    tcp: tuple[str, int] | None = None
-    speedup: float = 1.0
-    seed: int = 0
-    signing_key: bytes | None = None
-    params_file: Path | None = None
-    rates_hz: dict[int, float] | None = field(default=None, hash=False)
-    reader_lead_s: float | None = None
-
-
-class SitlServer:
+class SitlServer(SocketLoop):
     """The MAVLink endpoint of the SITL. Sockets are bound by the constructor.
 
     Parameters
@@ -107,8 +61,8 @@ class SitlServer:
         parameter file applied).
     """
 
-    def __init__(self, config: ServerConfig = ServerConfig(), sim: Any = None,
-                 params: ParamServer | None = None) -> None:
+    def __init__(self, config: ServerConfig = ServerConfig(),  # noqa: B008 - frozen value
+                 sim: Any = None, params: ParamServer | None = None) -> None:
         self.config = config
         self.sim = sim if sim is not None else make_simulation(seed=config.seed)
         from sitl_bridge.server.vehicles import vehicle_class
@@ -289,14 +243,6 @@ class SitlServer:
             self._boot_unix_s = time.time() - self._vt_us / 1e6 / self.config.speedup
 
     # --- loop pieces -------------------------------------------------------------------------
-    def _channels(self) -> list[Channel]:
-        chans: list[Channel] = [self.udp] if self.udp is not None else []
-        return chans + [c for c in self.tcp_clients if not c.closed]
-
-    def _broadcast(self, msg: Any) -> None:
-        for chan in self._channels():
-            chan.send(msg)
-
     def _advance_to(self, target_us: int) -> None:
         while True:
             due = self.scheduler.next_due_us()
@@ -366,62 +312,7 @@ class SitlServer:
                 chan.send(self.vehicle.param_value(index))  # type: ignore[union-attr]
         self.vehicle.pending_lists.clear()
 
-    def _read_input(self) -> None:
-        deadline = time.monotonic() + INPUT_BUDGET_S
-        if self.listener is not None:
-            self._accept()
-        if self.udp is not None:
-            udp = self.udp
-            while time.monotonic() < deadline:
-                if udp.receive(UDP_BATCH, lambda p, m: self._dispatch(p, m, udp)) < UDP_BATCH:
-                    break
-        for client in self.tcp_clients:
-            if time.monotonic() >= deadline:
-                break
-            client.receive(self._dispatcher(client))
-
-    def _accept(self) -> None:
-        assert self.listener is not None
-        while (conn := self.listener.accept()) is not None:
-            sock, addr = conn
-            self.tcp_clients.append(TcpChannel(self.signing, sock, addr, self._link_seq))
-            self._link_seq = (self._link_seq % 255) + 1
-
-    def _dispatcher(self, chan: Channel) -> Callable[[Peer, list[Any]], None]:
-        return lambda peer, msgs: self._dispatch(peer, msgs, chan)
-
-    def _dispatch(self, peer: Peer, msgs: list[Any], chan: Channel) -> None:
-        out = (chan.send, self._broadcast)
-        for msg in msgs:
-            if self.pace is not None and self.pace.note(msg):
-                continue
-            try:
-                self.vehicle.handle(msg, id(chan), out)
-            except Exception as err:  # noqa: BLE001 - one bad message must not down the vehicle
-                self.handler_errors += 1
-                if self.handler_errors <= 10:
-                    print(f"sitl_bridge: {peer.label}: {msg.get_type()} not handled: {err!r}",
-                          file=sys.stderr)
-
     def _account(self, turn0: float) -> None:
         busy = time.monotonic() - turn0
         self._busy_s = 0.98 * self._busy_s + 0.02 * busy
         self._load_permille = int(1000 * min(1.0, self._busy_s / 0.02))
-
-    def _wait(self, timeout: float) -> None:
-        socks: list[Any] = [self._wake_r]
-        if self.udp is not None:
-            socks.append(self.udp.sock)
-        if self.listener is not None:
-            socks.append(self.listener.sock)
-        socks += [c.sock for c in self.tcp_clients]
-        writers = [c.sock for c in self.tcp_clients if c.out]
-        try:
-            readable, _, _ = select.select(socks, writers, [], timeout)
-        except (OSError, ValueError):
-            return
-        if self._wake_r in readable:
-            try:
-                self._wake_r.recv(64)
-            except OSError:
-                pass
