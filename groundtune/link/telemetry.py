@@ -6,7 +6,7 @@ raw samples of each profile signal with the vehicle time of the message (``time_
 happens when a series is asked for, with the calibration parameters known then; PARAM_VALUE
 messages for those parameters update the calibration as they pass (so a tlog that recorded the
 parameter read replays with the vehicle's own calibration). Samples that arrive out of order are
-sorted, and exact duplicates (same vehicle time) are kept once.
+sorted, and of samples at one vehicle time one is kept (:meth:`Telemetry.series`).
 """
 
 from __future__ import annotations
@@ -128,19 +128,26 @@ class Telemetry:
     # -- output --------------------------------------------------------------------------------
 
     def series(self, name: str) -> SignalSeries:
-        """Samples of signal ``name`` in SI, sorted by vehicle time, duplicates and invalid
-        samples removed."""
+        """Samples of signal ``name`` in SI, sorted by vehicle time, invalid samples removed,
+        one sample per vehicle time. At a time the message carries itself, the last received
+        (the vehicle's newer state: the excitation marker's periodic 0 and the command's new
+        number can share a millisecond, and keeping the 0 started the maneuver's window one
+        marker period, 0.1 s, late); at the latest vehicle time seen (a message without a time
+        field), the first (the nearest to that time)."""
         self.profile.require([name])
         t = np.asarray(self._t[name], dtype=np.float64)
         raw = np.asarray(self._raw[name], dtype=np.float64)
-        order = np.argsort(t, kind="stable")
+        order = np.argsort(t, kind="stable")  # receive order within one vehicle time
         t, raw = t[order], raw[order]
-        if t.size:
-            keep = np.concatenate(([True], np.diff(t) > 0.0))
-            t, raw = t[keep], raw[keep]
         values = self.profile.convert(name, raw, self.params)
         ok = np.isfinite(values)
-        return SignalSeries(t[ok], values[ok])
+        t, values = t[ok], values[ok]
+        if t.size:
+            later = np.diff(t) > 0.0
+            own_time = bool(self.profile.sources[name].time_field)
+            keep = np.concatenate((later, [True]) if own_time else ([True], later))
+            t, values = t[keep], values[keep]
+        return SignalSeries(t, values)
 
     def all_series(self) -> dict[str, SignalSeries]:
         """Every signal of the profile that has a source."""

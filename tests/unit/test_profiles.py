@@ -102,6 +102,28 @@ def test_telemetry_calibration_duplicates_foreign_and_wrap() -> None:
     np.testing.assert_allclose(np.diff(t), [0.01999, 0.00501], rtol=1e-9)
 
 
+def test_a_marker_set_in_the_millisecond_of_its_periodic_zero_starts_the_window_there() -> None:
+    """The SITL's excitation command sends EXC_ID = n at its own vehicle time, which can be that
+    of the periodic EXC_ID = 0 sent just before (seen in a live session: the window then began
+    at the next 10-Hz sample, 0.1 s late). At one vehicle time the last received sample is the
+    vehicle's state; a time-less message (stamped with the latest time seen) keeps the first."""
+    from groundtune.link.telemetry import find_windows
+
+    vehicle = new_codec(1, 1)
+    tel = Telemetry(SITL)
+    for ms, value in ((9900, 0), (10000, 0), (10000, 2), (10100, 2), (10200, 2), (10210, 0)):
+        tel.feed(_pkt(vehicle, vehicle.named_value_int_encode(ms, b"EXC_ID", value)))
+    marker = tel.series("excitation_id")
+    np.testing.assert_allclose(marker.t_s, [9.9, 10.0, 10.1, 10.2, 10.21])
+    np.testing.assert_array_equal(marker.values, [0, 2, 2, 2, 0])
+    (window,) = find_windows(tel, "markers", lead_s=1.5, tail_s=1.5)
+    assert window.t0_s == pytest.approx(10.0 - 1.5) and window.t1_s == pytest.approx(10.21 + 1.5)
+    for airspeed in (20.0, 21.0):  # VFR_HUD has no time: both at the marker's latest, 10.21 s
+        tel.feed(_pkt(vehicle, vehicle.vfr_hud_encode(airspeed, airspeed, 0, 50, 0.0, 0.0)))
+    speed = tel.series("airspeed_m_s")
+    assert list(speed.t_s) == pytest.approx([10.21]) and list(speed.values) == [20.0]
+
+
 def test_forget_before_bounds_the_buffers() -> None:
     vehicle = new_codec(1, 1)
     tel = Telemetry(SITL)
