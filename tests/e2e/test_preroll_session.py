@@ -1,0 +1,212 @@
+"""End to end: a live session with a pre-rolled maneuver 1 (issue 14) over real MAVLink on
+loopback against the built-in SITL: ``scenarios/paper_fr_pair.toml`` with ``[excitation]
+preroll_s = 1.5``, flown by ``groundtune tune`` as an operator runs it (default ``--speedup``).
+
+Maneuver 1 (the open loop, one multisine: ``sign_pair_from = 2``) plays the period's last 1.5 s
+after the quiet lead and then the period, onboard (MAV_CMD_USER_1 param7): its window is
+1.5 + 1.5 + 10 + 1.5 = 14.5 s and it is identified on exactly the period, 3-13 s into the
+window. The later maneuvers are sign pairs as without the pre-roll (26-s windows, no pre-roll).
+``groundtune replay`` of the session's tlog reproduces every maneuver's estimates.
+
+Nothing is asserted on the truth: maneuver 1 of this run read zeta -0.5 %, omega_n +0.1 % of
+it (the same seed without the pre-roll: -2.1 %, -1.5 %), but a single live run is not a
+statistic (tests/integration/test_preroll_sitl.py judges the pre-roll in process).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from groundtune.commands._id_settings import IdentificationSettings
+from groundtune.commands.replay import replay_with_settings
+from groundtune.core.excitation import generate
+from groundtune.core.identify import identify
+from groundtune.protocol import session as ses
+from groundtune.session.journal import read_journal
+from groundtune.session.scenario import SCENARIO_DIR, Scenario, load_scenario
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
+
+PREROLL_S = 1.5
+REL = 1e-9  # as tests/e2e/test_replay_reproduces_session.py
+DT_S = 0.02  # RC_CHANNELS at 50 Hz of vehicle time
+ENV = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    text: str
+    returncode: int
+    out: Path
+    scenario: Scenario
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    tmp = tmp_path_factory.mktemp("preroll")
+    text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
+    assert text.count("\nsign_pair_from = 2 ") == 1
+    text = text.replace("\nsign_pair_from = 2 ", f"\npreroll_s = {PREROLL_S}\nsign_pair_from = 2 ")
+    path = tmp / "paper_fr_pair_preroll.toml"
+    path.write_text(text, encoding="utf-8")
+    scenario = load_scenario(path)
+    assert scenario.excitation["preroll_s"] == PREROLL_S
+    out = tmp / "run"
+    proc = subprocess.run([sys.executable, "-m", "groundtune", "tune", "--scenario", str(path),
+                           "--out", str(out), "--no-rrd"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          timeout=900, check=False, env=ENV)
+    return Run(proc.stdout, proc.returncode, out, scenario)
+
+
+def _identified(run: Run) -> list[ses.Identify]:
+    return [c for e in read_journal(run.out / "journal.jsonl").entries for c in e.commands
+            if isinstance(c, ses.Identify)]
+
+
+def _notes(run: Run) -> list[dict[str, Any]]:
+    return [n["data"] for n in read_journal(run.out / "journal.jsonl").notes
+            if n.get("what") == "identification"]
+
+
+def _stick(tlog: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Vehicle time [s], the stick as ``RC2_TRIM - chan2_raw`` [us] (proportional to eta:
+    sitl_bridge.server.mapping), and every STATUSTEXT."""
+    log = mavutil.mavlink_connection(str(tlog))
+    t, v, texts = [], [], []
+    while (m := log.recv_match(type=["RC_CHANNELS", "STATUSTEXT"])) is not None:
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        else:
+            t.append(m.time_boot_ms / 1000.0)
+            v.append(1500.0 - m.chan2_raw)
+    order = np.argsort(t)
+    return np.asarray(t)[order], np.asarray(v)[order], texts
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def test_the_session_completes(run: Run) -> None:
+    """Converged (0), or not converged with the pre-session gains restored (1)."""
+    assert run.returncode in (0, 1), run.text
+    assert read_journal(run.out / "journal.jsonl").entries[-1].state == "done", run.text
+    if run.returncode == 1:
+        assert "pre-session gains restored and confirmed: yes" in run.text, run.text
+    assert len(_notes(run)) == len(_identified(run)) >= 2, run.text
+
+
+def test_maneuver_1_flies_the_pre_roll_and_the_sign_pairs_do_not(run: Run) -> None:
+    """The journal's plans and windows, the vehicle's STATUSTEXT and the stick it reports:
+    maneuver 1 plays the period's last ``preroll_s`` from ``lead_s`` into its window, then the
+    period; the sign pairs after it play none."""
+    sc = run.scenario
+    lead, tail, period = (sc.excitation[k] for k in ("lead_s", "tail_s", "duration_s"))
+    cmds = _identified(run)
+    first, later = cmds[0], cmds[1:]
+    assert first.maneuver == 0 and first.excitation.sign_pair_gap_s == 0.0
+    assert first.excitation.spec_preroll_s == PREROLL_S
+    assert first.excitation.period_s == (lead + PREROLL_S, period)
+    assert first.end_s - first.start_s == pytest.approx(lead + PREROLL_S + period + tail, abs=0.3)
+    for c in later:
+        assert c.excitation.sign_pair and c.excitation.spec_preroll_s == 0.0, c
+        assert c.excitation.period_s is None, c
+        assert c.end_s - c.start_s == pytest.approx(lead + 2 * period + 3.0 + tail, abs=0.3), c
+    t, stick, texts = _stick(run.out / "flight.tlog")
+    announced = [x for x in texts if x.startswith("EXC ") and ":" in x]
+    assert len(announced) == len(cmds), texts  # nothing flown again
+    assert f"pre-roll {PREROLL_S:g}s" in announced[0] and "pair gap" not in announced[0], texts
+    assert all("pair gap 3s" in x and "pre-roll" not in x for x in announced[1:]), texts
+    for c in cmds:
+        flown = c.excitation
+        spec = dataclasses.replace(sc.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s,
+                                   preroll_s=flown.spec_preroll_s)
+        signal = generate(spec, DT_S)
+        grid = np.arange(0.0, float(signal.t_s[-1]), DT_S)
+        # where in the window the flown stick fits the planned signal best: at lead_s
+        lags = np.arange(lead - 0.3, lead + 0.3 + 1e-9, DT_S)
+        fits = [_corr(np.interp(c.start_s + lag + grid, t, stick), signal.u_rad[:grid.size])
+                for lag in lags]
+        best = int(np.argmax(fits))
+        assert abs(lags[best] - lead) <= 2 * DT_S and fits[best] > 0.99, (c.maneuver, lags[best],
+                                                                          fits[best])
+        quiet = np.interp(c.start_s + np.arange(0.0, lead - 0.1, DT_S), t, stick)
+        assert np.max(np.abs(quiet)) <= 1.0, (c.maneuver, quiet)  # the quiet lead (PWM, us)
+    # maneuver 1's stick moves from lead_s on and its first preroll_s is the period's end (from
+    # one sample in: the stick steps onto the signal, and between the window's grid and the
+    # vehicle's samples the first point interpolates the step)
+    into = np.arange(DT_S, PREROLL_S, DT_S)
+    pre = np.interp(first.start_s + lead + into, t, stick)
+    end = np.interp(first.start_s + lead + period + into, t, stick)
+    assert np.std(pre) > 5.0, pre  # 1 deg of 25 = 20 us peak
+    assert _corr(pre, end) > 0.99 and np.max(np.abs(pre - end)) <= 2.0, (pre, end)
+
+
+def test_maneuver_1_is_identified_on_its_period(run: Run) -> None:
+    """The session's estimate of maneuver 1 is the identification of its record's period
+    (``IdentifyOptions.period_s``), not of the whole record: the record the session had (as
+    ``replay`` rebuilds it from the tlog) identified on the period equals the journal within
+    ``REL``, identified whole it does not."""
+    journal = run.out / "journal.jsonl"
+    sc = run.scenario
+    settings = IdentificationSettings(scenario=sc, options=sc.identify_options(),
+                                      hold_tau=bool(sc.strategy["hold_tau"]), source="test",
+                                      overrides=(), journal=journal)
+    outcome = replay_with_settings(run.out / "flight.tlog", settings).maneuvers[0]
+    record, flown = outcome.extraction.record, _identified(run)[0].excitation
+    assert record is not None, outcome.error
+    note = _notes(run)[0]
+    options = sc.identify_options(None, flown)
+    on_period = identify(record, options)
+    whole = identify(record, dataclasses.replace(options, period_s=None, excited_hz=None))
+    assert record.duration_s == pytest.approx(14.5, abs=0.3)
+    lines = np.asarray(on_period.freq_hz)
+    assert np.allclose(np.diff(lines), 1.0 / flown.duration_s), lines  # the period's DFT bins
+    want = np.asarray(note["metrics"])
+    assert np.all(np.abs(on_period.metrics.values - want) <= REL * np.abs(want)), (
+        on_period.metrics.values, want)
+    assert np.max(np.abs(np.asarray(whole.metrics.values) / want - 1.0)) > 1e-4, (
+        whole.metrics.values, want)
+
+
+def _close(a: Any, b: Any) -> bool:
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return x.shape == y.shape and bool(np.all(np.abs(x - y) <= REL * np.maximum(np.abs(y),
+                                                                                1e-12)))
+
+
+def test_replay_of_the_tlog_reproduces_every_maneuver(run: Run) -> None:
+    """``groundtune replay FILE --json`` (settings, windows, plans and held delays from the
+    journal beside the tlog) returns every maneuver's delay, theta and metrics as the session
+    journaled them, within ``REL`` relative; maneuver 1 on its period, the rest as sign pairs."""
+    notes = _notes(run)
+    proc = subprocess.run([sys.executable, "-m", "groundtune", "replay",
+                           str(run.out / "flight.tlog"), "--json"],
+                          capture_output=True, text=True, timeout=300, check=False, env=ENV)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["settings"]["journal"], doc["settings"]
+    replayed = [m for m in doc["maneuvers"] if m["ok"]]
+    assert len(replayed) == len(notes) == len(doc["maneuvers"]), doc["maneuvers"]
+    for note, m in zip(notes, replayed, strict=True):
+        ident = m["identification"]
+        got = {"tau_s": ident["tau_s"], "theta": ident["theta"], "metrics": ident["gamma"]}
+        for key in ("tau_s", "theta", "metrics"):
+            assert _close(got[key], note[key]), (note["maneuver"], key, got[key], note[key])
+    lead = run.scenario.excitation["lead_s"]
+    period = run.scenario.excitation["duration_s"]
+    assert replayed[0]["identification"]["options"]["period_s"] == [lead + PREROLL_S, period]
+    assert all(m["identification"]["options"]["period_s"] is None for m in replayed[1:])
+    assert all(m["identification"]["options"]["sign_pair_s"] == [lead, period, 3.0]
+               for m in replayed[1:])
