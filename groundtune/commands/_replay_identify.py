@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from groundtune.commands._id_settings import IdentificationSettings
+from groundtune.commands._marker_plan import MARKER_LEAD_S, MARKER_TAIL_S, marker_window_options
 from groundtune.core.identify import Identification, IdentifyOptions, identify
 from groundtune.core.maneuvers import Window, WindowResult, explicit_windows
 from groundtune.errors import GroundtuneError
@@ -187,12 +188,16 @@ def replay_with_settings(
         return _replay_as_flown(path, prof.name, tel, reader, settings, dt_s, v0)
     for entry in reader:
         tel.feed(getattr(entry, "msg", entry))
-    found = explicit_windows(spans) if spans else find_windows(tel, detect)
+    found = explicit_windows(spans) if spans else find_windows(
+        tel, detect, lead_s=MARKER_LEAD_S, tail_s=MARKER_TAIL_S)
     outcomes: list[ManeuverOutcome] = []
     held: float | None = None
+    plan = settings.scenario.excitation_plan()
     for window in found:
         tau = opts.tau_s if opts.tau_s is not None else (held if settings.hold_tau else None)
-        one = identify_windows(tel, [window], options=replace(opts, tau_s=tau), dt_s=dt_s,
+        cut = (marker_window_options(opts, plan, window) if window.source == "excitation"
+               else opts)  # a pair's halves, a pre-rolled period: from the marker's start
+        one = identify_windows(tel, [window], options=replace(cut, tau_s=tau), dt_s=dt_s,
                                v0_m_s=v0)[0]
         if held is None and one.identification is not None:
             held = one.identification.delay.tau_s
