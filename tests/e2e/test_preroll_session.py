@@ -6,7 +6,8 @@ Maneuver 1 (the open loop, one multisine: ``sign_pair_from = 2``) plays the peri
 after the quiet lead and then the period, onboard (MAV_CMD_USER_1 param7): its window is
 1.5 + 1.5 + 10 + 1.5 = 14.5 s and it is identified on exactly the period, 3-13 s into the
 window. The later maneuvers are sign pairs as without the pre-roll (26-s windows, no pre-roll).
-``groundtune replay`` of the session's tlog reproduces every maneuver's estimates.
+``groundtune replay`` of the session's tlog reproduces every maneuver's estimates; without the
+journal (``--scenario``, windows from the excitation marker) it cuts each maneuver as it flew.
 
 Nothing is asserted on the truth: maneuver 1 of this run read zeta -0.5 %, omega_n +0.1 % of
 it (the same seed without the pre-roll: -2.1 %, -1.5 %), but a single live run is not a
@@ -18,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -49,6 +51,7 @@ class Run:
     returncode: int
     out: Path
     scenario: Scenario
+    scenario_path: Path
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +69,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
                            "--out", str(out), "--no-rrd"],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           timeout=900, check=False, env=ENV)
-    return Run(proc.stdout, proc.returncode, out, scenario)
+    return Run(proc.stdout, proc.returncode, out, scenario, path)
 
 
 def _identified(run: Run) -> list[ses.Identify]:
@@ -210,3 +213,31 @@ def test_replay_of_the_tlog_reproduces_every_maneuver(run: Run) -> None:
     assert all(m["identification"]["options"]["period_s"] is None for m in replayed[1:])
     assert all(m["identification"]["options"]["sign_pair_s"] == [lead, period, 3.0]
                for m in replayed[1:])
+
+
+def test_replay_without_the_journal_cuts_each_maneuver_as_it_flew(run: Run,
+                                                                  tmp_path: Path) -> None:
+    """``groundtune replay FILE --scenario S`` of the tlog alone: the marker's windows (their
+    own 1-s lead), maneuver 1 cut at its period and the rest into pairs by their marker runs'
+    lengths (before, maneuver 1 was refused as a pair too short and the pairs' halves cut 0.5 s
+    late: zeta -1.0 to -2.2 sigma off the journal in 7 runs). The windows are not the
+    session's (lead 1 s, not 1.5 s), so the estimates are not equal: each within 2 sigma of the
+    journal's (7 runs: maneuver 1 within 0.005 sigma, the pairs within 1.0 sigma)."""
+    tlog = tmp_path / "flight.tlog"
+    shutil.copy(run.out / "flight.tlog", tlog)
+    proc = subprocess.run([sys.executable, "-m", "groundtune", "replay", str(tlog),
+                           "--scenario", str(run.scenario_path), "--json"],
+                          capture_output=True, text=True, timeout=300, check=False, env=ENV)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert not doc["settings"]["journal"], doc["settings"]
+    notes = _notes(run)
+    assert [m["ok"] for m in doc["maneuvers"]] == [True] * len(notes), doc["maneuvers"]
+    lead, period = 1.0, run.scenario.excitation["duration_s"]  # the marker window's lead
+    options = [m["identification"]["options"] for m in doc["maneuvers"]]
+    assert options[0]["period_s"] == [lead + PREROLL_S, period] and not options[0]["sign_pair_s"]
+    assert all(o["sign_pair_s"] == [lead, period, 3.0] for o in options[1:]), options
+    for note, m in zip(notes, doc["maneuvers"], strict=True):
+        got, want = np.asarray(m["identification"]["gamma"]), np.asarray(note["metrics"])
+        sigma = np.sqrt(np.diag(np.asarray(note["metric_cov"])))
+        assert np.all(np.abs(got - want) <= 2.0 * sigma), (note["maneuver"], got, want, sigma)
