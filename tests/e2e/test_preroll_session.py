@@ -9,9 +9,15 @@ window. The later maneuvers are sign pairs as without the pre-roll (26-s windows
 ``groundtune replay`` of the session's tlog reproduces every maneuver's estimates; without the
 journal (``--scenario``, windows from the excitation marker) it cuts each maneuver as it flew.
 
-Nothing is asserted on the truth: maneuver 1 of this run read zeta -0.5 %, omega_n +0.1 % of
-it (the same seed without the pre-roll: -2.1 %, -1.5 %), but a single live run is not a
-statistic (tests/integration/test_preroll_sitl.py judges the pre-roll in process).
+The stick's fit at ``lead_s`` into each window found the marker's start lost (the window 0.1 s
+late) in 2 of 3 maneuvers of one run: groundtune.link.telemetry kept the periodic EXC_ID = 0
+sent in the command's millisecond (fixed; tests/unit/test_profiles.py).
+
+Nothing is asserted on the truth. Measured (seed 1, 20x, 2026-12-22): maneuver 1 read zeta
+-0.5..-0.0 %, omega_n -0.2..+0.3 % of it in 6 runs (without the pre-roll -2.2..-1.1 %,
+-1.9..-1.2 % in 4), and all 10 sessions converged (9 in 3 maneuvers, one in 4) with the truth at
+the final gains inside the 2 % thresholds; but single live runs are not a statistic
+(tests/integration/test_preroll_sitl.py and the README's table judge the pre-roll in process).
 """
 
 from __future__ import annotations
@@ -173,7 +179,7 @@ def test_maneuver_1_is_identified_on_its_period(run: Run) -> None:
     options = sc.identify_options(None, flown)
     on_period = identify(record, options)
     whole = identify(record, dataclasses.replace(options, period_s=None, excited_hz=None))
-    assert record.duration_s == pytest.approx(14.5, abs=0.3)
+    assert record.duration_s == pytest.approx(flown.window_s, abs=0.3)  # the whole record
     lines = np.asarray(on_period.freq_hz)
     assert np.allclose(np.diff(lines), 1.0 / flown.duration_s), lines  # the period's DFT bins
     want = np.asarray(note["metrics"])
