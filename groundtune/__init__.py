@@ -13,7 +13,8 @@ Map of the package, in data-flow order::
          (frequency-response method: core.freqresp -> core.es_match for the LOES)
       -> core.tuner (core.strategies, core.joint, core.placement) -> core.safety
       -> protocol.params (PARAM_SET + echo) -> vehicle
-    driven by protocol.session from session.app; side sinks: session.journal (JSONL),
+    driven by protocol.session (its steps in protocol.session_steps) from session.app; side
+    sinks: session.journal (JSONL),
     viz.rerun_sink, viz.report
 
 - ``errors``        the one error tree

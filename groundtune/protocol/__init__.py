@@ -2,7 +2,8 @@
 
 - ``params``           PARAM_SET -> PARAM_VALUE matching, retries (the parameter client)
 - ``param_messages``   its events, commands and results, and the value encodings
-- ``session``          the Learn-to-Fly tuning procedure as a transition table
+- ``session``          the Learn-to-Fly tuning procedure as a transition table (the handlers)
+- ``session_steps``    its states, deadlines and the steps the handlers lead to
 - ``session_config``, ``session_events``, ``session_commands``  its configuration, the events
                        it takes in and the commands it gives its driver
 - ``flight_condition`` the condition a maneuver must be flown at (airspeed, altitude, level)
