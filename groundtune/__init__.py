@@ -13,8 +13,8 @@ Map of the package, in data-flow order::
          (frequency-response method: core.freqresp -> core.es_match for the LOES)
       -> core.tuner (core.strategies, core.joint, core.placement) -> core.safety
       -> protocol.params (PARAM_SET + echo) -> vehicle
-    driven by protocol.session (its steps in protocol.session_steps) from session.app; side
-    sinks: session.journal (JSONL),
+    driven by protocol.session (its steps in protocol.session_steps) from
+    session.live_driver, set up by session.app; side sinks: session.journal (JSONL),
     viz.rerun_sink, viz.report
 
 - ``errors``        the one error tree
@@ -24,8 +24,9 @@ Map of the package, in data-flow order::
 - ``link/``         all MAVLink knowledge: connection, verified parameter I/O, telemetry by vehicle
                     profile (signal_map), tlog
 - ``profiles/``     vehicle profiles as data (TOML): sitl, ardupilot_plane, px4_fixedwing
-- ``session/``      the live session: scenario loader, built-in SITL process, live driver (app),
-                    journal and its history, summary, CSV records
+- ``session/``      the live session: scenario loader, built-in SITL process, its setup (app)
+                    and live driver (live_driver), journal and its history, summary, CSV
+                    records
 - ``evaluation/``   in-process sessions against the SITL (simdrive, variants, targets, run_record,
                     sim_setup), Monte Carlo campaigns, information bound, diagnosis (the only
                     part that imports sitl_bridge)

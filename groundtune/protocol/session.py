@@ -2,7 +2,7 @@
 
 Rule 1: everything that decides what the session does next lives here (with its steps in
 ``session_steps``) or in the pure tuner and safety modules it calls; the driver
-(``groundtune.session.app`` live, a tlog replay, the in-process simulator, a journal
+(``groundtune.session.live_driver`` live, a tlog replay, the in-process simulator, a journal
 replay) only turns commands into I/O and I/O into events. Time is passed in with every event
 (``t_s``, any monotonic clock the driver chooses; vehicle time is best).
 

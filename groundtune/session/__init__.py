@@ -6,8 +6,10 @@ Modules in data-flow order:
                     data and checked where the simulator runs), its keys, defaults and
                     ranges in ``scenario_schema``
 - ``builtin_sitl``  the built-in SITL started as a separate process (no import of sitl_bridge)
-- ``app``           the live driver: link -> core -> protocol (``groundtune tune``), with
-                    its roles ``live_excitation`` (start a maneuver, find its window) and
+- ``app``           one live run set up (``groundtune tune``): SITL or ``--connect``, link,
+                    journal, Rerun sink, the vehicle's gains; then the driver
+- ``live_driver``   the live driver: link -> core -> protocol, with its roles
+                    ``live_excitation`` (start a maneuver, find its window) and
                     ``live_identify`` (estimates, journal and Rerun, the live poles)
 - ``autopilot_link`` ArduPilot/PX4 modes, stick from the ground station, flight-condition checks
 - ``link_patience`` link operations that survive stalls of the ground station itself

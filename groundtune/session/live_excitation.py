@@ -1,8 +1,8 @@
 """The live driver's excitation role: start a maneuver on the vehicle and see it end.
 
-:class:`ExcitationHandling` is mixed into :class:`groundtune.session.app.LiveDriver`. It sends
-the onboard excitation command (MAV_CMD_USER_1) and confirms it by its COMMAND_ACK or, when a
-radio lost the ack, by the vehicle's excitation marker; streams the stick from the ground for
+:class:`ExcitationHandling` is mixed into :class:`groundtune.session.live_driver.LiveDriver`. It
+sends the onboard excitation command (MAV_CMD_USER_1) and confirms it by its COMMAND_ACK or, when
+a radio lost the ack, by the vehicle's excitation marker; streams the stick from the ground for
 ``source = "gcs"``; and finds the maneuver's window in the telemetry once the vehicle has flown
 it (markers, stick activity, or the plan's length after a radio cut over the marker's end).
 """

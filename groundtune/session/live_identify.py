@@ -1,7 +1,7 @@
 """The live driver's identification role: a maneuver's window in, an estimate event out.
 
-:class:`IdentificationHandling` is mixed into :class:`groundtune.session.app.LiveDriver`. It
-cuts the maneuver's window out of the telemetry, identifies it with the scenario's settings
+:class:`IdentificationHandling` is mixed into :class:`groundtune.session.live_driver.LiveDriver`.
+It cuts the maneuver's window out of the telemetry, identifies it with the scenario's settings
 (the attitude equivalent system through the ArduPilot/PX4 link), reports and journals the
 estimate, logs it to the Rerun sink, and during a maneuver logs the running estimate from the
 samples so far ("live" poles).
