@@ -249,7 +249,10 @@ def _fly(spec: CellSpec, scenario: Scenario, url: str, run: Path, fleet: _Fleet,
     counted = _Counted(conn)
     watch = _Watch(spec, relay, fleet=fleet)
     try:
-        vehicle = conn.wait_vehicle(timeout_s=30.0)
+        # the first cell of a fresh checkout compiles the SITL's physics (numba) before its
+        # first heartbeat: beside two busy processes and the suite that took over 30 s
+        # (clean-clone run of 2026-12-22); a vehicle that never answers still fails here
+        vehicle = conn.wait_vehicle(timeout_s=120.0)
         params = ParamIO(conn, "c_cast", tries=PARAM_TRIES, link_guard=True)
         tel = Telemetry(profile, params.read_calibration(profile.calibration_params()),
                         system_id=vehicle.system_id)
