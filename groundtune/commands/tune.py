@@ -70,6 +70,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    "request only the messages the identification needs, at the lowest rates "
                    "that serve the band, the others off; refused when it cannot carry them "
                    "(default: the profile's link_budget_bps, else the profile's streams)")
+    p.add_argument("--report-reads", action="store_true",
+                   help="with --connect to a SITL served with `sitl_bridge serve "
+                   "--wait-for-reader`: report what has been read, so that its clock never runs "
+                   "ahead of this ground station (a loaded machine, a slow router between); "
+                   "always on for the built-in SITL")
     p.add_argument("--json", action="store_true", help="print the final report as JSON")
     p.set_defaults(func=run)
     return p
@@ -93,7 +98,8 @@ def _options(args: argparse.Namespace) -> TuneOptions:
     return TuneOptions(scenario=scenario, scenario_path=scenario_path, connect=args.connect,
                        out_dir=out, speedup=speedup, seed=seed, keep=args.keep,
                        resume=args.resume, signing_key=args.signing_key, rrd=rrd,
-                       view=args.view, serve=args.serve, link_budget_bps=args.link_budget)
+                       view=args.view, serve=args.serve, link_budget_bps=args.link_budget,
+                       report_reads=args.report_reads)
 
 
 def check_resumable(journal_path: Path, connect: str | None) -> None:

@@ -68,6 +68,9 @@ class TuneOptions:
     resume : journal of an interrupted session to continue.
     signing_key : MAVLink 2 signing key file.
     rrd, view, serve : Rerun recording path (None: none), spawn the viewer, serve the web viewer.
+    report_reads : with ``connect``, send the read reports the built-in SITL always gets (a SITL
+        served with ``sitl_bridge serve --wait-for-reader`` then never runs ahead of what this
+        ground station has read; a real vehicle ignores them).
     """
 
     scenario: Scenario
@@ -84,6 +87,7 @@ class TuneOptions:
     serve: bool = False
     link_timeout_s: float = LINK_TIMEOUT_S
     link_budget_bps: float | None = None  # None: the profile's default, else all its streams
+    report_reads: bool = False
 
 
 # -- setting up a run -------------------------------------------------------------------------
@@ -129,7 +133,7 @@ def _drive(opts: TuneOptions, url: str, run_dir: Path, progress: Progress) -> Se
         if sink is not None:
             sink.close()
         raise
-    if opts.connect is None:
+    if opts.connect is None or opts.report_reads:
         conn.add_listener(ReadReporter(conn))  # the built-in SITL waits for what we read
     autopilot: AutopilotLink | None = None
     try:

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from groundtune.evaluation.sim_setup import sim_config
-from groundtune.session.builtin_sitl import free_udp_port
+from groundtune.session.builtin_sitl import READ_LEAD_S, free_udp_port
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.server import ServerConfig, SitlServer, make_simulation
 from sitl_bridge.server.cli import warm_up
@@ -32,6 +32,10 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 SCENARIO = SCENARIO_DIR / "paper_model_based.toml"
 SPEEDUP = 2.0  # MAVProxy parses every message in Python: at 8x it dropped 30 % of telemetry,
 #               at 3x on a loaded machine (load 5) gaps of 0.4-0.6 s refused maneuver 1 three times
+#               and at 2x beside the suite, two busy processes and two engineers (load 7) too:
+#               the SITL now waits for groundtune's read reports, forwarded by MAVProxy, as the
+#               built-in SITL does (its lead must exceed the 0.2-s report interval: at 0.1 s the
+#               clock stalled between reports)
 
 
 def _f32(x: float) -> float:
@@ -83,8 +87,8 @@ def routed(tmp_path: Path) -> Iterator[tuple[SitlServer, str, Observer]]:
     master, gcs, observer_port = free_udp_port(), free_udp_port(), free_udp_port()
     sim = make_simulation(sim_config(load_scenario(SCENARIO)), seed=8)
     warm_up(sim)  # first calls (compiled airframe, first excitation) before the clock runs
-    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", master), speedup=SPEEDUP, seed=8),
-                        sim=sim)
+    server = SitlServer(ServerConfig(udp_target=("127.0.0.1", master), speedup=SPEEDUP, seed=8,
+                                     reader_lead_s=READ_LEAD_S), sim=sim)
     server.start()
     observer = Observer(observer_port)
     proxy = subprocess.Popen(
@@ -122,10 +126,11 @@ def test_a_session_through_mavproxy_converges_and_the_observer_sees_every_write(
     env = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
     run = subprocess.run(
         [sys.executable, "-m", "groundtune", "tune", "--connect", url, "--scenario",
-         str(SCENARIO), "--out", str(tmp_path / "run"), "--no-rrd"],
-        env=env, capture_output=True, text=True, timeout=240)
+         str(SCENARIO), "--out", str(tmp_path / "run"), "--no-rrd", "--report-reads"],
+        env=env, capture_output=True, text=True, timeout=480)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
     assert "vehicle 1/1 on" in run.stdout  # the SITL, not MAVProxy's own heartbeat (255)
+    assert server.pace is not None and server.pace.reports > 0  # the reports came through
     writes = _confirmed_writes(tmp_path / "run" / "journal.jsonl")
     assert len(writes) >= 4, writes  # at least two updates of both gains
     final = dict(writes[-2:])
