@@ -7,7 +7,8 @@ With a feedback structure and a finite ``structural_width`` the strategy, from m
 - **stops** when the estimate at the latest gains pooled through the structure
   (:mod:`groundtune.core.structural_pool`: every maneuver's estimate moved to the latest gains
   by the delayed loop's predicted change, that change taken to err by ``structural_width`` of
-  itself) has its +-``band_sigma`` band inside the threshold, the latest maneuver's own estimate
+  itself) has its +-``band_sigma`` band (sigma floored by ``band_floor`` of the target, as
+  the joint design's) inside the threshold, the latest maneuver's own estimate
   is inside the threshold, the pool is worth at least ``structural_min_support`` maneuvers
   there, and no moved estimate disagrees with the latest one (Mahalanobis distance squared
   above the 99 % point of chi2 with 2 dof); the pool's covariances carry the variance factor of
@@ -78,14 +79,15 @@ def structural_pool_of(config: TunerConfig, state: TunerState, width: float,
 
 def structural_decision(config: TunerConfig, state: TunerState, width: float,
                         min_support: float, band_sigma: float, with_delay: bool,
-                        scale_prior_dof: float = math.inf) -> Decision | None:
+                        scale_prior_dof: float = math.inf,
+                        band_floor: float = 0.0) -> Decision | None:
     """Stop, next placement or budget stop of the structural mode (module doc); None: let
     the joint design decide."""
     pool = structural_pool_of(config, state, width, scale_prior_dof)
     if pool is None:
         return None
     rec = state.history[-1]
-    if (band_within_threshold(config, pool.metrics, band_sigma)
+    if (band_within_threshold(config, pool.metrics, band_sigma, band_floor)
             and within_threshold(config, metrics_of(config, rec))
             and pool.support >= min_support - 1e-9 and pool.consistency <= CONSISTENCY_CHI2):
         return _stop(config, state, pool, True,

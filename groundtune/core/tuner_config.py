@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from groundtune.core.placement import FeedbackTerm
-from groundtune.core.strategies.configs import PaperConfig, StrategyConfig
+from groundtune.core.strategies.configs import ModelBasedConfig, PaperConfig, StrategyConfig
 from groundtune.core.tuner_types import TunerState
 from groundtune.errors import ScenarioError
 
@@ -81,3 +81,18 @@ class TunerConfig:
         if not isinstance(self.strategy, StrategyConfig) or not self.strategy.name:
             raise ScenarioError(f"TunerConfig.strategy must be a strategy config "
                                 f"(groundtune.core.strategies.configs), got {self.strategy!r}")
+        if isinstance(self.strategy, ModelBasedConfig) and self.strategy.band_floor > 0.0:
+            _check_band_floor(self.strategy, self.metric_names, self.thresholds)
+
+
+def _check_band_floor(mb: ModelBasedConfig, names: tuple[str, ...],
+                      thresholds: tuple[float, ...]) -> None:
+    """A band floor at or above a metric's threshold (or band_sigma times it at or above) would
+    keep that metric's stop band outside the threshold whatever the data: refused."""
+    for name, thr in zip(names, thresholds, strict=True):
+        if mb.band_floor >= thr or mb.band_sigma * mb.band_floor >= thr:
+            raise ScenarioError(
+                f"[strategy] band_floor = {mb.band_floor!r} must be below the threshold of "
+                f"metric {name!r} ({thr!r}), band_sigma times it too (band_sigma = "
+                f"{mb.band_sigma!r}: {mb.band_sigma * mb.band_floor:g}); else its stop band "
+                "is never inside")

@@ -62,10 +62,21 @@ def within_threshold(config: TunerConfig, est: MetricEstimate) -> bool:
     return bool(np.all(err <= np.asarray(config.thresholds) * np.abs(config.targets)))
 
 
-def band_within_threshold(config: TunerConfig, est: MetricEstimate, band_sigma: float) -> bool:
-    """The +-``band_sigma`` band of every metric inside its threshold band around the target."""
-    err = np.abs(est.values - np.asarray(config.targets)) + band_sigma * est.sigma
-    return bool(np.all(err <= np.asarray(config.thresholds) * np.abs(config.targets)))
+def band_within_threshold(config: TunerConfig, est: MetricEstimate, band_sigma: float,
+                          band_floor: float = 0.0) -> bool:
+    """The +-``band_sigma`` band of every metric inside its threshold band around the target.
+
+    ``band_floor`` > 0: each metric's sigma is floored in quadrature by that fraction of its
+    target, sigma_eff = sqrt(sigma^2 + (band_floor |target|)^2) (a systematic error of the
+    identifier no pooling removes); 0: the reported sigma as it is.
+    """
+    targets = np.asarray(config.targets)
+    sigma = est.sigma
+    if band_floor > 0.0:
+        sigma = np.sqrt(sigma ** 2 + (band_floor * np.abs(targets)) ** 2)
+    err = np.abs(est.values - targets) + band_sigma * sigma
+    return bool(np.all(err <= np.asarray(config.thresholds) * np.abs(targets)))
+
 
 def pooled_estimate(estimates: Sequence[MetricEstimate]) -> MetricEstimate:
     """Inverse-covariance weighted mean of independent estimates of the same metrics."""

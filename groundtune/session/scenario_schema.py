@@ -107,6 +107,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "band_sigma": _f(2.0, 0.0, 10.0, open_lo=True,
                          doc="stop band half-width [sigma] (statistical, model_based)"),
         # model_based only (groundtune.core.strategies.model_based)
+        "band_floor": _f(0.0, 0.0, 1.0,
+                         doc="relative one-sigma floor of the stop bands, a fraction of each "
+                             "metric's target, added in quadrature (0: off; below the "
+                             "thresholds, checked against them by TunerConfig)"),
         "probe_scale": _f(0.5, 0.0, 10.0, open_lo=True,
                           doc="simultaneous perturbation length, max_step units"),
         "lm_damping": _f(1e-2, 0.0, 1e6, open_lo=True, doc="initial Levenberg-Marquardt damping"),

@@ -96,6 +96,11 @@ class ModelBasedConfig(StrategyConfig):
     metric_set : the identifier's metric set (``groundtune.core.metrics.METRIC_SETS``), the
         map theta -> gamma the joint model evaluates.
     band_sigma : half-width of the stop band in standard deviations (2).
+    band_floor : relative one-sigma floor of every stop band (the joint design's and the
+        structural mode's), a fraction of each metric's target: the band's sigma is
+        sqrt(sigma^2 + (band_floor |target|)^2), a systematic error of the identifier that no
+        pooling of maneuvers removes; must be below every metric's threshold and
+        ``band_sigma`` times it too (else no band could ever be inside) (0: off).
     probe_scale : simultaneous perturbation length in max_step units (each gain at most its
         ``perturbation_max``) (0.5).
     lm_damping : initial Levenberg-Marquardt damping (Marquardt scaling) (0.01).
@@ -136,6 +141,7 @@ class ModelBasedConfig(StrategyConfig):
     name: ClassVar[str] = "model_based"
     metric_set: str = "zeta_wn"
     band_sigma: float = 2.0
+    band_floor: float = 0.0
     probe_scale: float = 0.5
     lm_damping: float = 1e-2
     scale_prior_dof: float = 2.0
@@ -169,6 +175,9 @@ class ModelBasedConfig(StrategyConfig):
         if self.joint_serial not in ("none", "hac") or not self.joint_serial_lags >= 1:
             raise ScenarioError(f"joint_serial {self.joint_serial!r} (valid: none, hac), "
                                 f"joint_serial_lags {self.joint_serial_lags!r} (>= 1)")
+        if not (self.band_floor >= 0.0 and math.isfinite(self.band_floor)):
+            raise ScenarioError(f"band_floor must be finite and >= 0 (0: off), got "
+                                f"{self.band_floor!r}")
         if not self.scale_prior_dof >= 0.0:
             raise ScenarioError(f"scale_prior_dof must be >= 0 (inf allowed), got "
                                 f"{self.scale_prior_dof!r}")

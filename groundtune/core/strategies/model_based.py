@@ -27,7 +27,8 @@ gains and clipped into the bounds.
 
 **Stop.** At the gains of the latest maneuver (which was flown at the gains proposed by the
 previous decision, so it confirms them) the joint model's +-``band_sigma`` band of every
-metric lies inside its threshold, the latest maneuver's own estimate is inside the threshold
+metric (its sigma floored by ``band_floor`` of the target when set) lies inside its
+threshold, the latest maneuver's own estimate is inside the threshold
 (the flown point measured, not only the model's band), and the data there are worth at least
 ``min_support`` maneuvers (sum of 1 / f_i, the joint fit's locality weights: with 2 a single
 maneuver's estimate never stops the session alone, a second one near it confirms): stop,
@@ -104,7 +105,8 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
     if mb.structural_width > 0.0 and len(hist) >= 2:
         structural = structural_decision(config, state, mb.structural_width,
                                          mb.structural_min_support, mb.band_sigma,
-                                         mb.placement_delay != "none", mb.scale_prior_dof)
+                                         mb.placement_delay != "none", mb.scale_prior_dof,
+                                         mb.band_floor)
         if structural is not None:
             return structural
     flown = [r.plan.gains for r in hist]
@@ -116,7 +118,8 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
     model = joint_model_of(config, state)
     latest = hist[-1].plan.gains
     pred = predict(model, latest, config, mb.metric_set)
-    if band_within_threshold(config, pred.metrics, mb.band_sigma) and _confirmed(config, state):
+    if (band_within_threshold(config, pred.metrics, mb.band_sigma, mb.band_floor)
+            and _confirmed(config, state)):
         return _stop(config, state, model, "statistical",
                      f"the joint model's +-{mb.band_sigma:g} sigma band at the flown gains "
                      f"is inside the threshold, the maneuver flown there measures inside it "
