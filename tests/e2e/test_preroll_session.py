@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
 
 from groundtune.commands._id_settings import IdentificationSettings
 from groundtune.commands.replay import replay_with_settings
@@ -42,6 +41,7 @@ from groundtune.core.identify import identify
 from groundtune.protocol import session as ses
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, Scenario, load_scenario
+from tests.tlog_stick import stick_and_texts
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
@@ -91,16 +91,8 @@ def _notes(run: Run) -> list[dict[str, Any]]:
 def _stick(tlog: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Vehicle time [s], the stick as ``RC2_TRIM - chan2_raw`` [us] (proportional to eta:
     sitl_bridge.server.mapping), and every STATUSTEXT."""
-    log = mavutil.mavlink_connection(str(tlog))
-    t, v, texts = [], [], []
-    while (m := log.recv_match(type=["RC_CHANNELS", "STATUSTEXT"])) is not None:
-        if m.get_type() == "STATUSTEXT":
-            texts.append(m.text)
-        else:
-            t.append(m.time_boot_ms / 1000.0)
-            v.append(1500.0 - m.chan2_raw)
-    order = np.argsort(t)
-    return np.asarray(t)[order], np.asarray(v)[order], texts
+    t, raw, texts = stick_and_texts(tlog)
+    return t, -raw, texts
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:

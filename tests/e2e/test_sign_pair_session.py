@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
 
 from groundtune.evaluation.sim_setup import sim_config
 from groundtune.session.app import TuneOptions, run_tune
 from groundtune.session.journal import read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.truth import truth
+from tests.tlog_stick import stick_and_texts
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
@@ -50,19 +50,6 @@ def _session(tmp: Path, source: str) -> tuple[Path, Path]:
     return path, out
 
 
-def _stick(tlog: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    log = mavutil.mavlink_connection(str(tlog))
-    t, v, texts = [], [], []
-    while (m := log.recv_match(type=["RC_CHANNELS", "STATUSTEXT"])) is not None:
-        if m.get_type() == "STATUSTEXT":
-            texts.append(m.text)
-        else:
-            t.append(m.time_boot_ms / 1000.0)
-            v.append(m.chan2_raw - 1500.0)
-    order = np.argsort(t)
-    return np.asarray(t)[order], np.asarray(v)[order], texts
-
-
 @pytest.mark.parametrize("source", ["onboard", "gcs"])
 def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: str) -> None:
     path, run = _session(tmp_path, source)
@@ -76,7 +63,7 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     assert scenario.excitation["sign_pair_from"] == (2 if single else 1)
     lengths = [t1 - t0 for t0, t1 in windows]
     assert lengths == pytest.approx([13.0 if single else 26.0, 26.0], abs=0.3)  # 1.5+10+3+10+1.5
-    t, stick, texts = _stick(run / "flight.tlog")
+    t, stick, texts = stick_and_texts(run / "flight.tlog")
     if single:
         first_cmd = [x for x in texts if x.startswith("EXC 1:")]
         second_cmd = [x for x in texts if x.startswith("EXC 2:")]
