@@ -29,6 +29,7 @@ from groundtune.evaluation.montecarlo import (
     summarize,
 )
 from groundtune.evaluation.run_record import RunRecord, jsonable
+from groundtune.evaluation.variants import STRATEGY_VARIANTS
 from groundtune.session.scenario import Scenario, load_scenario
 
 __all__ = ["register", "run_montecarlo", "resolve_scenario"]
@@ -49,8 +50,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=2, metavar="W",
                         help="local worker processes (2)")
     parser.add_argument("--strategy", default="paper", metavar="S",
-                        help="strategy variant: paper, statistical, broyden, reuse, central, "
-                        "noplacement, joined by '+', or section.key=value (paper)")
+                        help="changes to the scenario, joined by '+': section.key=value "
+                        "(e.g. strategy.band_sigma=2.5) or a named variant: "
+                        + ", ".join(v for v in STRATEGY_VARIANTS if v != "paper")
+                        + "; 'paper' (the default) runs the scenario as it is")
     parser.add_argument("--seed0", type=int, default=1, metavar="SEED",
                         help="first seed; the runs use seed0, seed0 + 1, ... (1)")
     parser.add_argument("--dask", default=None, metavar="ADDRESS",

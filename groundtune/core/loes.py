@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.delay import delayed_input
+from groundtune.core.loes_covariance import G0_M_S2, end_term_covariance, sensor_covariance
 from groundtune.core.regression import (
     RegressionResult,
     bias_compensated_least_squares,
@@ -98,7 +99,6 @@ AlphaEquation = Literal["az", "alpha_dot"]
 THETA_NAMES: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
 ALPHA_EQUATIONS: tuple[str, ...] = ("az", "alpha_dot")
 COVARIANCES: tuple[str, ...] = ("residual", "sensor")
-G0_M_S2 = 9.80665  # standard gravity [m/s^2], converts a_z from g
 
 _TAU_STEP_S = 1e-4  # central-difference step for d theta / d tau [s]
 
@@ -259,11 +259,11 @@ def fit_short_period(
     x, fit_a, fit_q = fit.pair(spectra, tau_s)
     theta = np.concatenate([fit_a.theta, fit_q.theta])
     if covariance == "sensor" and noise is not None:
-        cov = _sensor_covariance(spectra, x, fit_a.info_inverse, theta, alpha_equation, noise)
+        cov = sensor_covariance(spectra, x, fit_a.info_inverse, theta, alpha_equation, noise)
     else:
         cov = _joint_covariance(x, fit_a, fit_q, bandwidth)
     if noise is not None:
-        cov = cov + _end_term_covariance(
+        cov = cov + end_term_covariance(
             spectra, x, fit_a, alpha_equation, (noise.alpha_var, noise.q_var)
         )
     if tau_se_s > 0.0:
@@ -337,75 +337,6 @@ def _joint_covariance(
     cross = cross_covariance(fit_a, fit_q)
     cov = np.block([[fit_a.cov, cross], [cross.T, fit_q.cov]])
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
-
-
-def _equation_noise_coefficients(
-    omega: FloatArray, theta: FloatArray, alpha_equation: str, g_over_v: float
-) -> tuple[dict[str, ComplexArray], dict[str, ComplexArray]]:
-    """Per-bin coefficients of each sensor's noise in the alpha- and q-equation errors."""
-    jw = 1j * omega
-    one = np.ones_like(jw)
-    if alpha_equation == "az":
-        alpha_eq = {"q": (1.0 - theta[1]) * one, "az": g_over_v * one, "alpha": -theta[0] * one}
-    else:
-        alpha_eq = {"alpha": jw - theta[0], "q": -theta[1] * one}
-    q_eq = {"q": jw - theta[4], "alpha": -theta[3] * one}
-    return alpha_eq, q_eq
-
-
-def _sensor_covariance(
-    spectra: LoesSpectra,
-    x: ComplexArray,
-    info_inv: FloatArray,
-    theta: FloatArray,
-    alpha_equation: str,
-    noise: SensorNoise,
-) -> FloatArray:
-    """cov(theta) propagated from white sensor noise alone (no model-structure residual).
-
-    The equation error of each equation is a per-bin combination ``e = sum_s c_s(w) N_s(w)``
-    of the sensor noises; with independent circular bins,
-    ``cov(theta_a, theta_b) = 1/2 M^-1 Re(sum_k conj(x_k) x_k^T E[e_a conj(e_b)]) M^-1``.
-    """
-    power = {"alpha": noise.p_alpha, "q": noise.p_q, "az": noise.p_az}
-    coeffs = _equation_noise_coefficients(
-        spectra.omega, theta, alpha_equation, G0_M_S2 / spectra.v0_m_s
-    )
-    outer = np.conj(x)[:, :, None] * x[:, None, :]  # (M, p, p)
-    cov = np.zeros((6, 6))
-    for a in range(2):
-        for b in range(2):
-            shared = [s for s in coeffs[a] if s in coeffs[b]]  # dict order: no hash order
-            cross = sum(coeffs[a][s] * np.conj(coeffs[b][s]) * power[s] for s in shared)
-            middle = 0.5 * np.real(np.tensordot(cross, outer, axes=(0, 0)))
-            cov[3 * a : 3 * a + 3, 3 * b : 3 * b + 3] = info_inv @ middle @ info_inv
-    return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
-
-
-def _end_term_covariance(
-    spectra: LoesSpectra,
-    x: ComplexArray,
-    fit_a: RegressionResult,
-    alpha_equation: str,
-    end_noise_var: tuple[float, float],
-) -> FloatArray:
-    """cov(theta) from the noise of x(0) and x(T) in the derivative end terms.
-
-    A noise e on the end value x(T) adds ``e exp(-j w T)`` to z in every bin, so theta moves by
-    ``e [Re(X^H X)]^{-1} Re(X^H exp(-j w T))``; likewise ``-e [..] Re(X^H 1)`` for x(0).
-    """
-    info_inv = fit_a.info_inverse
-    w = spectra.omega
-    gains = [
-        info_inv @ np.real(x.conj().T @ np.exp(-1j * w * spectra.duration_s)),
-        info_inv @ np.real(x.conj().T @ np.ones_like(w)),
-    ]
-    block = sum(np.outer(g, g) for g in gains)
-    cov = np.zeros((6, 6))
-    if alpha_equation == "alpha_dot":
-        cov[:3, :3] = end_noise_var[0] * block
-    cov[3:, 3:] = end_noise_var[1] * block
-    return cov
 
 
 def _sorted_poles(a: FloatArray) -> NDArray[np.complex128]:
