@@ -55,7 +55,9 @@ CELLS = [
 @pytest.mark.parametrize("fault, phase", CELLS)
 def test_a_fault_ends_completed_or_in_a_confirmed_restore(fault: str, phase: str,
                                                           tmp_path: Path) -> None:
-    spec = faults.CellSpec(fault, phase, stop_after=1, max_wall_s=60.0)
+    # the harness's wall limit bounds the test's time; a loaded machine (load 4-6, 2026-12-22)
+    # took 93 s for a cell that continues, so 60 s cut a working session short
+    spec = faults.CellSpec(fault, phase, stop_after=1, max_wall_s=180.0)
     res = faults.run_cell(spec, tmp_path)
     detail = f"{res.outcome}: {res.state} ({res.reason}); problems {res.problems}"
     assert res.triggered, detail

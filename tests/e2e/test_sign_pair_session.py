@@ -4,7 +4,9 @@ real MAVLink on loopback against the built-in SITL, with the excitation played o
 scenario's ``sign_pair_from = 2`` holds: maneuver 1 plays the multisine once (a 13-s window,
 param6 = 0) and maneuver 2 is a pair; streamed (``sign_pair_from = 1``) every maneuver is a pair.
 A pair's window holds both halves (26 s), the stick the vehicle reports in its second half is the
-first half negated, and the first maneuver's estimate is within 2 % of the truth.
+first half negated, and the first pair's estimate is within 2 % of the truth at its gains
+(onboard maneuver 1, one record, within 3 %: its documented even-order bias is about -2 % in
+zeta).
 
 The streamed case runs at 2x, not 5x. At 5x on a loaded machine the stick the vehicle flew was
 held 0.25 s at a time (a live estimate ran while streaming; one frame per 10-ms receive), which
@@ -26,8 +28,10 @@ import numpy as np
 import pytest
 
 from groundtune.evaluation.sim_setup import sim_config
+from groundtune.evaluation.targets import truth_at
+from groundtune.evaluation.variants import Variant
 from groundtune.session.app import TuneOptions, run_tune
-from groundtune.session.journal import read_journal
+from groundtune.session.journal import Journal, read_journal
 from groundtune.session.scenario import SCENARIO_DIR, load_scenario
 from sitl_bridge.truth import truth
 from tests.tlog_stick import stick_and_texts
@@ -88,7 +92,21 @@ def test_live_session_flies_and_identifies_sign_pairs(tmp_path: Path, source: st
     ref = truth(0.0, 0.0, config=sim_config(scenario), excitation=spec,
                 options=scenario.identify_options(None, flown))
     got = np.asarray(notes[0]["metrics"]) / np.array([ref.zeta, ref.omega_n]) - 1.0
-    assert np.max(np.abs(got)) < 0.02, got
+    # One record (onboard maneuver 1) carries the airframe's even-order response: zeta -2.0 %,
+    # omega_n -0.9 % on average (the scenario's comment); it read -2.07 % zeta once in a loaded
+    # clean-clone suite run (2026-12-22). A pair cancels it: 2 % there.
+    assert np.max(np.abs(got)) < (0.03 if single else 0.02), got
+    pair = np.asarray(notes[1]["metrics"]) / np.asarray(
+        truth_at(Variant(scenario), _gains_of(journal, 1), None)[0]) - 1.0
+    assert np.max(np.abs(pair)) < 0.02, pair
+
+
+def _gains_of(journal: Journal, maneuver: int) -> tuple[float, ...]:
+    """The gains the journal wrote before ``maneuver``."""
+    writes = [c for e in journal.entries for c in e.commands
+              if type(c).__name__ == "WriteGains" and c.maneuver == maneuver]
+    assert writes, maneuver
+    return tuple(float(v) for _, v in writes[-1].values)
 
 
 def test_replay_of_the_session_with_an_unpaired_first_maneuver_equals_the_journal(
