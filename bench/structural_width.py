@@ -27,6 +27,27 @@ on the band's log grid matched by a LOES and a delay) instead of by the loop's t
 poles; ``--prediction reclose`` matches the identified closed-loop response itself re-closed at
 the other gains (``G / (1 - dF G)``, ``loop="reclosed"``, no back-out to an open loop).
 Several ``--model`` / ``--prediction`` values are measured side by side in one run.
+Measured (2026-12-22, the same campaign, seeds 1-100; 16 points), maneuver 2 -> 3, zeta median
+(p90 |.|) / omega_n median (p90 |.|):
+
+==================  ================  ================
+model/prediction    zeta              omega_n
+==================  ================  ================
+truth/poles         -15 % (24 %)      +0 % (8 %)
+truth/es            -15 % (24 %)      +1 % (9 %)
+truth/reclose       +3 % (4 %)        +17 % (28 %)
+estimate/poles      -16 % (26 %)      -0 % (6 %)
+estimate/es         -16 % (26 %)      +0 % (7 %)
+estimate/reclose    +1 % (5 %)        +14 % (23 %)
+==================  ================  ================
+
+Seeds 101-200: the same within 1 point (es and poles -16/-15 % zeta; reclose +1/+3 % zeta,
++13/+16 % omega_n). The ES match of the delayed loop is its slow poles' metrics to < 1 point
+(the backed-out loop is nearly a LOES itself): the error is the back-out's, not how the
+metrics are taken. Re-closing the identified response moves the error from zeta to omega_n:
+the LOES's own mismatch to the loop it was fitted to (re-closing the TRUE response of the
+SITL's linearized loop gives the truth's change exactly); ``bench/structural_measured.py``
+re-closes the measured response instead.
 Prints one JSON object, then a table. Never asserts anything. Usage::
 
     groundtune montecarlo scenarios/paper_fr_pair.toml --runs 100 --workers 1 --out runs.jsonl

@@ -31,6 +31,11 @@ which is exact for the true responses (the stick and the feedback enter the loop
 point; on the SITL's linearized loop the re-closed true response is the true response at the
 new gains to 1e-15): its only error is the LOES's mismatch to the loop it was fitted to.
 
+Measured (``bench/structural_width.py --prediction poles es reclose``, ``paper_fr_pair``
+seeds 1-100, maneuver 2 -> 3 against the truth's change): the ES match of the delayed loop
+gives the slow poles' prediction to < 1 point (zeta -15 % median on the truth's LOES, as the
+poles); the re-closed LOES +3 % zeta but +17 % omega_n. Neither is wired into the strategy.
+
 Pure numerics: no I/O.
 """
 
@@ -133,10 +138,12 @@ def _loes(p: FloatArray, s: ComplexArray) -> ComplexArray:
 
 
 def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatArray,
-                channels: Sequence[str] = ("q", "az")) -> tuple[FloatArray, float]:
+                channels: Sequence[str] = ("q", "az"), weights: FloatArray | None = None
+                ) -> tuple[FloatArray, float]:
     """Match the LOES and a delay to (M, 2) state responses [alpha, q] through ``channels``.
 
-    ``start``: [theta (6), tau]. Returns (p = [theta, tau], cost per point).
+    ``start``: [theta (6), tau]; ``weights``: (M,) cost weight per point (None: 1, the points
+    of a log grid). Returns (p = [theta, tau], cost per unit weight).
 
     Raises
     ------
@@ -149,11 +156,15 @@ def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatAr
     s: ComplexArray = (1j * np.asarray(omega_rad_s, dtype=np.float64)).astype(np.complex128)
     measured = _channel_table(np.asarray(responses, dtype=np.complex128), s, channels)
     phase_w = math.sqrt(PHASE_WEIGHT)
+    w = np.ones(s.size) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (s.size,) or not np.all(w >= 0.0) or not float(np.sum(w)) > 0.0:
+        raise DataError(f"ES weights must be {s.size} values >= 0, not all 0")
+    root = np.sqrt(w)[:, None]
 
     def residuals(p: FloatArray) -> FloatArray:
         ratio = measured / _channel_table(_loes(p, s), s, channels)
-        out = np.concatenate([(20.0 / math.log(10.0)) * np.log(np.abs(ratio)).ravel(),
-                              phase_w * np.degrees(np.angle(ratio)).ravel()])
+        out = np.concatenate([((20.0 / math.log(10.0)) * root * np.log(np.abs(ratio))).ravel(),
+                              (phase_w * root * np.degrees(np.angle(ratio))).ravel()])
         return np.where(np.isfinite(out), out, 1e6)
 
     sol = optimize.least_squares(residuals, np.asarray(start, dtype=np.float64), method="lm",
@@ -162,7 +173,7 @@ def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatAr
     p = np.asarray(sol.x, dtype=np.float64)
     if not np.all(np.isfinite(p)):
         raise IdentificationError("the ES prediction's match is not finite")
-    return p, float(np.sum(sol.fun ** 2) / s.size)
+    return p, float(np.sum(sol.fun ** 2) / np.sum(w))
 
 
 def es_metrics(model: LinearModel, terms: Sequence[FeedbackTerm],

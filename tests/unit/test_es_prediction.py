@@ -64,6 +64,27 @@ def test_the_match_recovers_a_delayed_loes_from_another_start() -> None:
         assert cost < 1e-12
 
 
+def test_zero_weights_leave_corrupted_points_out_of_the_match() -> None:
+    theta = np.array([-1.9, 0.97, -0.15, -30.0, -4.2, -55.0])
+    tau = 0.07
+    s = 1j * OMEGA
+    den = s * s - (theta[0] + theta[4]) * s + (theta[0] * theta[4] - theta[1] * theta[3])
+    x = np.column_stack(((theta[2] * s + theta[1] * theta[5] - theta[4] * theta[2]) / den,
+                         (theta[5] * s + theta[3] * theta[2] - theta[0] * theta[5]) / den))
+    x = x * np.exp(-tau * s)[:, None]
+    x[:3] *= 1.3 * np.exp(0.4j)  # three corrupted points
+    w = np.ones(OMEGA.size)
+    w[:3] = 0.0
+    start = np.concatenate((theta * 1.1, [0.05]))
+    p, cost = es_loes_fit(OMEGA, x, start, weights=w)
+    np.testing.assert_allclose(p, np.concatenate((theta, [tau])), rtol=1e-6)
+    assert cost < 1e-12
+    p_all, cost_all = es_loes_fit(OMEGA, x, start)
+    assert cost_all > 1e-3 and not np.allclose(p_all, p, rtol=1e-3)
+    with pytest.raises(DataError, match="weights"):
+        es_loes_fit(OMEGA, x, start, weights=np.zeros(OMEGA.size))
+
+
 def test_with_delay_the_metrics_are_the_match_of_the_scalar_loop() -> None:
     gains = (-0.05, 0.03)
     got = es_metrics(MODEL, TERMS, K0, gains, 0.08, actuator_tau_s=0.02)
