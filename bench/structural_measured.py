@@ -7,7 +7,8 @@ session's maneuver-2 and maneuver-3 gains (k_i, k_j) from a Monte Carlo campaign
 (``groundtune montecarlo scenarios/paper_fr_pair.toml --out runs.jsonl``), flies one
 sign-paired maneuver of ``paper_fr_pair`` at k_j from trim in the in-process SITL with that
 seed, identifies it as the scenario does (the pooled pair's match,
-:func:`groundtune.core.es_match.match_loes_pooled`), and predicts ``d = gamma(k_j) -
+:func:`groundtune.core.es_match.match_loes_pooled`; the delay searched over its whole window,
+where a session starts it at the delay held from maneuver 1), and predicts ``d = gamma(k_j) -
 gamma(k_i)`` four ways:
 
 - ``poles``: the delayed loop's two slowest poles on the identified LOES (the strategy's);
