@@ -35,6 +35,7 @@ from groundtune.core.loes import (
     LoesEstimate,
     LoesSpectra,
 )
+from groundtune.core.measured_reclose import MeasuredResponse
 from groundtune.core.metrics import METRIC_SETS, MetricsEstimate
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError, ScenarioError
@@ -208,6 +209,9 @@ class Identification:
         a delay; with equation error ``delay`` itself is that delay).
     match_cost : the frequency-response match's mismatch cost per point (None for equation
         error): small means the LOES describes the aircraft over the band.
+    measured : the match's transient-corrected response of the fed-back states on the band
+        (:class:`groundtune.core.measured_reclose.MeasuredResponse`; None for equation error),
+        the structural mode's ``"measured"`` prediction.
     """
 
     delay: DelayEstimate
@@ -220,6 +224,7 @@ class Identification:
     method: str = "equation_error"
     stick_delay: DelayEstimate | None = None
     match_cost: float | None = None
+    measured: MeasuredResponse | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dictionary (lists and floats only)."""

@@ -28,6 +28,7 @@ from groundtune.core.identify_base import (
     stick_delay_of,
 )
 from groundtune.core.loes import THETA_NAMES, LoesEstimate, a_matrix, b_matrix
+from groundtune.core.measured_reclose import measured_response_from
 from groundtune.core.metrics import estimate_metrics
 from groundtune.core.period import split_period
 from groundtune.core.record import ShortPeriodRecord
@@ -120,7 +121,10 @@ def _identified(frs: tuple[FrequencyResponses, ...], first: ShortPeriodRecord,
     return Identification(delay=delay, loes=loes, metrics=metrics, freq_hz=frs[0].freq_hz,
                           duration_s=first.duration_s, dt_s=first.dt_s, options=options,
                           method="frequency_response", stick_delay=stick_delay,
-                          match_cost=match.cost)
+                          match_cost=match.cost,
+                          measured=measured_response_from(match.freq_hz, match.response,
+                                                          match.channels, options.band_hz,
+                                                          first.v0_m_s))
 
 
 def _noise_model(covariance: str) -> str:

@@ -26,11 +26,13 @@ It gives the decision back to the joint design (returns None) when the metrics a
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.joint import probability_inside
+from groundtune.core.measured_reclose import measured_changes
 from groundtune.core.structural_pool import (
     StructuralPool,
     pool_structural,
@@ -44,7 +46,13 @@ from groundtune.core.tuner_steps import (
     placement_proposal,
     within_threshold,
 )
-from groundtune.core.tuner_types import Decision, ManeuverPlan, Stop, TunerState
+from groundtune.core.tuner_types import (
+    Decision,
+    ManeuverPlan,
+    ManeuverRecord,
+    Stop,
+    TunerState,
+)
 from groundtune.errors import IdentificationError
 
 __all__ = ["structural_decision", "structural_pool_of", "CONSISTENCY_CHI2"]
@@ -59,8 +67,13 @@ _METRIC_NAMES = (("zeta", "omega_n_rad_s"), ("zeta", "omega_n"))
 
 
 def structural_pool_of(config: TunerConfig, state: TunerState, width: float,
-                       scale_prior_dof: float = math.inf) -> StructuralPool | None:
-    """The structural pool at the latest gains (None when the mode does not apply)."""
+                       scale_prior_dof: float = math.inf,
+                       prediction: str = "poles") -> StructuralPool | None:
+    """The structural pool at the latest gains (None when the mode does not apply).
+
+    ``prediction``: ``"poles"`` or ``"measured"`` (the latest maneuver's measured response
+    re-closed, :func:`groundtune.core.measured_reclose.measured_changes`; the poles' when the
+    maneuver has none or its matches fail: the pool's ``prediction`` says which was used)."""
     hist = state.history
     rec = hist[-1]
     tau = rec.observation.tau_s if rec.observation.tau_s is not None else state.tau_hold_s
@@ -68,11 +81,32 @@ def structural_pool_of(config: TunerConfig, state: TunerState, width: float,
     if (tuple(config.metric_names) not in _METRIC_NAMES or config.feedback is None
             or model is None or tau is None or len(hist) < 2):
         return None
+    others = [r.plan.gains for r in hist[:-1]]
     try:
-        changes = structural_changes(model, config.feedback, rec.plan.gains,
-                                     [r.plan.gains for r in hist[:-1]], tau)
-        return pool_structural(metrics_of(config, rec), [metrics_of(config, r) for r in hist[:-1]],
+        changes = (_measured_changes(config, rec, others) if prediction == "measured"
+                   else None)
+        used = "poles" if changes is None else "measured"
+        if changes is None:
+            changes = structural_changes(model, config.feedback, rec.plan.gains, others, tau)
+        pool = pool_structural(metrics_of(config, rec), [metrics_of(config, r) for r in hist[:-1]],
                                changes, width, rec.plan.gains, scale_prior_dof)
+        return replace(pool, prediction=used) if used != "poles" else pool
+    except (IdentificationError, np.linalg.LinAlgError):
+        return None
+
+
+def _measured_changes(config: TunerConfig, rec: ManeuverRecord,
+                      others: list[tuple[float, ...]]) -> FloatArray | None:
+    """The measured response's changes to the latest gains (None: no measured response,
+    identified LOES or delay on the latest maneuver, or its matches fail)."""
+    obs = rec.observation
+    assert config.feedback is not None
+    if (obs.response is None or obs.theta is None or np.size(obs.theta) != 6
+            or obs.tau_s is None):
+        return None
+    start = np.concatenate((np.asarray(obs.theta, dtype=np.float64), [obs.tau_s]))
+    try:
+        return measured_changes(obs.response, config.feedback, rec.plan.gains, others, start)
     except (IdentificationError, np.linalg.LinAlgError):
         return None
 
@@ -80,13 +114,16 @@ def structural_pool_of(config: TunerConfig, state: TunerState, width: float,
 def structural_decision(config: TunerConfig, state: TunerState, width: float,
                         min_support: float, band_sigma: float, with_delay: bool,
                         scale_prior_dof: float = math.inf,
-                        band_floor: float = 0.0) -> Decision | None:
+                        band_floor: float = 0.0, prediction: str = "poles") -> Decision | None:
     """Stop, next placement or budget stop of the structural mode (module doc); None: let
-    the joint design decide."""
-    pool = structural_pool_of(config, state, width, scale_prior_dof)
+    the joint design decide. ``prediction``: the changes' and the placement's, ``"poles"``
+    or ``"measured"`` (:func:`structural_pool_of`; the decision's note or message says when
+    ``"measured"`` fell back to the poles)."""
+    pool = structural_pool_of(config, state, width, scale_prior_dof, prediction)
     if pool is None:
         return None
     rec = state.history[-1]
+    said = _pool_note(pool, prediction)
     if (band_within_threshold(config, pool.metrics, band_sigma, band_floor)
             and within_threshold(config, metrics_of(config, rec))
             and pool.support >= min_support - 1e-9 and pool.consistency <= CONSISTENCY_CHI2):
@@ -94,19 +131,35 @@ def structural_decision(config: TunerConfig, state: TunerState, width: float,
                      f"the structural pool's +-{band_sigma:g} sigma band at the flown gains is "
                      f"inside the threshold, the maneuver flown there measures inside it and "
                      f"{pool.support:.2g} maneuvers support it, after {len(state.history)} "
-                     "maneuvers")
+                     f"maneuvers{said}")
     if len(state.history) >= config.max_maneuvers:
         return _stop(config, state, pool, False,
-                     f"not converged within the budget of {config.max_maneuvers} maneuvers")
+                     f"not converged within the budget of {config.max_maneuvers} maneuvers"
+                     f"{said}")
     try:
-        prop = placement_proposal(config, rec, with_delay, pool.metrics)
+        prop = placement_proposal(config, rec, with_delay, pool.metrics,
+                                  measured=prediction == "measured")
     except IdentificationError:
         return None
     if prop is None:
         return None
+    note = "pole placement on the latest model (structural mode)"
+    if prediction == "measured":
+        note = (f"{'measured-response' if prop.method == 'measured_placement' else prop.method}"
+                f" placement on the latest maneuver (structural mode{said})")
+        if prop.method != "measured_placement":
+            note += "; the measured response's placement was not available: the poles' flown"
     return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
-                        config.tau_hold(state), proposal=prop,
-                        note="pole placement on the latest model (structural mode)")
+                        config.tau_hold(state), proposal=prop, note=note)
+
+
+def _pool_note(pool: StructuralPool, prediction: str) -> str:
+    """What predicted the pool's changes, when the scenario asked for ``"measured"``."""
+    if prediction != "measured":
+        return ""
+    if pool.prediction == "measured":
+        return "; changes from the measured response re-closed"
+    return "; changes from the delayed loop's poles (no measured response, or its re-close failed)"
 
 
 def _stop(config: TunerConfig, state: TunerState, pool: StructuralPool, converged: bool,

@@ -65,6 +65,8 @@ class StructuralPool:
         (in the covariances scaled by ``scale``).
     scale : variance factor s^2 >= 1 applied to the pooled covariance (1: the estimates
         scatter no more than their covariances say).
+    prediction : what predicted the changes: ``"poles"`` (the delayed loop's slow poles) or
+        ``"measured"`` (the measured response re-closed), as the strategy records it.
     """
 
     gains: tuple[float, ...]
@@ -72,6 +74,7 @@ class StructuralPool:
     support: float
     consistency: float
     scale: float = 1.0
+    prediction: str = "poles"
 
 
 def structural_changes(model: LinearModel, terms: Sequence[FeedbackTerm],

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.delayed_placement import place_gains_delayed
+from groundtune.core.measured_reclose import place_gains_measured
 from groundtune.core.placement import place_gains
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_types import (
@@ -165,7 +166,8 @@ def broyden_update(sens: FloatArray, dk: FloatArray, dgamma: FloatArray) -> Floa
 
 def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
                        with_delay: bool = False,
-                       anchor: MetricEstimate | None = None) -> GainProposal | None:
+                       anchor: MetricEstimate | None = None,
+                       measured: bool = False) -> GainProposal | None:
     """Pole placement on the model identified in ``rec``, limited by max_step and the bounds.
 
     ``with_delay``: the loop at the new gains with the maneuver's delay in the feedback path
@@ -173,6 +175,10 @@ def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
     model), the delay-free placement when the maneuver has no delay or that does not converge.
     ``anchor``: with the delay, the metrics at ``rec``'s gains to place from instead of the
     model's own (e.g. an estimate pooled over several maneuvers there).
+    ``measured``: solve on the maneuver's measured response re-closed at the new gains instead
+    (:func:`groundtune.core.measured_reclose.place_gains_measured`, from the placement above;
+    method ``"measured_placement"``), that placement when the maneuver has no measured
+    response or the solve fails.
     None when there is no model, no feedback structure, or no zeta / omega_n target.
 
     Raises
@@ -186,6 +192,9 @@ def placement_proposal(config: TunerConfig, rec: ManeuverRecord,
     if model is None or config.feedback is None or "zeta" not in goal or omega is None:
         return None
     placed, method = _placed(config, rec, goal["zeta"], omega, with_delay, anchor)
+    if measured:
+        placed, method = _placed_measured(config, rec, goal["zeta"], omega, anchor,
+                                          placed, method)
     k0 = np.asarray(rec.plan.gains)
     nu = np.asarray(config.targets) - (metrics_of(config, rec) if anchor is None
                                        else anchor).values
@@ -208,6 +217,29 @@ def _placed(config: TunerConfig, rec: ManeuverRecord, zeta: float, omega: float,
         except IdentificationError:
             pass
     return place_gains(model, feedback, rec.plan.gains, zeta, omega), "pole_placement"
+
+
+def _placed_measured(config: TunerConfig, rec: ManeuverRecord, zeta: float, omega: float,
+                     anchor: MetricEstimate | None, placed: FloatArray, method: str
+                     ) -> tuple[FloatArray, str]:
+    """The measured response's placement from ``placed`` (``placed, method`` as they are
+    without a measured response, identified LOES or delay, or when it fails)."""
+    obs, feedback = rec.observation, config.feedback
+    assert obs.model is not None and feedback is not None
+    if (obs.response is None or obs.theta is None or np.size(obs.theta) != 6
+            or obs.tau_s is None):
+        return placed, method
+    a = np.asarray(obs.model.a_matrix, dtype=np.float64)
+    own = (-float(np.trace(a)) / (2.0 * math.sqrt(max(float(np.linalg.det(a)), 1e-300))),
+           math.sqrt(max(float(np.linalg.det(a)), 0.0)))
+    at_k0 = None if anchor is None else _zeta_omega_of(config, anchor)
+    start = np.concatenate((np.asarray(obs.theta, dtype=np.float64), [obs.tau_s]))
+    try:
+        return (place_gains_measured(obs.response, feedback, rec.plan.gains, zeta, omega,
+                                     start, own if at_k0 is None else at_k0, placed),
+                "measured_placement")
+    except (IdentificationError, np.linalg.LinAlgError):
+        return placed, method
 
 
 def _zeta_omega_of(config: TunerConfig, est: MetricEstimate) -> tuple[float, float] | None:

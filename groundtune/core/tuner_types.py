@@ -16,6 +16,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.measured_reclose import MeasuredResponse
 from groundtune.core.placement import LinearModel
 from groundtune.errors import DataError
 
@@ -91,6 +92,9 @@ class Observation:
     input_rms_rad : rms of the measured stick over the window [rad] (excitation check).
     theta, theta_cov : identified LOES parameters (6,) and their covariance (6, 6), in the
         order of ``groundtune.core.loes.THETA_NAMES`` (the ``model_based`` strategy's data).
+    response : the identifier's measured closed-loop response at the gains flown (the
+        frequency-response method's; None otherwise), for ``structural_prediction =
+        "measured"`` (:mod:`groundtune.core.measured_reclose`).
     """
 
     metrics: MetricEstimate
@@ -100,13 +104,14 @@ class Observation:
     input_rms_rad: float | None = None
     theta: FloatArray | None = None
     theta_cov: FloatArray | None = None
+    response: MeasuredResponse | None = None
 
 
 def observation_from_identification(ident: Any, input_rms_rad: float | None = None) -> Observation:
     """Build an :class:`Observation` from a ``groundtune.core.identify.Identification``.
 
     Duck-typed on the documented fields ``.metrics`` (names, values, cov), ``.delay`` (tau_s,
-    se_s) and ``.loes`` (a_matrix, b_matrix).
+    se_s), ``.loes`` (a_matrix, b_matrix) and ``.measured`` (optional).
     """
     m = ident.metrics
     metrics = MetricEstimate(tuple(m.names), np.asarray(m.values), np.asarray(m.cov))
@@ -121,6 +126,7 @@ def observation_from_identification(ident: Any, input_rms_rad: float | None = No
         input_rms_rad=input_rms_rad,
         theta=None if loes is None else np.asarray(loes.theta, dtype=np.float64),
         theta_cov=None if loes is None else np.asarray(loes.cov, dtype=np.float64),
+        response=getattr(ident, "measured", None),
     )
 
 

@@ -33,7 +33,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from groundtune.core import placement, tuner
+from groundtune.core import measured_reclose, placement, tuner
 from groundtune.errors import DataError
 from groundtune.protocol import session as ses
 from groundtune.session.scenario import Scenario, scenario_from_dict
@@ -61,6 +61,7 @@ _TYPES: dict[str, type] = {
         *ses.EVENT_TYPES, *ses.COMMAND_TYPES, ses.ExcitationPlan, ses.Outcome,
         tuner.MetricEstimate, tuner.Observation, tuner.ManeuverPlan, tuner.Sensitivity,
         tuner.GainProposal, tuner.Stop, placement.LinearModel, placement.FeedbackTerm,
+        measured_reclose.MeasuredResponse,
     )
 }
 

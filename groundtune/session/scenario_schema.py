@@ -139,6 +139,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "relative error of the loop structure's predicted change"),
         "structural_min_support": _f(1.5, 1.0, 100.0,
                                      doc="maneuvers' worth of data the structural stop needs"),
+        "structural_prediction": _c("poles", "poles", "measured",
+                                    doc="the structural mode's predicted change: the delayed "
+                                        "loop's slow poles or the measured response re-closed "
+                                        "(groundtune.core.measured_reclose)"),
     },
     "stop": {"rule": _c("threshold", "threshold", "statistical")},
     "seeds": {"sim": Key(int, 0, 0, 2**63 - 1), "excitation": Key(int, 0, 0, 2**63 - 1)},

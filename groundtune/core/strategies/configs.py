@@ -136,6 +136,12 @@ class ModelBasedConfig(StrategyConfig):
         model) (0: off, the joint design).
     structural_min_support : the structural stop needs this many maneuvers' worth of data in
         the pool at the flown gains (1.5).
+    structural_prediction : how the structural mode predicts the metrics' change between gain
+        sets, in its pool and its placements: ``"poles"`` (the delayed loop's two slowest poles
+        on the latest LOES, :mod:`groundtune.core.delayed_placement`) or ``"measured"`` (the
+        latest maneuver's measured response re-closed at the other gains and ES-matched,
+        :mod:`groundtune.core.measured_reclose`; ``"poles"`` where the maneuver has no
+        measured response) (``"poles"``).
     """
 
     name: ClassVar[str] = "model_based"
@@ -155,6 +161,7 @@ class ModelBasedConfig(StrategyConfig):
     joint_serial_lags: int = 4
     structural_width: float = 0.0
     structural_min_support: float = 1.5
+    structural_prediction: Literal["poles", "measured"] = "poles"
 
     def __post_init__(self) -> None:
         if not (self.structural_width >= 0.0 and self.structural_min_support >= 1.0):
@@ -168,6 +175,9 @@ class ModelBasedConfig(StrategyConfig):
         if self.placement_delay not in ("none", "approach", "all"):
             raise ScenarioError(f"placement_delay {self.placement_delay!r}; valid: none, "
                                 "approach, all")
+        if self.structural_prediction not in ("poles", "measured"):
+            raise ScenarioError(f"structural_prediction {self.structural_prediction!r}; valid: "
+                                "poles, measured")
         if self.joint_weights not in ("own", "pooled"):
             raise ScenarioError(f"joint_weights {self.joint_weights!r}; valid: own, pooled")
         if self.joint_scale not in ("theta", "metrics"):

@@ -106,7 +106,7 @@ def decide_model_based(config: TunerConfig, state: TunerState) -> Decision:
         structural = structural_decision(config, state, mb.structural_width,
                                          mb.structural_min_support, mb.band_sigma,
                                          mb.placement_delay != "none", mb.scale_prior_dof,
-                                         mb.band_floor)
+                                         mb.band_floor, mb.structural_prediction)
         if structural is not None:
             return structural
     flown = [r.plan.gains for r in hist]

@@ -1,0 +1,216 @@
+"""The structural prediction from the MEASURED closed-loop response, re-closed at other gains.
+
+The structural mode (:mod:`groundtune.core.structural_mode`) predicts how (zeta, omega_n) move
+between gain sets. ``[strategy] structural_prediction = "poles"`` takes the delayed loop's two
+slowest poles on the latest maneuver's identified LOES
+(:func:`groundtune.core.delayed_placement.delayed_metrics`); against the estimator-free truth
+it under-predicts the zeta change from maneuver 2 to 3 by 15 % (median), even on the truth's
+own LOES: the LOES is not the loop, and its slow poles are not its ES match.
+``"measured"`` uses the identifier's own transient-corrected response at the flown gains
+``k0`` instead, per unit stick, of the fed-back states ``G = [alpha / eta, q / eta]`` on the
+band's excited frequencies (:class:`MeasuredResponse`; alpha from the kinematics
+``s alpha = q + (g / V0) a_z`` when there is no vane). The stick and the feedback enter the loop
+at the same point (``delta = D(s) (eta + F(k) x)``, the delay and actuator ``D`` shared), so
+the loop at other gains is that response with only the feedback's change closed around it,
+
+    G_k = G / (1 - dF G),   dF = F(k) - F(k0),
+
+exact whatever the delay, actuator or higher-order dynamics (nothing of them is needed), and
+the metrics there are the ES match of ``G_k`` as the identifier makes it (:func:`es_loes_fit`:
+the LOES and a delay, the MIL-STD-1797A cost on ``q`` and ``a_z`` (and ``alpha`` with a vane),
+each point weighted by its share of log-frequency). The prediction of a change is the
+difference of two such matches, ``ES(G_k) - ES(G)``; it carries the sensor noise of ``G``
+(bench/structural_measured.py: maneuver 2 -> 3 zeta -0 / 5 / 8 % median / rms / p90, omega_n
+-1 / 8 / 13 %, against the poles' -14 / 18 / 26 % and -2 / 11 / 7 %).
+
+Every match starts from the one before (warm start: the match at ``k0`` from the identified
+LOES and delay, the re-closed ones from it), so the prediction is a deterministic function of
+the response and the gains; the Gauss-Newton placement (:func:`place_gains_measured`)
+differentiates it by forward differences.
+
+Pure numerics: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from groundtune.core.es_prediction import es_loes_fit
+from groundtune.core.loes import G0_M_S2
+from groundtune.core.placement import FeedbackTerm, feedback_row
+from groundtune.errors import DataError, IdentificationError
+
+__all__ = ["MeasuredResponse", "measured_response_from", "reclosed_measured",
+           "measured_fit", "measured_changes", "place_gains_measured"]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+_ITERATIONS = 12
+_REL_STEP = 1e-5
+
+
+@dataclass(frozen=True)
+class MeasuredResponse:
+    """The identifier's measured closed-loop response at the gains flown, per unit stick.
+
+    Attributes
+    ----------
+    freq_hz : (M,) the band's excited frequencies [Hz].
+    states : (M, 2) transient-corrected ``[alpha / eta, q / eta]`` (alpha from the kinematics
+        when there is no vane).
+    channels : the channels the identifier matched (the ES fit uses the same).
+    """
+
+    freq_hz: FloatArray
+    states: ComplexArray
+    channels: tuple[str, ...] = ("q", "az")
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.freq_hz, dtype=np.float64).reshape(-1)
+        x = np.asarray(self.states, dtype=np.complex128)
+        if x.shape != (f.size, 2) or f.size < 4 or not np.all(np.diff(f) > 0.0):
+            raise DataError(f"a measured response needs >= 4 increasing frequencies and (M, 2) "
+                            f"states, got {f.shape} and {x.shape}")
+        object.__setattr__(self, "freq_hz", f)
+        object.__setattr__(self, "states", x)
+        object.__setattr__(self, "channels", tuple(self.channels))
+
+    @property
+    def omega_rad_s(self) -> FloatArray:
+        """(M,) the frequencies [rad/s]."""
+        return np.asarray(2.0 * math.pi * self.freq_hz, dtype=np.float64)
+
+    @property
+    def weights(self) -> FloatArray:
+        """(M,) each point's share of log-frequency (the identifier's ``cells`` quadrature)."""
+        return np.asarray(np.gradient(np.log(self.freq_hz)), dtype=np.float64)
+
+
+def measured_response_from(freq_hz: FloatArray, response: ComplexArray,
+                           channels: Sequence[str], band_hz: tuple[float, float],
+                           v0_m_s: float) -> MeasuredResponse | None:
+    """The :class:`MeasuredResponse` of a match's corrected responses ``(M, C)`` on
+    ``channels`` (``q``, ``az`` [g], ``alpha``), the points inside ``band_hz``; None when
+    alpha can be had neither from a vane nor from q and a_z, or fewer than 4 points remain."""
+    f = np.asarray(freq_hz, dtype=np.float64)
+    inside = (f >= band_hz[0] - 1e-9) & (f <= band_hz[1] + 1e-9)
+    col = {c: np.asarray(response, dtype=np.complex128)[inside, n]
+           for n, c in enumerate(channels)}
+    if "q" not in col or np.count_nonzero(inside) < 4:
+        return None
+    s = 2j * math.pi * f[inside]
+    if "alpha" in col:
+        alpha = col["alpha"]
+    elif "az" in col and v0_m_s > 0.0:
+        alpha = (col["q"] + (G0_M_S2 / v0_m_s) * col["az"]) / s
+    else:
+        return None
+    return MeasuredResponse(f[inside], np.column_stack((alpha, col["q"])), tuple(channels))
+
+
+def reclosed_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
+                      gains_flown: Sequence[float] | FloatArray,
+                      gains: Sequence[float] | FloatArray) -> ComplexArray:
+    """(M, 2) the measured response re-closed at ``gains``: ``G / (1 - dF G)`` (module doc)."""
+    df = feedback_row(terms, gains, 2) - feedback_row(terms, gains_flown, 2)
+    g = resp.states
+    return np.asarray(g / (1.0 - g @ df)[:, None], dtype=np.complex128)
+
+
+def _zeta_wn(p: FloatArray) -> FloatArray:
+    det = float(p[0] * p[4] - p[1] * p[3])
+    if not det > 0.0:
+        raise IdentificationError(f"measured re-close: omega_n^2 = {det:.4g} <= 0: no short "
+                                  "period")
+    wn = math.sqrt(det)
+    return np.array([-float(p[0] + p[4]) / (2.0 * wn), wn])
+
+
+def measured_fit(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
+                 gains_flown: Sequence[float] | FloatArray,
+                 gains: Sequence[float] | FloatArray, start: FloatArray
+                 ) -> tuple[FloatArray, FloatArray]:
+    """``([zeta, omega_n], p)`` of the ES match (p = [theta, tau]) of the measured response
+    re-closed at ``gains``, the match started at ``start`` ([theta (6), tau]).
+
+    Raises
+    ------
+    IdentificationError
+        The matched A has no short period (``det <= 0``) or the match fails.
+    """
+    x = reclosed_measured(resp, terms, gains_flown, gains)
+    channels = [c for c in resp.channels if c in ("alpha", "q", "az")]
+    p, _ = es_loes_fit(resp.omega_rad_s, x, np.asarray(start, dtype=np.float64), channels,
+                       weights=resp.weights)
+    return _zeta_wn(p), p
+
+
+def measured_changes(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
+                     latest: Sequence[float], others: Sequence[Sequence[float]],
+                     start: FloatArray) -> FloatArray:
+    """``ES(G) - ES(G re-closed at k_i)`` (N, 2): the change of (zeta, omega_n) from each of
+    ``others`` to ``latest``, the gains ``resp`` was measured at (``start``: the identified
+    [theta, tau] there).
+
+    Raises
+    ------
+    IdentificationError
+        As :func:`measured_fit`.
+    """
+    at_latest, p0 = measured_fit(resp, terms, latest, latest, start)
+    rows = [at_latest - measured_fit(resp, terms, latest, k, p0)[0] for k in others]
+    return np.array(rows, dtype=np.float64).reshape(len(others), 2)
+
+
+def place_gains_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
+                         gains_flown: Sequence[float], zeta: float, omega_n: float,
+                         start: FloatArray, anchor: tuple[float, float],
+                         gains_start: Sequence[float] | FloatArray) -> FloatArray:
+    """Gains k solving ``anchor + ES(G re-closed at k) - ES(G) = (zeta, omega_n)`` by
+    Gauss-Newton from ``gains_start`` (e.g. the poles' placement), each match warm-started
+    from the one at the current gains.
+
+    ``anchor``: (zeta, omega_n) at ``gains_flown`` (the identified or pooled estimate there);
+    ``start``: the identified [theta, tau] at ``gains_flown``.
+
+    Raises
+    ------
+    IdentificationError
+        A match has no short period, the gains do not move the metrics, or Gauss-Newton does
+        not converge (the caller may fall back to the poles' placement).
+    """
+    k0 = np.asarray(gains_flown, dtype=np.float64)
+    goal = np.array([zeta, omega_n], dtype=np.float64)
+    at_k0, p0 = measured_fit(resp, terms, k0, k0, start)
+    offset = np.asarray(anchor, dtype=np.float64) - at_k0 - goal
+
+    def residual(k: FloatArray, p_start: FloatArray) -> tuple[FloatArray, FloatArray]:
+        m, p = measured_fit(resp, terms, k0, k, p_start)
+        return np.asarray((m + offset) / goal, dtype=np.float64), p
+
+    k = np.asarray(gains_start, dtype=np.float64).copy()
+    r, p = residual(k, p0)
+    for _ in range(_ITERATIONS):
+        jac = np.empty((2, k.size))
+        for i in range(k.size):
+            h = _REL_STEP * max(0.1, abs(float(k[i])))
+            e = np.zeros_like(k)
+            e[i] = h
+            jac[:, i] = (residual(k + e, p)[0] - r) / h
+        if np.linalg.matrix_rank(jac) == 0:
+            raise IdentificationError("the gains do not move the re-closed response's metrics")
+        step, *_ = np.linalg.lstsq(jac, -r, rcond=None)
+        k = k + step
+        r, p = residual(k, p)
+        if float(np.max(np.abs(step))) < 1e-7 * max(0.1, float(np.max(np.abs(k)))):
+            break
+    if not np.all(np.isfinite(k)) or (k.size >= 2 and float(np.max(np.abs(r))) > 1e-5):
+        raise IdentificationError(
+            f"measured placement did not converge (residual {np.max(np.abs(r)):.3g})")
+    return k
