@@ -19,7 +19,11 @@ gamma(k_i)`` four ways:
   from them by the kinematics ``s alpha = q + (g / V) a_z``) re-closed the same way, and the
   change taken between the ES matches of ``G_hat`` and of the re-closed ``G_hat`` on the
   record's harmonics inside the band (the same per-point weights: each point's share of
-  log-frequency).
+  log-frequency);
+- ``product``: what the strategy computes with ``structural_prediction = "measured"``: the
+  scenario's identification of the maneuver (the delay started at the session's held one),
+  its :attr:`~groundtune.core.identify_base.Identification.measured` response and
+  :func:`groundtune.core.measured_reclose.measured_changes`.
 
 Against the truth's change (:func:`groundtune.evaluation.targets.truth_at` at both gains) it
 prints per way the median, rms and 90th percentile of ``(truth change - d) / |d|`` per metric.
@@ -66,7 +70,12 @@ from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.delayed_placement import delayed_metrics  # noqa: E402
 from groundtune.core.es_match import MatchOptions, MatchResult, match_loes_pooled  # noqa: E402
 from groundtune.core.es_prediction import es_loes_fit, es_metrics  # noqa: E402
-from groundtune.core.identify_fr import _noise_model, _responses  # noqa: E402
+from groundtune.core.identify_fr import (  # noqa: E402
+    _noise_model,
+    _responses,
+    identify_frequency_response_paired,
+)
+from groundtune.core.measured_reclose import measured_changes  # noqa: E402
 from groundtune.core.placement import LinearModel, feedback_row  # noqa: E402
 from groundtune.core.sign_pair import split_sign_pair  # noqa: E402
 from groundtune.evaluation.sim_setup import sim_config, sim_gains  # noqa: E402
@@ -76,7 +85,7 @@ from groundtune.session.scenario import Scenario  # noqa: E402
 from sitl_bridge.sim import Simulation, fly_maneuver  # noqa: E402
 
 G0_M_S2 = 9.80665
-WAYS = ("poles", "es", "reclose", "measured")
+WAYS = ("poles", "es", "reclose", "measured", "product")
 BAND_HZ = (0.2, 2.0)  # the scenario's band: the match's grid may hold a harmonic below it
 
 
@@ -95,6 +104,23 @@ def _match(sc: Scenario, gains: tuple[float, ...], seed: int, noise_scale: float
         max_delay_s=opts.max_delay_s, tau_start_s=opts.tau_s, weighting=opts.weighting,
         noise=_noise_model(opts.covariance), terms=opts.transient_terms,
         quadrature=opts.quadrature, phugoid=opts.phugoid))
+
+
+def _product_change(sc: Scenario, gains: tuple[float, ...], seed: int, noise_scale: float,
+                    held_tau_s: float, k_i: list[float]) -> np.ndarray:
+    """The strategy's ``"measured"`` change from k_i to ``gains`` on one maneuver flown there,
+    identified as the session does (the held delay as its start)."""
+    k_alpha, k_q = sim_gains(sc.gain_names, gains)
+    exc = sc.excitation
+    sim = Simulation(sim_config(sc, k_alpha=k_alpha, k_q=k_q, noise_scale=noise_scale),
+                     seed=seed)
+    rec = fly_maneuver(sim, sc.excitation_spec(), lead_s=exc["lead_s"], tail_s=exc["tail_s"])
+    ident = identify_frequency_response_paired(rec, sc.identify_options(held_tau_s))
+    if ident.measured is None:
+        raise SystemExit("the identification carries no measured response")
+    start = np.concatenate((ident.loes.theta, [ident.delay.tau_s]))
+    return np.asarray(measured_changes(ident.measured, TERMS, list(gains), [k_i], start)[0],
+                      dtype=np.float64)
 
 
 def _zeta_wn(p: np.ndarray) -> np.ndarray:
@@ -143,7 +169,9 @@ def pair_rows(records: list[dict[str, Any]], runs: int, noise_scale: float = 1.0
              - es_metrics(model, TERMS, k_j, k_i, tau),
              "reclose": es_metrics(model, TERMS, k_j, k_j, tau, loop="reclosed")
              - es_metrics(model, TERMS, k_j, k_i, tau, loop="reclosed"),
-             "measured": _measured_change(match, v0, k_j, k_i)}
+             "measured": _measured_change(match, v0, k_j, k_i),
+             "product": _product_change(sc, tuple(k_j), int(rec["seed"]), noise_scale,
+                                        float(rec["tau_s"]), k_i)}
         for way in WAYS:
             out[way].append([*d[way], *truth])
     return out
