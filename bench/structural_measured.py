@@ -43,8 +43,14 @@ measured   -0/5/8 %; -1/8/13 %        -2/4/8 %; -0/8/10 %        -1/2/3 %; -0/0/
 Re-closing the measured response removes the structural bias of both metrics (noise-free
 within 1 %: the exact loop algebra and the kinematic alpha hold; on the SITL's linearized
 loop the same re-closure of the true response gives the truth's change to 1 %), at the price of
-the sensor noise in the change (omega_n p90 10-13 % against 7-9 % for the poles). The strategy
-does not have the measured response (the identification keeps only the LOES); not wired.
+the sensor noise in the change (omega_n p90 10-13 % against 7-9 % for the poles). Wired as
+``[strategy] structural_prediction = "measured"`` (:mod:`groundtune.core.measured_reclose`;
+the identification carries the response, :attr:`Identification.measured`). ``product`` is
+that code path; on the sessions of a ``structural_prediction=measured`` campaign (its maneuver-3
+gains from the measured placement, so the changes are smaller: zeta -0.022 median) it gives the
+``measured`` way's numbers to 1e-6 (2026-12-22, seeds 1-100: zeta -2 / 7 / 10 %, omega_n
+-1 / 12 / 12 % median / rms / p90 against the poles' -13 / 43 / 26 %, -2 / 127 / 9 %; the
+rms is dominated by a few pairs whose change is near 0).
 Prints one JSON object, then a table. Never asserts anything. Usage::
 
     groundtune montecarlo scenarios/paper_fr_pair.toml --runs 100 --workers 1 --out runs.jsonl

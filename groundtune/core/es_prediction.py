@@ -34,7 +34,9 @@ new gains to 1e-15): its only error is the LOES's mismatch to the loop it was fi
 Measured (``bench/structural_width.py --prediction poles es reclose``, ``paper_fr_pair``
 seeds 1-100, maneuver 2 -> 3 against the truth's change): the ES match of the delayed loop
 gives the slow poles' prediction to < 1 point (zeta -15 % median on the truth's LOES, as the
-poles); the re-closed LOES +3 % zeta but +17 % omega_n. Neither is wired into the strategy.
+poles); the re-closed LOES +3 % zeta but +17 % omega_n. Neither is wired into the strategy;
+re-closing the MEASURED response is (:mod:`groundtune.core.measured_reclose`, ``[strategy]
+structural_prediction = "measured"``).
 
 Pure numerics: no I/O.
 """

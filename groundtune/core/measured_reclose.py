@@ -23,6 +23,32 @@ difference of two such matches, ``ES(G_k) - ES(G)``; it carries the sensor noise
 (bench/structural_measured.py: maneuver 2 -> 3 zeta -0 / 5 / 8 % median / rms / p90, omega_n
 -1 / 8 / 13 %, against the poles' -14 / 18 / 26 % and -2 / 11 / 7 %).
 
+Measured (2026-12-22, ``groundtune montecarlo scenarios/paper_fr_pair.toml --runs 100
+--workers 1 --full --strategy strategy.structural_prediction=measured[+strategy.
+structural_width=W]``, calm air; success / false convergence / median (p90) flight / sessions
+stopping at maneuver 3):
+
+=====================  ================================  ================================
+prediction, width      seeds 1-100                       seeds 101-200
+=====================  ================================  ================================
+poles, 0.2             99 % / 1 % / 65 (91) s / 51        100 % / 0 % / 91 (91) s / 42
+measured, 0.2          100 % / 0 % / 65 (91) s / 61       99 % / 1 % / 65 (91) s / 51
+measured, 0.15         100 % / 0 % / 65 (91) s / 66       99 % / 1 % / 65 (91) s / 56
+measured, 0.1          100 % / 0 % / 65 (91) s / 70       99 % / 1 % / 65 (91) s / 61
+poles, 0.1             97 % / 3 % / 65 (94) s / 53        100 % / 0 % / 91 (91) s / 39
+=====================  ================================  ================================
+
+Maneuver 3 lands the truth's zeta at -0.0 % median (poles: -0.7 %, -0.6 %), omega_n at
++0.5 % (poles +0.1 %, +0.2 %). The one false convergence of seeds 101-200 (seed 178, every
+measured width) is the identifier's: maneuvers 2 and 3 both read omega_n 1.6-1.9 % low; the
+poles' session (the same maneuver 2) stopped at maneuver 3 too, its truth omega_n +1.75 %,
+inside by 0.25 %.
+``bench/structural_measured.py``'s ``product`` way (this code path) on those campaigns'
+maneuver 2 -> 3: zeta -2 / 7 / 10 % (median / rms / p90 |.|), omega_n -1 / 12 / 12 %
+(seeds 101-200: -2 / 6 / 10 %, -0 / 15 / 10 %). Cost: ~10 ms per match, ~14 matches per
+decision (the pool and the Gauss-Newton placement); a 3-maneuver session's wall time 1.58 ->
+1.68 s (20 sessions, in-process SITL), a 20-session campaign 39 -> 37 s (fewer maneuvers).
+
 Every match starts from the one before (warm start: the match at ``k0`` from the identified
 LOES and delay, the re-closed ones from it), so the prediction is a deterministic function of
 the response and the gains; the Gauss-Newton placement (:func:`place_gains_measured`)
