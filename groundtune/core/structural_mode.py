@@ -144,11 +144,12 @@ def structural_decision(config: TunerConfig, state: TunerState, width: float,
     if prop is None:
         return None
     note = "pole placement on the latest model (structural mode)"
-    if prediction == "measured":
-        note = (f"{'measured-response' if prop.method == 'measured_placement' else prop.method}"
-                f" placement on the latest maneuver (structural mode{said})")
-        if prop.method != "measured_placement":
-            note += "; the measured response's placement was not available: the poles' flown"
+    if prediction == "measured" and prop.method == "measured_placement":
+        note = ("placement on the latest maneuver's measured response re-closed (structural "
+                f"mode{said})")
+    elif prediction == "measured":
+        note = (f"pole placement on the latest model (structural mode{said}; the measured "
+                "response's placement was not available)")
     return ManeuverPlan(len(state.history), "update", prop.gains_to, prop.gains_from,
                         config.tau_hold(state), proposal=prop, note=note)
 
