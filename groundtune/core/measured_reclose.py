@@ -38,8 +38,16 @@ measured, 0.1          100 % / 0 % / 65 (91) s / 70       99 % / 1 % / 65 (91) s
 poles, 0.1             97 % / 3 % / 65 (94) s / 53        100 % / 0 % / 91 (91) s / 39
 =====================  ================================  ================================
 
+Seeds 201-300: poles 0.2 97 % / 3 % / 91 (91) s / 39; measured 0.2 98 % / 2 % / 65 (91) s /
+51; measured 0.15 98 % / 2 % / 65 (91) s / 58 (the false convergences, seeds 209 and 250 in
+both, 248 too with the poles, are the identifier's: omega_n read 1.2-2.3 % low). At width 0.2
+the median of 65 s rests on 51 sessions of 100 stopping at maneuver 3 in two of the three seed
+sets: it holds, but only just; 0.15 has 56-66.
 Maneuver 3 lands the truth's zeta at -0.0 % median (poles: -0.7 %, -0.6 %), omega_n at
-+0.5 % (poles +0.1 %, +0.2 %). The one false convergence of seeds 101-200 (seed 178, every
++0.5 % (poles +0.1 %, +0.2 %): the identifier's maneuver-2 omega_n reads ~0.4 % low and the
+measured placement, anchored there, carries it (maneuver 2 re-flown from trim on 30 seeds,
+anchored at its own estimate: estimate omega_n -0.5 %, the measured and the poles' placements
+both land +0.5 %). The one false convergence of seeds 101-200 (seed 178, every
 measured width) is the identifier's: maneuvers 2 and 3 both read omega_n 1.6-1.9 % low; the
 poles' session (the same maneuver 2) stopped at maneuver 3 too, its truth omega_n +1.75 %,
 inside by 0.25 %.
