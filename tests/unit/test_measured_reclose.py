@@ -189,7 +189,7 @@ def test_the_default_ignores_the_measured_response_bit_for_bit() -> None:
                                   2.0, True)
     assert encode(with_resp) == encode(without)
     assert ModelBasedConfig().structural_prediction == "poles"
-    assert builtin_scenario("paper_fr_pair").tuner_config().strategy.structural_prediction \
+    assert builtin_scenario("paper_model_based").tuner_config().strategy.structural_prediction \
         == "poles"  # type: ignore[attr-defined]
 
 

@@ -13,7 +13,8 @@ from groundtune.session.scenario import builtin_scenario, scenario_from_dict
 def test_the_quick_start_flies_the_structural_mode() -> None:
     cfg = builtin_scenario("paper_fr_pair").tuner_config().strategy
     assert isinstance(cfg, ModelBasedConfig)
-    assert cfg.structural_width == pytest.approx(0.2) and cfg.placement_delay == "all"
+    assert cfg.structural_width == pytest.approx(0.15) and cfg.placement_delay == "all"
+    assert cfg.structural_prediction == "measured"
 
 
 def test_the_mode_is_off_unless_a_scenario_sets_it() -> None:

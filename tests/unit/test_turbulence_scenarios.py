@@ -29,7 +29,7 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            # issue 14's structural mode (and its delayed first placement) is measured in calm
            # air only; the turbulence scenarios keep the joint design until it is measured there
            ("strategy", "placement_delay"), ("strategy", "structural_width"),
-           ("strategy", "structural_min_support")}
+           ("strategy", "structural_min_support"), ("strategy", "structural_prediction")}
 
 
 def _flat(d: dict[str, Any], prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
