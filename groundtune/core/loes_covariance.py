@@ -1,5 +1,8 @@
 """cov(theta) of the equation-error LOES (:mod:`groundtune.core.loes`) from the sensor noise.
 
+It takes the record's spectra and noise as plain numbers (it does not import :mod:`loes`, which
+imports it).
+
 Two parts the regression's residuals do not see: the white sensor noise carried through each
 equation's error (``covariance = "sensor"``), and the noise of the end values x(0), x(T) in the
 derivative end terms of a finite record. Pure numerics: no I/O.
@@ -7,13 +10,12 @@ derivative end terms of a finite record. Pure numerics: no I/O.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from groundtune.core.loes import LoesSpectra, SensorNoise
     from groundtune.core.regression import RegressionResult
 
 __all__ = ["G0_M_S2", "equation_noise_coefficients", "sensor_covariance", "end_term_covariance"]
@@ -22,6 +24,28 @@ FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 G0_M_S2 = 9.80665  # standard gravity [m/s^2], converts a_z from g
+
+
+class _Spectra(Protocol):
+    """What the covariances read of :class:`groundtune.core.loes.LoesSpectra`."""
+
+    @property
+    def omega(self) -> FloatArray: ...
+    @property
+    def v0_m_s(self) -> float: ...
+    @property
+    def duration_s(self) -> float: ...
+
+
+class _Noise(Protocol):
+    """What they read of :class:`groundtune.core.loes.SensorNoise` (white powers per bin)."""
+
+    @property
+    def p_alpha(self) -> float: ...
+    @property
+    def p_q(self) -> float: ...
+    @property
+    def p_az(self) -> float: ...
 
 
 def equation_noise_coefficients(
@@ -39,12 +63,12 @@ def equation_noise_coefficients(
 
 
 def sensor_covariance(
-    spectra: LoesSpectra,
+    spectra: _Spectra,
     x: ComplexArray,
     info_inv: FloatArray,
     theta: FloatArray,
     alpha_equation: str,
-    noise: SensorNoise,
+    noise: _Noise,
 ) -> FloatArray:
     """cov(theta) propagated from white sensor noise alone (no model-structure residual).
 
@@ -68,7 +92,7 @@ def sensor_covariance(
 
 
 def end_term_covariance(
-    spectra: LoesSpectra,
+    spectra: _Spectra,
     x: ComplexArray,
     fit_a: RegressionResult,
     alpha_equation: str,

@@ -23,8 +23,9 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 def test_a_measured_session_journals_its_responses_and_replays(tmp_path: Path) -> None:
     text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
     text = text.replace("max_maneuvers = 12", "max_maneuvers = 4")
-    text = text.replace('name = "model_based"',
-                        'name = "model_based"\nstructural_prediction = "measured"')
+    if "structural_prediction" not in text:  # the quick start ships it since 2026-12-22
+        text = text.replace('name = "model_based"',
+                            'name = "model_based"\nstructural_prediction = "measured"')
     path = tmp_path / "measured.toml"
     path.write_text(text, encoding="utf-8")
     scenario = load_scenario(path)
