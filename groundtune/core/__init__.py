@@ -37,6 +37,8 @@ Modules in data-flow order:
 - ``strategies`` one module per strategy (paper/statistical, model_based) + registry
 - ``joint``      the model-based strategy's joint gain-parameterised LOES fit
 - ``placement``  pole placement and loop prediction from declared feedback terms
+- ``gauss_newton`` the placements' forward-difference Gauss-Newton (state carried between
+                 evaluations) and the central-difference Jacobian
 - ``delayed_placement`` pole placement with the identified delay in the feedback path
 - ``margins``    stability and gain/phase margins of the loop with its delay and actuator lag
 - ``structural_pool``, ``structural_mode`` the model-based strategy's structural mode: maneuvers

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.gauss_newton import GaussNewtonSettings, gauss_newton
 from groundtune.core.margins import loop_margins
 from groundtune.core.placement import FeedbackTerm, LinearModel, place_gains
 from groundtune.errors import IdentificationError
@@ -38,8 +39,10 @@ __all__ = ["place_gains_delayed", "delayed_coefficients", "delayed_metrics"]
 
 FloatArray = NDArray[np.float64]
 
-_ITERATIONS = 25
-_REL_STEP = 1e-6
+#: 25 steps, forward differences of 1e-6 relative (gains under 1 as 1), stopping at a step
+#: under 1e-9 relative; the two residuals must vanish to 1e-6
+_SOLVER = GaussNewtonSettings(iterations=25, rel_step=1e-6, floor=1.0, tol=1e-9,
+                              residual_tol=1e-6, what="delayed pole placement")
 
 
 def delayed_coefficients(model: LinearModel, terms: Sequence[FeedbackTerm],
@@ -90,8 +93,9 @@ def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
     Raises
     ------
     IdentificationError
-        If the model is not 2x2, the gains do not move the poles, or Gauss-Newton does not
-        converge (the caller may fall back to the delay-free placement).
+        If the model is not 2x2, the gains do not move the poles, or Gauss-Newton
+        (:func:`groundtune.core.gauss_newton.gauss_newton`) does not converge (the caller may
+        fall back to the delay-free placement).
     """
     k0 = np.asarray(gains_flown, dtype=np.float64)
     a = np.asarray(model.a_matrix, dtype=np.float64)
@@ -107,23 +111,4 @@ def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
 
     at_k0 = _zeta_omega(delayed_coefficients(model, terms, k0, k0, delay_s, actuator_tau_s))
     k = np.asarray(place_gains(model, terms, gains_flown, zeta, omega_n), dtype=np.float64)
-    r = residual(k)
-    for _ in range(_ITERATIONS):
-        jac = np.empty((2, k.size))
-        for i in range(k.size):
-            h = _REL_STEP * max(1.0, abs(float(k[i])))
-            e = np.zeros_like(k)
-            e[i] = h
-            jac[:, i] = (residual(k + e) - r) / h
-        if np.linalg.matrix_rank(jac) == 0:
-            raise IdentificationError("the gains do not move the delayed loop's poles")
-        step, *_ = np.linalg.lstsq(jac, -r, rcond=None)
-        k = k + step
-        r = residual(k)
-        if float(np.max(np.abs(step))) < 1e-9 * max(1.0, float(np.max(np.abs(k)))):
-            break
-    exact = k.size >= 2  # as many gains as coefficients: the residual must vanish
-    if not np.all(np.isfinite(k)) or (exact and float(np.max(np.abs(r))) > 1e-6):
-        raise IdentificationError(
-            f"delayed pole placement did not converge (residual {np.max(np.abs(r)):.3g})")
-    return k
+    return gauss_newton(lambda g, _: (residual(g), None), k, None, _SOLVER).x

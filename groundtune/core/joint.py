@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from groundtune.core.gauss_newton import central_jacobian
 from groundtune.core.metrics import METRIC_SETS, estimate_metrics, metric_function
 from groundtune.core.tuner_config import TunerConfig
 from groundtune.core.tuner_types import MetricEstimate
@@ -251,14 +252,7 @@ def metric_jacobian(theta: FloatArray, set_name: str) -> FloatArray:
         d_wn = d_det / (2.0 * wn)
         d_zeta = -d_tr / (2.0 * wn) + tr / (2.0 * det) * d_wn
         return np.vstack([d_zeta, d_wn])
-    func = metric_function(set_name)
-    jac = np.empty((func(th).size, th.size))
-    for j in range(th.size):
-        h = 1e-6 * max(1.0, abs(th[j]))
-        e = np.zeros_like(th)
-        e[j] = h
-        jac[:, j] = (func(th + e) - func(th - e)) / (2.0 * h)
-    return jac
+    return central_jacobian(metric_function(set_name), th)
 
 
 def _metric_index(config: TunerConfig, metric_set: str) -> list[int]:

@@ -75,6 +75,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.es_prediction import es_loes_fit
+from groundtune.core.gauss_newton import GaussNewtonSettings, gauss_newton
 from groundtune.core.loes import G0_M_S2
 from groundtune.core.placement import FeedbackTerm, feedback_row
 from groundtune.errors import DataError, IdentificationError
@@ -85,8 +86,10 @@ __all__ = ["MeasuredResponse", "measured_response_from", "reclosed_measured",
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
-_ITERATIONS = 12
-_REL_STEP = 1e-5
+#: 12 steps, forward differences of 1e-5 relative (gains under 0.1 as 0.1), stopping at a
+#: step under 1e-7 relative; the two residuals must vanish to 1e-5
+_SOLVER = GaussNewtonSettings(iterations=12, rel_step=1e-5, floor=0.1, tol=1e-7,
+                              residual_tol=1e-5, what="measured placement")
 
 
 @dataclass(frozen=True)
@@ -216,8 +219,9 @@ def place_gains_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     Raises
     ------
     IdentificationError
-        A match has no short period, the gains do not move the metrics, or Gauss-Newton does
-        not converge (the caller may fall back to the poles' placement).
+        A match has no short period, the gains do not move the metrics, or Gauss-Newton
+        (:func:`groundtune.core.gauss_newton.gauss_newton`) does not converge (the caller
+        may fall back to the poles' placement).
     """
     k0 = np.asarray(gains_flown, dtype=np.float64)
     goal = np.array([zeta, omega_n], dtype=np.float64)
@@ -228,23 +232,4 @@ def place_gains_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
         m, p = measured_fit(resp, terms, k0, k, p_start)
         return np.asarray((m + offset) / goal, dtype=np.float64), p
 
-    k = np.asarray(gains_start, dtype=np.float64).copy()
-    r, p = residual(k, p0)
-    for _ in range(_ITERATIONS):
-        jac = np.empty((2, k.size))
-        for i in range(k.size):
-            h = _REL_STEP * max(0.1, abs(float(k[i])))
-            e = np.zeros_like(k)
-            e[i] = h
-            jac[:, i] = (residual(k + e, p)[0] - r) / h
-        if np.linalg.matrix_rank(jac) == 0:
-            raise IdentificationError("the gains do not move the re-closed response's metrics")
-        step, *_ = np.linalg.lstsq(jac, -r, rcond=None)
-        k = k + step
-        r, p = residual(k, p)
-        if float(np.max(np.abs(step))) < 1e-7 * max(0.1, float(np.max(np.abs(k)))):
-            break
-    if not np.all(np.isfinite(k)) or (k.size >= 2 and float(np.max(np.abs(r))) > 1e-5):
-        raise IdentificationError(
-            f"measured placement did not converge (residual {np.max(np.abs(r)):.3g})")
-    return k
+    return gauss_newton(residual, gains_start, p0, _SOLVER).x

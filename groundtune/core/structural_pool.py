@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.delayed_placement import delayed_metrics
+from groundtune.core.gauss_newton import central_jacobian
 from groundtune.core.placement import FeedbackTerm, LinearModel
 from groundtune.core.tuner_types import MetricEstimate
 from groundtune.errors import IdentificationError
@@ -102,14 +103,7 @@ def structural_jacobian(model: LinearModel, terms: Sequence[FeedbackTerm],
         If the structural loop has no short period near ``gains``.
     """
     k0 = np.asarray(gains, dtype=np.float64)
-    jac = np.empty((2, k0.size))
-    for j in range(k0.size):
-        h = 1e-6 * max(1.0, abs(float(k0[j])))
-        e = np.zeros_like(k0)
-        e[j] = h
-        jac[:, j] = (delayed_metrics(model, terms, k0, k0 + e, delay_s)
-                     - delayed_metrics(model, terms, k0, k0 - e, delay_s)) / (2.0 * h)
-    return jac
+    return central_jacobian(lambda k: delayed_metrics(model, terms, k0, k, delay_s), k0)
 
 
 def pool_structural(latest: MetricEstimate, others: Sequence[MetricEstimate],
