@@ -21,11 +21,11 @@ from dataclasses import replace
 import numpy as np
 
 from groundtune.core.delay import DelayEstimate
-from groundtune.core.es_match import MatchOptions, match_loes_pooled
+from groundtune.core.es_match import match_loes_pooled
 from groundtune.core.excitation import ExcitationSpec, generate, multisine_frequencies
 from groundtune.core.freqresp import FrequencyResponses, Samples, frequency_responses
 from groundtune.core.identify_base import Identification, IdentifyOptions
-from groundtune.core.identify_fr import _matched_loes, _noise_model
+from groundtune.core.identify_fr import match_options, matched_loes
 from groundtune.core.metrics import estimate_metrics
 from groundtune.core.record import ShortPeriodRecord
 from sitl_bridge.config import SimConfig
@@ -83,11 +83,8 @@ def identify_periods(flights: tuple[tuple[ShortPeriodRecord, float], ...],
     """One identification from the analysed periods of one or more pre-rolled maneuvers
     (pooled, as :func:`groundtune.core.identify_fr.identify_frequency_response_pooled`)."""
     frs = tuple(period_response(rec, start, spec, options) for rec, start in flights)
-    match = match_loes_pooled(frs, MatchOptions(
-        max_delay_s=options.max_delay_s, weighting=options.weighting,
-        noise=_noise_model(options.covariance), terms=options.transient_terms,
-        quadrature=options.quadrature, phugoid=options.phugoid))
-    loes = _matched_loes(match)
+    match = match_loes_pooled(frs, match_options(options))
+    loes = matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)
     delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),

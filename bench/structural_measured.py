@@ -74,12 +74,12 @@ if __package__ in (None, ""):
 from bench.structural_width import TERMS, summarise  # noqa: E402
 from groundtune.commands.montecarlo import resolve_scenario  # noqa: E402
 from groundtune.core.delayed_placement import delayed_metrics  # noqa: E402
-from groundtune.core.es_match import MatchOptions, MatchResult, match_loes_pooled  # noqa: E402
+from groundtune.core.es_match import MatchResult, match_loes_pooled  # noqa: E402
 from groundtune.core.es_prediction import es_loes_fit, es_metrics  # noqa: E402
 from groundtune.core.identify_fr import (  # noqa: E402
-    _noise_model,
-    _responses,
     identify_frequency_response_paired,
+    match_options,
+    record_responses,
 )
 from groundtune.core.measured_reclose import measured_changes  # noqa: E402
 from groundtune.core.placement import LinearModel, feedback_row  # noqa: E402
@@ -105,11 +105,8 @@ def _match(sc: Scenario, gains: tuple[float, ...], seed: int, noise_scale: float
     rec = fly_maneuver(sim, sc.excitation_spec(), lead_s=exc["lead_s"], tail_s=exc["tail_s"])
     opts = sc.identify_options()
     assert opts.sign_pair_s is not None
-    frs = _responses(split_sign_pair(rec, opts.sign_pair_s), opts)
-    return match_loes_pooled(frs, MatchOptions(
-        max_delay_s=opts.max_delay_s, tau_start_s=opts.tau_s, weighting=opts.weighting,
-        noise=_noise_model(opts.covariance), terms=opts.transient_terms,
-        quadrature=opts.quadrature, phugoid=opts.phugoid))
+    frs = record_responses(split_sign_pair(rec, opts.sign_pair_s), opts)
+    return match_loes_pooled(frs, match_options(opts, opts.tau_s))
 
 
 def _product_change(sc: Scenario, gains: tuple[float, ...], seed: int, noise_scale: float,

@@ -10,6 +10,11 @@ airframe's even-order response cancels (issue #14: on one 1° record it moves ze
 percent, with a sign that follows the stick's). Returns the same
 :class:`~groundtune.core.identify_base.Identification` as the equation-error method, so the
 strategies, journal and summary use either.
+
+Its steps, public for the benches that re-run one of them (bench/structural_measured.py,
+bench/preroll.py): :func:`record_responses` (the records' responses on one grid),
+:func:`match_options` (the match's settings from the identification's) and
+:func:`matched_loes` (the match as a LOES estimate).
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ from groundtune.core.sign_pair import split_sign_pair
 from groundtune.errors import DataError, IdentificationError
 
 __all__ = ["identify_frequency_response", "identify_frequency_response_paired",
-           "identify_frequency_response_period", "identify_frequency_response_pooled"]
+           "identify_frequency_response_period", "identify_frequency_response_pooled",
+           "record_responses", "match_options", "matched_loes"]
 
 
 def identify_frequency_response(
@@ -98,7 +104,7 @@ def identify_frequency_response_pooled(
     """
     if not records:
         raise DataError("no record to identify")
-    return _identified(_responses(records, options), records[0], options)
+    return _identified(record_responses(records, options), records[0], options)
 
 
 def _identified(frs: tuple[FrequencyResponses, ...], first: ShortPeriodRecord,
@@ -109,11 +115,8 @@ def _identified(frs: tuple[FrequencyResponses, ...], first: ShortPeriodRecord,
     start = options.tau_s  # the stick-to-elevator delay of a closed loop is no start (feedback)
     if start is not None:
         start = float(np.clip(start, 0.0, options.max_delay_s))
-    match = match_loes_pooled(frs, MatchOptions(
-        max_delay_s=options.max_delay_s, tau_start_s=start, weighting=options.weighting,
-        noise=_noise_model(options.covariance),
-        terms=options.transient_terms, quadrature=options.quadrature, phugoid=options.phugoid))
-    loes = _matched_loes(match)
+    match = match_loes_pooled(frs, match_options(options, start))
+    loes = matched_loes(match)
     metrics = estimate_metrics(loes.theta, loes.cov, options.metric_set, alpha=options.ut_alpha,
                                beta=options.ut_beta, kappa=options.ut_kappa)
     delay = DelayEstimate(tau_s=match.tau_s, se_s=float(np.sqrt(max(match.cov[6, 6], 0.0))),
@@ -127,9 +130,17 @@ def _identified(frs: tuple[FrequencyResponses, ...], first: ShortPeriodRecord,
                                                           first.v0_m_s))
 
 
-def _noise_model(covariance: str) -> str:
-    """The match's noise model for the identification's covariance setting."""
-    return covariance if covariance in ("residual", "residual_local") else "sensor"
+def match_options(options: IdentifyOptions, tau_start_s: float | None = None) -> MatchOptions:
+    """The :class:`~groundtune.core.es_match.MatchOptions` of the identification's settings,
+    the delay started at ``tau_start_s`` (None: a grid over the window); the match's noise
+    model is the covariance setting's (``"residual"``, ``"residual_local"``; any other
+    ``"sensor"``)."""
+    noise = (options.covariance if options.covariance in ("residual", "residual_local")
+             else "sensor")
+    return MatchOptions(max_delay_s=options.max_delay_s, tau_start_s=tau_start_s,
+                        weighting=options.weighting, noise=noise,
+                        terms=options.transient_terms, quadrature=options.quadrature,
+                        phugoid=options.phugoid)
 
 
 #: A record harmonic whose pooled input power is below this fraction of the largest carries
@@ -138,8 +149,8 @@ def _noise_model(covariance: str) -> str:
 NO_INPUT_POWER_FRACTION = 0.005
 
 
-def _responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
-               ) -> tuple[FrequencyResponses, ...]:
+def record_responses(records: tuple[ShortPeriodRecord, ...], options: IdentifyOptions
+                     ) -> tuple[FrequencyResponses, ...]:
     """Each record's responses on the first record's grid, without the record harmonics that
     carry no input (:data:`NO_INPUT_POWER_FRACTION`; a given ``excited_hz`` grid is kept as
     it is)."""
@@ -200,7 +211,7 @@ def _contiguous(previous: ShortPeriodRecord, record: ShortPeriodRecord) -> bool:
     return bool(abs(float(record.t_s[0]) - float(previous.t_s[-1])) <= 0.1 * previous.dt_s)
 
 
-def _matched_loes(match: MatchResult) -> LoesEstimate:
+def matched_loes(match: MatchResult) -> LoesEstimate:
     """The match as a :class:`LoesEstimate` (cov(theta) marginal over the fitted delay)."""
     a = a_matrix(match.theta)
     err = np.abs(match.response - match.model) ** 2

@@ -14,7 +14,7 @@ from groundtune.commands.montecarlo import resolve_scenario
 from groundtune.core.es_transient import chained_end_transients, end_transient
 from groundtune.core.excitation import ExcitationSpec, generate
 from groundtune.core.identify import identify
-from groundtune.core.identify_fr import _responses
+from groundtune.core.identify_fr import record_responses
 from groundtune.core.loes_sim import simulate_loes
 from groundtune.core.sign_pair import split_sign_pair
 from groundtune.evaluation.sim_setup import sim_config, sim_gains
@@ -41,7 +41,7 @@ def _options(phugoid: bool):  # type: ignore[no-untyped-def]
 def test_second_window_takes_the_first_windows_trim_and_end_state() -> None:
     rec = _pair_record()
     opts = _options(True)
-    first, second = _responses(split_sign_pair(rec, opts.sign_pair_s), opts)
+    first, second = record_responses(split_sign_pair(rec, opts.sign_pair_s), opts)
     assert not first.continues and second.continues
     np.testing.assert_array_equal(second.trim_values, first.trim_values)
     assert second.stick_trim == first.stick_trim
@@ -54,10 +54,10 @@ def test_second_window_takes_the_first_windows_trim_and_end_state() -> None:
 def test_default_and_gapped_records_do_not_chain() -> None:
     rec = _pair_record()
     windows = split_sign_pair(rec, _options(False).sign_pair_s)
-    assert not any(fr.continues for fr in _responses(windows, _options(False)))
+    assert not any(fr.continues for fr in record_responses(windows, _options(False)))
     n = windows[1].t_s.size
     later = replace(windows[1], t_s=windows[1].t_s + 0.5)  # starts after a gap: not chained
-    assert not any(fr.continues for fr in _responses((windows[0], later), _options(True)))
+    assert not any(fr.continues for fr in record_responses((windows[0], later), _options(True)))
     assert n == windows[0].t_s.size
 
 
