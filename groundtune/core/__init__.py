@@ -41,6 +41,10 @@ Modules in data-flow order:
                  evaluations) and the central-difference Jacobian
 - ``delayed_placement`` pole placement with the identified delay in the feedback path
 - ``margins``    stability and gain/phase margins of the loop with its delay and actuator lag
+- ``es_prediction`` the ES match of a model's noise-free loop on a log grid (structural
+                 prediction as the metrics are measured; its grid fit serves the next)
+- ``measured_reclose`` the identifier's measured response re-closed at other gains, its ES
+                 matches and the placement on them (``structural_prediction = "measured"``)
 - ``structural_pool``, ``structural_mode`` the model-based strategy's structural mode: maneuvers
   pooled at the flown gains through the delayed loop's predicted change (issue 14)
 - ``safety``     bounds, maximum step, predicted stability, estimate plausibility

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from groundtune.core.delay import DelayEstimate
+from groundtune.core.es_problem import PHASE_WEIGHT
 from groundtune.core.fourier import finite_fourier, harmonic_grid
 from groundtune.core.metrics import (
     MetricsEstimate,
@@ -57,8 +58,8 @@ METRIC_NAMES: tuple[str, ...] = ("zeta", "omega_n_rad_s")
 PARAMETER_NAMES: tuple[str, ...] = ("a1_rad_s", "a0_rad2_s2", "b_rad2_s2", "tau_s", "e0", "e1")
 _MIN_FREQUENCIES = 8  # 6 parameters, 2 equations per bin
 COSTS = ("mismatch", "output_error")
-PHASE_WEIGHT = 0.01745
-"""Weight of the squared phase error [deg^2] against the squared gain error [dB^2] (MIL-STD)."""
+# PHASE_WEIGHT (re-exported): the weight of the squared phase error [deg^2] against the
+# squared gain error [dB^2], MIL-STD-1797A's, the frequency-response match's own
 
 
 @dataclass(frozen=True)

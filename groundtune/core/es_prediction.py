@@ -50,7 +50,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
 
-from groundtune.core.es_problem import PHASE_WEIGHT
+from groundtune.core.es_problem import DB_PER_NEPER, DEG_PER_RAD, PHASE_WEIGHT
+from groundtune.core.loes import loes_polynomials
+from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.placement import FeedbackTerm, LinearModel, feedback_row
 from groundtune.errors import DataError, IdentificationError
 
@@ -132,11 +134,9 @@ def reclosed_responses(model: LinearModel, terms: Sequence[FeedbackTerm],
 
 def _loes(p: FloatArray, s: ComplexArray) -> ComplexArray:
     """(M, 2) LOES [alpha / eta, q / eta] of p = [theta, tau]."""
-    la, lq, le, ma, mq, me, tau = (float(v) for v in p)
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    delay = np.exp(-s * tau) / den
-    return np.column_stack(((le * s + (lq * me - mq * le)) * delay,
-                            (me * s + (ma * le - la * me)) * delay)).astype(np.complex128)
+    n_alpha, n_q, den = loes_polynomials(p[:6], s)
+    delay = np.exp(-s * float(p[6])) / den
+    return np.column_stack((n_alpha * delay, n_q * delay)).astype(np.complex128)
 
 
 def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatArray,
@@ -165,8 +165,8 @@ def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatAr
 
     def residuals(p: FloatArray) -> FloatArray:
         ratio = measured / _channel_table(_loes(p, s), s, channels)
-        out = np.concatenate([((20.0 / math.log(10.0)) * root * np.log(np.abs(ratio))).ravel(),
-                              (phase_w * root * np.degrees(np.angle(ratio))).ravel()])
+        out = np.concatenate([(DB_PER_NEPER * root * np.log(np.abs(ratio))).ravel(),
+                              (phase_w * root * (DEG_PER_RAD * np.angle(ratio))).ravel()])
         return np.where(np.isfinite(out), out, 1e6)
 
     sol = optimize.least_squares(residuals, np.asarray(start, dtype=np.float64), method="lm",
@@ -207,9 +207,5 @@ def es_metrics(model: LinearModel, terms: Sequence[FeedbackTerm],
     a_k = a_cl + np.outer(b, feedback_row(terms, gains, 2) - feedback_row(terms, gains_flown, 2))
     start = np.array([a_k[0, 0], a_k[0, 1], b[0], a_k[1, 0], a_k[1, 1], b[1], delay_s])
     p, _ = es_loes_fit(omega, x, start, channels)
-    det = float(p[0] * p[4] - p[1] * p[3])
-    if not det > 0.0:
-        raise IdentificationError(f"ES prediction: omega_n^2 = {det:.4g} <= 0: no short period")
-    wn = math.sqrt(det)
-    return np.array([-float(p[0] + p[4]) / (2.0 * wn), wn])
+    return zeta_omega_n(p[:6])
 

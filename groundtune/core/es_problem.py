@@ -65,7 +65,7 @@ from groundtune.core.es_transient import (
     window_transient,
 )
 from groundtune.core.freqresp import FrequencyResponses
-from groundtune.core.loes import G0_M_S2
+from groundtune.core.loes import G0_M_S2, loes_polynomials
 
 __all__ = [
     "PHASE_WEIGHT",
@@ -87,10 +87,9 @@ DEG_PER_RAD = 180.0 / np.pi
 def loes_responses(theta: FloatArray, tau_s: float, s: ComplexArray, v0_m_s: float,
                    channels: tuple[str, ...]) -> ComplexArray:
     """(M, C) LOES frequency responses of the channels to the stick (module docstring)."""
-    la, lq, le, ma, mq, me = (float(v) for v in theta)
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
-    g_alpha = (le * s + (lq * me - mq * le)) / den
-    g_q = (me * s + (ma * le - la * me)) / den
+    n_alpha, n_q, den = loes_polynomials(theta, s)
+    g_alpha = n_alpha / den
+    g_q = n_q / den
     table = {"alpha": g_alpha, "q": g_q, "az": (v0_m_s / G0_M_S2) * (s * g_alpha - g_q)}
     delay = np.exp(-s * tau_s)
     return np.asarray(np.column_stack([table[c] * delay for c in channels]), dtype=np.complex128)

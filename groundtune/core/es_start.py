@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.freqresp import FrequencyResponses
-from groundtune.core.loes import G0_M_S2
+from groundtune.core.loes import kinematic_alpha
 from groundtune.errors import IdentificationError
 
 __all__ = ["STARTS", "TAU_GRID_STEP_S", "START_POWER_FLOOR", "delay_window",
@@ -41,7 +41,7 @@ def equation_error_start(fr: FrequencyResponses, tau_s: float) -> tuple[FloatArr
     if "alpha" in g:
         g_alpha = g["alpha"]
     elif "az" in g:
-        g_alpha = (g["q"] + (G0_M_S2 / fr.v0_m_s) * g["az"]) / s
+        g_alpha = kinematic_alpha(g["q"], g["az"], s, fr.v0_m_s)
     else:
         raise IdentificationError("the match needs a_z or alpha beside q (channels given: "
                                   f"{', '.join(fr.channels)})")

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from groundtune.core.freqresp import FrequencyResponses
-from groundtune.core.loes import G0_M_S2
+from groundtune.core.loes import G0_M_S2, characteristic_polynomial
 
 __all__ = ["is_slow", "transient_basis", "loes_state", "end_split", "end_transient",
            "chained_end_transients", "EndState",
@@ -143,7 +143,7 @@ def _transient_and_end(theta: FloatArray, fr: FrequencyResponses, phugoid: bool,
     split = end_split(theta, fr, pitch0) if phugoid else None
     xt = loes_state(theta, end, fr.stick_end, fr.v0_m_s) if split is None else split[0]
     la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
+    den = characteristic_polynomial(theta, s)
     at_end = np.exp(-s * fr.duration_s)
     drive = x0[:, None] - xt[:, None] * at_end[None, :]  # (2, M)
     x_alpha = ((s - mq) * drive[0] + lq * drive[1]) / den
@@ -217,7 +217,7 @@ def window_transient(theta: FloatArray, fr: FrequencyResponses, tau_s: float
     """(M, C) transient from the fitted lead and tail states (module docstring)."""
     s = 1j * fr.omega
     la, lq, ma, mq = theta[0], theta[1], theta[3], theta[4]
-    den = s * s - (la + mq) * s + (la * mq - lq * ma)
+    den = characteristic_polynomial(theta, s)
     rows = _output_rows(theta, fr.channels, fr.v0_m_s)
     total = np.zeros((s.size, len(fr.channels)), dtype=np.complex128)
     for end, sign in ((False, 1.0), (True, -1.0)):

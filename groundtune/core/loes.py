@@ -63,7 +63,7 @@ and the coverage of the bands are measured by ``bench/identification_coverage.py
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -90,11 +90,15 @@ __all__ = [
     "fit_short_period",
     "a_matrix",
     "b_matrix",
+    "characteristic_polynomial",
+    "loes_polynomials",
+    "kinematic_alpha",
 ]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 AlphaEquation = Literal["az", "alpha_dot"]
+SPoints = NDArray[np.complexfloating[Any, Any]]  # the Laplace variable's points
 
 THETA_NAMES: tuple[str, ...] = ("L_alpha", "L_q", "L_eta", "M_alpha", "M_q", "M_eta")
 ALPHA_EQUATIONS: tuple[str, ...] = ("az", "alpha_dot")
@@ -211,6 +215,32 @@ def a_matrix(theta: FloatArray) -> FloatArray:
 def b_matrix(theta: FloatArray) -> FloatArray:
     """B = [[L_eta], [M_eta]] from theta."""
     return np.array([[theta[2]], [theta[5]]], dtype=np.float64)
+
+
+def characteristic_polynomial(theta: FloatArray, s: SPoints) -> ComplexArray:
+    """``D(s) = s^2 - (L_alpha + M_q) s + (L_alpha M_q - L_q M_alpha)``, det(sI - A), at ``s``."""
+    la, lq, ma, mq = float(theta[0]), float(theta[1]), float(theta[3]), float(theta[4])
+    return np.asarray(s * s - (la + mq) * s + (la * mq - lq * ma), dtype=np.complex128)
+
+
+def loes_polynomials(theta: FloatArray, s: SPoints
+                     ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
+    """``(N_alpha, N_q, D)`` at ``s``: the LOES's responses to the stick before its delay are
+    ``alpha / eta = N_alpha / D`` and ``q / eta = N_q / D``, with
+    ``N_alpha = L_eta s + L_q M_eta - M_q L_eta``, ``N_q = M_eta s + M_alpha L_eta -
+    L_alpha M_eta`` and :func:`characteristic_polynomial` ``D`` (the ES match's model,
+    :mod:`.es_problem`, and the ES prediction's, :mod:`.es_prediction`)."""
+    la, lq, le, ma, mq, me = (float(v) for v in theta[:6])
+    return (np.asarray(le * s + (lq * me - mq * le), dtype=np.complex128),
+            np.asarray(me * s + (ma * le - la * me), dtype=np.complex128),
+            characteristic_polynomial(theta, s))
+
+
+def kinematic_alpha(q: ComplexArray, az_g: ComplexArray, s: SPoints, v0_m_s: float
+                    ) -> ComplexArray:
+    """alpha from q [rad/s] and a_z [g] by the output equation ``s alpha = q + (g / V0) a_z``
+    (transforms or responses at ``s``; no vane needed)."""
+    return np.asarray((q + (G0_M_S2 / v0_m_s) * az_g) / s, dtype=np.complex128)
 
 
 def fit_short_period(

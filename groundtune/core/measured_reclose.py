@@ -76,9 +76,10 @@ from numpy.typing import NDArray
 
 from groundtune.core.es_prediction import es_loes_fit
 from groundtune.core.gauss_newton import GaussNewtonSettings, gauss_newton
-from groundtune.core.loes import G0_M_S2
+from groundtune.core.loes import kinematic_alpha
+from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.placement import FeedbackTerm, feedback_row
-from groundtune.errors import DataError, IdentificationError
+from groundtune.errors import DataError
 
 __all__ = ["MeasuredResponse", "measured_response_from", "reclosed_measured",
            "measured_fit", "measured_changes", "place_gains_measured"]
@@ -145,7 +146,7 @@ def measured_response_from(freq_hz: FloatArray, response: ComplexArray,
     if "alpha" in col:
         alpha = col["alpha"]
     elif "az" in col and v0_m_s > 0.0:
-        alpha = (col["q"] + (G0_M_S2 / v0_m_s) * col["az"]) / s
+        alpha = kinematic_alpha(col["q"], col["az"], s, v0_m_s)
     else:
         return None
     return MeasuredResponse(f[inside], np.column_stack((alpha, col["q"])), tuple(channels))
@@ -158,15 +159,6 @@ def reclosed_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     df = feedback_row(terms, gains, 2) - feedback_row(terms, gains_flown, 2)
     g = resp.states
     return np.asarray(g / (1.0 - g @ df)[:, None], dtype=np.complex128)
-
-
-def _zeta_wn(p: FloatArray) -> FloatArray:
-    det = float(p[0] * p[4] - p[1] * p[3])
-    if not det > 0.0:
-        raise IdentificationError(f"measured re-close: omega_n^2 = {det:.4g} <= 0: no short "
-                                  "period")
-    wn = math.sqrt(det)
-    return np.array([-float(p[0] + p[4]) / (2.0 * wn), wn])
 
 
 def measured_fit(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
@@ -185,7 +177,7 @@ def measured_fit(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     channels = [c for c in resp.channels if c in ("alpha", "q", "az")]
     p, _ = es_loes_fit(resp.omega_rad_s, x, np.asarray(start, dtype=np.float64), channels,
                        weights=resp.weights)
-    return _zeta_wn(p), p
+    return zeta_omega_n(p[:6]), p
 
 
 def measured_changes(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
