@@ -147,6 +147,15 @@ def es_loes_fit(omega_rad_s: FloatArray, responses: ComplexArray, start: FloatAr
     ``start``: [theta (6), tau]; ``weights``: (M,) cost weight per point (None: 1, the points
     of a log grid). Returns (p = [theta, tau], cost per unit weight).
 
+    Levenberg-Marquardt from the warm start, ``tau`` free. The identifier's solver
+    (:mod:`.es_match`: bounded trust region, ``tau`` in its window around the start, 3-point
+    Jacobian) on the same cost was measured in its place (2026-12-22): on 30 sessions of
+    ``paper_fr_pair`` (measured prediction) every session's final gains moved, by up to 7e-8
+    relative (no stop, maneuver count or flight time changed), and a match took 23-24 ms of
+    CPU against 13-17 ms; so the two fits stay apart and share the LOES evaluation
+    (:func:`groundtune.core.loes.loes_polynomials`) and the cost's constants
+    (:mod:`.es_problem`).
+
     Raises
     ------
     DataError
