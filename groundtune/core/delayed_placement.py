@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from groundtune.core.gauss_newton import GaussNewtonSettings, gauss_newton
 from groundtune.core.margins import loop_margins
+from groundtune.core.metrics import zeta_omega_n_of_denominator as _zeta_omega
 from groundtune.core.placement import FeedbackTerm, LinearModel, place_gains
 from groundtune.errors import IdentificationError
 
@@ -71,14 +72,6 @@ def delayed_metrics(model: LinearModel, terms: Sequence[FeedbackTerm],
     """
     return _zeta_omega(delayed_coefficients(model, terms, gains_flown, gains, delay_s,
                                             actuator_tau_s))
-
-
-def _zeta_omega(c: FloatArray) -> FloatArray:
-    """``[zeta, omega_n]`` from ``[2 zeta omega_n, omega_n^2]``."""
-    if not float(c[1]) > 0.0:
-        raise IdentificationError(f"omega_n^2 = {float(c[1]):.4g} <= 0: no short period")
-    wn = float(np.sqrt(c[1]))
-    return np.array([float(c[0]) / (2.0 * wn), wn])
 
 
 def place_gains_delayed(model: LinearModel, terms: Sequence[FeedbackTerm],
