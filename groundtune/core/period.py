@@ -12,8 +12,6 @@ and its length.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from groundtune.core.record import ShortPeriodRecord
 from groundtune.errors import DataError
 
@@ -40,11 +38,4 @@ def split_period(record: ShortPeriodRecord, period: Period
     if i0 < 1 or i0 + n > record.t_s.size - 1:
         raise DataError(f"record of {record.duration_s:.4g} s ends before the period "
                         f"[{start:g}, {start + length:g}] s")
-    return _cut(record, 0, i0 + 1), _cut(record, i0, n + 1)
-
-
-def _cut(record: ShortPeriodRecord, i0: int, n: int) -> ShortPeriodRecord:
-    keep = slice(i0, i0 + n)
-    return replace(record, t_s=record.t_s[keep], alpha_rad=record.alpha_rad[keep],
-                   q_rad_s=record.q_rad_s[keep], az_g=record.az_g[keep],
-                   eta_rad=record.eta_rad[keep], delta_rad=record.delta_rad[keep])
+    return record.cut(0, i0 + 1), record.cut(i0, n + 1)

@@ -8,7 +8,7 @@ telemetry, by the SITL from its sensors, or from a CSV file; it validates itself
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,3 +96,11 @@ class ShortPeriodRecord:
             raise DataError(f"unknown signal {name!r}; valid: {', '.join(SIGNAL_FIELDS)}")
         value: FloatArray = getattr(self, name)
         return value
+
+    def cut(self, i0: int, n: int) -> ShortPeriodRecord:
+        """Samples ``i0 .. i0 + n - 1`` as a record of their own (the trim airspeed and the
+        noise estimate kept): a sign pair's windows, a pre-rolled period."""
+        keep = slice(i0, i0 + n)
+        return replace(self, t_s=self.t_s[keep], alpha_rad=self.alpha_rad[keep],
+                       q_rad_s=self.q_rad_s[keep], az_g=self.az_g[keep],
+                       eta_rad=self.eta_rad[keep], delta_rad=self.delta_rad[keep])

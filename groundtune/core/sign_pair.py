@@ -14,8 +14,6 @@ overlapping. Both windows have the same number of samples (the pooled match need
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from groundtune.core.record import ShortPeriodRecord
@@ -55,11 +53,4 @@ def split_sign_pair(record: ShortPeriodRecord, pair: SignPair
     starts = (int(round(t0_a / dt)), int(round(t0_b / dt)))
     if starts[1] + n > record.t_s.size:  # rounding at the record's very end
         starts = (starts[0], record.t_s.size - n)
-    return _cut(record, starts[0], n), _cut(record, starts[1], n)
-
-
-def _cut(record: ShortPeriodRecord, i0: int, n: int) -> ShortPeriodRecord:
-    keep = slice(i0, i0 + n)
-    return replace(record, t_s=record.t_s[keep], alpha_rad=record.alpha_rad[keep],
-                   q_rad_s=record.q_rad_s[keep], az_g=record.az_g[keep],
-                   eta_rad=record.eta_rad[keep], delta_rad=record.delta_rad[keep])
+    return record.cut(starts[0], n), record.cut(starts[1], n)
