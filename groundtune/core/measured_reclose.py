@@ -75,9 +75,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundtune.core.es_prediction import es_loes_fit
-from groundtune.core.loes import G0_M_S2
+from groundtune.core.gauss_newton import GaussNewtonSettings, gauss_newton
+from groundtune.core.loes import kinematic_alpha
+from groundtune.core.metrics import zeta_omega_n
 from groundtune.core.placement import FeedbackTerm, feedback_row
-from groundtune.errors import DataError, IdentificationError
+from groundtune.errors import DataError
 
 __all__ = ["MeasuredResponse", "measured_response_from", "reclosed_measured",
            "measured_fit", "measured_changes", "place_gains_measured"]
@@ -85,8 +87,10 @@ __all__ = ["MeasuredResponse", "measured_response_from", "reclosed_measured",
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
-_ITERATIONS = 12
-_REL_STEP = 1e-5
+#: 12 steps, forward differences of 1e-5 relative (gains under 0.1 as 0.1), stopping at a
+#: step under 1e-7 relative; the two residuals must vanish to 1e-5
+_SOLVER = GaussNewtonSettings(iterations=12, rel_step=1e-5, floor=0.1, tol=1e-7,
+                              residual_tol=1e-5, what="measured placement")
 
 
 @dataclass(frozen=True)
@@ -142,7 +146,7 @@ def measured_response_from(freq_hz: FloatArray, response: ComplexArray,
     if "alpha" in col:
         alpha = col["alpha"]
     elif "az" in col and v0_m_s > 0.0:
-        alpha = (col["q"] + (G0_M_S2 / v0_m_s) * col["az"]) / s
+        alpha = kinematic_alpha(col["q"], col["az"], s, v0_m_s)
     else:
         return None
     return MeasuredResponse(f[inside], np.column_stack((alpha, col["q"])), tuple(channels))
@@ -155,15 +159,6 @@ def reclosed_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     df = feedback_row(terms, gains, 2) - feedback_row(terms, gains_flown, 2)
     g = resp.states
     return np.asarray(g / (1.0 - g @ df)[:, None], dtype=np.complex128)
-
-
-def _zeta_wn(p: FloatArray) -> FloatArray:
-    det = float(p[0] * p[4] - p[1] * p[3])
-    if not det > 0.0:
-        raise IdentificationError(f"measured re-close: omega_n^2 = {det:.4g} <= 0: no short "
-                                  "period")
-    wn = math.sqrt(det)
-    return np.array([-float(p[0] + p[4]) / (2.0 * wn), wn])
 
 
 def measured_fit(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
@@ -182,7 +177,7 @@ def measured_fit(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     channels = [c for c in resp.channels if c in ("alpha", "q", "az")]
     p, _ = es_loes_fit(resp.omega_rad_s, x, np.asarray(start, dtype=np.float64), channels,
                        weights=resp.weights)
-    return _zeta_wn(p), p
+    return zeta_omega_n(p[:6]), p
 
 
 def measured_changes(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
@@ -216,8 +211,9 @@ def place_gains_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
     Raises
     ------
     IdentificationError
-        A match has no short period, the gains do not move the metrics, or Gauss-Newton does
-        not converge (the caller may fall back to the poles' placement).
+        A match has no short period, the gains do not move the metrics, or Gauss-Newton
+        (:func:`groundtune.core.gauss_newton.gauss_newton`) does not converge (the caller
+        may fall back to the poles' placement).
     """
     k0 = np.asarray(gains_flown, dtype=np.float64)
     goal = np.array([zeta, omega_n], dtype=np.float64)
@@ -228,23 +224,4 @@ def place_gains_measured(resp: MeasuredResponse, terms: Sequence[FeedbackTerm],
         m, p = measured_fit(resp, terms, k0, k, p_start)
         return np.asarray((m + offset) / goal, dtype=np.float64), p
 
-    k = np.asarray(gains_start, dtype=np.float64).copy()
-    r, p = residual(k, p0)
-    for _ in range(_ITERATIONS):
-        jac = np.empty((2, k.size))
-        for i in range(k.size):
-            h = _REL_STEP * max(0.1, abs(float(k[i])))
-            e = np.zeros_like(k)
-            e[i] = h
-            jac[:, i] = (residual(k + e, p)[0] - r) / h
-        if np.linalg.matrix_rank(jac) == 0:
-            raise IdentificationError("the gains do not move the re-closed response's metrics")
-        step, *_ = np.linalg.lstsq(jac, -r, rcond=None)
-        k = k + step
-        r, p = residual(k, p)
-        if float(np.max(np.abs(step))) < 1e-7 * max(0.1, float(np.max(np.abs(k)))):
-            break
-    if not np.all(np.isfinite(k)) or (k.size >= 2 and float(np.max(np.abs(r))) > 1e-5):
-        raise IdentificationError(
-            f"measured placement did not converge (residual {np.max(np.abs(r)):.3g})")
-    return k
+    return gauss_newton(residual, gains_start, p0, _SOLVER).x
