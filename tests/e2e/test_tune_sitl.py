@@ -128,9 +128,13 @@ def test_the_paper_procedure_over_mavlink_follows_its_in_process_flight(
     # each update and perturbation is computed from estimates <= 1 sigma apart, and maneuver 2's
     # pole placement amplifies that: the live SAS_KALPHA of maneuvers 2-3 sat 1.8e-3 to 5.4e-3
     # from the in-process flight's in five runs of 2026-12-22 (5e-3 failed one clean-clone
-    # suite run), always on the same side (-0.0674..-0.0709 against -0.0656 at maneuver 2; not
-    # explained yet). 8e-3 is still 3x below the perturbation itself (0.0245 on SAS_KALPHA), so
-    # a perturbation not flown, or flown on the wrong gain, would show
+    # suite run). The in-process flight places maneuver 2 at -0.0679 (at this commit and at
+    # 73c6624, which quoted -0.0656), so maneuver 2's live -0.0674..-0.0709 is not one-sided;
+    # a later live run: maneuver 2 -0.0684, 3 -0.0432 against -0.0411, maneuver 1's estimate
+    # 0.03 sigma from the in-process one. Every run replays seed 8's noise (reseeded per
+    # excitation), so runs of this test are not independent samples. 8e-3 is still 3x below
+    # the perturbation itself (0.0245 on SAS_KALPHA), so a perturbation not flown, or flown on
+    # the wrong gain, would show
     for ref in paper_in_process.estimates[1:FOLLOWED_MANEUVERS]:
         live_gains = [flown[ref.index][n] for n in summary.gain_names]
         assert live_gains == pytest.approx(ref.gains, abs=8e-3), (ref.index + 1, live_gains)
