@@ -123,13 +123,13 @@ def test_the_budget_session_succeeds_by_the_truth(
     they were interpolated onto and reported +-0.2 % (2 sigma) where its estimates scatter by
     1-5 %. With the raw samples' noise (tests/integration/test_slow_streams_noise.py) it
     converged in 6-8 maneuvers and succeeded in 6 of 6 loaded runs that day. Its per-maneuver
-    errors (maneuvers 2 on) average omega_n -1.1..-1.7 %, zeta +0.2..+1.1 % in six runs: one
+    errors (maneuvers 2 on) average omega_n -1.1..-1.7 %, zeta +0.2..+1.1 % in seven runs: one
     noise realization, not a bias of the live path. The SITL reseeds its noise per excitation,
     so every run replays seed 3's; fresh in-process flights at the same gains with the same
     noise read omega_n -1.6 %, zeta 0.0 % at 10 Hz. The stamps are the samples' own
     (tests/integration/test_sitl_sample_times.py); the zeta offset is the stick's 1-us PWM
-    resolution in RC_CHANNELS (quantizing the SITL's own samples so moves zeta +0.8..+1.0 %,
-    omega_n +0.3..+0.5 % on the same windows)."""
+    resolution in RC_CHANNELS (rounding the SITL's own samples so moves zeta +0.8..+1.1 %,
+    omega_n +0.3..+0.6 % on the same windows, bench/same_noise_flights.py)."""
     text, returncode, _, server = budget_session
     assert returncode == 0, text
     ok, metrics = _succeeded_by_the_truth(server)
