@@ -34,6 +34,7 @@ from groundtune.core.signals import SignalSeries
 from groundtune.errors import DataError
 
 __all__ = [
+    "GAP_TOLERANCE_S",
     "Window",
     "WindowChecks",
     "WindowResult",
@@ -45,6 +46,11 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+# Stamps are whole milliseconds (time_boot_ms) or microseconds: an interval within a microsecond
+# of the gap limit IS the limit. Without this, a 0.200-s gap at 50 Hz was refused or accepted by
+# the float rounding of its end stamps (203.340 - 203.140 = 0.20000000000001705 s).
+GAP_TOLERANCE_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -210,7 +216,7 @@ def _coverage_reasons(name: str, s: SignalSeries, w: Window, checks: WindowCheck
         return [f"{name}: {len(s)} samples in the window"]
     reasons = []
     pad = checks.gap_limit_s()
-    if s.t_s[0] > w.t0_s + pad or s.t_s[-1] < w.t1_s - pad:
+    if s.t_s[0] > w.t0_s + pad + GAP_TOLERANCE_S or s.t_s[-1] < w.t1_s - pad - GAP_TOLERANCE_S:
         reasons.append(
             f"{name}: samples cover {s.t_s[0]:.3f}..{s.t_s[-1]:.3f} s, window is "
             f"{w.t0_s:.3f}..{w.t1_s:.3f} s"
@@ -260,7 +266,7 @@ def _information_reasons(
         gap, at = _longest_gap(s)
         dropout[name] = _dropout(s)
         worst_gap = max(worst_gap, gap)
-        if gap > checks.gap_limit_s():
+        if gap > checks.gap_limit_s() + GAP_TOLERANCE_S:
             reasons.append(_gap_reason(name, gap, at, checks))
         inside = int(np.count_nonzero((s.t_s >= window.t0_s) & (s.t_s <= window.t1_s)))
         if inside < need:

@@ -11,6 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from groundtune.core.maneuvers import (
+    GAP_TOLERANCE_S,
     Window,
     WindowChecks,
     detect_stick_windows,
@@ -147,7 +148,8 @@ def test_random_loss_of_20_percent_on_every_signal_is_accepted(seed: int) -> Non
     res = extract(Window(3.0, 9.0), signals, checks=BAND)
     limit = BAND.gap_limit_s()
     long_gaps = [n for n in SIGNAL_FIELDS
-                 if np.max(np.diff(signals[n].between(3.0 - limit, 9.0 + limit).t_s)) > limit]
+                 if np.max(np.diff(signals[n].between(3.0 - limit, 9.0 + limit).t_s))
+                 > limit + GAP_TOLERANCE_S]
     if not long_gaps:
         assert res.ok, res.reasons
     else:
@@ -170,6 +172,22 @@ def test_a_gap_just_inside_the_limit_is_accepted_and_just_outside_refused() -> N
                       checks=BAND)  # 4.98 -> 5.22: 0.24 s
     assert inside.ok, inside.reasons
     assert not outside.ok and any("gap of 0.240" in r for r in outside.reasons)
+
+
+def test_a_gap_of_exactly_the_limit_is_accepted_wherever_it_falls() -> None:
+    """Ten 50-Hz steps (0.200 s, the limit at 2 Hz) missing is accepted and eleven (0.220 s)
+    refused at every position: measured under MAVProxy on a loaded machine, 203.140 -> 203.340
+    (0.20000000000001705 s in floats) was refused where 204.500 -> 204.700 was accepted."""
+    t = np.round(np.arange(0.0, 20.0, 0.02), 3)  # whole-ms stamps, as time_boot_ms gives them
+    steps = np.diff(t[(t > 3.5) & (t < 7.5)])
+    assert np.any(steps * 10 > 0.2) and np.any(steps * 10 < 0.2)  # both roundings occur
+    for start in np.arange(4.0, 6.0, 0.02):
+        for n_steps, ok in ((10, True), (11, False)):
+            keep = (t <= start + 1e-9) | (t >= start + 0.02 * n_steps - 1e-9)
+            sig = {name: SignalSeries(t[keep], np.zeros(int(keep.sum()))) for name in SIGNAL_FIELDS}
+            res = extract(Window(3.0, 9.0), sig, checks=BAND)
+            gaps = [r for r in res.reasons if "gap of" in r]
+            assert (not gaps) == ok, (start, n_steps, gaps)
 
 
 def test_too_few_samples_per_excited_frequency_are_refused() -> None:
