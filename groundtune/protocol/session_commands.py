@@ -70,6 +70,10 @@ class ExcitationPlan:
         before its period (``ExcitationSpec.preroll_s``; after the quiet ``lead_s``) and is
         identified on exactly the period (:attr:`period_s`); a sign pair plays none
         (:attr:`spec_preroll_s`). 0: off.
+    preroll_lead_s, preroll_tail_s : the quiet lead and the tail [s] of a maneuver that plays
+        a pre-roll (None: ``lead_s``, ``tail_s``), so that the pre-roll can take the place of
+        part of the lead and the tail (the period's response needs neither) and the maneuver
+        keeps its length; :meth:`for_maneuver` resolves them into ``lead_s`` and ``tail_s``.
     """
 
     shape: str
@@ -82,10 +86,17 @@ class ExcitationPlan:
     sign_pair_gap_s: float = 0.0
     sign_pair_from: int = 1
     preroll_s: float = 0.0
+    preroll_lead_s: float | None = None
+    preroll_tail_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.preroll_s) and 0.0 <= self.preroll_s <= self.duration_s):
             raise ScenarioError(f"preroll_s must be in [0, duration_s] s, got {self.preroll_s!r}")
+        for name in ("preroll_lead_s", "preroll_tail_s"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0.0):
+                raise ScenarioError(f"{name} must be None or a finite time >= 0 s, "
+                                    f"got {value!r}")
         if isinstance(self.sign_pair_from, bool) or not isinstance(self.sign_pair_from, int) \
                 or self.sign_pair_from < 1:
             raise ScenarioError(f"sign_pair_from must be an integer >= 1 (a maneuver number), "
@@ -129,11 +140,18 @@ class ExcitationPlan:
 
     def for_maneuver(self, index: int) -> ExcitationPlan:
         """The plan maneuver ``index`` (0-based) flies: one signal (no gap) before
-        ``sign_pair_from``, else this plan. The result's ``sign_pair_from`` is 1 (it is what
-        is flown, as it stands)."""
-        if index + 1 < self.sign_pair_from:
-            return replace(self, sign_pair_gap_s=0.0, sign_pair_from=1)
-        return replace(self, sign_pair_from=1)
+        ``sign_pair_from``, else this plan; a pre-rolled one with ``preroll_lead_s`` and
+        ``preroll_tail_s`` as its ``lead_s`` and ``tail_s``. The result's ``sign_pair_from``
+        is 1 and its ``preroll_lead_s`` and ``preroll_tail_s`` None (it is what is flown, as
+        it stands)."""
+        gap = 0.0 if index + 1 < self.sign_pair_from else self.sign_pair_gap_s
+        flown = replace(self, sign_pair_gap_s=gap, sign_pair_from=1)
+        if self.preroll_lead_s is None and self.preroll_tail_s is None:
+            return flown
+        pre = flown.spec_preroll_s > 0.0
+        return replace(flown, preroll_lead_s=None, preroll_tail_s=None,
+                       lead_s=_pick(pre, self.preroll_lead_s, self.lead_s),
+                       tail_s=_pick(pre, self.preroll_tail_s, self.tail_s))
 
     @property
     def window_s(self) -> float:
@@ -141,6 +159,10 @@ class ExcitationPlan:
         played = (2.0 * self.duration_s + self.sign_pair_gap_s if self.sign_pair_gap_s > 0.0
                   else self.spec_preroll_s + self.duration_s)
         return self.lead_s + played + self.tail_s
+
+
+def _pick(pre_rolled: bool, preroll_value: float | None, value: float) -> float:
+    return preroll_value if pre_rolled and preroll_value is not None else value
 
 
 @dataclass(frozen=True)

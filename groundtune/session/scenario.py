@@ -175,7 +175,8 @@ class Scenario:
         e = self.excitation
         return ExcitationPlan(e["shape"], e["amplitude_deg"] * _DEG, e["duration_s"],
                               e["f_min_hz"], e["f_max_hz"], e["lead_s"], e["tail_s"],
-                              e["sign_pair_gap_s"], e["sign_pair_from"], e["preroll_s"])
+                              e["sign_pair_gap_s"], e["sign_pair_from"], e["preroll_s"],
+                              e["preroll_lead_s"], e["preroll_tail_s"])
 
     def excitation_spec(self) -> ExcitationSpec:
         """The excitation as ``groundtune.core.excitation.ExcitationSpec``."""
@@ -350,11 +351,16 @@ def _cross_checks(sec: Mapping[str, Mapping[str, Any]], source: str) -> None:
     if e["sign_pair_gap_s"] > 0.0 and e["source"] == "pilot":
         raise ScenarioError(f"{source}: [excitation] sign_pair_gap_s needs source = onboard or "
                             "gcs (a pilot's maneuver has no known halves to cut)")
+    quiet = e["lead_s"] if e["preroll_lead_s"] is None else e["preroll_lead_s"]
     if e["preroll_s"] > 0.0 and (e["shape"] != "multisine" or e["source"] == "pilot"
-                                 or e["lead_s"] < 0.2 or e["preroll_s"] > e["duration_s"]):
+                                 or quiet < 0.2 or e["preroll_s"] > e["duration_s"]):
         raise ScenarioError(f"{source}: [excitation] preroll_s > 0 needs shape = multisine, "
-                            "source = onboard or gcs, lead_s >= 0.2 (the trim is read in the "
-                            "lead) and preroll_s <= duration_s")
+                            "source = onboard or gcs, lead_s (or preroll_lead_s) >= 0.2 (the "
+                            "trim is read in the lead) and preroll_s <= duration_s")
+    if e["preroll_s"] == 0.0 and (e["preroll_lead_s"] is not None
+                                  or e["preroll_tail_s"] is not None):
+        raise ScenarioError(f"{source}: [excitation] preroll_lead_s and preroll_tail_s are the "
+                            "lead and tail of a pre-rolled maneuver: they need preroll_s > 0")
     if e["sign_pair_from"] > 1 and e["source"] != "onboard":
         raise ScenarioError(f"{source}: [excitation] sign_pair_from > 1 needs source = onboard "
                             "(the ground-streamed stick plays the scenario's one signal)")

@@ -79,6 +79,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "preroll_s": _f(0.0, 0.0, 120.0, doc="0: off; > 0: a multisine flown once (no sign "
                         "pair) plays its period's last preroll_s after the quiet lead and is "
                         "identified on exactly the period (frequency_response)"),
+        "preroll_lead_s": _f(None, 0.0, 30.0, doc="omit: lead_s; the quiet lead of a "
+                             "pre-rolled maneuver (>= 0.2 s), e.g. lead_s - preroll_s to keep "
+                             "its length"),
+        "preroll_tail_s": _f(None, 0.0, 30.0, doc="omit: tail_s; the tail of a pre-rolled "
+                             "maneuver (its period's response does not use it)"),
     },
     "identification": {
         "band_hz": Key(list, [0.1, 2.0], length=2),
