@@ -14,7 +14,9 @@ maneuver 1 against the oracle's delay at the start gains; theta and gamma: the e
 final gains (gamma pooled over the maneuvers flown there, theta of the last one) against the
 oracle at the final gains; k: the final gains with sigma from cov(k) = M^-1 of the last
 Gauss-Newton step against the gains where the oracle meets the targets. ``per-maneuver`` rows
-use every accepted maneuver's estimate against the oracle at its own gains.
+use every accepted maneuver's estimate against the oracle at its own gains, and ``maneuver N``
+rows the same by the maneuver's number (1, 2, 3, 4+: with ``sign_pair_from = 2`` maneuver 1 is
+the one flown as one record, the rest sign pairs; full table only).
 
 The campaigns themselves are run by :mod:`groundtune.evaluation.montecarlo`, which re-exports
 these names.
@@ -249,7 +251,16 @@ def _per_maneuver_rows(records: Sequence[RunRecord]) -> list[Coverage]:
         rows.append(_coverage(f"per-maneuver theta.{name}", [
             (e.theta[i], e.theta_sigma[i], e.truth_theta[i]) for e in ests
             if len(e.theta) > i and len(e.truth_theta) > i]))
+    for label, first, last in _NUMBER_GROUPS:
+        group = [e for e in ests if first <= e.index + 1 <= last]
+        rows.extend(_coverage(f"maneuver {label} gamma.{name}", [
+            (e.metrics[i], e.metrics_sigma[i], e.truth_metrics[i]) for e in group])
+            for i, name in enumerate(r0.metric_names) if group)
     return rows
+
+
+#: The ``maneuver N`` coverage rows: (label, first, last maneuver number, 1-based).
+_NUMBER_GROUPS = (("1", 1, 1), ("2", 2, 2), ("3", 3, 3), ("4+", 4, 10**9))
 
 
 # --- tables -------------------------------------------------------------------------------------

@@ -194,3 +194,21 @@ def test_montecarlo_prints_the_brief_by_default_and_the_table_with_full(
     full = capsys.readouterr().out
     assert len(brief.splitlines()) <= 14 < len(full.splitlines())
     assert "where it goes wrong" in full and "where it goes wrong" not in brief
+
+
+def test_per_maneuver_coverage_by_maneuver_number() -> None:
+    """The ``maneuver N`` rows count each maneuver number's estimates apart (4+ together):
+    here maneuver 1 misses (3 sigma off) in both runs and maneuvers 2 and 5 cover."""
+    def run(seed: int) -> RunRecord:
+        r = make(seed, converged=True, truth=TARGETS)
+        first = replace(r.estimates[0], metrics=(0.73, 5.0))
+        later = [replace(first, index=k, metrics=(0.71, 5.0)) for k in (1, 4)]
+        return replace(r, estimates=(first, *later))
+    s = summarize([run(1), run(2)])
+    rows = {c.name: c for c in s.coverage}
+    assert (rows["maneuver 1 gamma.zeta"].rate.k, rows["maneuver 1 gamma.zeta"].rate.n) == (0, 2)
+    assert (rows["maneuver 2 gamma.zeta"].rate.k, rows["maneuver 2 gamma.zeta"].rate.n) == (2, 2)
+    assert (rows["maneuver 4+ gamma.zeta"].rate.k, rows["maneuver 4+ gamma.zeta"].rate.n) == (2, 2)
+    assert "maneuver 3 gamma.zeta" not in rows  # no estimate
+    per = rows["per-maneuver gamma.zeta"]
+    assert (per.rate.k, per.rate.n) == (4, 6)
