@@ -26,9 +26,11 @@ from tests.unit.test_preroll import SCENARIOS
 pytestmark = pytest.mark.integration
 
 
-def _errors_pct(point: str, preroll_s: float) -> tuple[float, float]:
+def _errors_pct(point: str, preroll_s: float, preroll_lead_s: float | None = None
+                ) -> tuple[float, float]:
     sc = load_scenario(SCENARIOS / "paper_fr_pair.toml")
-    plan: ExcitationPlan = replace(sc.excitation_plan(), preroll_s=preroll_s).for_maneuver(0)
+    plan: ExcitationPlan = replace(sc.excitation_plan(), preroll_s=preroll_s,
+                                   preroll_lead_s=preroll_lead_s).for_maneuver(0)
     gains = GAIN_POINTS[point]
     cfg = replace(SimConfig(), noise_scale=0.0, k_alpha=gains[0], k_q=gains[1])
     spec = ExcitationSpec("multisine", plan.amplitude_rad, plan.duration_s, plan.f_min_hz,
@@ -51,3 +53,15 @@ def test_open_loop_pre_rolled_record_within_one_percent_and_closer_than_without(
                    "-4.5 %, omega_n -2.1 % at these gains)")
 def test_paper_gains_pre_rolled_record_within_one_percent() -> None:
     assert max(abs(e) for e in _errors_pct("paper", 1.5)) < 1.0
+
+
+def test_a_pre_roll_in_the_lead_reads_the_open_loop_when_it_starts_the_slow_states_right(
+        ) -> None:
+    """Maneuver 1 kept at 13 s (quiet lead 0.5 s, then the pre-roll: ``preroll_lead_s``):
+    what decides its zeta is the pre-roll's stick integral, not its length
+    (bench/preroll_length.py). 1.0 s integrates to -0.141 deg s, the slow states' periodic
+    steady-state value of this multisine being -0.143: measured zeta -0.10 %, omega_n -0.85 %;
+    1.2 s integrates to +0.004 deg s, as no pre-roll (0): zeta -1.65 % (none: -1.97 %)."""
+    right, wrong = _errors_pct("open", 1.0, 0.5), _errors_pct("open", 1.2, 0.5)
+    assert abs(right[0]) < 0.5 and abs(right[1]) < 1.0, right
+    assert wrong[0] < right[0] - 1.0, (right, wrong)
