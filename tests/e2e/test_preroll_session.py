@@ -1,6 +1,8 @@
 """End to end: a live session with a pre-rolled maneuver 1 (issue 14) over real MAVLink on
 loopback against the built-in SITL: ``scenarios/paper_fr_pair.toml`` with ``[excitation]
-preroll_s = 1.5``, flown by ``groundtune tune`` as an operator runs it (default ``--speedup``).
+preroll_s = 1.5``, and with ``preroll_s = 1.0``, ``preroll_lead_s = 0.5`` (the pre-roll in the
+lead: maneuver 1 keeps its 13 s), flown by ``groundtune tune`` as an operator runs it (default
+``--speedup``).
 
 Maneuver 1 (the open loop, one multisine: ``sign_pair_from = 2``) plays the period's last 1.5 s
 after the quiet lead and then the period, onboard (MAV_CMD_USER_1 param7): its window is
@@ -45,7 +47,9 @@ from tests.tlog_stick import stick_and_texts
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.integration]
 
-PREROLL_S = 1.5
+#: (preroll_s, preroll_lead_s): the 1.5-s pre-roll after the scenario's 1.5-s lead (a 14.5-s
+#: maneuver 1), and a 1.0-s pre-roll after a 0.5-s quiet lead (13 s, as without a pre-roll)
+CASES = {"lead": (1.5, None), "in_lead": (1.0, 0.5)}
 REL = 1e-9  # as tests/e2e/test_replay_reproduces_session.py
 DT_S = 0.02  # RC_CHANNELS at 50 Hz of vehicle time
 ENV = dict(os.environ, MAVLINK20="1", RERUN_ANALYTICS="0")
@@ -58,24 +62,30 @@ class Run:
     out: Path
     scenario: Scenario
     scenario_path: Path
+    preroll_s: float
+    lead_s: float  # maneuver 1's quiet lead
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
+@pytest.fixture(scope="module", params=sorted(CASES))
+def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Run:
+    preroll_s, preroll_lead_s = CASES[request.param]
     tmp = tmp_path_factory.mktemp("preroll")
     text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
     assert text.count("\nsign_pair_from = 2 ") == 1
-    text = text.replace("\nsign_pair_from = 2 ", f"\npreroll_s = {PREROLL_S}\nsign_pair_from = 2 ")
+    keys = f"\npreroll_s = {preroll_s}" + ("" if preroll_lead_s is None
+                                           else f"\npreroll_lead_s = {preroll_lead_s}")
+    text = text.replace("\nsign_pair_from = 2 ", f"{keys}\nsign_pair_from = 2 ")
     path = tmp / "paper_fr_pair_preroll.toml"
     path.write_text(text, encoding="utf-8")
     scenario = load_scenario(path)
-    assert scenario.excitation["preroll_s"] == PREROLL_S
+    assert scenario.excitation["preroll_s"] == preroll_s
+    lead = scenario.excitation["lead_s"] if preroll_lead_s is None else preroll_lead_s
     out = tmp / "run"
     proc = subprocess.run([sys.executable, "-m", "groundtune", "tune", "--scenario", str(path),
                            "--out", str(out), "--no-rrd"],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           timeout=900, check=False, env=ENV)
-    return Run(proc.stdout, proc.returncode, out, scenario, path)
+    return Run(proc.stdout, proc.returncode, out, scenario, path, preroll_s, lead)
 
 
 def _identified(run: Run) -> list[ses.Identify]:
@@ -110,16 +120,18 @@ def test_the_session_completes(run: Run) -> None:
 
 def test_maneuver_1_flies_the_pre_roll_and_the_sign_pairs_do_not(run: Run) -> None:
     """The journal's plans and windows, the vehicle's STATUSTEXT and the stick it reports:
-    maneuver 1 plays the period's last ``preroll_s`` from ``lead_s`` into its window, then the
-    period; the sign pairs after it play none."""
+    maneuver 1 plays the period's last ``preroll_s`` from its quiet lead into its window (the
+    scenario's ``lead_s`` or ``preroll_lead_s``), then the period; the sign pairs after it play
+    none, from ``lead_s``."""
     sc = run.scenario
     lead, tail, period = (sc.excitation[k] for k in ("lead_s", "tail_s", "duration_s"))
+    pre_s, lead1 = run.preroll_s, run.lead_s
     cmds = _identified(run)
     first, later = cmds[0], cmds[1:]
     assert first.maneuver == 0 and first.excitation.sign_pair_gap_s == 0.0
-    assert first.excitation.spec_preroll_s == PREROLL_S
-    assert first.excitation.period_s == (lead + PREROLL_S, period)
-    assert first.end_s - first.start_s == pytest.approx(lead + PREROLL_S + period + tail, abs=0.3)
+    assert first.excitation.spec_preroll_s == pre_s and first.excitation.lead_s == lead1
+    assert first.excitation.period_s == (lead1 + pre_s, period)
+    assert first.end_s - first.start_s == pytest.approx(lead1 + pre_s + period + tail, abs=0.3)
     for c in later:
         assert c.excitation.sign_pair and c.excitation.spec_preroll_s == 0.0, c
         assert c.excitation.period_s is None, c
@@ -127,10 +139,11 @@ def test_maneuver_1_flies_the_pre_roll_and_the_sign_pairs_do_not(run: Run) -> No
     t, stick, texts = _stick(run.out / "flight.tlog")
     announced = [x for x in texts if x.startswith("EXC ") and ":" in x]
     assert len(announced) == len(cmds), texts  # nothing flown again
-    assert f"pre-roll {PREROLL_S:g}s" in announced[0] and "pair gap" not in announced[0], texts
+    assert f"pre-roll {pre_s:g}s" in announced[0] and "pair gap" not in announced[0], texts
     assert all("pair gap 3s" in x and "pre-roll" not in x for x in announced[1:]), texts
     for c in cmds:
         flown = c.excitation
+        lead = flown.lead_s
         spec = dataclasses.replace(sc.excitation_spec(), sign_pair_gap_s=flown.sign_pair_gap_s,
                                    preroll_s=flown.spec_preroll_s)
         signal = generate(spec, DT_S)
@@ -147,9 +160,9 @@ def test_maneuver_1_flies_the_pre_roll_and_the_sign_pairs_do_not(run: Run) -> No
     # maneuver 1's stick moves from lead_s on and its first preroll_s is the period's end (from
     # one sample in: the stick steps onto the signal, and between the window's grid and the
     # vehicle's samples the first point interpolates the step)
-    into = np.arange(DT_S, PREROLL_S, DT_S)
-    pre = np.interp(first.start_s + lead + into, t, stick)
-    end = np.interp(first.start_s + lead + period + into, t, stick)
+    into = np.arange(DT_S, pre_s, DT_S)
+    pre = np.interp(first.start_s + lead1 + into, t, stick)
+    end = np.interp(first.start_s + lead1 + period + into, t, stick)
     assert np.std(pre) > 5.0, pre  # 1 deg of 25 = 20 us peak
     assert _corr(pre, end) > 0.99 and np.max(np.abs(pre - end)) <= 2.0, (pre, end)
 
@@ -207,7 +220,8 @@ def test_replay_of_the_tlog_reproduces_every_maneuver(run: Run) -> None:
             assert _close(got[key], note[key]), (note["maneuver"], key, got[key], note[key])
     lead = run.scenario.excitation["lead_s"]
     period = run.scenario.excitation["duration_s"]
-    assert replayed[0]["identification"]["options"]["period_s"] == [lead + PREROLL_S, period]
+    assert replayed[0]["identification"]["options"]["period_s"] == [run.lead_s + run.preroll_s,
+                                                                    period]
     assert all(m["identification"]["options"]["period_s"] is None for m in replayed[1:])
     assert all(m["identification"]["options"]["sign_pair_s"] == [lead, period, 3.0]
                for m in replayed[1:])
@@ -233,7 +247,8 @@ def test_replay_without_the_journal_cuts_each_maneuver_as_it_flew(run: Run,
     assert [m["ok"] for m in doc["maneuvers"]] == [True] * len(notes), doc["maneuvers"]
     lead, period = 1.0, run.scenario.excitation["duration_s"]  # the marker window's lead
     options = [m["identification"]["options"] for m in doc["maneuvers"]]
-    assert options[0]["period_s"] == [lead + PREROLL_S, period] and not options[0]["sign_pair_s"]
+    assert options[0]["period_s"] == [lead + run.preroll_s, period]
+    assert not options[0]["sign_pair_s"]
     assert all(o["sign_pair_s"] == [lead, period, 3.0] for o in options[1:]), options
     for note, m in zip(notes, doc["maneuvers"], strict=True):
         got, want = np.asarray(m["identification"]["gamma"]), np.asarray(note["metrics"])
