@@ -142,8 +142,20 @@ def _raw(**excitation: Any) -> dict[str, Any]:
             "excitation": {"f_min_hz": 0.2, **excitation}}
 
 
-def test_default_is_no_pre_roll_and_the_shipped_quick_start_is_unchanged() -> None:
+def test_the_shipped_quick_start_pre_rolls_maneuver_1_inside_its_13_s() -> None:
     sc = load_scenario(SCENARIOS / "paper_fr_pair.toml")
+    plan = sc.excitation_plan()
+    first = plan.for_maneuver(0)
+    assert plan.preroll_s == 1.0 and first.spec_preroll_s == 1.0
+    assert first.window_s == pytest.approx(13.0)
+    assert sc.identify_options(flown=first).period_s == pytest.approx((1.5, 10.0))
+    second = plan.for_maneuver(1)  # the sign pairs: no pre-roll, no period cut
+    opts = sc.identify_options(flown=second)
+    assert (second.period_s, opts.period_s, opts.excited_hz) == (None, None, None)
+
+
+def test_default_is_no_pre_roll() -> None:
+    sc = scenario_from_dict(_raw(sign_pair_gap_s=3.0, sign_pair_from=2, duration_s=10.0))
     plan = sc.excitation_plan()
     assert plan.preroll_s == 0.0 and sc.excitation_spec().preroll_s == 0.0
     for index in (0, 1):

@@ -39,11 +39,19 @@ def _quick_start_pre_rolled(**keys: Any) -> dict[str, Any]:
 
 
 def test_default_plans_are_unchanged() -> None:
-    plan = load_scenario(SCENARIOS / "paper_fr_pair.toml").excitation_plan()
+    plan = scenario_from_dict(_raw(sign_pair_gap_s=3.0, sign_pair_from=2)).excitation_plan()
     assert (plan.preroll_lead_s, plan.preroll_tail_s) == (None, None)
     first, second = plan.for_maneuver(0), plan.for_maneuver(1)
     assert (first.lead_s, first.tail_s, second.lead_s, second.tail_s) == (1.5, 1.5, 1.5, 1.5)
     assert (first.window_s, second.window_s) == pytest.approx((13.0, 26.0))
+
+
+def test_the_quick_start_flies_the_pre_roll_in_a_half_second_lead() -> None:
+    plan = load_scenario(SCENARIOS / "paper_fr_pair.toml").excitation_plan()
+    first, second = plan.for_maneuver(0), plan.for_maneuver(1)
+    assert (first.lead_s, first.tail_s, second.lead_s, second.tail_s) == (0.5, 1.5, 1.5, 1.5)
+    assert (first.window_s, second.window_s) == pytest.approx((13.0, 26.0))
+    assert first.period_s == pytest.approx((1.5, 10.0))
 
 
 def test_pre_rolled_maneuver_flies_its_own_lead_and_keeps_its_length() -> None:

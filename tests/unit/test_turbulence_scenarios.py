@@ -19,6 +19,8 @@ ALLOWED = {("scenario", "name"), ("scenario", "description"), ("sitl", "noise_sc
            # maneuver 1 unpaired (sign_pair_from = 2) is measured in calm air only: in the gusts
            # every maneuver stays paired until it is measured there
            ("excitation", "sign_pair_from"),
+           # and so is its pre-roll (a maneuver-1 record of the calm-air quick start)
+           ("excitation", "preroll_s"), ("excitation", "preroll_lead_s"),
            # (settle_s: 6 s as the quick start since the joint fit's pooled weights; with the own
            # weights 6 s had measured worse in the gusts, docs/turbulence.md)
            # the joint fit for residual-based covariances (groundtune.core.joint_weights): the
