@@ -27,9 +27,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +73,9 @@ def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
     preroll_s, preroll_lead_s = CASES[request.param]
     tmp = tmp_path_factory.mktemp("preroll")
     text = (SCENARIO_DIR / "paper_fr_pair.toml").read_text(encoding="utf-8")
+    # the quick start's own pre-roll lines out (it ships the "in_lead" case), this case's in
+    text = re.sub(r"^preroll_(s|lead_s|tail_s) *=.*\n", "", text, flags=re.MULTILINE)
+    assert not any(k.startswith("preroll") for k in tomllib.loads(text)["excitation"])
     assert text.count("\nsign_pair_from = 2 ") == 1
     keys = f"\npreroll_s = {preroll_s}" + ("" if preroll_lead_s is None
                                            else f"\npreroll_lead_s = {preroll_lead_s}")
