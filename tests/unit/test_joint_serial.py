@@ -15,6 +15,7 @@ import pytest
 from _gt_synthetic_plant import config
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import signal
 from test_joint import P_THETA, theta_true
 from test_joint_pooled_weights import _state
 
@@ -29,11 +30,10 @@ from groundtune.errors import DataError, ScenarioError
 def _ar1(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
     """n values of a stationary unit-variance AR(1) with lag-1 correlation rho."""
     e = rng.standard_normal(n) * math.sqrt(1.0 - rho**2)
-    x = np.empty(n)
-    x[0] = rng.standard_normal()
-    for i in range(1, n):
-        x[i] = rho * x[i - 1] + e[i]
-    return x
+    x0 = rng.standard_normal()
+    # x[i] = rho x[i-1] + e[i] from x[0] = x0: a one-pole filter with its initial state
+    x: np.ndarray = signal.lfilter([1.0], [1.0, -rho], e[1:], zi=[rho * x0])[0]
+    return np.concatenate(([x0], x))
 
 
 # --- the long-run variance ratio --------------------------------------------------------------
@@ -41,9 +41,11 @@ def _ar1(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
 @settings(max_examples=25, deadline=None)
 @given(rho=st.floats(0.0, 0.7), seed=st.integers(0, 2**32 - 1))
 def test_the_ratio_recovers_the_long_run_variance_of_an_ar1(rho: float, seed: int) -> None:
-    x = _ar1(np.random.default_rng(seed), 40_000, rho)
+    x = _ar1(np.random.default_rng(seed), 160_000, rho)
     want = (1.0 + rho) / (1.0 - rho)  # sum over all lags of rho^|l|
-    # Bartlett with L = 80: bias <= 2 rho / (1 - rho)^2 / 81 (3 % at 0.7), sd ~ want sqrt(4L/3N)
+    # Bartlett with L = 80: bias <= 2 rho / (1 - rho)^2 / 81 (3.4 % at 0.7), sd ~ want sqrt(4L/3N)
+    # = 2.6 % at N = 160 000: 15 % is > 4.5 sd beyond the bias for every example. (At N = 40 000,
+    # 5.2 %, it was 2.3 sd: one random example in ~100 failed, a suite run in ~5 — ci94 did.)
     assert long_run_ratio(x, 80) == pytest.approx(want, rel=0.15)
 
 
